@@ -1,0 +1,237 @@
+"""Footstep plan of a straight walk and the reference trajectories it implies.
+
+Timeline: a standing phase (at least the preview horizon, so the first step is never inside the
+preview window at t = 0), then steps of period ``step_period`` each made of a double-support phase
+(``ds_ratio`` of the period, ZMP ramping to the new support foot) and a single-support phase (the
+other foot swings). The right foot swings first. The plan is open-ended: it keeps walking until
+``walk_until`` (s), then brings the feet together and stands.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+
+class Phase(str, Enum):
+    """Support phase of the reference gait."""
+
+    STANDING = "standing"
+    DOUBLE = "double"
+    RIGHT = "right_support"  # right foot on the floor, left swinging
+    LEFT = "left_support"
+
+
+@dataclass(frozen=True)
+class GaitParameters:
+    """Walk parameters; speed in m/s (the CLI converts km/h), times in s, lengths in m."""
+
+    speed: float
+    step_period: float
+    ds_ratio: float
+    foot_spacing: float = 0.12  # lateral distance between the sole centres
+    step_height: float = 0.04
+    stand_time: float = 2.0
+    walk_until: float = math.inf
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.speed <= 5.0 / 3.6 + 1e-9):
+            raise ValueError(f"speed {self.speed} m/s outside [0, 5 km/h]")
+        if not (0.2 <= self.step_period <= 3.0):
+            raise ValueError(f"step_period {self.step_period} s outside [0.2, 3.0]")
+        if not (0.05 <= self.ds_ratio <= 0.6):
+            raise ValueError(f"ds_ratio {self.ds_ratio} outside [0.05, 0.6]")
+        if self.stand_time < 0.0:
+            raise ValueError("stand_time must be >= 0")
+
+    @property
+    def step_length(self) -> float:
+        """Distance between successive footsteps along x, m."""
+        return self.speed * self.step_period
+
+    @property
+    def t_ds(self) -> float:
+        return self.step_period * self.ds_ratio
+
+    @property
+    def t_ss(self) -> float:
+        return self.step_period - self.t_ds
+
+
+def default_gait(speed_kmh: float) -> tuple[float, float]:
+    """Step period (s) and double-support ratio for a speed, interpolated between the two gaits
+    measured to walk this model: 1.35 km/h (0.30 m, 0.65 + 0.15 s) and 2.8 km/h (0.35 m,
+    0.35 + 0.10 s). The step length is interpolated and the period follows from it."""
+    v = speed_kmh / 3.6
+    w = min(max((speed_kmh - 1.35) / (2.8 - 1.35), 0.0), 1.0)
+    length = 0.30 + w * 0.05
+    ratio = 0.1875 + w * (0.10 / 0.45 - 0.1875)
+    period = length / v if v > 0 else 0.8
+    return min(max(period, 0.45), 1.2), ratio
+
+
+@dataclass
+class Footstep:
+    """A planned step: ``side`` lands at ``position`` (sole centre on the floor) at ``t_land``."""
+
+    side: str
+    position: np.ndarray
+    t_lift: float
+    t_land: float
+    start: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass
+class GaitState:
+    """The reference at one instant."""
+
+    phase: Phase
+    zmp: np.ndarray  # (2,)
+    soles: dict[str, np.ndarray]  # sole positions (3,)
+    sole_velocity: dict[str, np.ndarray]
+    step_index: int  # steps begun so far
+    support: str | None  # side on the floor in single support
+
+
+class GaitPlan:
+    """Straight-walk footsteps and the ZMP / swing-foot references of the plan."""
+
+    def __init__(self, params: GaitParameters, origin: np.ndarray | None = None) -> None:
+        self.params = params
+        self.origin = np.zeros(3) if origin is None else np.asarray(origin, dtype=float)
+        half = params.foot_spacing / 2.0
+        self.initial = {
+            "right": self.origin + np.array([0.0, -half, 0.0]),
+            "left": self.origin + np.array([0.0, half, 0.0]),
+        }
+        self.steps: list[Footstep] = []
+        self._plan()
+
+    def _plan(self) -> None:
+        p = self.params
+        feet = {s: v.copy() for s, v in self.initial.items()}
+        t = p.stand_time
+        side = "right"
+        if p.speed <= 0.0:
+            self.t_end_walk = t
+            return
+        n = 0
+        while True:
+            last = t + p.step_period > p.walk_until
+            other = "left" if side == "right" else "right"
+            target = feet[side].copy()
+            if last:
+                target[0] = feet[other][0]  # bring the feet together
+            else:
+                target[0] = feet[other][0] + p.step_length
+            step = Footstep(side, target, t + p.t_ds, t + p.step_period, feet[side].copy())
+            self.steps.append(step)
+            feet[side] = target
+            t += p.step_period
+            n += 1
+            side = other
+            if last or n > 100000:
+                break
+        self.t_end_walk = t
+
+    # ------------------------------------------------------------------ queries
+    def _step_at(self, t: float) -> int:
+        """Index of the step whose period contains t (-1 before the first, len after the last)."""
+        p = self.params
+        if t < p.stand_time:
+            return -1
+        i = int((t - p.stand_time) // p.step_period)
+        return min(i, len(self.steps))
+
+    def _feet_before(self, i: int) -> dict[str, np.ndarray]:
+        feet = {s: v.copy() for s, v in self.initial.items()}
+        # step i-1 moved one side, step i-2 the other: the two latest landings are enough
+        for step in self.steps[max(0, i - 2) : i]:
+            feet[step.side] = step.position.copy()
+        return feet
+
+    def zmp_at(self, t: float) -> np.ndarray:
+        """ZMP reference: midpoint while standing, support sole centre in single support,
+        a linear ramp between the two in double support."""
+        i = self._step_at(t)
+        if i < 0 or i >= len(self.steps):
+            feet = self._feet_before(max(i, 0))
+            return 0.5 * (feet["right"][:2] + feet["left"][:2])
+        step = self.steps[i]
+        feet = self._feet_before(i)
+        support = "left" if step.side == "right" else "right"
+        p_support = feet[support][:2]
+        if i == 0:
+            p_prev = 0.5 * (feet["right"][:2] + feet["left"][:2])
+        else:
+            p_prev = feet[step.side][:2]  # the previous support foot is the one about to swing
+        if t < step.t_lift:
+            s = (t - (step.t_lift - self.params.t_ds)) / self.params.t_ds
+            return p_prev + s * (p_support - p_prev)
+        if i == len(self.steps) - 1 and t >= step.t_lift:
+            # final step: ramp towards the midpoint of the closed feet during its swing
+            s = (t - step.t_lift) / (step.t_land - step.t_lift)
+            mid = 0.5 * (p_support + step.position[:2])
+            return p_support + min(max(s - 0.5, 0.0) * 2.0, 1.0) * (mid - p_support)
+        return p_support.copy()
+
+    def state_at(self, t: float) -> GaitState:
+        """Phase, ZMP reference and sole positions/velocities at time t."""
+        i = self._step_at(t)
+        zmp = self.zmp_at(t)
+        if i < 0:
+            feet = self._feet_before(0)
+            return GaitState(Phase.STANDING, zmp, feet, _zero_vel(), 0, None)
+        if i >= len(self.steps):
+            feet = self._feet_before(len(self.steps))
+            return GaitState(Phase.STANDING, zmp, feet, _zero_vel(), len(self.steps), None)
+        step = self.steps[i]
+        feet = self._feet_before(i)
+        vel = _zero_vel()
+        if t < step.t_lift:
+            return GaitState(Phase.DOUBLE, zmp, feet, vel, i + 1, None)
+        s = (t - step.t_lift) / (step.t_land - step.t_lift)
+        pos, dpos = swing_trajectory(
+            step.start, step.position, self.params.step_height, s, step.t_land - step.t_lift
+        )
+        feet[step.side] = pos
+        vel[step.side] = dpos
+        support = "left" if step.side == "right" else "right"
+        phase = Phase.LEFT if support == "left" else Phase.RIGHT
+        return GaitState(phase, zmp, feet, vel, i + 1, support)
+
+    def touchdown_times(self) -> list[float]:
+        return [s.t_land for s in self.steps]
+
+
+def _zero_vel() -> dict[str, np.ndarray]:
+    return {"right": np.zeros(3), "left": np.zeros(3)}
+
+
+def swing_trajectory(
+    start: np.ndarray, end: np.ndarray, height: float, s: float, duration: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Swing-foot position and velocity at phase s in [0, 1].
+
+    Horizontal: a quintic with zero velocity and acceleration at both ends, run over the middle
+    80 % of the swing so the foot lifts before it moves and is set down vertically. Vertical:
+    ``height * 64 s^3 (1-s)^3``-shaped bump with zero velocity and acceleration at lift-off and
+    touchdown.
+    """
+    s = min(max(s, 0.0), 1.0)
+    a, b = 0.1, 0.9
+    h = min(max((s - a) / (b - a), 0.0), 1.0)
+    blend = 10 * h**3 - 15 * h**4 + 6 * h**5
+    dblend = (30 * h**2 - 60 * h**3 + 30 * h**4) / (b - a) if a < s < b else 0.0
+    pos = start + blend * (end - start)
+    vel = dblend * (end - start) / duration
+    bump = 64.0 * s**3 * (1 - s) ** 3
+    dbump = 64.0 * (3 * s**2 * (1 - s) ** 3 - 3 * s**3 * (1 - s) ** 2)
+    pos = pos.copy()
+    pos[2] = start[2] + blend * (end[2] - start[2]) + height * bump
+    vel = vel.copy()
+    vel[2] = vel[2] + height * dbump / duration
+    return pos, vel

@@ -1,0 +1,74 @@
+"""Planar geometry of support polygons (soles seen from above)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def sole_corners(
+    center: np.ndarray, yaw: float, half_length: float, half_width: float, inset: float = 0.0
+) -> np.ndarray:
+    """The four corners (4, 2) of a sole rectangle, counter-clockwise, optionally inset."""
+    hl, hw = half_length - inset, half_width - inset
+    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+    c, s = np.cos(yaw), np.sin(yaw)
+    rot = np.array([[c, -s], [s, c]])
+    return np.asarray(center)[:2] + local @ rot.T
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull of 2-D points (Andrew's monotone chain)."""
+    pts = sorted({(float(x), float(y)) for x, y in np.asarray(points)})
+    if len(pts) <= 2:
+        return np.array(pts)
+
+    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[tuple[float, float]] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple[float, float]] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def signed_distance(point: np.ndarray, polygon: np.ndarray) -> float:
+    """Distance of ``point`` from the boundary of a convex CCW polygon: > 0 inside, < 0 outside."""
+    p = np.asarray(point, dtype=float)[:2]
+    n = len(polygon)
+    inside = True
+    best = np.inf
+    for i in range(n):
+        a, b = polygon[i], polygon[(i + 1) % n]
+        edge = b - a
+        length = float(np.hypot(edge[0], edge[1]))
+        # CCW: the inward normal is the edge rotated +90 degrees
+        if (edge[0] * (p[1] - a[1]) - edge[1] * (p[0] - a[0])) < 0:
+            inside = False
+        t = min(max(float(np.dot(p - a, edge)) / (length * length), 0.0), 1.0)
+        best = min(best, float(np.hypot(*(p - (a + t * edge)))))
+    return best if inside else -best
+
+
+def clip_to_polygon(point: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """``point`` if inside the convex CCW polygon, else the closest point on its boundary."""
+    p = np.asarray(point, dtype=float)[:2]
+    if signed_distance(p, polygon) >= 0.0:
+        return p.copy()
+    best, best_d = p, np.inf
+    n = len(polygon)
+    for i in range(n):
+        a, b = polygon[i], polygon[(i + 1) % n]
+        edge = b - a
+        t = min(max(float(np.dot(p - a, edge)) / float(np.dot(edge, edge)), 0.0), 1.0)
+        q = a + t * edge
+        d = float(np.hypot(*(p - q)))
+        if d < best_d:
+            best, best_d = q, d
+    return np.asarray(best, dtype=float)

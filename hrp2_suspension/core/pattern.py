@@ -1,0 +1,202 @@
+"""Pattern Generator: online two-stage ZMP preview control -> joint, ZMP, body and foot references.
+
+One sample per ``tick`` (T = 5 ms). Stage 1 is the cart-table preview controller of Kajita 2003
+driven by the footstep plan's ZMP reference. The cart-table ignores the legs' dynamics (3 cm RMS
+multibody-ZMP error at 1.35 km/h, ~10 cm at 2.8 km/h on this model), so stage 2, also from
+Kajita 2003, runs a second preview controller on the error between the reference ZMP and the
+multibody ZMP of the stage-1 motion computed with the full model, and adds its CoM correction.
+Stage 1 therefore runs ``N2 + 1`` samples ahead of the output; the standing phase covers that.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .gait import GaitParameters, GaitPlan
+from .preview import PreviewController, preview_gains
+from .robot import SIDES, RobotModel
+from .types import References
+
+
+@dataclass(frozen=True)
+class PatternConfig:
+    """Pattern generator settings."""
+
+    dt: float = 0.005  # T, s
+    preview_time: float = 1.6  # stage-1 preview horizon, s (HRP-2: 1.6 s)
+    second_stage_time: float = 0.8  # stage-2 preview horizon, s; 0 disables stage 2
+    body_height: float = 0.73  # waist height above the floor, m
+    q_e: float = 1.0
+    r: float = 1e-6
+
+    def __post_init__(self) -> None:
+        if self.dt <= 0 or self.preview_time < self.dt:
+            raise ValueError("pattern dt must be > 0 and preview_time >= dt")
+        if self.second_stage_time < 0:
+            raise ValueError("second_stage_time must be >= 0")
+        if not 0.5 <= self.body_height <= 0.76:
+            raise ValueError(f"body_height {self.body_height} m outside [0.5, 0.76]")
+
+
+PatternSample = References
+"""The Pattern Generator's output for one tick is a :class:`References` sample."""
+
+
+def multibody_zmp(robot: RobotModel, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """ZMP on z = 0 of the full model moving with (q, v, a), from the centroidal momentum rate.
+
+    p_x = c_x - (c_z f_x + dL_y) / f_z,  p_y = c_y + (dL_x - c_z f_y) / f_z,
+    f = m (c_ddot + g e_z), dL the rate of angular momentum about the CoM.
+    """
+    model, data = robot.model, robot.data
+    pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
+    com = data.com[0]
+    dh = data.dhg
+    f = dh.linear + np.array([0.0, 0.0, robot.mass * 9.81])
+    dl = dh.angular
+    return np.array(
+        [com[0] - (com[2] * f[0] + dl[1]) / f[2], com[1] + (dl[0] - com[2] * f[1]) / f[2]]
+    )
+
+
+class PatternGenerator:
+    """Online pattern generator; call :meth:`tick` once per sample."""
+
+    def __init__(self, robot: RobotModel, gait: GaitParameters, config: PatternConfig) -> None:
+        self.robot = robot
+        self.config = config
+        self.plan = GaitPlan(gait)
+        stance = robot.stance(config.body_height)
+        self.z_c = float(stance["com"][2])
+        self.body_height = config.body_height
+        dt = config.dt
+        self.n1 = int(round(config.preview_time / dt))
+        self.n2 = int(round(config.second_stage_time / dt))
+        if gait.stand_time + 1e-9 < (self.n1 + self.n2) * dt:
+            raise ValueError(
+                f"stand_time {gait.stand_time} s shorter than the preview horizons "
+                f"{(self.n1 + self.n2) * dt:.3f} s: the first step would fall inside the window"
+            )
+        self.gains1 = preview_gains(dt, self.z_c, q_e=config.q_e, r=config.r, horizon=self.n1)
+        mid = 0.5 * (self.plan.initial["right"] + self.plan.initial["left"])
+        self.stage1 = PreviewController(self.gains1, mid[:2])
+        self.stage2: PreviewController | None = None
+        if self.n2 > 0:
+            gains2 = preview_gains(dt, self.z_c, q_e=config.q_e, r=config.r, horizon=self.n2)
+            self.stage2 = PreviewController(gains2)
+        self._rot = np.eye(3)
+        self._zmp_table = np.zeros((0, 2))
+        # body - CoM (horizontal) of the last solve, kept per user so each guess is close
+        self._body_offset = {"stage1": np.zeros(2), "output": np.zeros(2)}
+        self.k = 0  # output sample index
+        self.j1 = 0  # stage-1 sample index
+        lead = self.n2 + 1 if self.stage2 is not None else 0
+        self._lead = lead
+        # stage-1 history for indices k .. j1: (cart state, q)
+        self._s1: deque[tuple[np.ndarray, np.ndarray]] = deque()
+        self._zmp_err: deque[np.ndarray] = deque()  # e(j) = p_ref(j) - p_mb(j), j = k ..
+        q0 = self._solve(self.stage1.state[0], 0.0, "stage1")
+        self._s1.append((self.stage1.state.copy(), q0))
+        if self.stage2 is not None:
+            self._zmp_err.append(np.zeros(2))  # e(0): standing still, the models agree
+        while self.j1 < lead:
+            self._advance_stage1()
+        self._last_body: np.ndarray | None = None
+        self.initial = self._output_configuration()
+
+    # ------------------------------------------------------------------ internals
+    def _soles(self, t: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        state = self.plan.state_at(t)
+        return {s: (state.soles[s], self._rot) for s in SIDES}
+
+    def _solve(self, com_xy: np.ndarray, t: float, user: str) -> np.ndarray:
+        """Configuration q whose CoM is at com_xy with the plan's feet at time t."""
+        offset = self._body_offset[user]
+        guess = np.array([com_xy[0] + offset[0], com_xy[1] + offset[1], self.body_height])
+        target = np.array([com_xy[0], com_xy[1], 0.0])
+        body, joints = self.robot.body_for_com(target, guess, self._rot, self._soles(t), 3)
+        self._body_offset[user] = body[:2] - com_xy
+        return self.robot.configuration(body, self._rot, joints)
+
+    def _window(self, j: int, n: int) -> np.ndarray:
+        """p^ref_j .. p^ref_{j+n}, from a table of the plan's ZMP filled in blocks."""
+        end = j + n + 1
+        if end > self._zmp_table.shape[0]:
+            dt = self.config.dt
+            start = self._zmp_table.shape[0]
+            extra = np.array([self.plan.zmp_at(i * dt) for i in range(start, end + 2000)])
+            self._zmp_table = np.vstack([self._zmp_table, extra])
+        return self._zmp_table[j:end]
+
+    def _advance_stage1(self) -> None:
+        dt = self.config.dt
+        state = self.stage1.step(self._window(self.j1, self.n1))
+        self.j1 += 1
+        q = self._solve(state[0], self.j1 * dt, "stage1")
+        self._s1.append((state.copy(), q))
+        if self.stage2 is not None and len(self._s1) >= 3:
+            q0, q1, q2 = self._s1[-3][1], self._s1[-2][1], self._s1[-1][1]
+            model = self.robot.model
+            v = pin.difference(model, q0, q2) / (2 * dt)
+            a = (pin.difference(model, q1, q2) - pin.difference(model, q0, q1)) / dt**2
+            j = self.j1 - 1
+            p_mb = multibody_zmp(self.robot, q1, v, a)
+            self._zmp_err.append(self._window(j, 0)[0] - p_mb)
+
+    def _output_configuration(self) -> np.ndarray:
+        """q at output index k (stage 1 plus the stage-2 correction)."""
+        state1 = self._s1[0][0]
+        com = state1[0].copy()
+        if self.stage2 is not None:
+            com += self.stage2.state[0]
+        return self._solve(com, self.k * self.config.dt, "output")
+
+    # ------------------------------------------------------------------ public
+    @property
+    def dt(self) -> float:
+        return self.config.dt
+
+    def tick(self) -> PatternSample:
+        """Advance one sample and return the references at the new time."""
+        dt = self.config.dt
+        if self.stage2 is not None:
+            # invariant: _zmp_err holds e(k .. k + N2), the window stage 2 needs now
+            self.stage2.step(np.array(self._zmp_err))
+            self._zmp_err.popleft()
+        self._advance_stage1()
+        self._s1.popleft()
+        self.k += 1
+        t = self.k * dt
+        q = self._output_configuration()
+        body = q[:3].copy()
+        joints = q[7:].copy()
+        state1 = self._s1[0][0]
+        com_state = state1.copy()
+        if self.stage2 is not None:
+            com_state = com_state + self.stage2.state
+        body_vel = np.zeros(3)
+        if self._last_body is not None:
+            body_vel = (body - self._last_body) / dt
+        self._last_body = body
+        gait = self.plan.state_at(t)
+        body_acc = np.array([com_state[2, 0], com_state[2, 1], 0.0])
+        return PatternSample(
+            t=t,
+            joints=joints,
+            body_pos=body,
+            body_vel=body_vel,
+            body_acc=body_acc,
+            body_rpy=np.zeros(3),
+            soles={s: gait.soles[s].copy() for s in SIDES},
+            sole_rpy={s: np.zeros(3) for s in SIDES},
+            zmp=gait.zmp.copy(),
+            com=np.array([com_state[0, 0], com_state[0, 1], self.z_c]),
+            com_vel=np.array([com_state[1, 0], com_state[1, 1], 0.0]),
+            phase=gait.phase,
+            support=gait.support,
+            step_index=gait.step_index,
+        )

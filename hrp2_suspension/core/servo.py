@@ -1,0 +1,92 @@
+"""Joint Servo: per-joint PD torque law at 1 kHz on interpolated 5 ms joint commands."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .robot import N_JOINTS
+
+
+class ServoError(ValueError):
+    """Servo configuration or input that cannot be used."""
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """Gains per joint (right leg then left leg, HRP-2 order) and torque limits."""
+
+    kp: tuple[float, ...]  # Nm/rad
+    kd: tuple[float, ...]  # Nms/rad
+    torque_limit: tuple[float, ...]  # Nm
+    dt: float = 0.001  # servo period, s
+    command_period: float = 0.005  # period of the commands it interpolates, s
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kd", "torque_limit"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (N_JOINTS,) or not np.all(np.isfinite(value)) or np.any(value < 0):
+                raise ServoError(f"servo {name} needs {N_JOINTS} finite non-negative values")
+        ratio = self.command_period / self.dt
+        if self.dt <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ServoError(
+                f"command_period {self.command_period} s is not a whole multiple of the servo "
+                f"period {self.dt} s"
+            )
+
+    @classmethod
+    def nominal(cls, scale: float = 1.0) -> ServoConfig:
+        """JVRC-1-like nominal gains (hip 5000/30, knee 6000/50, ankle 3000/20) times ``scale``."""
+        kp_leg = np.array([5000.0, 5000.0, 5000.0, 6000.0, 3000.0, 3000.0]) * scale
+        kd_leg = np.array([30.0, 30.0, 30.0, 50.0, 20.0, 20.0]) * scale
+        lim_leg = (200.0, 300.0, 300.0, 400.0, 300.0, 200.0)
+        return cls(
+            tuple(np.tile(kp_leg, 2)), tuple(np.tile(kd_leg, 2)), lim_leg + lim_leg
+        )
+
+
+class JointServo:
+    """PD servo; ``set_command`` at the command rate, ``step`` every servo period."""
+
+    def __init__(self, config: ServoConfig, initial: np.ndarray) -> None:
+        self.config = config
+        self.kp = np.asarray(config.kp, dtype=float)
+        self.kd = np.asarray(config.kd, dtype=float)
+        self.limit = np.asarray(config.torque_limit, dtype=float)
+        self.substeps = int(round(config.command_period / config.dt))
+        q0 = np.asarray(initial, dtype=float).copy()
+        self._from = q0
+        self._to = q0.copy()
+        self._phase = self.substeps
+        self.error = np.zeros(N_JOINTS)  # q_cmd - q, rad
+        self.saturated = np.zeros(N_JOINTS, dtype=bool)
+        self.torque = np.zeros(N_JOINTS)
+        self.command = q0.copy()
+
+    def set_command(self, q_cmd: np.ndarray) -> None:
+        """New joint command (rad); it is reached linearly over one command period."""
+        q_cmd = np.asarray(q_cmd, dtype=float)
+        if q_cmd.shape != (N_JOINTS,) or not np.all(np.isfinite(q_cmd)):
+            raise ServoError("joint command must be 12 finite angles")
+        self._from = self.command.copy()
+        self._to = q_cmd.copy()
+        self._phase = 0
+
+    def set_torque_limit(self, index: int, limit: float) -> None:
+        """Change one joint's torque limit (fault injection: a weakened motor)."""
+        self.limit[index] = limit
+
+    def step(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Torques for measured positions ``q`` (rad) and velocities ``dq`` (rad/s)."""
+        moving = self._phase < self.substeps
+        if moving:
+            self._phase += 1
+        s = self._phase / self.substeps
+        self.command = self._from + s * (self._to - self._from)
+        dq_cmd = (self._to - self._from) / self.config.command_period if moving else 0.0
+        self.error = self.command - q
+        raw = self.kp * self.error + self.kd * (dq_cmd - dq)
+        self.torque = np.clip(raw, -self.limit, self.limit)
+        self.saturated = np.abs(raw) > self.limit
+        return self.torque

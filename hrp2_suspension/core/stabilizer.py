@@ -1,0 +1,177 @@
+"""Stabilizer: posture and ZMP feedback on the references -> joint commands (every 5 ms).
+
+A Kajita-style law in the frame of the supporting foot (as hrpsys-base's Stabilizer):
+
+    p_d = p_ref + k1 (c_ref - c_act) + k2 (dc_ref - dc_act) + k3 (p_ref - p_act)
+
+with the actual CoM from the encoders and the estimated body attitude, the actual ZMP from the two
+foot F/T sensors. p_d is realised at the feet, not by moving the body: it is split into foot loads
+and local foot ZMPs, tracked by ankle damping control (foot-orientation offsets in the leg IK) and
+by foot-force-difference control (foot height offsets). A posture term tilts the body command
+against the measured body-posture error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .estimation import foot_cop
+from .geometry import clip_to_polygon, convex_hull, sole_corners
+from .robot import SIDES, RobotModel, rot_x, rot_y, rpy_to_matrix
+from .types import FootWrench, References
+
+
+@dataclass(frozen=True)
+class StabilizerConfig:
+    """Gains of the feedback law; see the module docstring for the equations."""
+
+    dt: float = 0.005
+    k_cog: float = -1.41429 * 0.9  # k1
+    k_cog_vel: float = -0.404082 * 0.9  # k2
+    k_zmp: float = -0.18 * 0.9  # k3
+    com_vel_cutoff: float = 10.0  # Hz, low-pass on the actual CoM velocity
+    sole_inset: float = 0.01  # m, p_d kept this far inside the sole in single support
+    damping_gain: float = 100.0  # D, Nm s/rad
+    damping_time: float = 1.5  # T, s (return-to-zero time constant)
+    ankle_limit: float = 0.2  # rad
+    contact_force: float = 50.0  # N, a foot below this is not under damping control
+    force_diff_gain: float = 8000.0  # N s/m
+    force_diff_time: float = 1.0  # s
+    force_diff_limit: float = 0.03  # m
+    posture_gain: float = 0.0  # rad/rad of body-posture error fed to the body command
+    posture_time: float = 1.0  # s
+
+
+class Stabilizer:
+    """Posture/ZMP feedback; :meth:`step` once per 5 ms with the latest sensor data."""
+
+    def __init__(self, robot: RobotModel, config: StabilizerConfig) -> None:
+        self.robot = robot
+        self.config = config
+        self.ankle = {s: np.zeros(2) for s in SIDES}  # (pitch, roll) offsets, rad
+        self.height = 0.0  # foot-force-difference offset z, m
+        self.posture = np.zeros(2)  # body roll/pitch command offsets, rad
+        self._com_prev: np.ndarray | None = None
+        self._com_vel = np.zeros(2)
+        self.act_com = np.zeros(3)
+        self.act_zmp: np.ndarray | None = None
+        self.zmp_cmd = np.zeros(2)
+
+    def _support_polygon(self, ref: References, inset: float) -> np.ndarray:
+        g = self.robot.geometry
+        sides = [ref.support] if ref.support is not None else list(SIDES)
+        corners = [
+            sole_corners(ref.soles[s], ref.sole_rpy[s][2], g.sole_half_length, g.sole_half_width,
+                         inset)
+            for s in sides
+        ]
+        return convex_hull(np.vstack(corners))
+
+    def step(
+        self,
+        ref: References,
+        attitude: np.ndarray,
+        joints: np.ndarray,
+        wrenches: dict[str, FootWrench],
+    ) -> np.ndarray:
+        """Joint command (12, rad) from references, body (roll, pitch), encoders and F/T."""
+        c = self.config
+        robot = self.robot
+        dt = c.dt
+        # --- actual CoM and feet in the frame of the reference support ----------------------
+        body_rot = rpy_to_matrix(np.array([attitude[0], attitude[1], ref.body_rpy[2]]))
+        q = robot.configuration(np.zeros(3), body_rot, joints)
+        robot.forward(q)
+        soles_b = {s: robot.sole_pose(s) for s in SIDES}
+        com_b = robot.com(q)
+        anchors = [ref.support] if ref.support is not None else list(SIDES)
+        anchor_ref = np.mean([ref.soles[s] for s in anchors], axis=0)
+        anchor_act = np.mean([soles_b[s][0] for s in anchors], axis=0)
+        shift = anchor_ref - anchor_act
+        act_com = com_b + shift
+        if self._com_prev is None:
+            self._com_prev = act_com.copy()
+        raw_vel = (act_com[:2] - self._com_prev[:2]) / dt
+        alpha = dt / (dt + 1.0 / (2.0 * np.pi * c.com_vel_cutoff))
+        self._com_vel += alpha * (raw_vel - self._com_vel)
+        self._com_prev = act_com.copy()
+        self.act_com = act_com
+        # --- actual ZMP from the foot F/T sensors ------------------------------------------
+        h = robot.geometry.ankle_height
+        cops: dict[str, np.ndarray | None] = {}
+        fz: dict[str, float] = {}
+        local_cop: dict[str, np.ndarray | None] = {}
+        for s in SIDES:
+            pos, rot = soles_b[s]
+            w = wrenches[s]
+            cop = foot_cop(w.force, w.torque, h)
+            local_cop[s] = cop
+            f_world = rot @ w.force
+            fz[s] = float(f_world[2])
+            cops[s] = None if cop is None else (pos + shift + rot @ np.array([cop[0], cop[1], 0]))
+        total = sum(max(fz[s], 0.0) for s in SIDES)
+        act_zmp = None
+        if total > 1.0:
+            act_zmp = sum(
+                max(fz[s], 0.0) * cops[s][:2] for s in SIDES if cops[s] is not None
+            ) / total
+        self.act_zmp = act_zmp
+        # --- the ZMP law -------------------------------------------------------------------
+        p_d = (
+            ref.zmp
+            + c.k_cog * (ref.com[:2] - act_com[:2])
+            + c.k_cog_vel * (ref.com_vel[:2] - self._com_vel)
+        )
+        if act_zmp is not None:
+            p_d = p_d + c.k_zmp * (ref.zmp - act_zmp)
+        p_d = clip_to_polygon(p_d, self._support_polygon(ref, c.sole_inset))
+        self.zmp_cmd = p_d
+        # --- split into foot loads and local foot ZMPs ------------------------------------
+        alpha_f = {"right": 0.0, "left": 0.0}
+        local_d: dict[str, np.ndarray] = {}
+        g = robot.geometry
+        if ref.support is not None:
+            alpha_f[ref.support] = 1.0
+            local_d[ref.support] = p_d - ref.soles[ref.support][:2]
+        else:
+            pr, pl = ref.soles["right"][:2], ref.soles["left"][:2]
+            seg = pl - pr
+            s_ = float(np.clip(np.dot(p_d - pr, seg) / np.dot(seg, seg), 0.0, 1.0))
+            alpha_f["left"], alpha_f["right"] = s_, 1.0 - s_
+            foot_point = pr + s_ * seg
+            for side in SIDES:
+                local_d[side] = p_d - foot_point
+        limit = np.array([g.sole_half_length - c.sole_inset, g.sole_half_width - c.sole_inset])
+        # --- ankle damping control ----------------------------------------------------------
+        for side in SIDES:
+            theta = self.ankle[side]
+            cop = local_cop[side]
+            f = wrenches[side].force[2]
+            if side in local_d and cop is not None and f > c.contact_force:
+                ld = np.clip(local_d[side], -limit, limit)
+                d_pitch = -(cop[0] - ld[0]) * f / c.damping_gain
+                d_roll = (cop[1] - ld[1]) * f / c.damping_gain
+                theta += dt * (np.array([d_pitch, d_roll]) - theta / c.damping_time)
+            else:
+                theta += dt * (-theta / c.damping_time)
+            np.clip(theta, -c.ankle_limit, c.ankle_limit, out=theta)
+        # --- foot-force-difference control ------------------------------------------------
+        f_l, f_r = max(fz["left"], 0.0), max(fz["right"], 0.0)
+        dz = ((f_l - f_r) - (alpha_f["left"] - alpha_f["right"]) * (f_l + f_r))
+        self.height += dt * (dz / c.force_diff_gain - self.height / c.force_diff_time)
+        self.height = float(np.clip(self.height, -c.force_diff_limit, c.force_diff_limit))
+        # --- body posture ------------------------------------------------------------------
+        err = ref.body_rpy[:2] - np.asarray(attitude[:2])
+        self.posture += dt * (c.posture_gain * err / c.posture_time - self.posture / c.posture_time)
+        # --- leg IK on the modified references ----------------------------------------------
+        body_cmd = rpy_to_matrix(ref.body_rpy + np.array([self.posture[0], self.posture[1], 0.0]))
+        soles = {}
+        for side in SIDES:
+            pos = ref.soles[side].copy()
+            pos[2] += 0.5 * self.height if side == "left" else -0.5 * self.height
+            pitch, roll = self.ankle[side]
+            rot = rpy_to_matrix(ref.sole_rpy[side]) @ rot_y(pitch) @ rot_x(roll)
+            soles[side] = (pos, rot)
+        return robot.legs_ik(ref.body_pos, body_cmd, soles)

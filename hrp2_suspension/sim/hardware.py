@@ -1,0 +1,199 @@
+"""The simulated hardware: MuJoCo physics, the robot's sensors (with noise) and its motors.
+
+This is the plant. Controllers only see what a real HRP-2 would give them: encoder angles and
+velocities, waist gyro + accelerometer, two ankle 6-axis F/T sensors. Ground truth (CoM, sole
+poses, contacts) is exposed separately for metrics and the fall check, never to controllers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from ..core.robot import JOINT_NAMES, SIDES, model_path
+from ..core.types import FootWrench
+
+
+class PhysicsError(RuntimeError):
+    """The simulation diverged (non-finite state or MuJoCo warning): a fault, never ignored."""
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviations of white sensor noise (0 disables)."""
+
+    gyro: float = 0.01  # rad/s
+    accel: float = 0.05  # m/s^2
+    force: float = 2.0  # N
+    torque: float = 0.2  # Nm
+    encoder: float = 1e-5  # rad
+    encoder_velocity: float = 2e-3  # rad/s
+
+    @classmethod
+    def off(cls) -> SensorNoise:
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class TerrainBox:
+    """A box added to the world: obstacles, platforms, low-friction patches."""
+
+    name: str
+    center: tuple[float, float, float]
+    half_size: tuple[float, float, float]
+    friction: float = 1.0
+    rgba: tuple[float, float, float, float] = (0.8, 0.5, 0.2, 1.0)
+
+
+@dataclass
+class SensorReading:
+    """One sample of every sensor, at simulation time ``t``."""
+
+    t: float
+    joint_pos: np.ndarray
+    joint_vel: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+    wrenches: dict[str, FootWrench] = field(default_factory=dict)
+
+
+class MujocoRobot:
+    """The robot and its world in MuJoCo; one :meth:`step` = one physics timestep (1 ms)."""
+
+    def __init__(
+        self,
+        seed: int = 0,
+        noise: SensorNoise | None = None,
+        terrain: tuple[TerrainBox, ...] = (),
+        floor_height: float = 0.0,
+        floor_friction: float = 1.0,
+    ) -> None:
+        spec = mujoco.MjSpec.from_file(str(model_path()))
+        floor = spec.geom("floor")
+        floor.pos = [0.0, 0.0, floor_height]
+        floor.friction = [floor_friction, 0.005, 0.0001]
+        for box in terrain:
+            spec.worldbody.add_geom(
+                name=box.name,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                pos=list(box.center),
+                size=list(box.half_size),
+                friction=[box.friction, 0.005, 0.0001],
+                contype=1,
+                conaffinity=3,
+                rgba=list(box.rgba),
+            )
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.dt = float(self.model.opt.timestep)
+        self.noise = noise if noise is not None else SensorNoise()
+        self.rng = np.random.default_rng(seed)
+        m = self.model
+        self._qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in JOINT_NAMES])
+        self._dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in JOINT_NAMES])
+        self._act = np.array([m.actuator(n).id for n in JOINT_NAMES])
+        self.torque_limit = np.array([m.actuator_ctrlrange[a, 1] for a in self._act])
+
+        def sensor_slice(name: str) -> slice:
+            s = m.sensor(name)
+            return slice(int(s.adr[0]), int(s.adr[0] + s.dim[0]))
+
+        self._s = {
+            n: sensor_slice(n)
+            for n in ("imu_gyro", "imu_accel", "r_ft_force", "r_ft_torque", "l_ft_force",
+                      "l_ft_torque")
+        }
+        self.floor_geoms = {m.geom("floor").id} | {m.geom(b.name).id for b in terrain}
+        self.sole_geoms = {m.geom("r_sole").id, m.geom("l_sole").id}
+        self._waist = m.body("waist").id
+        self._sole_site = {s: m.site(f"{s[0]}_sole_site").id for s in SIDES}
+        self._sole_geom = {s: m.geom(f"{s[0]}_sole").id for s in SIDES}
+
+    # ------------------------------------------------------------------ state
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def set_configuration(self, body_pos: np.ndarray, body_quat_wxyz: np.ndarray,
+                          joints: np.ndarray) -> None:
+        """Place the robot (velocities zero) and recompute everything derived."""
+        d = self.data
+        d.qpos[:3] = body_pos
+        d.qpos[3:7] = body_quat_wxyz
+        d.qpos[self._qadr] = joints
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, d)
+
+    def step(self, torques: np.ndarray) -> None:
+        """Apply motor torques (Nm, clipped by the motors' limits) for one timestep."""
+        d = self.data
+        d.ctrl[self._act] = torques
+        mujoco.mj_step(self.model, d)
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            raise PhysicsError(f"simulation diverged at t = {d.time:.3f} s")
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            raise PhysicsError(f"bad accelerations at t = {d.time:.3f} s")
+
+    # ------------------------------------------------------------------ sensors
+    def read_sensors(self) -> SensorReading:
+        """What the robot's sensors report now (with noise)."""
+        d, n, rng = self.data, self.noise, self.rng
+        sd = d.sensordata
+
+        def noisy(x: np.ndarray, sigma: float) -> np.ndarray:
+            return x + rng.normal(0.0, sigma, x.shape) if sigma > 0 else x.copy()
+
+        wrenches = {}
+        for side in SIDES:
+            p = side[0]
+            # the site sensor reports the foot's force on its parent: flip to ground-on-foot
+            force = -sd[self._s[f"{p}_ft_force"]]
+            torque = -sd[self._s[f"{p}_ft_torque"]]
+            wrenches[side] = FootWrench(noisy(force, n.force), noisy(torque, n.torque))
+        return SensorReading(
+            t=self.time,
+            joint_pos=noisy(d.qpos[self._qadr], n.encoder),
+            joint_vel=noisy(d.qvel[self._dadr], n.encoder_velocity),
+            gyro=noisy(sd[self._s["imu_gyro"]], n.gyro),
+            accel=noisy(sd[self._s["imu_accel"]], n.accel),
+            wrenches=wrenches,
+        )
+
+    # ------------------------------------------------------------------ ground truth
+    def com(self) -> np.ndarray:
+        return self.data.subtree_com[self._waist].copy()
+
+    def com_velocity(self) -> np.ndarray:
+        # subtree linear velocity: cvel-based quantity is not exposed directly; use momentum
+        return self.data.subtree_linvel[self._waist].copy()
+
+    def waist_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.xpos[self._waist].copy(), self.data.xmat[self._waist].reshape(3, 3).copy()
+
+    def sole_pose(self, side: str) -> tuple[np.ndarray, np.ndarray]:
+        sid = self._sole_site[side]
+        return self.data.site_xpos[sid].copy(), self.data.site_xmat[sid].reshape(3, 3).copy()
+
+    def floor_contacts(self) -> tuple[set[str], bool]:
+        """(soles touching the floor or terrain, whether any other geom touches it)."""
+        d = self.data
+        soles: set[str] = set()
+        other = False
+        for i in range(d.ncon):
+            con = d.contact[i]
+            g1, g2 = int(con.geom1), int(con.geom2)
+            if g1 in self.floor_geoms:
+                g = g2
+            elif g2 in self.floor_geoms:
+                g = g1
+            else:
+                continue
+            if g == self._sole_geom["right"]:
+                soles.add("right")
+            elif g == self._sole_geom["left"]:
+                soles.add("left")
+            else:
+                other = True
+        return soles, other

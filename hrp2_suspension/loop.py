@@ -50,6 +50,9 @@ class RunSpec:
     step_period: float | None = None
     ds_ratio: float | None = None
     stand_time: float = 3.0
+    step_height: float = 0.04
+    swing_margin: float = 0.1
+    zmp_offset_x: float = -0.015
     terrain: tuple[TerrainBox, ...] = ()
     floor_height: float = 0.0
 
@@ -96,6 +99,9 @@ class ClosedLoop:
             step_period=spec.step_period or period,
             ds_ratio=spec.ds_ratio or ds_ratio,
             stand_time=spec.stand_time,
+            step_height=spec.step_height,
+            swing_margin=spec.swing_margin,
+            zmp_offset_x=spec.zmp_offset_x,
             walk_until=spec.duration + 5.0,
         )
         self.pattern = PatternGenerator(self.robot, self.gait, s.pattern)

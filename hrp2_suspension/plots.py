@@ -24,7 +24,7 @@ def plot_walk(log, result: dict, path: Path, sole_half: tuple[float, float]) -> 
     fig = plt.figure(figsize=(13, 8), constrained_layout=True)
     grid = fig.add_gridspec(3, 1, height_ratios=[1.4, 1, 1])
     top = fig.add_subplot(grid[0])
-    for td_t, side, pos, _ in log.touchdowns:
+    for _td_t, side, pos, _ in log.touchdowns:
         corners = sole_corners(pos, 0.0, *sole_half)
         color = "tab:red" if side == "right" else "tab:blue"
         top.add_patch(Polygon(corners, closed=True, fill=False, edgecolor=color, lw=1.0))

@@ -9,6 +9,7 @@ estimate is several times worse.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,7 +38,8 @@ class AttitudeKalmanFilter:
         self.angle = np.zeros(2)  # roll, pitch (rad)
         self.bias = np.zeros(2)  # gyro bias about x, y (rad/s)
         self.yaw = 0.0
-        self.cov = np.array([np.diag([1e-4, 1e-6]), np.diag([1e-4, 1e-6])])
+        # covariance (P00, P01, P11) per axis
+        self._p = [(1e-4, 0.0, 1e-6), (1e-4, 0.0, 1e-6)]
         self.initialised = False
 
     def reset(self, roll_pitch: np.ndarray) -> None:
@@ -58,47 +60,48 @@ class AttitudeKalmanFilter:
         body_acc_world: np.ndarray | None = None,
     ) -> np.ndarray:
         """Fuse one IMU sample taken ``dt`` s after the previous one; returns (roll, pitch)."""
-        gyro = np.asarray(gyro, dtype=float)
-        accel = np.asarray(accel, dtype=float)
-        if gyro.shape != (3,) or accel.shape != (3,) or not (
-            np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))
-        ):
-            raise EstimationError("IMU sample is not two finite 3-vectors")
+        gx, gy, gz = (float(v) for v in gyro)
+        ax, ay, az = (float(v) for v in accel)
+        if not all(math.isfinite(v) for v in (gx, gy, gz, ax, ay, az)):
+            raise EstimationError("IMU sample is not finite")
         if not dt > 0.0:
             raise EstimationError(f"IMU dt must be > 0, got {dt}")
-        roll, pitch = self.angle
+        roll, pitch = float(self.angle[0]), float(self.angle[1])
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
         if body_acc_world is not None:
-            # remove the commanded acceleration, rotated into the body frame (R^T a)
-            cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
-            rot = np.array(
-                [[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]]
-            )  # Ry(pitch) Rx(roll), yaw-free
-            accel = accel - rot.T @ np.asarray(body_acc_world, dtype=float)
-        measured = self.accel_tilt(accel)
+            # remove the commanded acceleration rotated into the body frame: R^T a, with
+            # R = Ry(pitch) Rx(roll) (yaw does not change the tilt)
+            bx, by, bz = (float(v) for v in body_acc_world)
+            ax -= cp * bx - sp * bz
+            ay -= sp * sr * bx + cr * by + cp * sr * bz
+            az -= sp * cr * bx - sr * by + cp * cr * bz
+        measured = (math.atan2(ay, az), math.atan2(-ax, math.hypot(ay, az)))
         if not self.initialised:
-            self.reset(measured)
-        # Euler-angle rates from the body rates (roll-pitch part of E^-1 w)
-        tp = np.tan(pitch)
-        rates = np.array(
-            [
-                gyro[0] + np.sin(roll) * tp * gyro[1] + np.cos(roll) * tp * gyro[2],
-                np.cos(roll) * gyro[1] - np.sin(roll) * gyro[2],
-            ]
-        )
-        self.yaw += (np.sin(roll) * gyro[1] + np.cos(roll) * gyro[2]) / np.cos(pitch) * dt
+            self.reset(np.array(measured))
+            roll, pitch = measured
+            cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        # Euler-angle rates from the body rates (roll-pitch rows of E^-1 w)
+        tp = sp / cp
+        rates = (gx + sr * tp * gy + cr * tp * gz, cr * gy - sr * gz)
+        self.yaw += (sr * gy + cr * gz) / cp * dt
         c = self.config
-        q = np.diag([(c.gyro_noise * dt) ** 2, c.bias_walk**2 * dt])
+        q_angle = (c.gyro_noise * dt) ** 2
+        q_bias = c.bias_walk**2 * dt
         r = c.accel_angle_noise**2
-        f = np.array([[1.0, -dt], [0.0, 1.0]])
         for i in range(2):
-            self.angle[i] += (rates[i] - self.bias[i]) * dt
-            p = f @ self.cov[i] @ f.T + q
-            s = p[0, 0] + r
-            k = p[:, 0] / s
-            innovation = measured[i] - self.angle[i]
-            self.angle[i] += k[0] * innovation
-            self.bias[i] += k[1] * innovation
-            self.cov[i] = p - np.outer(k, p[0, :])
+            # predict: angle += (rate - bias) dt ; P = F P F^T + Q with F = [[1, -dt], [0, 1]]
+            p00, p01, p11 = self._p[i]
+            angle = float(self.angle[i]) + (rates[i] - float(self.bias[i])) * dt
+            p00 = p00 - dt * (2.0 * p01) + dt * dt * p11 + q_angle
+            p01 = p01 - dt * p11
+            p11 = p11 + q_bias
+            # update with the accelerometer tilt
+            s = p00 + r
+            k0, k1 = p00 / s, p01 / s
+            innovation = measured[i] - angle
+            self.angle[i] = angle + k0 * innovation
+            self.bias[i] += k1 * innovation
+            self._p[i] = (p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01)
         return self.angle.copy()
 
 

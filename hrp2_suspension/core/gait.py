@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
 
-class Phase(str, Enum):
+class Phase(StrEnum):
     """Support phase of the reference gait."""
 
     STANDING = "standing"
@@ -34,6 +34,8 @@ class GaitParameters:
     ds_ratio: float
     foot_spacing: float = 0.12  # lateral distance between the sole centres
     step_height: float = 0.04
+    swing_margin: float = 0.1  # share of the swing at each end with no horizontal motion
+    zmp_offset_x: float = -0.015  # ZMP reference ahead of the sole centre on one foot, m
     stand_time: float = 2.0
     walk_until: float = math.inf
 
@@ -108,6 +110,7 @@ class GaitPlan:
             "left": self.origin + np.array([0.0, half, 0.0]),
         }
         self.steps: list[Footstep] = []
+        self._zmp_offset = np.array([params.zmp_offset_x, 0.0])
         self._plan()
 
     def _plan(self) -> None:
@@ -163,11 +166,12 @@ class GaitPlan:
         step = self.steps[i]
         feet = self._feet_before(i)
         support = "left" if step.side == "right" else "right"
-        p_support = feet[support][:2]
+        p_support = feet[support][:2] + self._zmp_offset
         if i == 0:
             p_prev = 0.5 * (feet["right"][:2] + feet["left"][:2])
         else:
-            p_prev = feet[step.side][:2]  # the previous support foot is the one about to swing
+            # the previous support foot is the one about to swing
+            p_prev = feet[step.side][:2] + self._zmp_offset
         if t < step.t_lift:
             s = (t - (step.t_lift - self.params.t_ds)) / self.params.t_ds
             return p_prev + s * (p_support - p_prev)
@@ -195,7 +199,8 @@ class GaitPlan:
             return GaitState(Phase.DOUBLE, zmp, feet, vel, i + 1, None)
         s = (t - step.t_lift) / (step.t_land - step.t_lift)
         pos, dpos = swing_trajectory(
-            step.start, step.position, self.params.step_height, s, step.t_land - step.t_lift
+            step.start, step.position, self.params.step_height, s, step.t_land - step.t_lift,
+            self.params.swing_margin,
         )
         feet[step.side] = pos
         vel[step.side] = dpos
@@ -212,17 +217,22 @@ def _zero_vel() -> dict[str, np.ndarray]:
 
 
 def swing_trajectory(
-    start: np.ndarray, end: np.ndarray, height: float, s: float, duration: float
+    start: np.ndarray,
+    end: np.ndarray,
+    height: float,
+    s: float,
+    duration: float,
+    margin: float = 0.1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Swing-foot position and velocity at phase s in [0, 1].
 
-    Horizontal: a quintic with zero velocity and acceleration at both ends, run over the middle
-    80 % of the swing so the foot lifts before it moves and is set down vertically. Vertical:
-    ``height * 64 s^3 (1-s)^3``-shaped bump with zero velocity and acceleration at lift-off and
+    Horizontal: a quintic with zero velocity and acceleration at both ends, run between
+    s = margin and 1 - margin so the foot lifts before it moves and is set down vertically.
+    Vertical: a ``height * 64 s^3 (1-s)^3`` bump with zero velocity and acceleration at lift-off and
     touchdown.
     """
     s = min(max(s, 0.0), 1.0)
-    a, b = 0.1, 0.9
+    a, b = margin, 1.0 - margin
     h = min(max((s - a) / (b - a), 0.0), 1.0)
     blend = 10 * h**3 - 15 * h**4 + 6 * h**5
     dblend = (30 * h**2 - 60 * h**3 + 30 * h**4) / (b - a) if a < s < b else 0.0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -39,21 +41,34 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
 
 
 def signed_distance(point: np.ndarray, polygon: np.ndarray) -> float:
-    """Distance of ``point`` from the boundary of a convex CCW polygon: > 0 inside, < 0 outside."""
-    p = np.asarray(point, dtype=float)[:2]
-    n = len(polygon)
+    """Distance of ``point`` from the boundary of a convex CCW polygon: > 0 inside, < 0 outside.
+
+    Plain floats: polygons here have 4-8 vertices, where numpy's per-call overhead dominates.
+    """
+    px, py = float(point[0]), float(point[1])
+    verts = polygon.tolist()
+    n = len(verts)
     inside = True
-    best = np.inf
+    best = math.inf
     for i in range(n):
-        a, b = polygon[i], polygon[(i + 1) % n]
-        edge = b - a
-        length = float(np.hypot(edge[0], edge[1]))
-        # CCW: the inward normal is the edge rotated +90 degrees
-        if (edge[0] * (p[1] - a[1]) - edge[1] * (p[0] - a[0])) < 0:
+        ax, ay = verts[i]
+        bx, by = verts[(i + 1) % n]
+        ex, ey = bx - ax, by - ay
+        rx, ry = px - ax, py - ay
+        if ex * ry - ey * rx < 0.0:  # right of a CCW edge: outside
             inside = False
-        t = min(max(float(np.dot(p - a, edge)) / (length * length), 0.0), 1.0)
-        best = min(best, float(np.hypot(*(p - (a + t * edge)))))
+        t = min(max((rx * ex + ry * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+        best = min(best, math.hypot(rx - t * ex, ry - t * ey))
     return best if inside else -best
+
+
+def inside_rectangle(
+    point: np.ndarray, center: np.ndarray, yaw: float, half_length: float, half_width: float
+) -> bool:
+    """Whether ``point`` lies in a yawed rectangle (a sole seen from above)."""
+    dx, dy = float(point[0]) - float(center[0]), float(point[1]) - float(center[1])
+    c, s = math.cos(yaw), math.sin(yaw)
+    return abs(c * dx + s * dy) <= half_length and abs(-s * dx + c * dy) <= half_width
 
 
 def clip_to_polygon(point: np.ndarray, polygon: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from .gait import GaitParameters, GaitPlan
-from .preview import PreviewController, preview_gains
+from .preview import PreviewController, SlidingWindow, preview_gains
 from .robot import SIDES, RobotModel
 from .types import References
 
@@ -29,9 +29,11 @@ class PatternConfig:
     dt: float = 0.005  # T, s
     preview_time: float = 1.6  # stage-1 preview horizon, s (HRP-2: 1.6 s)
     second_stage_time: float = 0.8  # stage-2 preview horizon, s; 0 disables stage 2
-    body_height: float = 0.73  # waist height above the floor, m
+    body_height: float = 0.70  # waist height above the floor, m (knee bent at 2.8 km/h)
     q_e: float = 1.0
     r: float = 1e-6
+    second_stage_gain: float = 1.0  # share of the stage-2 correction applied
+    com_iterations: int = 1  # fixed-point steps placing the body under the planned CoM
 
     def __post_init__(self) -> None:
         if self.dt <= 0 or self.preview_time < self.dt:
@@ -91,14 +93,21 @@ class PatternGenerator:
         self._rot = np.eye(3)
         self._zmp_table = np.zeros((0, 2))
         # body - CoM (horizontal) of the last solve, kept per user so each guess is close
-        self._body_offset = {"stage1": np.zeros(2), "output": np.zeros(2)}
+        self._body_offset = {u: (np.zeros(2), np.zeros(2)) for u in ("stage1", "output")}
         self.k = 0  # output sample index
         self.j1 = 0  # stage-1 sample index
         lead = self.n2 + 1 if self.stage2 is not None else 0
         self._lead = lead
         # stage-1 history for indices k .. j1: (cart state, q)
         self._s1: deque[tuple[np.ndarray, np.ndarray]] = deque()
-        self._zmp_err: deque[np.ndarray] = deque()  # e(j) = p_ref(j) - p_mb(j), j = k ..
+        self._zmp_err = SlidingWindow(self.n2 + 2)  # e(j) = p_ref(j) - p_mb(j), j = k ..
+        # converge the body-CoM offset once, so that every later guess starts close
+        body0, _ = robot.body_for_com(
+            np.array([mid[0], mid[1], 0.0]), np.array([mid[0], mid[1], config.body_height]),
+            self._rot, self._soles(0.0), 10,
+        )
+        offset0 = body0[:2] - mid[:2]
+        self._body_offset = {u: (offset0.copy(), offset0.copy()) for u in ("stage1", "output")}
         q0 = self._solve(self.stage1.state[0], 0.0, "stage1")
         self._s1.append((self.stage1.state.copy(), q0))
         if self.stage2 is not None:
@@ -115,11 +124,14 @@ class PatternGenerator:
 
     def _solve(self, com_xy: np.ndarray, t: float, user: str) -> np.ndarray:
         """Configuration q whose CoM is at com_xy with the plan's feet at time t."""
-        offset = self._body_offset[user]
+        last, before = self._body_offset[user]
+        offset = 2.0 * last - before  # the offset moves smoothly: extrapolate it
         guess = np.array([com_xy[0] + offset[0], com_xy[1] + offset[1], self.body_height])
         target = np.array([com_xy[0], com_xy[1], 0.0])
-        body, joints = self.robot.body_for_com(target, guess, self._rot, self._soles(t), 3)
-        self._body_offset[user] = body[:2] - com_xy
+        body, joints = self.robot.body_for_com(
+            target, guess, self._rot, self._soles(t), self.config.com_iterations
+        )
+        self._body_offset[user] = (body[:2] - com_xy, last)
         return self.robot.configuration(body, self._rot, joints)
 
     def _window(self, j: int, n: int) -> np.ndarray:
@@ -152,7 +164,7 @@ class PatternGenerator:
         state1 = self._s1[0][0]
         com = state1[0].copy()
         if self.stage2 is not None:
-            com += self.stage2.state[0]
+            com += self.config.second_stage_gain * self.stage2.state[0]
         return self._solve(com, self.k * self.config.dt, "output")
 
     # ------------------------------------------------------------------ public
@@ -165,7 +177,7 @@ class PatternGenerator:
         dt = self.config.dt
         if self.stage2 is not None:
             # invariant: _zmp_err holds e(k .. k + N2), the window stage 2 needs now
-            self.stage2.step(np.array(self._zmp_err))
+            self.stage2.step(self._zmp_err.view())
             self._zmp_err.popleft()
         self._advance_stage1()
         self._s1.popleft()
@@ -177,7 +189,7 @@ class PatternGenerator:
         state1 = self._s1[0][0]
         com_state = state1.copy()
         if self.stage2 is not None:
-            com_state = com_state + self.stage2.state
+            com_state = com_state + self.config.second_stage_gain * self.stage2.state
         body_vel = np.zeros(3)
         if self._last_body is not None:
             body_vel = (body - self._last_body) / dt

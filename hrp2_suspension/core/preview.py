@@ -115,3 +115,30 @@ class PreviewController:
         u = -g.G_i * self.error_sum - g.G_x @ self.state - g.G_d @ zmp_window[1:]
         self.state = g.A @ self.state + np.outer(g.B, u)
         return self.state
+
+
+class SlidingWindow:
+    """FIFO of 2-D samples whose live part is always one contiguous array (no copies per tick)."""
+
+    def __init__(self, capacity: int) -> None:
+        self._buf = np.zeros((4 * capacity + 8, 2))
+        self._head = 0
+        self._size = 0
+
+    def __len__(self) -> int:
+        return self._size
+
+    def append(self, sample: np.ndarray) -> None:
+        end = self._head + self._size
+        if end == self._buf.shape[0]:
+            self._buf[: self._size] = self._buf[self._head : end]
+            self._head, end = 0, self._size
+        self._buf[end] = sample
+        self._size += 1
+
+    def popleft(self) -> None:
+        self._head += 1
+        self._size -= 1
+
+    def view(self) -> np.ndarray:
+        return self._buf[self._head : self._head + self._size]

@@ -12,6 +12,7 @@ Frames used throughout:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -65,23 +66,32 @@ class LegGeometry:
 
 
 def rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
+    c, s = math.cos(a), math.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def rot_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
+    c, s = math.cos(a), math.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
+    c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    return rot_z(rpy[2]) @ rot_y(rpy[1]) @ rot_x(rpy[0])
+    cr, sr = math.cos(rpy[0]), math.sin(rpy[0])
+    cp, sp = math.cos(rpy[1]), math.sin(rpy[1])
+    cy, sy = math.cos(rpy[2]), math.sin(rpy[2])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
@@ -106,6 +116,8 @@ class RobotModel:
         self.sole_frame = {s: self.model.getFrameId(f"{s[0]}_sole_site") for s in SIDES}
         self.ft_frame = {s: self.model.getFrameId(f"{s[0]}_ft") for s in SIDES}
         self.geometry = self._read_geometry()
+        self._hip_right = self.geometry.hip("right")
+        self._hip_left = self.geometry.hip("left")
 
     def _read_geometry(self) -> LegGeometry:
         m = self.model
@@ -153,33 +165,46 @@ class RobotModel:
         body_rot: np.ndarray,
         sole_pos: np.ndarray,
         sole_rot: np.ndarray,
+        strict: bool = True,
     ) -> np.ndarray:
         """Six leg angles placing ``side``'s sole frame at (sole_pos, sole_rot).
 
         Closed form for a yaw-roll-pitch hip, a pitch knee and a pitch-roll ankle (Kajita's
-        formulation). Raises :class:`KinematicsError` when the target is out of reach by more than
-        a millimetre; within that the knee is clamped straight.
+        formulation). A target out of reach by more than a millimetre raises
+        :class:`KinematicsError` when ``strict``; otherwise (feedback offsets on a nearly straight
+        leg) the knee is clamped straight and the foot points at the target.
         """
         g = self.geometry
-        hip = body_pos + body_rot @ g.hip(side)
-        ankle = sole_pos + sole_rot @ np.array([0.0, 0.0, g.ankle_height])
+        hip = body_pos + body_rot @ (self._hip_right if side == "right" else self._hip_left)
+        ankle = sole_pos + sole_rot[:, 2] * g.ankle_height
         r = sole_rot.T @ (hip - ankle)  # hip seen from the ankle, in the foot frame
-        c = float(np.linalg.norm(r))
+        rx, ry, rz = float(r[0]), float(r[1]), float(r[2])
+        c = math.sqrt(rx * rx + ry * ry + rz * rz)
         a, b = g.thigh, g.shank
-        if not np.isfinite(c):
+        if not math.isfinite(c):
             raise KinematicsError("non-finite leg target")
-        if c > a + b + 1e-3:
+        if c > a + b + 1e-3 and strict:
             raise KinematicsError(f"{side} leg target {c:.4f} m beyond reach {a + b:.4f} m")
-        cos_knee = np.clip((a * a + b * b - c * c) / (2.0 * a * b), -1.0, 1.0)
-        knee = np.pi - np.arccos(cos_knee)
-        alpha = np.arcsin(np.clip(a * np.sin(np.pi - knee) / max(c, 1e-9), -1.0, 1.0))
-        ankle_r = np.arctan2(r[1], r[2])
-        ankle_p = -np.arctan2(r[0], np.sign(r[2]) * np.hypot(r[1], r[2])) - alpha
-        rot_hip = body_rot.T @ sole_rot @ rot_x(-ankle_r) @ rot_y(-(knee + ankle_p))
-        hip_y = np.arctan2(-rot_hip[0, 1], rot_hip[1, 1])
-        cz, sz = np.cos(hip_y), np.sin(hip_y)
-        hip_r = np.arctan2(rot_hip[2, 1], -rot_hip[0, 1] * sz + rot_hip[1, 1] * cz)
-        hip_p = np.arctan2(-rot_hip[2, 0], rot_hip[2, 2])
+        cos_knee = min(max((a * a + b * b - c * c) / (2.0 * a * b), -1.0), 1.0)
+        knee = math.pi - math.acos(cos_knee)
+        alpha = math.asin(min(max(a * math.sin(math.pi - knee) / max(c, 1e-9), -1.0), 1.0))
+        ankle_r = math.atan2(ry, rz)
+        ankle_p = -math.atan2(rx, math.copysign(math.hypot(ry, rz), rz)) - alpha
+        # hip rotation Rz Rx Ry = R_body^T R_sole Rx(-ankle_r) Ry(-(knee + ankle_p)); only five
+        # entries are needed, so the last two factors are multiplied out by hand
+        m = (body_rot.T @ sole_rot).tolist()
+        ca, sa = math.cos(-ankle_r), math.sin(-ankle_r)
+        cb, sb = math.cos(-(knee + ankle_p)), math.sin(-(knee + ankle_p))
+        # Rx(a) Ry(b) = [[cb, 0, sb], [sa sb, ca, -sa cb], [-ca sb, sa, ca cb]]
+        r01 = m[0][1] * ca + m[0][2] * sa
+        r11 = m[1][1] * ca + m[1][2] * sa
+        r21 = m[2][1] * ca + m[2][2] * sa
+        r20 = m[2][0] * cb + m[2][1] * sa * sb - m[2][2] * ca * sb
+        r22 = m[2][0] * sb - m[2][1] * sa * cb + m[2][2] * ca * cb
+        hip_y = math.atan2(-r01, r11)
+        cz, sz = math.cos(hip_y), math.sin(hip_y)
+        hip_r = math.atan2(r21, -r01 * sz + r11 * cz)
+        hip_p = math.atan2(-r20, r22)
         return np.array([hip_y, hip_r, hip_p, knee, ankle_p, ankle_r])
 
     def legs_ik(
@@ -187,10 +212,11 @@ class RobotModel:
         body_pos: np.ndarray,
         body_rot: np.ndarray,
         soles: dict[str, tuple[np.ndarray, np.ndarray]],
+        strict: bool = True,
     ) -> np.ndarray:
         """Both legs, right first: the 12-joint vector."""
         return np.concatenate(
-            [self.leg_ik(s, body_pos, body_rot, soles[s][0], soles[s][1]) for s in SIDES]
+            [self.leg_ik(s, body_pos, body_rot, soles[s][0], soles[s][1], strict) for s in SIDES]
         )
 
     def body_for_com(

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .estimation import foot_cop
-from .geometry import clip_to_polygon, convex_hull, sole_corners
+from .geometry import clip_to_polygon, convex_hull, inside_rectangle, sole_corners
 from .robot import SIDES, RobotModel, rot_x, rot_y, rpy_to_matrix
 from .types import FootWrench, References
 
@@ -33,7 +33,7 @@ class StabilizerConfig:
     k_zmp: float = -0.18 * 0.9  # k3
     com_vel_cutoff: float = 10.0  # Hz, low-pass on the actual CoM velocity
     sole_inset: float = 0.01  # m, p_d kept this far inside the sole in single support
-    damping_gain: float = 100.0  # D, Nm s/rad
+    damping_gain: float = 50.0  # D, Nm s/rad
     damping_time: float = 1.5  # T, s (return-to-zero time constant)
     ankle_limit: float = 0.2  # rad
     contact_force: float = 50.0  # N, a foot below this is not under damping control
@@ -59,15 +59,22 @@ class Stabilizer:
         self.act_zmp: np.ndarray | None = None
         self.zmp_cmd = np.zeros(2)
 
-    def _support_polygon(self, ref: References, inset: float) -> np.ndarray:
+    def _clip_to_support(self, p: np.ndarray, ref: References, inset: float) -> np.ndarray:
+        """p clipped into the reference support polygon (inset): the support sole in single
+        support, the convex hull of both soles otherwise."""
         g = self.robot.geometry
         sides = [ref.support] if ref.support is not None else list(SIDES)
+        hl, hw = g.sole_half_length - inset, g.sole_half_width - inset
+        # inside one sole is inside the polygon: no hull in the common case
+        if any(inside_rectangle(p, ref.soles[s], ref.sole_rpy[s][2], hl, hw) for s in sides):
+            return p
         corners = [
             sole_corners(ref.soles[s], ref.sole_rpy[s][2], g.sole_half_length, g.sole_half_width,
                          inset)
             for s in sides
         ]
-        return convex_hull(np.vstack(corners))
+        polygon = corners[0] if len(corners) == 1 else convex_hull(np.vstack(corners))
+        return clip_to_polygon(p, polygon)
 
     def step(
         self,
@@ -87,8 +94,8 @@ class Stabilizer:
         soles_b = {s: robot.sole_pose(s) for s in SIDES}
         com_b = robot.com(q)
         anchors = [ref.support] if ref.support is not None else list(SIDES)
-        anchor_ref = np.mean([ref.soles[s] for s in anchors], axis=0)
-        anchor_act = np.mean([soles_b[s][0] for s in anchors], axis=0)
+        anchor_ref = sum(ref.soles[s] for s in anchors) / len(anchors)
+        anchor_act = sum(soles_b[s][0] for s in anchors) / len(anchors)
         shift = anchor_ref - anchor_act
         act_com = com_b + shift
         if self._com_prev is None:
@@ -126,7 +133,7 @@ class Stabilizer:
         )
         if act_zmp is not None:
             p_d = p_d + c.k_zmp * (ref.zmp - act_zmp)
-        p_d = clip_to_polygon(p_d, self._support_polygon(ref, c.sole_inset))
+        p_d = self._clip_to_support(p_d, ref, c.sole_inset)
         self.zmp_cmd = p_d
         # --- split into foot loads and local foot ZMPs ------------------------------------
         alpha_f = {"right": 0.0, "left": 0.0}
@@ -174,4 +181,4 @@ class Stabilizer:
             pitch, roll = self.ankle[side]
             rot = rpy_to_matrix(ref.sole_rpy[side]) @ rot_y(pitch) @ rot_x(roll)
             soles[side] = (pos, rot)
-        return robot.legs_ik(ref.body_pos, body_cmd, soles)
+        return robot.legs_ik(ref.body_pos, body_cmd, soles, strict=False)

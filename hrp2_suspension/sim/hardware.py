@@ -88,8 +88,18 @@ class MujocoRobot:
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
+        w = mujoco.mjtWarning
+        self._divergence_warnings = [
+            self.data.warning[k] for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)
+        ]
         self.noise = noise if noise is not None else SensorNoise()
         self.rng = np.random.default_rng(seed)
+        n = self.noise
+        self._sigma = np.concatenate(
+            [np.full(12, n.encoder), np.full(12, n.encoder_velocity), np.full(3, n.gyro),
+             np.full(3, n.accel)] + [np.full(3, n.force), np.full(3, n.torque)] * 2
+        )
+        self._sigma_any = bool(np.any(self._sigma > 0))
         m = self.model
         self._qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in JOINT_NAMES])
         self._dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in JOINT_NAMES])
@@ -131,34 +141,41 @@ class MujocoRobot:
         d = self.data
         d.ctrl[self._act] = torques
         mujoco.mj_step(self.model, d)
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        # MuJoCo resets a diverged state and only counts a warning: make it a fault
+        if any(w.number > 0 for w in self._divergence_warnings):
             raise PhysicsError(f"simulation diverged at t = {d.time:.3f} s")
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
-            raise PhysicsError(f"bad accelerations at t = {d.time:.3f} s")
 
     # ------------------------------------------------------------------ sensors
     def read_sensors(self) -> SensorReading:
         """What the robot's sensors report now (with noise)."""
-        d, n, rng = self.data, self.noise, self.rng
+        d = self.data
         sd = d.sensordata
-
-        def noisy(x: np.ndarray, sigma: float) -> np.ndarray:
-            return x + rng.normal(0.0, sigma, x.shape) if sigma > 0 else x.copy()
-
-        wrenches = {}
-        for side in SIDES:
-            p = side[0]
-            # the site sensor reports the foot's force on its parent: flip to ground-on-foot
-            force = -sd[self._s[f"{p}_ft_force"]]
-            torque = -sd[self._s[f"{p}_ft_torque"]]
-            wrenches[side] = FootWrench(noisy(force, n.force), noisy(torque, n.torque))
+        # one vector of every reading: joints (12 + 12), gyro, accel, 2 x (force, torque)
+        raw = np.concatenate(
+            [
+                d.qpos[self._qadr],
+                d.qvel[self._dadr],
+                sd[self._s["imu_gyro"]],
+                sd[self._s["imu_accel"]],
+                # the site sensors report the foot's wrench on its parent: flip to ground-on-foot
+                -sd[self._s["r_ft_force"]],
+                -sd[self._s["r_ft_torque"]],
+                -sd[self._s["l_ft_force"]],
+                -sd[self._s["l_ft_torque"]],
+            ]
+        )
+        if self._sigma_any:
+            raw += self.rng.standard_normal(raw.shape[0]) * self._sigma
         return SensorReading(
-            t=self.time,
-            joint_pos=noisy(d.qpos[self._qadr], n.encoder),
-            joint_vel=noisy(d.qvel[self._dadr], n.encoder_velocity),
-            gyro=noisy(sd[self._s["imu_gyro"]], n.gyro),
-            accel=noisy(sd[self._s["imu_accel"]], n.accel),
-            wrenches=wrenches,
+            t=float(d.time),
+            joint_pos=raw[0:12],
+            joint_vel=raw[12:24],
+            gyro=raw[24:27],
+            accel=raw[27:30],
+            wrenches={
+                "right": FootWrench(raw[30:33], raw[33:36]),
+                "left": FootWrench(raw[36:39], raw[39:42]),
+            },
         )
 
     # ------------------------------------------------------------------ ground truth

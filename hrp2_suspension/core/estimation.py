@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robot import GRAVITY
+from .robot import GRAVITY, RobotModel, rpy_to_matrix
 
 
 class EstimationError(ValueError):
@@ -42,8 +42,10 @@ class AttitudeKalmanFilter:
         self._p = [(1e-4, 0.0, 1e-6), (1e-4, 0.0, 1e-6)]
         self.initialised = False
 
-    def reset(self, roll_pitch: np.ndarray) -> None:
+    def reset(self, roll_pitch: np.ndarray, variance: float = 1e-8) -> None:
+        """Start from a known attitude (rad) with the given angle variance (rad^2)."""
         self.angle = np.asarray(roll_pitch, dtype=float).copy()
+        self._p = [(variance, 0.0, 1e-8), (variance, 0.0, 1e-8)]
         self.initialised = True
 
     @staticmethod
@@ -77,7 +79,7 @@ class AttitudeKalmanFilter:
             az -= sp * cr * bx - sr * by + cp * cr * bz
         measured = (math.atan2(ay, az), math.atan2(-ax, math.hypot(ay, az)))
         if not self.initialised:
-            self.reset(np.array(measured))
+            self.reset(np.array(measured), 1e-4)
             roll, pitch = measured
             cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
         # Euler-angle rates from the body rates (roll-pitch rows of E^-1 w)
@@ -137,3 +139,59 @@ def zmp_from_feet(
 
 
 GRAVITY_VECTOR = np.array([0.0, 0.0, GRAVITY])
+
+
+class SensorMonitor:
+    """Invalid or stale sensor data, once per 5 ms tick: the judge's "sensor" source.
+
+    Invalid: any NaN/Inf in the IMU, F/T or encoder sample. Stale ("disconnection"): no new
+    sample (the stamp did not advance), or a bit-identical sample, for ``stale_ticks`` ticks in a
+    row. Noise makes two real samples differ, so an identical one is a frozen sensor.
+    """
+
+    def __init__(self, stale_ticks: int) -> None:
+        if stale_ticks < 1:
+            raise ValueError("stale_ticks must be >= 1")
+        self.stale_ticks = stale_ticks
+        self._last: dict[str, tuple[float, bytes]] = {}
+        self._same: dict[str, int] = {}
+        self.reason: str | None = None
+
+    def check(self, samples: dict[str, tuple[float, np.ndarray]]) -> bool:
+        """``samples`` maps a stream name to (stamp, values). True when a fault is seen now."""
+        fault = None
+        for name, (stamp, values) in samples.items():
+            values = np.asarray(values, dtype=float)
+            if not (math.isfinite(stamp) and np.all(np.isfinite(values))):
+                fault = fault or f"{name}: non-finite data"
+                continue
+            key = values.tobytes()
+            last = self._last.get(name)
+            if last is not None and (stamp <= last[0] or key == last[1]):
+                self._same[name] = self._same.get(name, 0) + 1
+            else:
+                self._same[name] = 0
+            self._last[name] = (stamp, key)
+            if self._same[name] >= self.stale_ticks:
+                fault = fault or f"{name}: stale for {self._same[name]} ticks"
+        self.reason = fault
+        return fault is not None
+
+
+def foot_vector_error(
+    robot: RobotModel,
+    joints: np.ndarray,
+    attitude: np.ndarray,
+    yaw: float,
+    ref_soles: dict[str, np.ndarray],
+) -> float:
+    """Slip observer: horizontal distance between the measured right-to-left sole vector
+    (encoders + body attitude) and the reference one, m. With both feet on the floor it stays at
+    the landing error (< 1 cm here); a sliding foot makes it grow."""
+    rot = rpy_to_matrix(np.array([attitude[0], attitude[1], yaw]))
+    q = robot.configuration(np.zeros(3), rot, joints)
+    robot.forward(q)
+    measured = robot.sole_pose("left")[0] - robot.sole_pose("right")[0]
+    reference = ref_soles["left"] - ref_soles["right"]
+    d = measured[:2] - reference[:2]
+    return float(math.hypot(d[0], d[1]))

@@ -34,7 +34,8 @@
   </asset>
   <worldbody>
     <light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="0 0 0.05" material="floor" contype="1" conaffinity="3"/>
+    <geom name="floor" type="plane" size="0 0 0.05" material="floor" contype="1" conaffinity="3"
+          priority="1"/>
     <body name="waist" pos="0 0 0.7487">
       <freejoint name="root"/>
       <inertial pos="0 0 0" mass="10" diaginertia="0.108 0.085 0.127"/>

@@ -83,6 +83,7 @@ class MujocoRobot:
                 friction=[box.friction, 0.005, 0.0001],
                 contype=1,
                 conaffinity=3,
+                priority=1,  # the floor's friction, not the sole's, governs the contact
                 rgba=list(box.rgba),
             )
         self.model = spec.compile()
@@ -100,6 +101,7 @@ class MujocoRobot:
              np.full(3, n.accel)] + [np.full(3, n.force), np.full(3, n.torque)] * 2
         )
         self._sigma_any = bool(np.any(self._sigma > 0))
+        self._imu_frozen: np.ndarray | None = None
         m = self.model
         self._qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in JOINT_NAMES])
         self._dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in JOINT_NAMES])
@@ -136,6 +138,19 @@ class MujocoRobot:
         d.qvel[:] = 0.0
         mujoco.mj_forward(self.model, d)
 
+    def settle(self, servo: object, duration: float) -> None:
+        """Let the robot stand on its servos (contacts settle), then restart the clock at 0.
+
+        Sensor noise is not drawn here, so a seed gives the same run whatever the settle time.
+        """
+        d = self.data
+        for _ in range(int(round(duration / self.dt))):
+            servo.step(d.qpos[self._qadr], d.qvel[self._dadr])
+            self.step(servo.torque)
+        d.time = 0.0
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, d)
+
     def step(self, torques: np.ndarray) -> None:
         """Apply motor torques (Nm, clipped by the motors' limits) for one timestep."""
         d = self.data
@@ -166,6 +181,8 @@ class MujocoRobot:
         )
         if self._sigma_any:
             raw += self.rng.standard_normal(raw.shape[0]) * self._sigma
+        if self._imu_frozen is not None:
+            raw[24:30] = self._imu_frozen
         return SensorReading(
             t=float(d.time),
             joint_pos=raw[0:12],
@@ -177,6 +194,10 @@ class MujocoRobot:
                 "left": FootWrench(raw[36:39], raw[39:42]),
             },
         )
+
+    def freeze_imu(self, reading: SensorReading) -> None:
+        """Fault injection: from now on the IMU repeats this reading's gyro and accelerometer."""
+        self._imu_frozen = np.concatenate([reading.gyro, reading.accel])
 
     # ------------------------------------------------------------------ ground truth
     def com(self) -> np.ndarray:

@@ -1,0 +1,16 @@
+# Joint Servo: 1 kHz PD torque law (ServoConfig.nominal()).
+# Every parameter at its code default; hrp2_suspension.params checks names, types and ranges.
+joint_servo:
+  ros__parameters:
+    # joint order of every joint vector (right leg then left leg); 12 values; read-only
+    joint_names: [RLEG_HIP_Y, RLEG_HIP_R, RLEG_HIP_P, RLEG_KNEE, RLEG_ANKLE_P, RLEG_ANKLE_R, LLEG_HIP_Y, LLEG_HIP_R, LLEG_HIP_P, LLEG_KNEE, LLEG_ANKLE_P, LLEG_ANKLE_R]
+    # PD stiffness per joint, Nm/rad; >= 0.0; 12 values
+    kp: [5000.0, 5000.0, 5000.0, 6000.0, 3000.0, 3000.0, 5000.0, 5000.0, 5000.0, 6000.0, 3000.0, 3000.0]
+    # PD damping per joint, Nm s/rad; >= 0.0; 12 values
+    kd: [30.0, 30.0, 30.0, 50.0, 20.0, 20.0, 30.0, 30.0, 30.0, 50.0, 20.0, 20.0]
+    # torque limit per joint, Nm; >= 0.0; 12 values
+    torque_limit: [200.0, 300.0, 300.0, 400.0, 300.0, 200.0, 200.0, 300.0, 300.0, 400.0, 300.0, 200.0]
+    # servo period, s (a whole multiple of mujoco_bridge.timestep); (0.0, 0.01]; read-only
+    dt: 0.001
+    # period of the joint commands it interpolates, s (= pattern_generator.dt); (0.0, 0.1]; read-only
+    command_period: 0.005

@@ -1,0 +1,27 @@
+# MuJoCo bridge: physics, sensors (noise) and motors; publishes /clock.
+# Every parameter at its code default; hrp2_suspension.params checks names, types and ranges.
+mujoco_bridge:
+  ros__parameters:
+    # physics timestep, s (fixed by the MJCF model's <option timestep>); (0.0, 0.01]; read-only
+    timestep: 0.001
+    # seed of the sensor-noise generator; [0, 2147483647]; read-only
+    seed: 0
+    # step on the wall clock with the latest command (false: lockstep); read-only
+    realtime: false
+    # height of the floor plane, m; [-1.0, 1.0]; read-only
+    floor_height: 0.0
+    # sliding friction coefficient of the floor; [0.0, 5.0]; read-only
+    floor_friction: 1.0
+    noise:
+      # gyro white-noise std, rad/s (0 disables); [0.0, 1.0]
+      gyro: 0.01
+      # accelerometer white-noise std, m/s^2 (0 disables); [0.0, 10.0]
+      accel: 0.05
+      # foot F/T force white-noise std, N (0 disables); [0.0, 100.0]
+      force: 2.0
+      # foot F/T torque white-noise std, Nm (0 disables); [0.0, 10.0]
+      torque: 0.2
+      # encoder angle white-noise std, rad (0 disables); [0.0, 0.1]
+      encoder: 1.0e-05
+      # joint velocity white-noise std, rad/s (0 disables); [0.0, 1.0]
+      encoder_velocity: 0.002

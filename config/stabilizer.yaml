@@ -1,0 +1,41 @@
+# Stabilizer: posture/ZMP feedback (StabilizerConfig) and its attitude Kalman filter.
+# Every parameter at its code default; hrp2_suspension.params checks names, types and ranges.
+stabilizer:
+  ros__parameters:
+    # control period, s (= pattern_generator.dt); (0.0, 0.1]; read-only
+    dt: 0.005
+    # k1: ZMP feedback on the CoM position error, m/m; <= 0.0
+    k_cog: -1.272861
+    # k2: ZMP feedback on the CoM velocity error, s; <= 0.0
+    k_cog_vel: -0.3636738
+    # k3: ZMP feedback on the ZMP error, m/m; <= 0.0
+    k_zmp: -0.162
+    # cutoff of the low-pass on the actual CoM velocity, Hz; (0.0, 100.0]
+    com_vel_cutoff: 10.0
+    # desired ZMP kept this far inside the sole in single support, m; [0.0, 0.05]
+    sole_inset: 0.01
+    # ankle damping control gain D, Nm s/rad; [1.0, 100000.0]
+    damping_gain: 50.0
+    # ankle damping return-to-zero time constant, s; (0.0, 100.0]
+    damping_time: 1.5
+    # limit of the ankle orientation offsets, rad; [0.0, 0.5]
+    ankle_limit: 0.2
+    # vertical load below which a foot is not under damping control, N; [0.0, 2000.0]
+    contact_force: 50.0
+    # foot-force-difference control gain, N s/m; [1.0, 10000000.0]
+    force_diff_gain: 8000.0
+    # foot-force-difference return-to-zero time constant, s; (0.0, 100.0]
+    force_diff_time: 1.0
+    # limit of the foot height offset, m; [0.0, 0.1]
+    force_diff_limit: 0.03
+    # body-posture error fed back to the body command, rad/rad; [0.0, 1.0]
+    posture_gain: 0.0
+    # posture feedback time constant, s; (0.0, 100.0]
+    posture_time: 1.0
+    kalman:
+      # Kalman: white-noise std of the gyro, rad/s; >= 0.0
+      gyro_noise: 0.01
+      # Kalman: gyro-bias random walk, rad/s per sqrt(s); >= 0.0
+      bias_walk: 1.0e-05
+      # Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad; > 0.0
+      accel_angle_noise: 0.03

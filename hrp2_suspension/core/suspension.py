@@ -1,0 +1,205 @@
+"""Suspension Motion Generator (Kaneko et al., §4.3, eqs 10-13) and the Motion Suspension System.
+
+Basic Idea II: until t_s the Pattern Generator's references pass through untouched. At t_s the
+reference feet, body position, body velocity and posture are memorised and the pattern is
+*modified*, not regenerated: the body decelerates linearly to rest over T_e with the feet held
+(eqs 10-11) and the legs follow by inverse kinematics (eq 12). Eq 13, the condition for the ZMP
+reference to stay in the support polygon, is evaluated at t_s and reported.
+
+The stop is one :class:`StopStrategy`; another (e.g. capture-point based) can be added behind the
+same interface.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from enum import StrEnum
+from typing import Protocol
+
+import numpy as np
+
+from .gait import Phase
+from .judge import JudgeInputs, JudgeOfSuspension, JudgeState
+from .robot import GRAVITY, SIDES, RobotModel, rpy_to_matrix
+from .types import References
+
+
+class SuspensionState(StrEnum):
+    """Lifecycle of the Motion Suspension System (published on motion_suspension/status)."""
+
+    WALKING = "walking"  # no Jflag: references pass through
+    JUDGED = "judged"  # a Jflag latched, waiting for Aflag (Basic Idea III)
+    SUSPENDING = "suspending"  # t_s <= t < t_s + T_e
+    STOPPED = "stopped"  # body at rest in double support; the pattern is ignored
+
+
+@dataclass(frozen=True)
+class Eq13:
+    """Both sides of eq 13 at t_s (m) and whether it holds."""
+
+    lhs: float
+    rhs: float
+    v_y: float  # body speed along y' (the line joining the soles), m/s
+
+    @property
+    def satisfied(self) -> bool:
+        return self.lhs <= self.rhs
+
+
+@dataclass(frozen=True)
+class Memorised:
+    """The references memorised at t_s (§4.3): p_Rfs, p_Lfs, p_bs, dp_bs/dt, phi_s."""
+
+    t_s: float
+    soles: dict[str, np.ndarray]
+    sole_rpy: dict[str, np.ndarray]
+    body_pos: np.ndarray
+    body_vel: np.ndarray
+    body_rpy: np.ndarray
+    com_offset: np.ndarray  # CoM - body at t_s (the CoM moves with the body)
+
+
+class StopStrategy(Protocol):
+    """How to bring the body to rest from the references memorised at t_s."""
+
+    name: str
+
+    def start(self, memorised: Memorised) -> Eq13: ...
+
+    def references(self, t: float, template: References) -> References: ...
+
+    def finished(self, t: float) -> bool: ...
+
+
+def eq13(memorised: Memorised, t_e: float, z_c: float, alpha: float) -> Eq13:
+    """z_c |v_y'| / (g T_e) + T_e / 2 |v_y'| <= |p_Rf - p_Lf|_xy / 2 + alpha (eq 13).
+
+    y' joins the two soles (Fig 6(b)); v_y' is the instantaneous body speed along it at t_s
+    (the walking mean speed wrongly predicts safety).
+    """
+    d = memorised.soles["right"][:2] - memorised.soles["left"][:2]
+    dist = float(np.hypot(d[0], d[1]))
+    axis = d / dist if dist > 1e-9 else np.array([1.0, 0.0])
+    v_y = float(abs(np.dot(memorised.body_vel[:2], axis)))
+    lhs = z_c * v_y / (GRAVITY * t_e) + t_e / 2.0 * v_y
+    return Eq13(lhs=lhs, rhs=dist / 2.0 + alpha, v_y=v_y)
+
+
+class LinearDecelerationStop:
+    """The paper's stop: eqs 10-12 with T_e in seconds."""
+
+    name = "linear_deceleration"
+
+    def __init__(self, robot: RobotModel, t_e: float, z_c: float, alpha: float) -> None:
+        if not (math.isfinite(t_e) and t_e > 0):
+            raise ValueError(f"T_e must be > 0 s, got {t_e}")
+        self.robot = robot
+        self.t_e = t_e
+        self.z_c = z_c
+        self.alpha = alpha
+        self.memorised: Memorised | None = None
+
+    def start(self, memorised: Memorised) -> Eq13:
+        self.memorised = memorised
+        return eq13(memorised, self.t_e, self.z_c, self.alpha)
+
+    def body(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p_b^mod, dp_b^mod/dt, d2p_b^mod/dt2) at time t >= t_s (eqs 10-11)."""
+        m = self.memorised
+        assert m is not None, "start() first"
+        tau = t - m.t_s
+        v_s = m.body_vel
+        if tau < self.t_e:
+            vel = (self.t_e - tau) / self.t_e * v_s  # eq 10
+            pos = (tau - tau * tau / 2.0 / self.t_e) * v_s + m.body_pos  # eq 11
+            acc = -v_s / self.t_e
+        else:
+            vel = np.zeros(3)
+            pos = self.t_e / 2.0 * v_s + m.body_pos
+            acc = np.zeros(3)
+        return pos, vel, acc
+
+    def references(self, t: float, template: References) -> References:
+        m = self.memorised
+        assert m is not None, "start() first"
+        pos, vel, acc = self.body(t)
+        soles = {s: (m.soles[s], rpy_to_matrix(m.sole_rpy[s])) for s in SIDES}
+        joints = self.robot.legs_ik(pos, rpy_to_matrix(m.body_rpy), soles)  # eq 12
+        com = pos + m.com_offset
+        zmp = com[:2] - self.z_c / GRAVITY * acc[:2]  # cart-table ZMP of the modified motion
+        return replace(
+            template,
+            t=t,
+            joints=joints,
+            body_pos=pos,
+            body_vel=vel,
+            body_acc=acc,
+            body_rpy=m.body_rpy.copy(),
+            soles={s: m.soles[s].copy() for s in SIDES},
+            sole_rpy={s: m.sole_rpy[s].copy() for s in SIDES},
+            zmp=zmp,
+            com=np.array([com[0], com[1], template.com[2]]),
+            com_vel=vel.copy(),
+            phase=Phase.DOUBLE,
+            support=None,
+        )
+
+    def finished(self, t: float) -> bool:
+        m = self.memorised
+        return m is not None and t >= m.t_s + self.t_e
+
+
+class MotionSuspensionSystem:
+    """Judge of Suspension + Suspension Motion Generator, between Pattern Generator and
+    Stabilizer (Fig 3-4). One :meth:`step` per pattern tick."""
+
+    def __init__(self, judge: JudgeOfSuspension, strategy: StopStrategy) -> None:
+        self.judge = judge
+        self.strategy = strategy
+        self.eq13: Eq13 | None = None
+        self.memorised: Memorised | None = None
+        self.last_output: References | None = None
+
+    @property
+    def state(self) -> SuspensionState:
+        j = self.judge.state
+        if self.memorised is not None:
+            if self.strategy.finished(j.t):
+                return SuspensionState.STOPPED
+            return SuspensionState.SUSPENDING
+        return SuspensionState.JUDGED if j.jflag else SuspensionState.WALKING
+
+    def judged_reference(self, ref: References) -> References:
+        """The reference the sensors are judged against: the pattern's before t_s, the
+        suspension's own output after it (the pattern is ignored once suspending)."""
+        if self.memorised is not None and self.last_output is not None:
+            return self.last_output
+        return ref
+
+    def request_stop(self) -> bool:
+        """The operator terminal's stop request; True if it was new."""
+        return self.judge.request_stop()
+
+    def step(self, ref: References, inputs: JudgeInputs) -> tuple[References, JudgeState]:
+        """References for the Stabilizer: the pattern's until t_s, the suspension's after."""
+        if self.memorised is None:
+            state = self.judge.step(ref, inputs)
+            if state.sflag:
+                self.memorised = Memorised(
+                    t_s=ref.t,
+                    soles={s: ref.soles[s].copy() for s in SIDES},
+                    sole_rpy={s: ref.sole_rpy[s].copy() for s in SIDES},
+                    body_pos=ref.body_pos.copy(),
+                    body_vel=ref.body_vel.copy(),
+                    body_rpy=ref.body_rpy.copy(),
+                    com_offset=np.array([ref.com[0], ref.com[1], 0.0]) - ref.body_pos * [1, 1, 0],
+                )
+                self.eq13 = self.strategy.start(self.memorised)
+        else:
+            # after t_s the judge keeps its latched flags; the pattern is not used any more
+            state = self.judge.step(self.judged_reference(ref), inputs)
+        # Basic Idea II: until t_s the original pattern passes through untouched
+        out = ref if self.memorised is None else self.strategy.references(ref.t, ref)
+        self.last_output = out
+        return out, state

@@ -1,0 +1,184 @@
+"""Scenarios of the paper's experiments (§5, Figs 7-11) and of the other emergencies of Fig 1.
+
+A scenario turns command-line options and the footstep plan into terrain (obstacles, platforms,
+low-friction patches) and timed events (operator request, sensor and servo faults). All of them
+are seeded through the run's sensor-noise seed; none changes the controllers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ..core.gait import GaitPlan
+from ..core.robot import JOINT_NAMES
+from .hardware import TerrainBox
+
+SCENARIOS: dict[str, str] = {
+    "walk": "straight walk, no disturbance (Fig 7 / Fig 9)",
+    "obstacle": "an unexpected 1 cm object under a landing foot (Fig 8)",
+    "impact": "an excessive landing impact (Figs 10-11): an unexpected step up (default) or down",
+    "operator": "operator stop request at --stop-at s",
+    "slip": "a low-friction floor patch from --slip-x m",
+    "imu_fault": "the IMU freezes at --fault-at s",
+    "servo_fault": "one leg joint's torque limit drops to a fraction at --fault-at s",
+}
+
+DEFAULT_SPEED_KMH: dict[str, float] = {"impact": 2.8}
+
+
+class ScenarioError(ValueError):
+    """Scenario options that cannot be set up (reported to the user without a traceback)."""
+
+
+@dataclass(frozen=True)
+class ScenarioOptions:
+    """Every scenario's knobs; None means the scenario's default."""
+
+    obstacle_x: float | None = None  # m, centre of the object
+    obstacle_height: float = 0.01  # m
+    drop_height: float | None = None  # m, step down at drop_x (instead of the default step up)
+    rise_height: float | None = None  # m, step up at drop_x (default 0.02)
+    drop_x: float | None = None  # m, where the floor level changes
+    stop_at: float | None = None  # s, operator request
+    slip_x: float | None = None  # m, start of the low-friction patch
+    friction: float = 0.15  # friction coefficient of the patch
+    fault_at: float | None = None  # s
+    fault_joint: str = "RLEG_KNEE"
+    fault_fraction: float = 0.15  # remaining share of the joint's torque limit
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happens at time t: ``operator_stop``, ``imu_freeze`` or ``servo_weak``."""
+
+    t: float
+    kind: str
+    joint: int = -1
+    fraction: float = 1.0
+
+
+@dataclass
+class ScenarioSetup:
+    """What a scenario adds to the world and the timeline."""
+
+    name: str
+    terrain: tuple[TerrainBox, ...] = ()
+    floor_height: float = 0.0
+    events: list[Event] = field(default_factory=list)
+    # geoms whose first contact with a sole marks the disturbance onset
+    disturbance_geoms: tuple[str, ...] = ()
+    description: str = ""
+
+
+def _check_positive(name: str, value: float) -> None:
+    if not math.isfinite(value) or value <= 0:
+        raise ScenarioError(f"--{name} must be a positive number, got {value}")
+
+
+def _check_time(name: str, value: float, duration: float, earliest: float) -> None:
+    if not math.isfinite(value) or value < 0:
+        raise ScenarioError(f"--{name} must be a time >= 0 s, got {value}")
+    if value >= duration:
+        raise ScenarioError(f"--{name} {value} s is not before the end of the run ({duration} s)")
+    if value < earliest:
+        raise ScenarioError(
+            f"--{name} {value} s is before walking starts ({earliest:.2f} s): nothing to stop"
+        )
+
+
+def build_scenario(
+    name: str, options: ScenarioOptions, plan: GaitPlan, duration: float
+) -> ScenarioSetup:
+    """Terrain and events of scenario ``name`` for this footstep plan."""
+    if name not in SCENARIOS:
+        raise ScenarioError(f"unknown scenario '{name}'; choose one of: {', '.join(SCENARIOS)}")
+    o = options
+    walk_start = plan.params.stand_time
+    setup = ScenarioSetup(name=name, description=SCENARIOS[name])
+    steps = plan.steps
+    if name == "walk":
+        return setup
+    if name in ("obstacle", "impact", "slip") and len(steps) < 4:
+        raise ScenarioError("the run is too short to reach the disturbance: raise --duration")
+    if name == "obstacle":
+        _check_positive("obstacle-height", o.obstacle_height)
+        if o.obstacle_height > 0.05:
+            raise ScenarioError(f"--obstacle-height {o.obstacle_height} m is not a small object")
+        step = steps[2]
+        x = step.position[0] + 0.07 if o.obstacle_x is None else o.obstacle_x
+        if not math.isfinite(x):
+            raise ScenarioError("--obstacle-x must be finite")
+        # the landing foot nearest to x carries the object
+        near = min(steps, key=lambda s: abs(s.position[0] - x))
+        h = o.obstacle_height
+        setup.terrain = (
+            TerrainBox("obstacle", (x, float(near.position[1]), h / 2), (0.05, 0.08, h / 2)),
+        )
+        setup.disturbance_geoms = ("obstacle",)
+    elif name == "impact":
+        # Measured here at 2.8 km/h: a 1.5 cm step down tilts the body first (phi_err 0.078 rad)
+        # and the force peaks (885 N) only a step later; an unexpected 2 cm step up is met by a
+        # foot still moving down: 1580 N 20 ms after contact, the landing impact of Figs 10-11.
+        if o.drop_height is not None and o.rise_height is not None:
+            raise ScenarioError("give --drop-height or --rise-height, not both")
+        if o.drop_height is not None:
+            _check_positive("drop-height", o.drop_height)
+            if o.drop_height > 0.1:
+                raise ScenarioError(f"--drop-height {o.drop_height} m is a fall, not a step")
+        rise = 0.02 if o.rise_height is None else o.rise_height
+        if o.drop_height is None:
+            _check_positive("rise-height", rise)
+            if rise > 0.05:
+                raise ScenarioError(f"--rise-height {rise} m is a stair, not an unexpected step")
+        x = steps[4].position[0] - 0.13 if o.drop_x is None else o.drop_x
+        if not math.isfinite(x) or x < 0.15:
+            raise ScenarioError(f"--drop-x must be ahead of the start feet (>= 0.15 m), got {x}")
+        if o.drop_height is not None:
+            # a platform whose top is z = 0 up to x; the floor beyond is drop_height lower
+            length = x + 2.0
+            setup.terrain = (
+                TerrainBox("platform", (x - length / 2, 0.0, -0.05), (length / 2, 1.0, 0.05),
+                           rgba=(0.55, 0.6, 0.65, 1.0)),
+            )
+            setup.floor_height = -o.drop_height
+            setup.disturbance_geoms = ("floor",)
+        else:
+            setup.terrain = (
+                TerrainBox("step_up", (x + 5.0, 0.0, rise / 2), (5.0, 1.0, rise / 2),
+                           rgba=(0.55, 0.6, 0.65, 1.0)),
+            )
+            setup.disturbance_geoms = ("step_up",)
+    elif name == "slip":
+        _check_positive("friction", o.friction)
+        if o.friction > 2.0:
+            raise ScenarioError(f"--friction {o.friction} is not a low-friction floor")
+        x = steps[2].position[0] - 0.13 if o.slip_x is None else o.slip_x
+        if not math.isfinite(x) or x < 0.15:
+            raise ScenarioError(f"--slip-x must be ahead of the start feet (>= 0.15 m), got {x}")
+        setup.terrain = (
+            TerrainBox("slip_patch", (x + 5.0, 0.0, 0.0005), (5.0, 1.0, 0.0005),
+                       friction=o.friction, rgba=(0.6, 0.8, 1.0, 1.0)),
+        )
+        setup.disturbance_geoms = ("slip_patch",)
+    elif name == "operator":
+        t = o.stop_at if o.stop_at is not None else walk_start + 2.3
+        _check_time("stop-at", t, duration, 0.0)
+        setup.events = [Event(t, "operator_stop")]
+    elif name == "imu_fault":
+        t = o.fault_at if o.fault_at is not None else walk_start + 2.3
+        _check_time("fault-at", t, duration, 0.0)
+        setup.events = [Event(t, "imu_freeze")]
+    elif name == "servo_fault":
+        t = o.fault_at if o.fault_at is not None else walk_start + 2.3
+        _check_time("fault-at", t, duration, 0.0)
+        if o.fault_joint not in JOINT_NAMES:
+            raise ScenarioError(
+                f"--fault-joint '{o.fault_joint}' is not a leg joint ({', '.join(JOINT_NAMES)})"
+            )
+        if not (math.isfinite(o.fault_fraction) and 0.0 <= o.fault_fraction < 1.0):
+            raise ScenarioError(f"--fault-fraction must be in [0, 1), got {o.fault_fraction}")
+        setup.events = [
+            Event(t, "servo_weak", JOINT_NAMES.index(o.fault_joint), o.fault_fraction)
+        ]
+    return setup

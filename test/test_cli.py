@@ -1,0 +1,89 @@
+"""Command line: bad values exit 2 with a message naming the problem, never a traceback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hrp2_suspension.cli import main
+
+VENV_BIN = Path(sys.executable).parent
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["run", "moonwalk"], "moonwalk"),
+        (["run", "walk", "--speed-kmh", "-1"], "--speed-kmh"),
+        (["run", "walk", "--speed-kmh", "0"], "--speed-kmh"),
+        (["run", "walk", "--speed-kmh", "6"], "--speed-kmh"),
+        (["run", "walk", "--speed-kmh", "nan"], "--speed-kmh"),
+        (["run", "walk", "--speed-kmh", "inf"], "--speed-kmh"),
+        (["run", "walk", "--duration", "0"], "--duration"),
+        (["run", "walk", "--duration", "-1"], "--duration"),
+        (["run", "walk", "--duration", "nan"], "--duration"),
+        (["run", "walk", "--duration", "4000"], "--duration"),
+        (["run", "walk", "--step-period", "0"], "--step-period"),
+        (["run", "walk", "--ds-ratio", "0.9"], "--ds-ratio"),
+    ],
+)
+def test_bad_run_values_exit_2(argv, needle, capsys) -> None:
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert needle in captured.err
+    assert "error" in captured.err
+    assert "Traceback" not in captured.err
+    assert captured.out == ""
+
+
+def test_unknown_scenario_lists_the_known_ones(capsys) -> None:
+    assert main(["run", "moonwalk"]) == 2
+    assert "walk" in capsys.readouterr().err.replace("moonwalk", "")
+
+
+def test_argparse_errors_exit_2(capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "walk", "--speed-kmh", "fast"])
+    assert exc.value.code == 2
+    assert "--speed-kmh" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main([])
+    assert exc.value.code == 2
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=ValueError,
+    reason="BUG: cli only checks --step-period > 0; GaitParameters rejects values outside "
+    "[0.2, 3.0] s later with a traceback (exit 1)",
+)
+@pytest.mark.parametrize("period", ["0.1", "5"])
+def test_step_period_out_of_gait_range_exit_2(period, capsys) -> None:
+    assert main(["run", "walk", "--step-period", period, "--duration", "0.1"]) == 2
+    assert "--step-period" in capsys.readouterr().err
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=ValueError,
+    reason="BUG: a negative --seed reaches numpy.random.default_rng and exits with a traceback",
+)
+def test_negative_seed_exit_2(capsys) -> None:
+    assert main(["run", "walk", "--seed", "-1", "--duration", "0.1"]) == 2
+    assert "--seed" in capsys.readouterr().err
+
+
+def test_console_script_reports_without_traceback() -> None:
+    script = VENV_BIN / "hrp2-suspension"
+    assert script.exists(), script
+    proc = subprocess.run(
+        [str(script), "run", "walk", "--speed-kmh", "9"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "--speed-kmh" in proc.stderr
+    assert "9" in proc.stderr

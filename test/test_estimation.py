@@ -1,0 +1,172 @@
+"""State estimation: attitude Kalman filter, foot centre of pressure, whole-robot ZMP."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hrp2_suspension.core.estimation import (
+    AttitudeKalmanFilter,
+    EstimationError,
+    KalmanConfig,
+    foot_cop,
+    zmp_from_feet,
+)
+from hrp2_suspension.core.robot import GRAVITY, rpy_to_matrix
+
+DT = 0.001
+
+
+def _specific_force(roll: float, pitch: float, acc_world=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """What a resting (or accelerating) accelerometer reads in a body tilted by roll, pitch."""
+    rot = rpy_to_matrix(np.array([roll, pitch, 0.0]))
+    return rot.T @ (np.asarray(acc_world) + np.array([0.0, 0.0, GRAVITY]))
+
+
+def test_accel_tilt_inverts_gravity_direction() -> None:
+    for roll, pitch in [(0.0, 0.0), (0.2, 0.0), (0.0, -0.3), (-0.15, 0.25)]:
+        tilt = AttitudeKalmanFilter.accel_tilt(_specific_force(roll, pitch))
+        np.testing.assert_allclose(tilt, [roll, pitch], atol=1e-12)
+
+
+def test_first_sample_initialises_from_accelerometer() -> None:
+    kf = AttitudeKalmanFilter()
+    assert not kf.initialised
+    angle = kf.update(np.zeros(3), _specific_force(0.1, -0.2), DT)
+    assert kf.initialised
+    np.testing.assert_allclose(angle, [0.1, -0.2], atol=1e-9)
+
+
+def test_converges_to_constant_tilt_from_accelerometer() -> None:
+    kf = AttitudeKalmanFilter()
+    kf.update(np.zeros(3), _specific_force(0.0, 0.0), DT)  # initialised level
+    np.testing.assert_allclose(kf.angle, 0.0, atol=1e-12)
+    accel = _specific_force(0.1, -0.05)  # then the body is tilted
+    errors = []
+    for _ in range(3000):
+        errors.append(np.max(np.abs(kf.update(np.zeros(3), accel, DT) - [0.1, -0.05])))
+    assert errors[0] > 0.04  # it does not jump: the measurement is filtered
+    assert errors[300] < 0.5 * errors[0]
+    assert errors[-1] < 2e-3
+    # monotone approach on this noiseless input (no sign error, no oscillation)
+    assert all(b <= a + 1e-12 for a, b in zip(errors[:500], errors[1:500], strict=False))
+
+
+def test_integrates_gyro_rates() -> None:
+    # accelerometer all but ignored: the angle must come from the gyro
+    kf = AttitudeKalmanFilter(KalmanConfig(accel_angle_noise=1e4))
+    kf.reset(np.zeros(2))
+    upright = _specific_force(0.0, 0.0)
+    for _ in range(1000):  # 1 s at 0.2 rad/s about x
+        kf.update(np.array([0.2, 0.0, 0.0]), upright, DT)
+    assert kf.angle[0] == pytest.approx(0.2, abs=2e-3)
+    assert kf.angle[1] == pytest.approx(0.0, abs=1e-6)
+    for _ in range(500):  # then 0.5 s at -0.3 rad/s about y
+        kf.update(np.array([0.0, -0.3, 0.0]), upright, DT)
+    assert kf.angle[1] == pytest.approx(-0.3 * 0.5 * math.cos(0.2), abs=3e-3)
+
+
+def test_tracks_rotation_with_consistent_sensors() -> None:
+    kf = AttitudeKalmanFilter()
+    worst = 0.0
+    for k in range(4000):
+        t = k * DT
+        roll = 0.1 * math.sin(2 * math.pi * 0.5 * t)
+        roll_rate = 0.1 * 2 * math.pi * 0.5 * math.cos(2 * math.pi * 0.5 * t)
+        angle = kf.update(np.array([roll_rate, 0.0, 0.0]), _specific_force(roll, 0.0), DT)
+        worst = max(worst, abs(angle[0] - roll))
+    assert worst < 2e-3
+
+
+def test_estimates_constant_gyro_bias() -> None:
+    kf = AttitudeKalmanFilter()
+    bias = np.array([0.02, -0.01, 0.0])
+    accel = _specific_force(0.0, 0.1)  # at rest, pitched (rates map 1:1 to Euler rates)
+    errors = []
+    for k in range(1, 60001):  # 60 s at rest: the bias is a slow state by design
+        kf.update(bias, accel, DT)
+        if k % 10000 == 0:
+            errors.append(float(np.max(np.abs(kf.bias - bias[:2]) / np.abs(bias[:2]))))
+    assert all(b < a for a, b in zip(errors, errors[1:], strict=False)), errors
+    assert errors[-1] < 0.15, errors
+    # with the bias learnt the angle is back on the accelerometer's
+    np.testing.assert_allclose(kf.angle, [0.0, 0.1], atol=8e-3)
+    assert np.all(np.sign(kf.bias) == np.sign(bias[:2]))
+
+
+def test_removes_commanded_body_acceleration() -> None:
+    acc = np.array([1.5, -0.8, 0.0])
+    accel = _specific_force(0.05, 0.08, acc)
+    compensated, raw = AttitudeKalmanFilter(), AttitudeKalmanFilter()
+    for kf in (compensated, raw):
+        kf.reset(np.array([0.05, 0.08]))
+    for _ in range(3000):
+        compensated.update(np.zeros(3), accel, DT, body_acc_world=acc)
+        raw.update(np.zeros(3), accel, DT)
+    np.testing.assert_allclose(compensated.angle, [0.05, 0.08], atol=1e-3)
+    assert np.max(np.abs(raw.angle - [0.05, 0.08])) > 0.05
+
+
+@pytest.mark.parametrize(
+    ("gyro", "accel", "dt"),
+    [
+        ([np.nan, 0.0, 0.0], [0.0, 0.0, 9.81], DT),
+        ([0.0, 0.0, 0.0], [0.0, np.inf, 9.81], DT),
+        ([0.0, 0.0, 0.0], [0.0, 0.0, np.nan], DT),
+        ([0.0, 0.0, 0.0], [0.0, 0.0, 9.81], 0.0),
+        ([0.0, 0.0, 0.0], [0.0, 0.0, 9.81], -DT),
+        ([0.0, 0.0, 0.0], [0.0, 0.0, 9.81], math.nan),
+    ],
+)
+def test_rejects_bad_input(gyro, accel, dt) -> None:
+    kf = AttitudeKalmanFilter()
+    kf.update(np.zeros(3), _specific_force(0.0, 0.0), DT)
+    before = (kf.angle.copy(), kf.bias.copy())
+    with pytest.raises(EstimationError):
+        kf.update(np.array(gyro), np.array(accel), dt)
+    # the estimate is untouched by a rejected sample
+    np.testing.assert_array_equal(kf.angle, before[0])
+    np.testing.assert_array_equal(kf.bias, before[1])
+    assert issubclass(EstimationError, ValueError)
+
+
+def _wrench_of_point_force(force: np.ndarray, cop: np.ndarray, depth: float):
+    """Torque about a sensor ``depth`` m above the sole of a force applied at ``cop`` on it."""
+    lever = np.array([cop[0], cop[1], -depth])
+    return np.asarray(force, dtype=float), np.cross(lever, force)
+
+
+@pytest.mark.parametrize(
+    ("force", "cop"),
+    [
+        ([0.0, 0.0, 500.0], [0.0, 0.0]),
+        ([0.0, 0.0, 300.0], [0.05, -0.02]),
+        ([20.0, -15.0, 400.0], [-0.08, 0.03]),
+        ([-40.0, 30.0, 250.0], [0.11, 0.06]),
+    ],
+)
+def test_foot_cop_recovers_point_of_application(force, cop) -> None:
+    depth = 0.105
+    f, tau = _wrench_of_point_force(np.array(force), np.array(cop), depth)
+    np.testing.assert_allclose(foot_cop(f, tau, depth), cop, atol=1e-12)
+
+
+def test_foot_cop_unloaded() -> None:
+    assert foot_cop(np.array([0.0, 0.0, 0.5]), np.array([1.0, 1.0, 0.0]), 0.105) is None
+    assert foot_cop(np.array([5.0, 0.0, -100.0]), np.zeros(3), 0.105) is None
+
+
+def test_zmp_from_feet_weighted_mean() -> None:
+    cops = {"right": np.array([0.1, -0.06, 0.0]), "left": np.array([0.3, 0.06, 0.0])}
+    zmp = zmp_from_feet(cops, {"right": 300.0, "left": 100.0})
+    np.testing.assert_allclose(zmp, [0.15, -0.03], atol=1e-12)
+    # one foot unloaded (or without a CoP): the other foot's CoP
+    np.testing.assert_allclose(zmp_from_feet(cops, {"right": 0.5, "left": 200.0}), [0.3, 0.06])
+    np.testing.assert_allclose(
+        zmp_from_feet({"right": None, "left": cops["left"]}, {"right": 300.0, "left": 200.0}),
+        [0.3, 0.06],
+    )
+    assert zmp_from_feet(cops, {"right": 0.0, "left": 1.0}) is None
+    assert zmp_from_feet({"right": None, "left": None}, {"right": 300.0, "left": 300.0}) is None

@@ -8,7 +8,8 @@ import math
 import sys
 from pathlib import Path
 
-SCENARIOS = ("walk",)
+from .sim.scenarios import DEFAULT_SPEED_KMH, SCENARIOS
+
 MAX_SPEED_KMH = 5.0
 
 
@@ -23,6 +24,8 @@ def _positive(name: str, value: float) -> float:
 
 
 def _check_run_args(args: argparse.Namespace) -> None:
+    if args.speed_kmh is None:
+        args.speed_kmh = DEFAULT_SPEED_KMH.get(args.scenario, 1.35)
     if args.scenario not in SCENARIOS:
         raise UsageError(
             f"unknown scenario '{args.scenario}'; choose one of: {', '.join(SCENARIOS)}"
@@ -34,27 +37,74 @@ def _check_run_args(args: argparse.Namespace) -> None:
     _positive("duration", args.duration)
     if args.duration > 3600:
         raise UsageError(f"--duration must be at most 3600 s, got {args.duration}")
-    if args.step_period is not None:
-        _positive("step-period", args.step_period)
+    if args.step_period is not None and not (
+        math.isfinite(args.step_period) and 0.2 <= args.step_period <= 3.0
+    ):
+        raise UsageError(f"--step-period must be in [0.2, 3.0] s, got {args.step_period}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
     if args.ds_ratio is not None and not 0.05 <= args.ds_ratio <= 0.6:
         raise UsageError(f"--ds-ratio must be in [0.05, 0.6], got {args.ds_ratio}")
+    if args.t_e is not None and not (math.isfinite(args.t_e) and 0.05 <= args.t_e <= 2.0):
+        raise UsageError(f"--t-e must be in [0.05, 2.0] s, got {args.t_e}")
+    if not math.isfinite(args.frame_dt) or args.frame_dt <= 0:
+        raise UsageError(f"--frame-dt must be a positive number, got {args.frame_dt}")
 
 
-def _summary(result: dict) -> str:
-    return (
-        f"{result['scenario']} at {result['speed_kmh']:.2f} km/h, seed {result['seed']}: "
-        f"{result['sim_time_s']:.2f} s simulated in {result['wall_time_s']:.1f} s "
-        f"({result['real_time_factor']:.1f}x real time); fell {result['fell']}; "
-        f"distance {result['distance_m']:.3f} m of {result['commanded_distance_m']:.3f} m "
-        f"commanded; {result['steps']} touchdowns; ZMP inside the support polygon "
-        f"{100 * result['zmp_inside_ratio']:.1f} % of ticks; suspended {result['suspended']}"
-    )
+def _fmt(value: object, unit: str = "", digits: int = 3) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}{unit}"
+    return f"{value}{unit}"
+
+
+def summary(result: dict) -> str:
+    """A short human-readable account of a run (and of its stop, if any)."""
+    lines = [
+        f"{result['scenario']} at {result['speed_kmh']:.2f} km/h, seed {result['seed']} "
+        f"({result['mode']}): {result['sim_time_s']:.2f} s simulated in "
+        f"{result['wall_time_s']:.1f} s ({result['real_time_factor']:.1f}x real time)",
+        f"  fell {result['fell']}; distance {result['distance_m']:.3f} m "
+        f"({result['commanded_distance_m']:.3f} m commanded); {result['steps']} steps; "
+        f"ZMP inside the support polygon {100 * result['zmp_inside_ratio']:.1f} % of ticks",
+    ]
+    if result["suspended"]:
+        lines += [
+            f"  suspended: trigger {result['trigger']}; disturbance at "
+            f"{_fmt(result['t_disturbance'], ' s')}, judged at {_fmt(result['t_judge'], ' s')}, "
+            f"t_s {_fmt(result['t_start'], ' s')}, at rest {_fmt(result['t_stopped'], ' s')}",
+            f"  {result['steps_after_judge']} step(s) after the judgement; stop distance "
+            f"{_fmt(result['stop_distance_m'], ' m')}; min ZMP margin "
+            f"{_fmt(result['zmp_margin_min_m'], ' m')}; eq 13 {_fmt(result['eq13_lhs_m'], ' m')} "
+            f"<= {_fmt(result['eq13_rhs_m'], ' m')}: {result['eq13_satisfied']}",
+        ]
+    else:
+        lines.append(f"  suspended False (judge: {result['trigger'] or 'no source fired'})")
+    return "\n".join(lines)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     _check_run_args(args)
-    from .loop import ClosedLoop, RunSpec
+    from dataclasses import replace
 
+    from .loop import ClosedLoop, ConfigurationError, RunSpec
+    from .params import ParameterError, settings_from_config
+    from .sim.scenarios import ScenarioError, ScenarioOptions
+
+    options = ScenarioOptions(
+        obstacle_x=args.obstacle_x,
+        obstacle_height=args.obstacle_height,
+        drop_height=args.drop_height,
+        rise_height=args.rise_height,
+        drop_x=args.drop_x,
+        stop_at=args.stop_at,
+        slip_x=args.slip_x,
+        friction=args.friction,
+        fault_at=args.fault_at,
+        fault_joint=args.fault_joint,
+        fault_fraction=args.fault_fraction,
+    )
     spec = RunSpec(
         scenario=args.scenario,
         speed_kmh=args.speed_kmh,
@@ -63,19 +113,38 @@ def cmd_run(args: argparse.Namespace) -> int:
         noise=not args.no_noise,
         step_period=args.step_period,
         ds_ratio=args.ds_ratio,
+        options=options,
     )
-    loop = ClosedLoop(spec)
+    try:
+        settings = settings_from_config(Path(args.config) if args.config else None)
+        if args.t_e is not None:
+            settings.suspension = replace(settings.suspension, t_e=args.t_e)
+        loop = ClosedLoop(spec, settings)
+    except (ScenarioError, ParameterError, ConfigurationError, ValueError) as exc:
+        # every configuration check raises a ValueError subclass naming the bad value
+        raise UsageError(str(exc)) from exc
     result = loop.run()
     if args.json:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(result, indent=2) + "\n")
+    g = loop.robot.geometry
     if args.plot:
-        from .plots import plot_walk
+        from . import plots
 
-        g = loop.robot.geometry
-        plot_walk(loop.log, result, Path(args.plot), (g.sole_half_length, g.sole_half_width))
-    print(_summary(result))
+        plot_run = getattr(plots, "plot_run", None)
+        if plot_run is not None:
+            plot_run(loop.log, result, loop.settings.judge, Path(args.plot),
+                     (g.sole_half_length, g.sole_half_width))
+        else:
+            plots.plot_walk(loop.log, result, Path(args.plot),
+                            (g.sole_half_length, g.sole_half_width))
+    if args.frames:
+        from .frames import frame_times, render_strip
+
+        times = frame_times(result, args.frame_dt, result["sim_time_s"])
+        render_strip(loop.hw.model, loop.log.qpos, loop.log.t, times, Path(args.frames))
+    print(summary(result))
     return 0
 
 
@@ -86,15 +155,37 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a scenario in one process and report the result")
-    run.add_argument("scenario", help=f"scenario name: {', '.join(SCENARIOS)}")
-    run.add_argument("--speed-kmh", type=float, default=1.35, help="walking speed, km/h")
+    run.add_argument(
+        "scenario",
+        help="; ".join(f"{name}: {text}" for name, text in SCENARIOS.items()),
+    )
+    run.add_argument("--speed-kmh", type=float, default=None,
+                     help="walking speed, km/h (default 1.35; impact: 2.8)")
     run.add_argument("--duration", type=float, default=20.0, help="simulated time, s")
     run.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     run.add_argument("--no-noise", action="store_true", help="turn sensor noise off")
     run.add_argument("--step-period", type=float, default=None, help="step period, s")
     run.add_argument("--ds-ratio", type=float, default=None, help="double-support ratio")
     run.add_argument("--json", metavar="PATH", help="write the result record here")
-    run.add_argument("--plot", metavar="PATH", help="write a Fig 6(a)-style picture here")
+    run.add_argument("--plot", metavar="PATH",
+                     help="write Fig 6(a) (and, after a stop, Fig 5 and Fig 6(b)) here")
+    run.add_argument("--frames", metavar="PATH", help="write a PNG strip of the robot here")
+    run.add_argument("--frame-dt", type=float, default=0.25, help="time between frames, s")
+    run.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
+    run.add_argument("--t-e", type=float, default=None, help="T_e of eqs 10-11, s")
+    sc = run.add_argument_group("scenario options")
+    sc.add_argument("--obstacle-x", type=float, help="obstacle: centre of the object, m")
+    sc.add_argument("--obstacle-height", type=float, default=0.01, help="obstacle: height, m")
+    sc.add_argument("--drop-height", type=float, help="impact: step down by this much, m")
+    sc.add_argument("--rise-height", type=float, help="impact: step up by this much, m (0.02)")
+    sc.add_argument("--drop-x", type=float, help="impact: where the floor level changes, m")
+    sc.add_argument("--stop-at", type=float, help="operator: stop request time, s")
+    sc.add_argument("--slip-x", type=float, help="slip: start of the low-friction patch, m")
+    sc.add_argument("--friction", type=float, default=0.05, help="slip: patch friction")
+    sc.add_argument("--fault-at", type=float, help="imu_fault / servo_fault: fault time, s")
+    sc.add_argument("--fault-joint", default="RLEG_KNEE", help="servo_fault: joint name")
+    sc.add_argument("--fault-fraction", type=float, default=0.25,
+                    help="servo_fault: remaining share of the torque limit")
     run.set_defaults(func=cmd_run)
     return parser
 

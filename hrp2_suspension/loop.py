@@ -16,8 +16,8 @@ from .core.estimation import (
     AttitudeKalmanFilter,
     KalmanConfig,
     SensorMonitor,
+    SlipObserver,
     foot_cop,
-    foot_vector_error,
 )
 from .core.fall import FallState, fall_reason, tilt_of
 from .core.gait import GaitParameters, default_gait
@@ -158,6 +158,7 @@ class ClosedLoop:
         self.judge_kalman = AttitudeKalmanFilter(s.judge_kalman)
         self.judge_kalman.reset(np.zeros(2))
         self.monitor = SensorMonitor(s.judge.stale_ticks)
+        self.slip_observer = SlipObserver(self.robot, s.pattern.dt, s.judge.slip_min_force)
         if s.suspension.strategy != "linear_deceleration":
             raise ConfigurationError(f"unknown stop strategy '{s.suspension.strategy}'")
         strategy = LinearDecelerationStop(
@@ -210,18 +211,15 @@ class ClosedLoop:
             }
         )
         forces = {side: float(wrenches[side].force[2]) for side in SIDES}
-        slip = None
-        if min(forces.values()) >= self.settings.judge.slip_min_force:
-            judged = self.suspension.judged_reference(ref)
-            slip = foot_vector_error(
-                self.robot, sensors.joint_pos, self.judge_kalman.angle, judged.body_rpy[2],
-                judged.soles,
-            )
+        judged = self.suspension.judged_reference(ref)
+        slip = self.slip_observer.update(
+            sensors.joint_pos, self.judge_kalman.angle, judged.body_rpy[2], forces
+        )
         inputs = JudgeInputs(
             t=ref.t,
             attitude=self.judge_kalman.angle.copy(),
             foot_force_z=forces,
-            foot_vector_error=slip,
+            slip_speed=slip,
             servo_error_max=float(np.max(np.abs(self.servo.error))),
             servo_saturated=bool(np.any(self.servo.saturated)),
             sensor_fault=fault,
@@ -229,7 +227,10 @@ class ClosedLoop:
         )
         out, _ = self.suspension.step(ref, inputs)
         self.reference = out
-        q_cmd = self.stabilizer.step(out, self.kalman.angle, sensors.joint_pos, wrenches)
+        # an IMU the monitor calls stale or invalid is not fed back: the stabilizer falls back to
+        # the attitude of the loaded sole from the encoders
+        attitude = None if "imu" in self.monitor.faults else self.kalman.angle
+        q_cmd = self.stabilizer.step(out, attitude, sensors.joint_pos, wrenches)
         self.servo.set_command(q_cmd)
 
     def run(self) -> dict:
@@ -269,7 +270,7 @@ class ClosedLoop:
         waist_pos, waist_rot = hw.waist_pose()
         tilt = tilt_of(waist_rot)
         reason = fall_reason(
-            FallState(waist_pos[2] - self.scenario.floor_height, self.nominal_waist, tilt, other)
+            FallState(waist_pos[2] - self.scenario.ground_height, self.nominal_waist, tilt, other)
         )
         if reason and not self.fell:
             self.fell, self.t_fall = reason, t

@@ -54,23 +54,12 @@ def test_argparse_errors_exit_2(capsys) -> None:
     assert exc.value.code == 2
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="BUG: cli only checks --step-period > 0; GaitParameters rejects values outside "
-    "[0.2, 3.0] s later with a traceback (exit 1)",
-)
 @pytest.mark.parametrize("period", ["0.1", "5"])
 def test_step_period_out_of_gait_range_exit_2(period, capsys) -> None:
     assert main(["run", "walk", "--step-period", period, "--duration", "0.1"]) == 2
     assert "--step-period" in capsys.readouterr().err
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="BUG: a negative --seed reaches numpy.random.default_rng and exits with a traceback",
-)
 def test_negative_seed_exit_2(capsys) -> None:
     assert main(["run", "walk", "--seed", "-1", "--duration", "0.1"]) == 2
     assert "--seed" in capsys.readouterr().err

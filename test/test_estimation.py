@@ -25,6 +25,12 @@ def _specific_force(roll: float, pitch: float, acc_world=(0.0, 0.0, 0.0)) -> np.
     return rot.T @ (np.asarray(acc_world) + np.array([0.0, 0.0, GRAVITY]))
 
 
+def _dither(k: int) -> np.ndarray:
+    """A 1e-12 m/s^2 wobble: a real IMU never repeats a sample bit for bit, and the filter
+    ignores one that does (a frozen sensor)."""
+    return np.array([1e-12 if k % 2 else -1e-12, 0.0, 0.0])
+
+
 def test_accel_tilt_inverts_gravity_direction() -> None:
     for roll, pitch in [(0.0, 0.0), (0.2, 0.0), (0.0, -0.3), (-0.15, 0.25)]:
         tilt = AttitudeKalmanFilter.accel_tilt(_specific_force(roll, pitch))
@@ -45,8 +51,9 @@ def test_converges_to_constant_tilt_from_accelerometer() -> None:
     np.testing.assert_allclose(kf.angle, 0.0, atol=1e-12)
     accel = _specific_force(0.1, -0.05)  # then the body is tilted
     errors = []
-    for _ in range(3000):
-        errors.append(np.max(np.abs(kf.update(np.zeros(3), accel, DT) - [0.1, -0.05])))
+    for k in range(3000):
+        angle = kf.update(np.zeros(3), accel + _dither(k), DT)
+        errors.append(np.max(np.abs(angle - [0.1, -0.05])))
     assert errors[0] > 0.04  # it does not jump: the measurement is filtered
     assert errors[300] < 0.5 * errors[0]
     assert errors[-1] < 2e-3
@@ -59,12 +66,12 @@ def test_integrates_gyro_rates() -> None:
     kf = AttitudeKalmanFilter(KalmanConfig(accel_angle_noise=1e4))
     kf.reset(np.zeros(2))
     upright = _specific_force(0.0, 0.0)
-    for _ in range(1000):  # 1 s at 0.2 rad/s about x
-        kf.update(np.array([0.2, 0.0, 0.0]), upright, DT)
+    for k in range(1000):  # 1 s at 0.2 rad/s about x
+        kf.update(np.array([0.2, 0.0, 0.0]), upright + _dither(k), DT)
     assert kf.angle[0] == pytest.approx(0.2, abs=2e-3)
     assert kf.angle[1] == pytest.approx(0.0, abs=1e-6)
-    for _ in range(500):  # then 0.5 s at -0.3 rad/s about y
-        kf.update(np.array([0.0, -0.3, 0.0]), upright, DT)
+    for k in range(500):  # then 0.5 s at -0.3 rad/s about y
+        kf.update(np.array([0.0, -0.3, 0.0]), upright + _dither(k), DT)
     assert kf.angle[1] == pytest.approx(-0.3 * 0.5 * math.cos(0.2), abs=3e-3)
 
 
@@ -86,7 +93,7 @@ def test_estimates_constant_gyro_bias() -> None:
     accel = _specific_force(0.0, 0.1)  # at rest, pitched (rates map 1:1 to Euler rates)
     errors = []
     for k in range(1, 60001):  # 60 s at rest: the bias is a slow state by design
-        kf.update(bias, accel, DT)
+        kf.update(bias, accel + _dither(k), DT)
         if k % 10000 == 0:
             errors.append(float(np.max(np.abs(kf.bias - bias[:2]) / np.abs(bias[:2]))))
     assert all(b < a for a, b in zip(errors, errors[1:], strict=False)), errors
@@ -102,9 +109,9 @@ def test_removes_commanded_body_acceleration() -> None:
     compensated, raw = AttitudeKalmanFilter(), AttitudeKalmanFilter()
     for kf in (compensated, raw):
         kf.reset(np.array([0.05, 0.08]))
-    for _ in range(3000):
-        compensated.update(np.zeros(3), accel, DT, body_acc_world=acc)
-        raw.update(np.zeros(3), accel, DT)
+    for k in range(3000):
+        compensated.update(np.zeros(3), accel + _dither(k), DT, body_acc_world=acc)
+        raw.update(np.zeros(3), accel + _dither(k), DT)
     np.testing.assert_allclose(compensated.angle, [0.05, 0.08], atol=1e-3)
     assert np.max(np.abs(raw.angle - [0.05, 0.08])) > 0.05
 
@@ -115,9 +122,9 @@ def test_removes_commanded_body_acceleration() -> None:
         ([np.nan, 0.0, 0.0], [0.0, 0.0, 9.81], DT),
         ([0.0, 0.0, 0.0], [0.0, np.inf, 9.81], DT),
         ([0.0, 0.0, 0.0], [0.0, 0.0, np.nan], DT),
-        ([0.0, 0.0, 0.0], [0.0, 0.0, 9.81], 0.0),
-        ([0.0, 0.0, 0.0], [0.0, 0.0, 9.81], -DT),
-        ([0.0, 0.0, 0.0], [0.0, 0.0, 9.81], math.nan),
+        ([0.01, 0.0, 0.0], [0.0, 0.0, 9.81], 0.0),
+        ([0.01, 0.0, 0.0], [0.0, 0.0, 9.81], -DT),
+        ([0.01, 0.0, 0.0], [0.0, 0.0, 9.81], math.nan),
     ],
 )
 def test_rejects_bad_input(gyro, accel, dt) -> None:
@@ -130,6 +137,27 @@ def test_rejects_bad_input(gyro, accel, dt) -> None:
     np.testing.assert_array_equal(kf.angle, before[0])
     np.testing.assert_array_equal(kf.bias, before[1])
     assert issubclass(EstimationError, ValueError)
+
+
+def test_repeated_sample_is_ignored() -> None:
+    kf = AttitudeKalmanFilter()
+    gyro, accel = np.array([0.3, 0.0, 0.0]), _specific_force(0.05, 0.0)
+    kf.update(gyro, accel, DT)
+    angle = kf.update(gyro, accel + _dither(1), DT)
+    # a frozen sensor repeating the last sample bit for bit does not move the estimate
+    for _ in range(100):
+        np.testing.assert_array_equal(kf.update(gyro, accel + _dither(1), DT), angle)
+    assert kf.repeated == 100
+    assert kf.update(gyro, accel, DT)[0] > angle[0]  # a new sample is integrated again
+
+
+@pytest.mark.parametrize("dt", [0.0, -DT, math.nan])
+def test_rejects_bad_dt_even_for_repeated_sample(dt) -> None:
+    kf = AttitudeKalmanFilter()
+    sample = (np.zeros(3), _specific_force(0.0, 0.0))
+    kf.update(*sample, DT)
+    with pytest.raises(EstimationError):
+        kf.update(*sample, dt)
 
 
 def _wrench_of_point_force(force: np.ndarray, cop: np.ndarray, depth: float):

@@ -192,21 +192,11 @@ def test_standing_phase_covers_preview_horizons(speed_kmh: float) -> None:
     assert not np.allclose(plan.zmp_at(first_lift), plan.zmp_at(0.0))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: GaitParameters.stand_time defaults to 2.0 s but the default PatternConfig "
-    "needs 1.6 + 0.8 = 2.4 s of standing; default-constructed gaits are rejected",
-)
 def test_default_stand_time_covers_default_horizons() -> None:
     cfg = PatternConfig()
     assert GaitParameters(0.375, 0.8, 0.1875).stand_time >= cfg.preview_time + cfg.second_stage_time
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: the ZMP reference jumps by zmp_offset_x / 2 (7.5 mm) when the final step ends: "
-    "the final ramp aims at the offset midpoint, the standing phase uses the plain midpoint",
-)
 def test_zmp_reference_continuous_at_end_of_walk() -> None:
     p = _params(1.35)
     plan = GaitPlan(p)

@@ -286,12 +286,6 @@ def test_servo_config_rejects(kwargs) -> None:
     assert issubclass(ServoError, ValueError)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ZeroDivisionError,
-    reason="BUG: ServoConfig divides command_period by dt before checking dt > 0, so dt = 0 "
-    "raises ZeroDivisionError instead of ServoError",
-)
 def test_servo_config_rejects_zero_dt() -> None:
     with pytest.raises(ServoError):
         _config(dt=0.0)

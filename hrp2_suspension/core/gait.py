@@ -36,7 +36,7 @@ class GaitParameters:
     step_height: float = 0.04
     swing_margin: float = 0.1  # share of the swing at each end with no horizontal motion
     zmp_offset_x: float = -0.015  # ZMP reference ahead of the sole centre on one foot, m
-    stand_time: float = 2.0
+    stand_time: float = 3.0  # >= both preview horizons of the default PatternConfig
     walk_until: float = math.inf
 
     def __post_init__(self) -> None:
@@ -176,9 +176,10 @@ class GaitPlan:
             s = (t - (step.t_lift - self.params.t_ds)) / self.params.t_ds
             return p_prev + s * (p_support - p_prev)
         if i == len(self.steps) - 1 and t >= step.t_lift:
-            # final step: ramp towards the midpoint of the closed feet during its swing
+            # final step: ramp towards the midpoint of the closed feet during its swing (the
+            # standing reference after the walk, without the single-support offset)
             s = (t - step.t_lift) / (step.t_land - step.t_lift)
-            mid = 0.5 * (p_support + step.position[:2])
+            mid = 0.5 * (feet[support][:2] + step.position[:2])
             return p_support + min(max(s - 0.5, 0.0) * 2.0, 1.0) * (mid - p_support)
         return p_support.copy()
 

@@ -38,11 +38,11 @@ class JudgeConfig:
     posture_count_max: int = 4  # count_phi_max (eq 3-2): 20 ms held
     impact_threshold: float = 800.0  # N, vertical force on either foot (weight: 569 N)
     impact_count_max: int = 1
-    slip_threshold: float = 0.04  # m, drift of the measured foot-to-foot vector from the ref
+    slip_threshold: float = 0.1  # m/s, relative speed of the two loaded soles (slip observer)
     slip_count_max: int = 4
     slip_min_force: float = 100.0  # N, both feet must carry this for the slip observer
     servo_error_threshold: float = 0.15  # rad, tracking error of any joint
-    servo_count_max: int = 10  # ticks of saturation or excessive tracking error
+    servo_count_max: int = 4  # ticks of saturation or excessive tracking error
     stale_ticks: int = 4  # no new (or bit-identical) IMU/F-T sample for this many ticks
     sensor_count_max: int = 2
     aflag_margin: float = 0.01  # epsilon of eq 8, m
@@ -73,7 +73,7 @@ class JudgeInputs:
     t: float
     attitude: np.ndarray  # estimated body (roll, pitch), rad (Kalman filter)
     foot_force_z: dict[str, float]  # measured vertical force per foot, N
-    foot_vector_error: float | None  # slip observer: |measured - reference| foot-to-foot, m
+    slip_speed: float | None  # slip observer: relative speed of the loaded soles, m/s
     servo_error_max: float  # max |q_cmd - q| over the joints, rad
     servo_saturated: bool  # any joint at its torque limit
     sensor_fault: bool  # non-finite or stale sensor data seen this tick
@@ -141,7 +141,7 @@ class JudgeOfSuspension:
         c = self.config
         phi_err = posture_error(ref.body_rpy, inputs.attitude)
         force = max(inputs.foot_force_z.values())
-        slip = inputs.foot_vector_error
+        slip = inputs.slip_speed
         return {
             Source.POSTURE: (phi_err >= c.posture_threshold, phi_err),  # eq 2
             Source.IMPACT: (force >= c.impact_threshold, force),

@@ -28,8 +28,10 @@ class ServoConfig:
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != (N_JOINTS,) or not np.all(np.isfinite(value)) or np.any(value < 0):
                 raise ServoError(f"servo {name} needs {N_JOINTS} finite non-negative values")
+        if not (self.dt > 0 and self.command_period > 0):
+            raise ServoError(f"servo dt {self.dt} s and command_period must be > 0")
         ratio = self.command_period / self.dt
-        if self.dt <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ServoError(
                 f"command_period {self.command_period} s is not a whole multiple of the servo "
                 f"period {self.dt} s"

@@ -19,7 +19,7 @@ import numpy as np
 
 from .estimation import foot_cop
 from .geometry import clip_to_polygon, convex_hull, inside_rectangle, sole_corners
-from .robot import SIDES, RobotModel, rot_x, rot_y, rpy_to_matrix
+from .robot import SIDES, RobotModel, matrix_to_rpy, rot_x, rot_y, rpy_to_matrix
 from .types import FootWrench, References
 
 
@@ -58,6 +58,19 @@ class Stabilizer:
         self.act_com = np.zeros(3)
         self.act_zmp: np.ndarray | None = None
         self.zmp_cmd = np.zeros(2)
+        self.attitude_used = np.zeros(2)
+
+    def kinematic_attitude(
+        self, ref: References, joints: np.ndarray, wrenches: dict[str, FootWrench]
+    ) -> np.ndarray:
+        """Body (roll, pitch) from the encoders alone: R_body = R_sole (R_sole in body)^T for the
+        more loaded sole, taken flat on the floor with its reference yaw."""
+        side = max(SIDES, key=lambda s: float(wrenches[s].force[2]))
+        robot = self.robot
+        robot.forward(robot.configuration(np.zeros(3), np.eye(3), joints))
+        _, sole_in_body = robot.sole_pose(side)
+        body = rpy_to_matrix(np.array([0.0, 0.0, ref.sole_rpy[side][2]])) @ sole_in_body.T
+        return matrix_to_rpy(body)[:2]
 
     def _clip_to_support(self, p: np.ndarray, ref: References, inset: float) -> np.ndarray:
         """p clipped into the reference support polygon (inset): the support sole in single
@@ -79,14 +92,21 @@ class Stabilizer:
     def step(
         self,
         ref: References,
-        attitude: np.ndarray,
+        attitude: np.ndarray | None,
         joints: np.ndarray,
         wrenches: dict[str, FootWrench],
     ) -> np.ndarray:
-        """Joint command (12, rad) from references, body (roll, pitch), encoders and F/T."""
+        """Joint command (12, rad) from references, body (roll, pitch), encoders and F/T.
+
+        ``attitude`` None means the IMU is not to be trusted (stale or invalid): the body
+        attitude is then taken from the encoders, assuming the more loaded sole is flat.
+        """
         c = self.config
         robot = self.robot
         dt = c.dt
+        if attitude is None:
+            attitude = self.kinematic_attitude(ref, joints, wrenches)
+        self.attitude_used = np.asarray(attitude, dtype=float)[:2].copy()
         # --- actual CoM and feet in the frame of the reference support ----------------------
         body_rot = rpy_to_matrix(np.array([attitude[0], attitude[1], ref.body_rpy[2]]))
         q = robot.configuration(np.zeros(3), body_rot, joints)

@@ -42,10 +42,10 @@ class ScenarioOptions:
     drop_x: float | None = None  # m, where the floor level changes
     stop_at: float | None = None  # s, operator request
     slip_x: float | None = None  # m, start of the low-friction patch
-    friction: float = 0.15  # friction coefficient of the patch
+    friction: float = 0.05  # friction coefficient of the patch
     fault_at: float | None = None  # s
     fault_joint: str = "RLEG_KNEE"
-    fault_fraction: float = 0.15  # remaining share of the joint's torque limit
+    fault_fraction: float = 0.25  # remaining share of the joint torque limit
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,8 @@ class ScenarioSetup:
 
     name: str
     terrain: tuple[TerrainBox, ...] = ()
-    floor_height: float = 0.0
+    floor_height: float = 0.0  # height of the floor plane, m
+    ground_height: float = 0.0  # the lowest walking surface, m (for the fall check)
     events: list[Event] = field(default_factory=list)
     # geoms whose first contact with a sole marks the disturbance onset
     disturbance_geoms: tuple[str, ...] = ()
@@ -142,6 +143,7 @@ def build_scenario(
                            rgba=(0.55, 0.6, 0.65, 1.0)),
             )
             setup.floor_height = -o.drop_height
+            setup.ground_height = -o.drop_height
             setup.disturbance_geoms = ("floor",)
         else:
             setup.terrain = (
@@ -156,10 +158,15 @@ def build_scenario(
         x = steps[2].position[0] - 0.13 if o.slip_x is None else o.slip_x
         if not math.isfinite(x) or x < 0.15:
             raise ScenarioError(f"--slip-x must be ahead of the start feet (>= 0.15 m), got {x}")
+        # two floor slabs flush at z = 0 (the plane lies below them, so no contact ever
+        # mixes the two frictions): normal floor up to x, the slippery patch beyond
         setup.terrain = (
-            TerrainBox("slip_patch", (x + 5.0, 0.0, 0.0005), (5.0, 1.0, 0.0005),
+            TerrainBox("floor_before", ((x - 3.0) / 2, 0.0, -0.025), ((x + 3.0) / 2, 1.0, 0.025),
+                       rgba=(0.55, 0.6, 0.65, 1.0)),
+            TerrainBox("slip_patch", (x + 10.0, 0.0, -0.025), (10.0, 1.0, 0.025),
                        friction=o.friction, rgba=(0.6, 0.8, 1.0, 1.0)),
         )
+        setup.floor_height = -0.05
         setup.disturbance_geoms = ("slip_patch",)
     elif name == "operator":
         t = o.stop_at if o.stop_at is not None else walk_start + 2.3

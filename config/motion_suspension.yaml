@@ -1,8 +1,9 @@
-# Motion Suspension System. Placeholder: the Judge of Suspension parameters come later.
-# Every parameter at its code default; hrp2_suspension.params checks names, types and ranges.
+# Motion Suspension System: Judge of Suspension (eqs 1-9) and Suspension Motion Generator
+# (eqs 10-13). Every parameter at its code default; hrp2_suspension.params checks names, types
+# and ranges.
 motion_suspension:
   ros__parameters:
-    # control period, s (= pattern_generator.dt); (0.0, 0.1]; read-only
+    # control period, s (= pattern_generator.dt); > 0.0, <= 0.1, read-only
     dt: 0.005
     kalman:
       # Kalman: white-noise std of the gyro, rad/s; >= 0.0
@@ -10,4 +11,38 @@ motion_suspension:
       # Kalman: gyro-bias random walk, rad/s per sqrt(s); >= 0.0
       bias_walk: 1.0e-05
       # Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad; > 0.0
-      accel_angle_noise: 0.03
+      accel_angle_noise: 0.3
+    judge:
+      # phi_threshold of eq 2: body-posture error that sets Eflag_phi, rad; > 0.0
+      posture_threshold: 0.035
+      # count_phi_max of eq 3: 5 ms ticks of posture error to latch Jflag; >= 1, <= 100000
+      posture_count_max: 4
+      # vertical force on either foot that counts as an impact, N; > 0.0
+      impact_threshold: 800.0
+      # count_max of the impact source, ticks; >= 1, <= 100000
+      impact_count_max: 1
+      # slip observer: relative speed of the two loaded soles, m/s; > 0.0
+      slip_threshold: 0.1
+      # count_max of the slip source, ticks; >= 1, <= 100000
+      slip_count_max: 4
+      # slip observer: both feet must carry at least this, N; > 0.0
+      slip_min_force: 100.0
+      # servo tracking error of any joint that counts as an error, rad; > 0.0
+      servo_error_threshold: 0.15
+      # count_max of the servo source (saturation or tracking error), ticks; >= 1, <= 100000
+      servo_count_max: 4
+      # no new or bit-identical IMU/F-T/encoder sample for this many ticks = stale; >= 1, <= 100000
+      stale_ticks: 4
+      # count_max of the invalid/stale sensor source, ticks; >= 1, <= 100000
+      sensor_count_max: 2
+      # epsilon of eq 8: margin on |distance to right foot - to left foot|, m; > 0.0
+      aflag_margin: 0.01
+      # equal foot heights of eq 8 within this, m; > 0.0
+      foot_height_tolerance: 0.0001
+    suspension:
+      # T_e of eqs 10-11: time to bring the body to rest, s; > 0.0, <= 5.0
+      t_e: 0.3
+      # alpha of eq 13: about half the foot length, m; >= 0.0, <= 0.5
+      alpha: 0.12
+      # stop strategy: linear_deceleration; read-only
+      strategy: linear_deceleration

@@ -27,7 +27,7 @@ from .core.pattern import PatternConfig, PatternGenerator
 from .core.robot import SIDES, RobotModel
 from .core.servo import JointServo, ServoConfig
 from .core.stabilizer import Stabilizer, StabilizerConfig
-from .core.suspension import LinearDecelerationStop, MotionSuspensionSystem
+from .core.suspension import LinearDecelerationStop, MotionSuspensionSystem, SuspensionConfig
 from .core.types import References
 from .sim.hardware import MujocoRobot, SensorNoise, SensorReading
 from .sim.scenarios import ScenarioOptions, build_scenario
@@ -35,15 +35,6 @@ from .sim.scenarios import ScenarioOptions, build_scenario
 
 class ConfigurationError(ValueError):
     """Settings that cannot run (bad values, periods that do not divide)."""
-
-
-@dataclass(frozen=True)
-class SuspensionConfig:
-    """Suspension Motion Generator settings (eqs 10-13)."""
-
-    t_e: float = 0.3  # T_e, s: time to bring the body to rest
-    alpha: float = 0.12  # alpha of eq 13, m: about half the foot length
-    strategy: str = "linear_deceleration"
 
 
 @dataclass

@@ -32,10 +32,12 @@ import yaml
 
 from .core.estimation import KalmanConfig
 from .core.gait import GaitParameters
+from .core.judge import JudgeConfig
 from .core.pattern import PatternConfig
 from .core.robot import JOINT_NAMES, N_JOINTS, model_path
 from .core.servo import ServoConfig
 from .core.stabilizer import StabilizerConfig
+from .core.suspension import STRATEGIES, SuspensionConfig
 from .sim.hardware import SensorNoise
 
 if TYPE_CHECKING:
@@ -175,6 +177,8 @@ def _describe(value: Any) -> str:
 _PATTERN = PatternConfig()
 _STAB = StabilizerConfig()
 _KALMAN = KalmanConfig()
+# the judge's own filter trusts the gyro longer (walking accelerations are not posture errors)
+_JUDGE_KALMAN = KalmanConfig(accel_angle_noise=0.3)
 _SERVO = ServoConfig.nominal()
 _NOISE = SensorNoise()
 _GAIT = {f.name: f.default for f in dataclasses.fields(GaitParameters)}
@@ -184,27 +188,27 @@ def _floats(values: tuple[Any, ...]) -> tuple[float, ...]:
     return tuple(float(v) for v in values)
 
 
-def _kalman_params() -> tuple[ParamSpec, ...]:
-    """The attitude filter's noise model (equal in stabilizer and motion_suspension)."""
+def _kalman_params(k: KalmanConfig = _KALMAN) -> tuple[ParamSpec, ...]:
+    """An attitude filter's noise model (the stabilizer's and the judge's own)."""
     return (
         ParamSpec(
             "kalman.gyro_noise",
             "float",
-            _KALMAN.gyro_noise,
+            k.gyro_noise,
             "Kalman: white-noise std of the gyro, rad/s",
             minimum=0.0,
         ),
         ParamSpec(
             "kalman.bias_walk",
             "float",
-            _KALMAN.bias_walk,
+            k.bias_walk,
             "Kalman: gyro-bias random walk, rad/s per sqrt(s)",
             minimum=0.0,
         ),
         ParamSpec(
             "kalman.accel_angle_noise",
             "float",
-            _KALMAN.accel_angle_noise,
+            k.accel_angle_noise,
             "Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad",
             minimum=0.0,
             exclusive_minimum=True,
@@ -363,9 +367,49 @@ _SERVO_PARAMS: tuple[ParamSpec, ...] = (
               minimum=0.0, maximum=0.1, read_only=True, exclusive_minimum=True),
 )
 
+_JUDGE_TEXT = {
+    "posture_threshold": "phi_threshold of eq 2: body-posture error that sets Eflag_phi, rad",
+    "posture_count_max": "count_phi_max of eq 3: 5 ms ticks of posture error to latch Jflag",
+    "impact_threshold": "vertical force on either foot that counts as an impact, N",
+    "impact_count_max": "count_max of the impact source, ticks",
+    "slip_threshold": "slip observer: relative speed of the two loaded soles, m/s",
+    "slip_count_max": "count_max of the slip source, ticks",
+    "slip_min_force": "slip observer: both feet must carry at least this, N",
+    "servo_error_threshold": "servo tracking error of any joint that counts as an error, rad",
+    "servo_count_max": "count_max of the servo source (saturation or tracking error), ticks",
+    "stale_ticks": "no new or bit-identical IMU/F-T/encoder sample for this many ticks = stale",
+    "sensor_count_max": "count_max of the invalid/stale sensor source, ticks",
+    "aflag_margin": "epsilon of eq 8: margin on |distance to right foot - to left foot|, m",
+    "foot_height_tolerance": "equal foot heights of eq 8 within this, m",
+}
+
+
+def _judge_params() -> tuple[ParamSpec, ...]:
+    judge = JudgeConfig()
+    specs = []
+    for f in dataclasses.fields(JudgeConfig):
+        value = getattr(judge, f.name)
+        if isinstance(value, int):
+            specs.append(ParamSpec(f"judge.{f.name}", "int", value, _JUDGE_TEXT[f.name],
+                                   minimum=1, maximum=100000))
+        else:
+            specs.append(ParamSpec(f"judge.{f.name}", "float", float(value),
+                                   _JUDGE_TEXT[f.name], minimum=0.0, exclusive_minimum=True))
+    return tuple(specs)
+
+
+_SUSP = SuspensionConfig()
 _SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
     _control_dt(_PATTERN.dt, "control period, s (= pattern_generator.dt)"),
-    *_kalman_params(),
+    *_kalman_params(_JUDGE_KALMAN),
+    *_judge_params(),
+    ParamSpec("suspension.t_e", "float", _SUSP.t_e,
+              "T_e of eqs 10-11: time to bring the body to rest, s", minimum=0.0, maximum=5.0,
+              exclusive_minimum=True),
+    ParamSpec("suspension.alpha", "float", _SUSP.alpha,
+              "alpha of eq 13: about half the foot length, m", minimum=0.0, maximum=0.5),
+    ParamSpec("suspension.strategy", "str", _SUSP.strategy,
+              f"stop strategy: {', '.join(STRATEGIES)}", read_only=True),
 )
 
 NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
@@ -547,19 +591,6 @@ def check_periods(params: Mapping[str, Mapping[str, Any]]) -> None:
             )
 
 
-def _check_kalman(params: Mapping[str, Mapping[str, Any]]) -> None:
-    """Both attitude filters must agree: the one-process loop runs one for both nodes."""
-    for name in _specs("stabilizer"):
-        if not name.startswith("kalman."):
-            continue
-        a, b = params["stabilizer"][name], params["motion_suspension"][name]
-        if a != b:
-            raise ParameterError(
-                f"motion_suspension.{name}: {b} differs from stabilizer.{name} {a} (the "
-                "one-process loop runs one attitude filter for both nodes)"
-            )
-
-
 # ------------------------------------------------------------------------------ YAML
 class _Loader(yaml.SafeLoader):
     """SafeLoader that also reads ``1e-6`` as a float (YAML 1.2 / rcl do; PyYAML does not)."""
@@ -682,7 +713,6 @@ def load_config(
         for node in NODES
     }
     check_periods(params)
-    _check_kalman(params)
     return params
 
 
@@ -721,6 +751,12 @@ def settings_from_config(
         servo=_build("joint_servo", ServoConfig, _subset(p["joint_servo"], ServoConfig)),
         kalman=_build("stabilizer", KalmanConfig,
                       _subset(p["stabilizer"], KalmanConfig, "kalman.")),
+        judge=_build("motion_suspension", JudgeConfig,
+                     _subset(p["motion_suspension"], JudgeConfig, "judge.")),
+        judge_kalman=_build("motion_suspension", KalmanConfig,
+                            _subset(p["motion_suspension"], KalmanConfig, "kalman.")),
+        suspension=_build("motion_suspension", SuspensionConfig,
+                          _subset(p["motion_suspension"], SuspensionConfig, "suspension.")),
         physics_dt=p["mujoco_bridge"]["timestep"],
     )
 

@@ -243,9 +243,25 @@ def test_period_mismatch_in_yaml(tmp_path: Path) -> None:
         P.settings_from_config(tmp_path)
 
 
-def test_kalman_must_agree() -> None:
-    with pytest.raises(ParameterError, match="^motion_suspension.kalman.bias_walk:"):
-        P.settings_from_config(overrides={"stabilizer": {"kalman.bias_walk": 1e-4}})
+def test_judge_and_suspension_parameters_reach_settings() -> None:
+    s = P.settings_from_config(
+        overrides={
+            "motion_suspension": {
+                "judge.posture_threshold": 0.05,
+                "suspension.t_e": 0.4,
+                "kalman.accel_angle_noise": 0.2,
+            }
+        }
+    )
+    assert s.judge.posture_threshold == 0.05
+    assert s.suspension.t_e == 0.4
+    assert s.judge_kalman.accel_angle_noise == 0.2
+    assert s.kalman.accel_angle_noise != 0.2  # the stabilizer's filter is its own
+
+
+def test_bad_judge_value_names_the_parameter() -> None:
+    with pytest.raises(ParameterError, match="^motion_suspension.judge.posture_count_max:"):
+        P.settings_from_config(overrides={"motion_suspension": {"judge.posture_count_max": 0}})
 
 
 @pytest.mark.parametrize(

@@ -24,6 +24,25 @@ from .judge import JudgeInputs, JudgeOfSuspension, JudgeState
 from .robot import GRAVITY, SIDES, RobotModel, rpy_to_matrix
 from .types import References
 
+STRATEGIES = ("linear_deceleration",)
+
+
+@dataclass(frozen=True)
+class SuspensionConfig:
+    """Suspension Motion Generator settings (eqs 10-13)."""
+
+    t_e: float = 0.3  # T_e, s: time to bring the body to rest
+    alpha: float = 0.12  # alpha of eq 13, m: about half the foot length
+    strategy: str = "linear_deceleration"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.t_e) and 0.0 < self.t_e <= 5.0):
+            raise ValueError(f"t_e must be in (0, 5] s, got {self.t_e}")
+        if not (math.isfinite(self.alpha) and self.alpha >= 0.0):
+            raise ValueError(f"alpha must be >= 0 m, got {self.alpha}")
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"unknown stop strategy '{self.strategy}' ({', '.join(STRATEGIES)})")
+
 
 class SuspensionState(StrEnum):
     """Lifecycle of the Motion Suspension System (published on motion_suspension/status)."""

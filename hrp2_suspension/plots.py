@@ -29,7 +29,7 @@ from .core.judge import JudgeConfig, Source  # noqa: E402
 DPI = 110
 FIGSIZE_WALK = (13.0, 8.0)
 FIGSIZE_JUDGEMENT = (10.0, 9.0)
-FIGSIZE_STOP = (11.0, 6.5)
+FIGSIZE_STOP = (11.0, 5.8)
 FIGSIZE_RUN = (16.0, 12.0)
 
 SIDE_COLOR = {"right": "tab:red", "left": "tab:blue"}
@@ -45,6 +45,8 @@ EVENTS = (
 EVENT_COLOR = {key: color for key, _, color in EVENTS}
 # what the state of the suspension system looks like behind the time charts
 STATE_SHADE = {"judged": "#ffd27f", "suspending": "#c9a3e6", "stopped": "#a8dba8"}
+STATE_LABEL = {"judged": "judged (waiting for Aflag)", "suspending": "suspending (eqs 10-12)",
+               "stopped": "stopped (t >= t_s + T_e)"}
 
 # Fig 5 per source: value axis label, JudgeConfig threshold field, flag subscript
 _SOURCE_PLOT = {
@@ -110,20 +112,37 @@ def _draw_events(axes, events, label_ax=None, window=None) -> None:
         return
     lo, hi = window if window is not None else label_ax.get_xlim()
     span = max(hi - lo, 1e-9)
+    # a bold 8.5 pt character is about 0.62 em wide; the layout may shrink the axes a little
+    char = 0.62 * 8.5 * label_ax.figure.dpi / 72.0 / max(0.85 * label_ax.bbox.width, 1.0)
     trans = blended_transform_factory(label_ax.transData, label_ax.transAxes)
-    rows: list[float] = []  # right edge (axes fraction) of the last label in each row
+    rows: list[list[tuple[float, float]]] = []  # occupied (left, right) axes fractions per row
     for t, label, color in events:
         if not lo <= t <= hi:
             continue
         x = (t - lo) / span
-        width = 0.012 * len(label) + 0.02
-        row = next((r for r, edge in enumerate(rows) if x - width / 2 > edge), None)
-        if row is None:
-            rows.append(0.0)
-            row = len(rows) - 1
-        rows[row] = x + width / 2
-        label_ax.text(t, 1.03 + 0.16 * row, label, transform=trans, ha="center", va="bottom",
-                      fontsize=8.5, color=color, fontweight="bold", clip_on=False)
+        width = char * (len(label) + 1)
+        # to the left of its line, to the right, or centred on it: the first that fits
+        spans = {"right": (x - width, x + 0.004), "left": (x - 0.004, x + width),
+                 "center": (x - width / 2, x + width / 2)}
+        placed = None
+        for row, taken in enumerate([*rows, []]):
+            for ha, (a, b) in spans.items():
+                if a < -0.02 or b > 1.02:
+                    continue
+                if all(b <= ta or a >= tb for ta, tb in taken):
+                    placed = row, ha, (a, b)
+                    break
+            if placed:
+                break
+        if placed is None:  # too long for the axes: centre it in a new row
+            placed = len(rows), "center", spans["center"]
+        row, ha, extent = placed
+        if row == len(rows):
+            rows.append([])
+        rows[row].append(extent)
+        label_ax.annotate(label, xy=(t, 1.0), xycoords=trans, xytext=(0, 3 + 12 * row),
+                          textcoords="offset points", ha=ha, va="bottom", fontsize=8.5,
+                          color=color, fontweight="bold", annotation_clip=False)
 
 
 def _state_spans(t: np.ndarray, states: list[str], lo: float, hi: float):
@@ -147,8 +166,8 @@ def _shade_states(axes, t, states, lo, hi) -> list[Patch]:
         if color is None:
             continue
         for ax in axes:
-            ax.axvspan(a, b, color=color, alpha=0.3, lw=0, zorder=0)
-        seen.setdefault(state, Patch(color=color, alpha=0.5, label=state))
+            ax.axvspan(a, b, color=color, alpha=0.2, lw=0, zorder=0)
+        seen.setdefault(state, Patch(color=color, alpha=0.4, label=STATE_LABEL[state]))
     return list(seen.values())
 
 
@@ -178,6 +197,9 @@ def _draw_walk(top, ax_x, ax_y, log, result: dict, sole_half: tuple[float, float
     com = np.asarray(log.com)
     zmp_ref = np.asarray(log.zmp_ref)
     zmp = np.asarray(log.zmp)
+    if log.soles:  # the feet the robot starts on (no touchdown of their own)
+        for side, pos in log.soles[0].items():
+            _footprint(top, pos, sole_half, side, lw=0.8, ls="--")
     for _, side, pos in _touchdowns(log):
         _footprint(top, pos, sole_half, side)
     top.plot(zmp_ref[:, 0], zmp_ref[:, 1], "k-", lw=1.4, label="ZMP reference")
@@ -194,10 +216,14 @@ def _draw_walk(top, ax_x, ax_y, log, result: dict, sole_half: tuple[float, float
             handles.append(top.plot(com[i, 0], com[i, 1], marker, color=EVENT_COLOR[key],
                                     ms=11 if marker == "*" else 7, mec="k", mew=0.6, ls="none",
                                     label=label, zorder=5)[0])
-    top.set_aspect("equal", adjustable="box")
+    handles.append(Line2D([], [], color="gray", lw=0.8, ls="--", label="start feet"))
+    top.set_aspect("equal", adjustable="datalim")
+    top.margins(0.02, 0.08)
     top.set_xlabel("x [m]")
     top.set_ylabel("y [m]")
-    top.legend(handles=handles, loc="upper left", fontsize=8, ncol=4, framealpha=0.9)
+    top.grid(alpha=0.25)
+    top.legend(handles=handles, loc="center left", bbox_to_anchor=(1.005, 0.5), fontsize=8,
+               framealpha=0.9)
     title = (
         f"Fig 6(a) walk: {result['scenario']} {result['speed_kmh']:.2f} km/h, seed "
         f"{result['seed']}: distance {result['distance_m']:.2f} m, ZMP inside "
@@ -206,9 +232,6 @@ def _draw_walk(top, ax_x, ax_y, log, result: dict, sole_half: tuple[float, float
     if result.get("suspended"):
         title += f"; suspended by {result.get('trigger')} at t_s = {_fmt(result.get('t_start'))}"
     top.set_title(title, fontsize=10)
-    # leave room under the legend so it does not sit on the footprints
-    ylo, yhi = top.get_ylim()
-    top.set_ylim(ylo, yhi + 0.6 * (yhi - ylo))
     events = _events(result)
     for axis, name, ax in ((0, "x", ax_x), (1, "y", ax_y)):
         ax.plot(t, zmp_ref[:, axis], "k-", lw=1.2, label="ZMP reference")
@@ -280,7 +303,7 @@ def _draw_judgement(axes, log, result: dict, judge_config: JudgeConfig) -> str:
 
     def flag(ax, series, color, label) -> None:
         y = np.asarray(series, dtype=float)[view]
-        ax.fill_between(tv, 0, y, step="post", color=color, alpha=0.25, lw=0)
+        ax.fill_between(tv, 0, y, step="post", color=color, alpha=0.2, lw=0)
         ax.plot(tv, y, drawstyle="steps-post", color=color, lw=1.5)
         ax.set_ylim(-0.15, 1.3)
         ax.set_yticks([0, 1])
@@ -359,12 +382,15 @@ def _draw_stop(ax, legend_ax, text_ax, log, result: dict,
     points = [com[i0:i1, :2], zmp_ref[i0:i1, :2]]
 
     tds = _touchdowns(log)
-    before = [td for td in tds if td[0] <= t_ref + 1e-9][-3:]
+    # the start feet count as footprints too when the stop comes within the first steps
+    start = [(float(t[0]), side, np.asarray(pos)) for side, pos in log.soles[0].items()]
+    before = (start + [td for td in tds if td[0] <= t_ref + 1e-9])[-3:]
     after = [td for td in tds if td[0] > t_ref + 1e-9]
     for td_t, side, pos in before:
         _footprint(ax, pos, sole_half, side, lw=1.0)
         ax.text(pos[0] - sole_half[0] + 0.005, pos[1] + (-1 if side == "right" else 1)
-                * (sole_half[1] + 0.004), f"{side[0].upper()} landed {td_t:.2f} s",
+                * (sole_half[1] + 0.004),
+                f"{side[0].upper()} " + ("start" if td_t <= t[0] else f"landed {td_t:.2f} s"),
                 ha="left", va="top" if side == "right" else "bottom", fontsize=7.5,
                 color=SIDE_COLOR[side])
         points.append(sole_corners(pos, 0.0, *sole_half))
@@ -391,13 +417,14 @@ def _draw_stop(ax, legend_ax, text_ax, log, result: dict,
     a, b = c_r - 0.06 * u, c_l + 0.06 * u
     ax.annotate("", xy=b, xytext=a, arrowprops={"arrowstyle": "->", "color": "dimgray",
                                                 "lw": 1.2, "ls": "-."}, zorder=4)
-    ax.text(*(b + 0.01 * u), "y'", fontsize=12, color="dimgray", ha="center", va="bottom",
-            fontweight="bold")
+    label_box = {"boxstyle": "round,pad=0.1", "facecolor": "white", "alpha": 0.7, "lw": 0}
+    ax.text(*(b + 0.012 * u), "y'", fontsize=12, color="dimgray", ha="center", va="bottom",
+            fontweight="bold", bbox=label_box, zorder=7)
     tip = mid + 0.1 * n
     ax.annotate("", xy=tip, xytext=mid, arrowprops={"arrowstyle": "->", "color": "dimgray",
                                                     "lw": 1.2}, zorder=4)
     ax.text(*(tip + 0.012 * n), "x'", fontsize=12, color="dimgray", ha="left", va="center",
-            fontweight="bold")
+            fontweight="bold", bbox=label_box, zorder=7)
     points.append(np.array([a, b, tip]))
 
     seg = slice(i0, i1)
@@ -414,12 +441,12 @@ def _draw_stop(ax, legend_ax, text_ax, log, result: dict,
                     label=f"CoM at {label} ({t[i]:.2f} s)", zorder=6)
     pts = np.vstack([p for p in points if len(p)])
     pts = pts[np.all(np.isfinite(pts), axis=1)]
-    pad = 0.03
-    xlim = (float(pts[:, 0].min()) - pad, float(pts[:, 0].max()) + pad)
-    ylim = (float(pts[:, 1].min()) - pad, float(pts[:, 1].max()) + pad)
-    ax.set_xlim(*xlim)
-    ax.set_ylim(*ylim)
-    ax.set_aspect("equal", adjustable="box")
+    # the view: everything drawn, autoscaled (equal aspect fills the axes with floor)
+    ax.update_datalim(pts)
+    ax.margins(0.04)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    xlim, ylim = ax.get_xlim(), ax.get_ylim()
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(alpha=0.25)
@@ -447,7 +474,7 @@ def _stop_text(result: dict) -> str:
     if lhs is None or rhs is None:
         eq = "eq 13      n/a (not suspended)"
     else:
-        eq = f"eq 13      {lhs:.3f} {'<=' if sat else '> '} {rhs:.3f} m: " + (
+        eq = f"eq 13      {lhs:.3f} {'<=' if sat else '>'} {rhs:.3f} m: " + (
             "holds" if sat else "VIOLATED")
     v_y = result.get("eq13_v_y_mps")
     margin = result.get("zmp_margin_min_m")
@@ -464,8 +491,8 @@ def _stop_text(result: dict) -> str:
     return "\n".join(lines)
 
 
-def _stop_axes(fig):
-    grid = fig.add_gridspec(2, 2, height_ratios=[3.2, 1], width_ratios=[1.25, 1])
+def _stop_axes(fig, height_ratios=(3.2, 1.0)):
+    grid = fig.add_gridspec(2, 2, height_ratios=height_ratios, width_ratios=[1.25, 1])
     return fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1])
 
 
@@ -498,15 +525,15 @@ def plot_run(log, result: dict, judge_config: JudgeConfig, path: Path,
         return
     fig = plt.figure(figsize=FIGSIZE_RUN, layout="constrained")
     upper, lower = fig.subfigures(2, 1, height_ratios=[1, 1.45])
-    grid = upper.add_gridspec(2, 2, height_ratios=[1.25, 1])
+    grid = upper.add_gridspec(2, 2, height_ratios=[1.1, 1])
     top = upper.add_subplot(grid[0, :])
     ax_x = upper.add_subplot(grid[1, 0])
     ax_y = upper.add_subplot(grid[1, 1], sharex=ax_x)
     _draw_walk(top, ax_x, ax_y, log, result, sole_half)
-    left, right = lower.subfigures(1, 2, width_ratios=[1.05, 1])
+    left, right = lower.subfigures(1, 2, width_ratios=[0.95, 1])
     source = _draw_judgement(_judgement_axes(left), log, result, judge_config)
     left.suptitle(_judgement_title(result, source), fontsize=10)
-    ax, legend_ax, text_ax = _stop_axes(right)
+    ax, legend_ax, text_ax = _stop_axes(right, (2.3, 1.0))
     xlim, ylim = _draw_stop(ax, legend_ax, text_ax, log, result, sole_half)
     right.suptitle(_stop_title(result), fontsize=10)
     top.add_patch(Rectangle((xlim[0], ylim[0]), xlim[1] - xlim[0], ylim[1] - ylim[0], fill=False,

@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench clean distclean
+.PHONY: install demo demo-walk test lint bench sweep clean distclean
 
 install: $(STAMP)
 
@@ -16,19 +16,29 @@ $(STAMP): requirements.txt setup.py | $(BIN)/python
 	$(BIN)/pip install -e . --no-deps
 	touch $@
 
+# the paper's Fig 8 experiment: an unexpected 1 cm object under a landing foot at 1.35 km/h
 demo: install
 	mkdir -p out
-	$(BIN)/hrp2-suspension run walk --speed-kmh 1.35 --duration 20 \
-		--json out/demo.json --plot out/demo.png
+	MUJOCO_GL=egl $(BIN)/hrp2-suspension run obstacle --speed-kmh 1.35 --duration 10 \
+		--json out/demo.json --plot out/demo.png --frames out/demo_frames.png
 
-test: install
+demo-walk: install
+	mkdir -p out
+	$(BIN)/hrp2-suspension run walk --speed-kmh 1.35 --duration 20 \
+		--json out/walk.json --plot out/walk.png
+
+test: install lint
 	$(BIN)/python -m pytest -q test
 
-lint:
+lint: install
 	$(BIN)/ruff check hrp2_suspension test bench
 
-bench:
+bench: install
 	$(BIN)/python bench/bench_loop.py
+
+# long sweeps (about 5 minutes on 2 cores): the README's results table
+sweep: install
+	$(BIN)/python bench/sweep_suspension.py --json out/sweep.json
 
 clean:
 	rm -rf out build install log .pytest_cache .ruff_cache .hypothesis *.egg-info

@@ -59,6 +59,9 @@ def main() -> None:
     timed(loop.stabilizer, "step", acc, "stabilizer (200 Hz)")
     timed(loop.pattern, "tick", acc, "pattern generator (200 Hz)")
     timed(loop, "_record", acc, "logging + metrics (200 Hz)")
+    timed(loop.suspension, "step", acc, "motion suspension: judge (200 Hz)")
+    timed(loop.slip_observer, "update", acc, "slip observer (200 Hz)")
+    timed(loop.monitor, "check", acc, "sensor monitor (200 Hz)")
     timed_result = loop.run()
     sim_ms = timed_result["sim_time_s"] * 1000.0
     bare = bare_physics_us()
@@ -77,6 +80,49 @@ def main() -> None:
         per_call = total / n * 1e6
         rate = n / sim_ms
         print(f"| {key} | {per_call:.1f} | {rate:.1f} | {per_call * rate:.1f} |")
+    suspension_cost()
+
+
+def suspension_cost(duration: float = 9.0) -> None:
+    """The paper's argument (§2, §4.2): modifying the pattern costs far less than a second
+    pattern generator. Times judge + suspension generator before and after t_s against the
+    pattern generator's tick, in an operator-stop run."""
+    loop = ClosedLoop(RunSpec(scenario="operator", speed_kmh=1.35, duration=duration))
+    system = loop.suspension
+    step = system.step
+    cost = {"judge only (before t_s)": [0.0, 0], "judge + suspension generator (after t_s)":
+            [0.0, 0]}
+
+    def wrapper(ref, inputs):
+        key = ("judge only (before t_s)" if system.memorised is None
+               else "judge + suspension generator (after t_s)")
+        t0 = time.perf_counter()
+        out = step(ref, inputs)
+        cost[key][0] += time.perf_counter() - t0
+        cost[key][1] += 1
+        return out
+
+    system.step = wrapper
+    pg = [0.0, 0]
+    tick = loop.pattern.tick
+
+    def pg_wrapper():
+        t0 = time.perf_counter()
+        out = tick()
+        pg[0] += time.perf_counter() - t0
+        pg[1] += 1
+        return out
+
+    loop.pattern.tick = pg_wrapper
+    loop.run()
+    pg_us = pg[0] / pg[1] * 1e6
+    print()
+    print("| per 5 ms tick | us | share of the pattern generator |")
+    print("|---|---:|---:|")
+    print(f"| pattern generator (two-stage preview control) | {pg_us:.1f} | 100 % |")
+    for key, (total, n) in cost.items():
+        us = total / max(n, 1) * 1e6
+        print(f"| {key} | {us:.1f} | {100 * us / pg_us:.0f} % |")
 
 
 if __name__ == "__main__":

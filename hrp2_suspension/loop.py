@@ -202,9 +202,10 @@ class ClosedLoop:
             }
         )
         forces = {side: float(wrenches[side].force[2]) for side in SIDES}
-        judged = self.suspension.judged_reference(ref)
+        # the body's yaw from the gyro: it swings a few degrees a step at 2.8 km/h, which would
+        # turn the sole-to-sole vector as much as a slip does
         slip = self.slip_observer.update(
-            sensors.joint_pos, self.judge_kalman.angle, judged.body_rpy[2], forces
+            sensors.joint_pos, self.judge_kalman.angle, self.judge_kalman.yaw, forces
         )
         inputs = JudgeInputs(
             t=ref.t,

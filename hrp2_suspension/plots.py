@@ -281,7 +281,8 @@ def _draw_judgement(axes, log, result: dict, judge_config: JudgeConfig) -> str:
     value = np.asarray(log.value[source], dtype=float)[view]
     binary = threshold_field is None
     ax_v.plot(tv, value, color="tab:blue", lw=1.3, drawstyle="steps-post" if binary else "default",
-              label=ylabel.split(" [")[0])
+              label=ylabel.split(" [")[0]
+              + (" (Eflag also rises on torque saturation)" if source == "servo" else ""))
     if threshold_field is not None:
         thr = float(getattr(judge_config, threshold_field))
         ax_v.axhline(thr, color="tab:red", ls="-.", lw=1.2,
@@ -323,8 +324,10 @@ def _draw_judgement(axes, log, result: dict, judge_config: JudgeConfig) -> str:
     flag(ax_a, log.aflag, "tab:cyan", "$Aflag$")
     flag(ax_s, log.sflag, "tab:purple", "$Sflag$")
     if shade:
-        ax_s.legend(handles=shade, title="state", loc="upper left", fontsize=7.5,
-                    title_fontsize=7.5, ncol=len(shade), framealpha=0.9)
+        # under the time axis: the flags fill the panels up to the right edge
+        ax_s.legend(handles=shade, title="state of the suspension system (shaded)",
+                    loc="upper center", bbox_to_anchor=(0.5, -0.62), fontsize=8,
+                    title_fontsize=8, ncol=len(shade), frameon=False)
     for ax in axes[:-1]:
         ax.tick_params(labelbottom=False)
     ax_s.set_xlabel("time [s]")
@@ -375,6 +378,7 @@ def _draw_stop(ax, legend_ax, text_ax, log, result: dict,
     t_s = result.get("t_start")
     suspended = t_s is not None
     t_ref = t_s if suspended else (result.get("t_judge") or float(t[-1]))
+    ref_name = "t_s" if suspended else ("t_judge" if result.get("t_judge") else "the end")
     i_s = _index(t, t_ref)
     t_rest = result.get("t_stopped")
     i0 = _index(t, t_ref - 1.0)
@@ -432,13 +436,13 @@ def _draw_stop(ax, legend_ax, text_ax, log, result: dict,
     ax.plot(zmp[seg, 0], zmp[seg, 1], "-", color=ZMP_COLOR, lw=0.7, alpha=0.8,
             label="measured ZMP (F/T)", zorder=4)
     ax.plot(com[seg, 0], com[seg, 1], "k:", lw=2.0, label="CoM", zorder=4)
-    for key, marker, label in (("t_judge", "v", "t_judge"), ("t_start", "s", "t_s"),
-                               ("t_stopped", "*", "at rest")):
+    for key, marker, label in (("t_judge", "v", "CoM at t_judge"), ("t_start", "s", "CoM at t_s"),
+                               ("t_stopped", "*", "CoM at rest")):
         i = _index(t, result.get(key))
         if i is not None:
             ax.plot(com[i, 0], com[i, 1], marker, color=EVENT_COLOR[key], ms=13 if marker == "*"
-                    else 8, mec="k", mew=0.7, ls="none",
-                    label=f"CoM at {label} ({t[i]:.2f} s)", zorder=6)
+                    else 8, mec="k", mew=0.7, ls="none", label=f"{label} ({t[i]:.2f} s)",
+                    zorder=6)
     pts = np.vstack([p for p in points if len(p)])
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     # the view: everything drawn, autoscaled (equal aspect fills the axes with floor)
@@ -453,8 +457,10 @@ def _draw_stop(ax, legend_ax, text_ax, log, result: dict,
 
     handles, _ = ax.get_legend_handles_labels()
     handles += [
-        Line2D([], [], color="gray", lw=1.0, label="last footprints before t_s"),
-        Line2D([], [], color="gray", lw=2.6, label="feet held at t_s (R red, L blue)"),
+        Line2D([], [], color="gray", lw=1.0, label=f"last footprints before {ref_name}"),
+        Line2D([], [], color="gray", lw=2.6,
+               label=("feet held at t_s" if suspended else f"feet at {ref_name}")
+               + " (R red, L blue)"),
         Patch(facecolor="gold", alpha=0.35, edgecolor="goldenrod", label="double-support polygon"),
     ]
     if after:
@@ -497,6 +503,10 @@ def _stop_axes(fig, height_ratios=(3.2, 1.0)):
 
 
 def _stop_title(result: dict) -> str:
+    if result.get("t_start") is None:
+        return (f"Fig 6(b) view: {result['scenario']} {result['speed_kmh']:.2f} km/h, not "
+                "suspended (feet and trajectories around "
+                + ("t_judge)" if result.get("t_judge") else "the end of the run)"))
     return (f"Fig 6(b) suspension: {result['scenario']} {result['speed_kmh']:.2f} km/h, "
             f"trigger {result.get('trigger')}, t_s {_fmt(result.get('t_start'))}, "
             f"at rest {_fmt(result.get('t_stopped'))}")

@@ -1,0 +1,164 @@
+"""Photo strips of a run, like the paper's sequence photographs (Figs 7-11).
+
+The robot is rendered offscreen with :class:`mujoco.Renderer` from the side (the camera stands
+on the -y side looking along +y, so walking in +x goes left to right), the camera tracking the
+waist x position of each frame; the time is written under every frame and the frames are put
+side by side in one PNG.
+
+Offscreen rendering needs an OpenGL context without a display: ``MUJOCO_GL=egl`` (GPU / Mesa
+EGL) or ``MUJOCO_GL=osmesa`` (software). MuJoCo reads the variable once, when it is first
+imported, so this module sets ``egl`` as the default before importing mujoco; a process that
+imported mujoco earlier must set it itself (the test session's conftest does).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import math  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from PIL import Image, ImageDraw, ImageFont  # noqa: E402
+
+MAX_FRAMES = 12
+CAPTION_HEIGHT = 30  # px of caption band under each frame
+
+
+@dataclass(frozen=True)
+class SideCamera:
+    """A free camera beside the walk line, following the waist along x."""
+
+    distance: float = 2.6  # m from the look-at point
+    azimuth: float = 90.0  # deg: looks along +y from the -y side, +x is to the right
+    elevation: float = -8.0  # deg, slightly from above
+    lookat_y: float = 0.0  # m
+    lookat_z: float = 0.62  # m, about the waist height of the robot
+
+
+def frame_times(result: dict, frame_dt: float, t_end: float) -> list[float]:
+    """Times of a photo strip: every ``frame_dt`` s from max(0, t_judge - 2 frame_dt) (from
+    t_disturbance if that is earlier) to t_stopped + frame_dt (the fall + frame_dt, else
+    ``t_end``), at most :data:`MAX_FRAMES`. Without a judgement the strip covers the run from 0
+    (or from 2 frames before the disturbance). When the span holds more frames than allowed,
+    a suspended run keeps the last ones (the stop), any other the first ones."""
+    if not (math.isfinite(frame_dt) and frame_dt > 0):
+        raise ValueError(f"frame_dt must be a positive number of seconds, got {frame_dt}")
+    t_judge = result.get("t_judge")
+    t_dist = result.get("t_disturbance")
+    if t_judge is not None:
+        start = max(0.0, t_judge - 2 * frame_dt)
+        if t_dist is not None and t_dist < start:
+            start = max(0.0, t_dist)
+    elif t_dist is not None:
+        start = max(0.0, t_dist - 2 * frame_dt)
+    else:
+        start = 0.0
+    if result.get("t_stopped") is not None:
+        end = result["t_stopped"] + frame_dt
+    elif result.get("t_fall") is not None:
+        end = result["t_fall"] + frame_dt
+    else:
+        end = t_end
+    end = min(end, t_end)
+    start = min(start, t_end)
+    n = int(math.floor((end - start) / frame_dt + 1e-9)) + 1
+    if n > MAX_FRAMES:
+        if result.get("suspended"):
+            start = end - (MAX_FRAMES - 1) * frame_dt
+        n = MAX_FRAMES
+    return [round(start + k * frame_dt, 6) for k in range(n)]
+
+
+def _font(size: int) -> ImageFont.ImageFont:
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1 has one bitmap size
+        return ImageFont.load_default()
+
+
+def _renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+    # the offscreen framebuffer must hold the image (the model's <global offwidth/offheight>)
+    vis = model.vis.global_
+    vis.offwidth = max(int(vis.offwidth), width)
+    vis.offheight = max(int(vis.offheight), height)
+    try:
+        return mujoco.Renderer(model, height=height, width=width)
+    except Exception as exc:  # mujoco raises several types (FatalError, ImportError, ...)
+        gl = os.environ.get("MUJOCO_GL", "")
+        raise RuntimeError(
+            f"cannot create an OpenGL context for offscreen rendering (MUJOCO_GL={gl!r}): "
+            f"{exc}. Set MUJOCO_GL=egl (GPU or Mesa EGL) or MUJOCO_GL=osmesa (software) in the "
+            "environment before Python first imports mujoco."
+        ) from exc
+
+
+def render_strip(
+    model: mujoco.MjModel,
+    qpos_log: list[np.ndarray],
+    t_log: list[float],
+    times: list[float],
+    path: Path,
+    width: int = 320,
+    height: int = 400,
+    camera: SideCamera | None = None,
+    labels: list[str] | None = None,
+) -> None:
+    """Render the robot at each of ``times`` (the logged qpos of the nearest tick) and write the
+    frames side by side, the time (and ``labels[i]`` if given) under each, as one PNG of
+    ``len(times) * width`` by ``height + CAPTION_HEIGHT`` pixels.
+
+    Raises RuntimeError when no OpenGL context can be created (set MUJOCO_GL=egl or osmesa).
+    """
+    if not times:
+        raise ValueError("no frame times given")
+    n_log = min(len(qpos_log), len(t_log))
+    if n_log == 0:
+        raise ValueError("empty qpos log")
+    if labels is not None and len(labels) != len(times):
+        raise ValueError("labels must be one per frame time")
+    cam_cfg = camera or SideCamera()
+    t_arr = np.asarray(t_log[:n_log], dtype=float)
+    try:
+        waist = model.body("waist").id
+    except KeyError:
+        waist = 1  # the floating base: first body after the world
+    data = mujoco.MjData(model)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.distance = cam_cfg.distance
+    cam.azimuth = cam_cfg.azimuth
+    cam.elevation = cam_cfg.elevation
+    font = _font(18)
+    strip = Image.new("RGB", (width * len(times), height + CAPTION_HEIGHT), "white")
+    draw = ImageDraw.Draw(strip)
+    renderer = _renderer(model, width, height)
+    try:
+        for k, time in enumerate(times):
+            i = int(np.clip(np.searchsorted(t_arr, time - 1e-9), 0, n_log - 1))
+            if i > 0 and abs(t_arr[i - 1] - time) < abs(t_arr[i] - time):
+                i -= 1
+            data.qpos[:] = qpos_log[i]
+            mujoco.mj_forward(model, data)
+            cam.lookat[:] = [float(data.xpos[waist][0]), cam_cfg.lookat_y, cam_cfg.lookat_z]
+            renderer.update_scene(data, camera=cam)
+            frame = Image.fromarray(renderer.render())
+            x0 = k * width
+            strip.paste(frame, (x0, 0))
+            if k:
+                draw.line([(x0, 0), (x0, height + CAPTION_HEIGHT)], fill=(90, 90, 90), width=1)
+            text = f"t = {round(float(t_arr[i]), 3):g} s"
+            if labels and labels[k]:
+                text += f"  {labels[k]}"
+            box = draw.textbbox((0, 0), text, font=font)
+            draw.text((x0 + (width - (box[2] - box[0])) / 2, height + 4), text, fill="black",
+                      font=font)
+    finally:
+        renderer.close()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    strip.save(path)

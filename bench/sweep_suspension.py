@@ -110,8 +110,8 @@ def main() -> None:
               f"{fmt(r['stop_distance_m'])} | {fmt(r['zmp_margin_min_m'])} | {eq} | "
               f"{r['fell']} | {r['suspended']} |")
     bad = [r["label"] for r in results if r["fell"]]
-    bad += [r["label"] for r in results
-            if r["scenario"] != "walk" and (not r["suspended"] or (r["steps_after_judge"] or 0) > 1)]
+    bad += [r["label"] for r in results if r["scenario"] != "walk"
+            and (not r["suspended"] or (r["steps_after_judge"] or 0) > 1)]
     bad += [r["label"] for r in results if r["scenario"] == "walk" and r["suspended"]]
     print("all checks hold" if not bad else f"checks failed: {bad}")
 

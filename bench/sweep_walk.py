@@ -13,8 +13,11 @@ from pathlib import Path
 
 from hrp2_suspension.loop import ClosedLoop, RunSpec
 
-RUNS = [(1.35, 20.0, s) for s in (0, 1, 2)] + [(v, 10.0, s) for v in (1.6, 2.0, 2.4)
-                                               for s in (0, 1)] + [(2.8, 10.0, s) for s in (0, 1, 2)]
+RUNS = (
+    [(1.35, 20.0, s) for s in (0, 1, 2)]
+    + [(v, 10.0, s) for v in (1.6, 2.0, 2.4) for s in (0, 1)]
+    + [(2.8, 10.0, s) for s in (0, 1, 2)]
+)
 
 
 def run_one(job: tuple[float, float, int]) -> dict:

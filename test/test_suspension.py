@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_judge import inputs
 
 from hrp2_suspension.core.gait import GaitParameters, Phase
 from hrp2_suspension.core.judge import JudgeOfSuspension
@@ -19,7 +20,6 @@ from hrp2_suspension.core.suspension import (
     SuspensionState,
     eq13,
 )
-from test_judge import inputs
 
 
 @pytest.fixture(scope="module")

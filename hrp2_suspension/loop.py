@@ -12,24 +12,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .core.estimation import (
-    AttitudeKalmanFilter,
-    KalmanConfig,
-    SensorMonitor,
-    SlipObserver,
-    foot_cop,
-)
+from .core.estimation import KalmanConfig, foot_cop
 from .core.fall import FallState, fall_reason, tilt_of
 from .core.gait import GaitParameters, default_gait
 from .core.geometry import convex_hull, signed_distance, sole_corners
-from .core.judge import JudgeConfig, JudgeInputs, JudgeOfSuspension, Source
+from .core.judge import JudgeConfig, Source
 from .core.pattern import PatternConfig, PatternGenerator
 from .core.robot import SIDES, RobotModel
 from .core.servo import JointServo, ServoConfig
-from .core.stabilizer import Stabilizer, StabilizerConfig
-from .core.suspension import LinearDecelerationStop, MotionSuspensionSystem, SuspensionConfig
-from .core.types import References
-from .sim.hardware import MujocoRobot, SensorNoise, SensorReading
+from .core.stabilizer import StabilizerConfig
+from .core.suspension import SuspensionConfig
+from .core.types import References, SensorReading
+from .core.units import MotionSuspensionUnit, StabilizerUnit
+from .sim.hardware import MujocoRobot, SensorNoise
 from .sim.scenarios import ScenarioOptions, build_scenario
 
 
@@ -143,19 +138,19 @@ class ClosedLoop:
         self.hw.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[7:])
         self.servo = JointServo(s.servo, q0[7:])
         self.hw.settle(self.servo, s.settle_time)
-        self.stabilizer = Stabilizer(self.robot, s.stabilizer)
-        self.kalman = AttitudeKalmanFilter(s.kalman)
-        self.kalman.reset(np.zeros(2))  # the robot starts upright (as it is initialised standing)
-        self.judge_kalman = AttitudeKalmanFilter(s.judge_kalman)
-        self.judge_kalman.reset(np.zeros(2))
-        self.monitor = SensorMonitor(s.judge.stale_ticks)
-        self.slip_observer = SlipObserver(self.robot, s.pattern.dt, s.judge.slip_min_force)
-        if s.suspension.strategy != "linear_deceleration":
-            raise ConfigurationError(f"unknown stop strategy '{s.suspension.strategy}'")
-        strategy = LinearDecelerationStop(
-            self.robot, s.suspension.t_e, self.pattern.z_c, s.suspension.alpha
+        self.stabilizer_unit = StabilizerUnit(
+            self.robot, s.stabilizer, s.kalman, s.judge.stale_ticks
         )
-        self.suspension = MotionSuspensionSystem(JudgeOfSuspension(s.judge), strategy)
+        self.suspension_unit = MotionSuspensionUnit(
+            self.robot, s.judge, s.judge_kalman, s.suspension, self.pattern.z_c, s.pattern.dt
+        )
+        # short names for the blocks inside the units (benchmarks, tests, plots)
+        self.stabilizer = self.stabilizer_unit.stabilizer
+        self.kalman = self.stabilizer_unit.kalman
+        self.judge_kalman = self.suspension_unit.kalman
+        self.monitor = self.suspension_unit.monitor
+        self.slip_observer = self.suspension_unit.slip
+        self.suspension = self.suspension_unit.system
         self.nominal_waist = float(q0[2])
         self.log = Log()
         self.fell: str | None = None
@@ -186,69 +181,39 @@ class ClosedLoop:
 
     # ------------------------------------------------------------------ one control period
     def control_tick(self, sensors: SensorReading) -> None:
+        """One 5 ms period: Pattern Generator -> Motion Suspension System -> Stabilizer."""
         ref = self.pattern.tick()
         if self._operator_request:
-            self.suspension.request_stop()
+            self.suspension_unit.request_stop()
             self._operator_request = False
-        wrenches = sensors.wrenches
-        fault = self.monitor.check(
-            {
-                "imu": (sensors.t, np.concatenate([sensors.gyro, sensors.accel])),
-                "joint_states": (sensors.t, sensors.joint_pos),
-                "foot/right/wrench": (sensors.t, np.concatenate(
-                    [wrenches["right"].force, wrenches["right"].torque])),
-                "foot/left/wrench": (sensors.t, np.concatenate(
-                    [wrenches["left"].force, wrenches["left"].torque])),
-            }
+        out, _ = self.suspension_unit.tick(
+            ref,
+            sensors,
+            float(np.max(np.abs(self.servo.error))),
+            bool(np.any(self.servo.saturated)),
         )
-        forces = {side: float(wrenches[side].force[2]) for side in SIDES}
-        # the body's yaw from the gyro: it swings a few degrees a step at 2.8 km/h, which would
-        # turn the sole-to-sole vector as much as a slip does
-        slip = self.slip_observer.update(
-            sensors.joint_pos, self.judge_kalman.angle, self.judge_kalman.yaw, forces
-        )
-        inputs = JudgeInputs(
-            t=ref.t,
-            attitude=self.judge_kalman.angle.copy(),
-            foot_force_z=forces,
-            slip_speed=slip,
-            servo_error_max=float(np.max(np.abs(self.servo.error))),
-            servo_saturated=bool(np.any(self.servo.saturated)),
-            sensor_fault=fault,
-            operator_request=False,
-        )
-        out, _ = self.suspension.step(ref, inputs)
         self.reference = out
-        # an IMU the monitor calls stale or invalid is not fed back: the stabilizer falls back to
-        # the attitude of the loaded sole from the encoders
-        attitude = None if "imu" in self.monitor.faults else self.kalman.angle
-        q_cmd = self.stabilizer.step(out, attitude, sensors.joint_pos, wrenches)
-        self.servo.set_command(q_cmd)
+        self.servo.set_command(self.stabilizer_unit.tick(out, sensors))
 
     def run(self) -> dict:
         spec = self.spec
         n_steps = int(round(spec.duration / self.settings.physics_dt))
         wall0 = time.perf_counter()
         sensors = self.hw.read_sensors()
-        body_acc = np.zeros(3)
         dt = self.settings.physics_dt
         for i in range(n_steps):
             if self._events:
                 self._apply_events(sensors)
             if i % self.substeps == 0:
                 self.control_tick(sensors)
-                body_acc = self.reference.body_acc
                 self._record(sensors)
                 if self.fell:
                     break
             tau = self.servo.step(sensors.joint_pos, sensors.joint_vel)
             self.hw.step(tau)
             sensors = self.hw.read_sensors()
-            imu = (sensors.gyro, sensors.accel)
-            if np.all(np.isfinite(imu[0])) and np.all(np.isfinite(imu[1])):
-                # invalid samples are the judge's business (SensorMonitor), not the filter's
-                self.kalman.update(imu[0], imu[1], dt, body_acc)
-                self.judge_kalman.update(imu[0], imu[1], dt, body_acc)
+            self.stabilizer_unit.on_imu(sensors.gyro, sensors.accel, dt)
+            self.suspension_unit.on_imu(sensors.gyro, sensors.accel, dt)
         wall = time.perf_counter() - wall0
         return self.result(wall)
 

@@ -37,3 +37,15 @@ class FootWrench:
 
     force: np.ndarray
     torque: np.ndarray
+
+
+@dataclass
+class SensorReading:
+    """One sample of every sensor at time ``t``: what the robot's hardware reports."""
+
+    t: float
+    joint_pos: np.ndarray  # encoder angles, rad (JOINT_NAMES order)
+    joint_vel: np.ndarray  # rad/s
+    gyro: np.ndarray  # waist angular velocity, rad/s, body frame
+    accel: np.ndarray  # waist specific force, m/s^2, body frame
+    wrenches: dict[str, FootWrench] = field(default_factory=dict)

@@ -7,13 +7,13 @@ poses, contacts) is exposed separately for metrics and the fall check, never to 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from ..core.robot import JOINT_NAMES, SIDES, model_path
-from ..core.types import FootWrench
+from ..core.types import FootWrench, SensorReading
 
 
 class PhysicsError(RuntimeError):
@@ -45,18 +45,6 @@ class TerrainBox:
     half_size: tuple[float, float, float]
     friction: float = 1.0
     rgba: tuple[float, float, float, float] = (0.8, 0.5, 0.2, 1.0)
-
-
-@dataclass
-class SensorReading:
-    """One sample of every sensor, at simulation time ``t``."""
-
-    t: float
-    joint_pos: np.ndarray
-    joint_vel: np.ndarray
-    gyro: np.ndarray
-    accel: np.ndarray
-    wrenches: dict[str, FootWrench] = field(default_factory=dict)
 
 
 class MujocoRobot:

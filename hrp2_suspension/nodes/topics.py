@@ -1,0 +1,70 @@
+"""Topic, service and QoS contract of the node graph (names from ../shared/DESIGN.md).
+
+Every stream is a standard message. References are split into five topics per stage
+(``pattern/*`` from the Pattern Generator, ``suspension/*`` from the Motion Suspension System),
+all stamped with the reference time t (the reference the joints reach at t); a consumer assembles
+a reference once all five parts with one stamp have arrived:
+
+- ``joint_reference`` (sensor_msgs/JointState): the 12 reference joint angles (position), rad.
+- ``zmp_reference`` (geometry_msgs/PointStamped): the ZMP reference (x, y; z = 0), m.
+- ``body`` (geometry_msgs/PoseArray): [0] body pose (p_b, phi as a quaternion); the positions
+  of [1] body velocity (m/s), [2] body acceleration (m/s^2), [3] CoM (m), [4] CoM velocity (m/s).
+- ``feet`` (geometry_msgs/PoseArray): [0] right sole pose, [1] left sole pose.
+- ``phase`` (std_msgs/Header): stamp = reference time, frame_id = support phase (standing,
+  double, right_support, left_support).
+
+Sensors (from ``mujoco_bridge``, stamped with sim time, every 1 ms physics step): ``joint_states``
+(JointState: position, velocity, effort = applied torque), ``imu/data_raw`` (Imu: angular_velocity,
+linear_acceleration, orientation_covariance[0] = -1: no orientation), ``foot/right/wrench`` and
+``foot/left/wrench`` (WrenchStamped: what the ground applies to the foot at the ankle F/T sensor,
+foot frame). ``servo/effort_command`` (JointState: effort, stamped with the step it is for),
+``servo/error`` (JointState: position = tracking error q_cmd - q, effort = torque, velocity = 1.0
+where the torque saturated, 0.0 elsewhere; published the step before each 5 ms tick),
+``stabilizer/joint_command`` (JointState: position, stamped with the reference time),
+``zmp`` (PointStamped: measured ZMP), ``motion_suspension/status`` (DiagnosticArray).
+
+QoS: sensor streams best-effort keep-last (a late sample is worthless; in lockstep mode the bridge
+waits for the servo's command of each step, so none is lost on loopback); commands, references and
+/clock reliable keep-last (losing one would desynchronise the lockstep); status reliable and
+transient-local depth 1 (a late subscriber gets the latest state).
+"""
+
+from __future__ import annotations
+
+JOINT_STATES = "joint_states"
+IMU = "imu/data_raw"
+WRENCH = {"right": "foot/right/wrench", "left": "foot/left/wrench"}
+EFFORT_COMMAND = "servo/effort_command"
+SERVO_ERROR = "servo/error"
+JOINT_COMMAND = "stabilizer/joint_command"
+ZMP = "zmp"
+STATUS = "motion_suspension/status"
+SUSPEND_SERVICE = "motion_suspension/suspend"
+CLOCK = "/clock"
+REFERENCE_PARTS = ("joint_reference", "zmp_reference", "body", "feet", "phase")
+PATTERN = "pattern"
+SUSPENSION = "suspension"
+
+# every topic of the graph with its message type (bags record exactly these)
+TOPIC_TYPES: dict[str, str] = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    IMU: "sensor_msgs/msg/Imu",
+    WRENCH["right"]: "geometry_msgs/msg/WrenchStamped",
+    WRENCH["left"]: "geometry_msgs/msg/WrenchStamped",
+    EFFORT_COMMAND: "sensor_msgs/msg/JointState",
+    SERVO_ERROR: "sensor_msgs/msg/JointState",
+    JOINT_COMMAND: "sensor_msgs/msg/JointState",
+    ZMP: "geometry_msgs/msg/PointStamped",
+    STATUS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+_PART_TYPES = {
+    "joint_reference": "sensor_msgs/msg/JointState",
+    "zmp_reference": "geometry_msgs/msg/PointStamped",
+    "body": "geometry_msgs/msg/PoseArray",
+    "feet": "geometry_msgs/msg/PoseArray",
+    "phase": "std_msgs/msg/Header",
+}
+for _stage in (PATTERN, SUSPENSION):
+    for _part, _type in _PART_TYPES.items():
+        TOPIC_TYPES[f"{_stage}/{_part}"] = _type

@@ -1,0 +1,281 @@
+"""The plant of a run: the MuJoCo robot in its scenario's world, its timed events, and the
+ground-truth record (fall, CoM, measured ZMP against the true support polygon, steps).
+
+The one-process loop and the ``mujoco_bridge`` node both own one :class:`Plant`, so both
+wirings simulate, disturb and score a run the same way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ..core.estimation import foot_cop
+from ..core.fall import FallState, fall_reason, tilt_of
+from ..core.gait import GaitParameters, GaitPlan, default_gait
+from ..core.geometry import convex_hull, signed_distance, sole_corners
+from ..core.robot import SIDES, RobotModel
+from ..core.servo import JointServo
+from ..core.types import SensorReading
+from ..spec import ConfigurationError, Log, RunSpec, Settings
+from .hardware import MujocoRobot, SensorNoise
+from .scenarios import Event, build_scenario
+
+
+def gait_parameters(spec: RunSpec) -> GaitParameters:
+    """The walk of a run (the pattern generator and the scenario's terrain use the same)."""
+    period, ds_ratio = default_gait(spec.speed_kmh)
+    return GaitParameters(
+        speed=spec.speed_kmh / 3.6,
+        step_period=spec.step_period or period,
+        ds_ratio=spec.ds_ratio or ds_ratio,
+        stand_time=spec.stand_time,
+        walk_until=spec.duration + 5.0,
+        step_height=spec.step_height,
+        swing_margin=spec.swing_margin,
+        zmp_offset_x=spec.zmp_offset_x,
+    )
+
+
+def check_periods(settings: Settings) -> int:
+    """Physics substeps per control period; raises ConfigurationError when periods don't fit."""
+    s = settings
+    ratio = s.pattern.dt / s.physics_dt
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ConfigurationError(
+            f"pattern dt {s.pattern.dt} s is not a whole multiple of physics dt {s.physics_dt} s"
+        )
+    if abs(s.servo.dt - s.physics_dt) > 1e-12:
+        raise ConfigurationError("the joint servo must run at the physics timestep")
+    if abs(s.servo.command_period - s.pattern.dt) > 1e-12:
+        raise ConfigurationError("servo command_period must equal the pattern dt")
+    if abs(s.stabilizer.dt - s.pattern.dt) > 1e-12:
+        raise ConfigurationError("stabilizer dt must equal the pattern dt")
+    return int(round(ratio))
+
+
+class Plant:
+    """The simulated robot and world of one run."""
+
+    def __init__(
+        self,
+        spec: RunSpec,
+        settings: Settings,
+        robot: RobotModel,
+        plan: GaitPlan,
+        initial: np.ndarray,
+    ) -> None:
+        """``initial`` is the Pattern Generator's first configuration (Pinocchio q)."""
+        self.spec = spec
+        self.settings = settings
+        self.robot = robot
+        self.plan = plan
+        self.scenario = build_scenario(spec.scenario, spec.options, plan, spec.duration)
+        noise = SensorNoise() if spec.noise else SensorNoise.off()
+        self.hw = MujocoRobot(spec.seed, noise, self.scenario.terrain, self.scenario.floor_height)
+        if abs(self.hw.dt - settings.physics_dt) > 1e-12:
+            raise ConfigurationError(f"model timestep {self.hw.dt} s != physics_dt")
+        q0 = initial
+        self.hw.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[7:])
+        self.initial_joints = q0[7:].copy()
+        self.nominal_waist = float(q0[2])
+        self.log = Log()
+        self.fell: str | None = None
+        self.t_fall: float | None = None
+        self.t_disturbance: float | None = None
+        self._off_since: dict[str, float | None] = {side: None for side in SIDES}
+        self._lift_pos = {side: self.hw.sole_pose(side)[0] for side in SIDES}
+        self._events = sorted(self.scenario.events, key=lambda e: e.t)
+        self._disturbance_ids = {self.hw.model.geom(n).id for n in self.scenario.disturbance_geoms}
+
+    def settle(self, servo: JointServo) -> None:
+        """The robot stands on ``servo`` for the settle time, then the clock restarts at 0."""
+        self.hw.settle(servo, self.settings.settle_time)
+        self._lift_pos = {side: self.hw.sole_pose(side)[0] for side in SIDES}
+
+    # ------------------------------------------------------------------ events
+    def due_events(self) -> list[Event]:
+        """Events whose time has come (each returned once); the plant applies its own
+        (``imu_freeze``) and returns all of them for the caller's share."""
+        t = self.hw.time
+        due = []
+        while self._events and self._events[0].t <= t + 1e-9:
+            due.append(self._events.pop(0))
+        return due
+
+    def apply_events(
+        self, sensors: SensorReading, handler: Callable[[Event], None] | None = None
+    ) -> None:
+        for event in self.due_events():
+            if self.t_disturbance is None:
+                self.t_disturbance = self.hw.time
+            if event.kind == "imu_freeze":
+                self.hw.freeze_imu(sensors)
+            elif handler is not None:
+                handler(event)
+
+    @property
+    def has_events(self) -> bool:
+        return bool(self._events)
+
+    # ------------------------------------------------------------------ ground truth
+    def record(self, sensors: SensorReading) -> None:
+        """Log the ground truth of this control tick (and notice a fall)."""
+        hw, log, g = self.hw, self.log, self.robot.geometry
+        t = hw.time
+        soles_in_contact, other = hw.floor_contacts()
+        if self.t_disturbance is None and self._disturbance_ids and self._touching_disturbance():
+            self.t_disturbance = t
+        waist_pos, waist_rot = hw.waist_pose()
+        tilt = tilt_of(waist_rot)
+        reason = fall_reason(
+            FallState(waist_pos[2] - self.scenario.ground_height, self.nominal_waist, tilt, other)
+        )
+        if reason and not self.fell:
+            self.fell, self.t_fall = reason, t
+        # measured ZMP: F/T CoPs placed with the true sole poses
+        poses = {side: hw.sole_pose(side) for side in SIDES}
+        cops, fz = {}, {}
+        for side in SIDES:
+            pos, rot = poses[side]
+            w = sensors.wrenches[side]
+            cop = foot_cop(w.force, w.torque, g.ankle_height)
+            fz[side] = float((rot @ w.force)[2])
+            cops[side] = None if cop is None else pos + rot @ np.array([cop[0], cop[1], 0.0])
+        total = sum(max(fz[s], 0.0) for s in SIDES if cops[s] is not None)
+        zmp = np.full(2, np.nan)
+        margin = np.nan
+        if total > 50.0:
+            zmp = sum(max(fz[s], 0.0) * cops[s][:2] for s in SIDES if cops[s] is not None) / total
+            if soles_in_contact:
+                corners = []
+                for side in soles_in_contact:
+                    pos, rot = poses[side]
+                    yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
+                    corners.append(sole_corners(pos, yaw, g.sole_half_length, g.sole_half_width))
+                polygon = corners[0] if len(corners) == 1 else convex_hull(np.vstack(corners))
+                margin = signed_distance(zmp, polygon)
+        # steps from ground-truth contact: a sole off the floor >= 50 ms that lands >= 5 cm
+        # from where it lifted (a rear foot that only rocks up and down in place is no step)
+        for side in SIDES:
+            if side not in soles_in_contact:
+                if self._off_since[side] is None:
+                    self._off_since[side] = t
+            else:
+                off = self._off_since[side]
+                lifted = self._lift_pos[side]
+                landing = poses[side][0]
+                if (
+                    off is not None
+                    and t - off >= 0.05
+                    and float(np.hypot(*(landing[:2] - lifted[:2]))) >= 0.05
+                ):
+                    log.touchdowns.append((t, side, landing.copy()))
+                self._off_since[side] = None
+                self._lift_pos[side] = landing.copy()
+        log.t.append(t)
+        log.com.append(hw.com())
+        log.zmp.append(zmp)
+        log.zmp_margin.append(margin)
+        log.tilt.append(tilt)
+        log.contacts.append(tuple(sorted(soles_in_contact)))
+        log.soles.append({side: poses[side][0].copy() for side in SIDES})
+        log.qpos.append(hw.data.qpos.copy())
+
+    def _touching_disturbance(self) -> bool:
+        d = self.hw.data
+        soles = self.hw.sole_geoms
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
+            if (g1 in self._disturbance_ids and g2 in soles) or (
+                g2 in self._disturbance_ids and g1 in soles
+            ):
+                return True
+        return False
+
+    # ------------------------------------------------------------------ the result record
+    def result(self, judge: dict, wall: float, mode: str) -> dict:
+        """The result record (../shared/DESIGN.md) from the ground truth and the judge's summary
+        (``suspended``, ``trigger``, ``t_judge``, ``t_start``, ``state``, ``eq13_*``...)."""
+        log = self.log
+        t = np.asarray(log.t)
+        com = np.asarray(log.com)
+        margins = np.asarray(log.zmp_margin)
+        valid = np.isfinite(margins)
+        inside = float(np.mean(margins[valid] >= 0.0)) if valid.any() else 0.0
+        sim_time = float(t[-1]) if len(t) else 0.0
+        walk_time = max(0.0, sim_time - self.plan.params.stand_time)
+        record = {
+            "scenario": self.spec.scenario,
+            "speed_kmh": self.spec.speed_kmh,
+            "seed": self.spec.seed,
+            "sim_time_s": sim_time,
+            "wall_time_s": wall,
+            "real_time_factor": sim_time / wall if wall > 0 else None,
+            "fell": self.fell is not None,
+            "fall_reason": self.fell,
+            "t_fall": self.t_fall,
+            "distance_m": float(com[-1, 0] - com[0, 0]) if len(com) else 0.0,
+            "walking_time_s": walk_time,
+            "commanded_distance_m": self.plan.params.speed * walk_time,
+            "steps": len(log.touchdowns),
+            "zmp_inside_ratio": inside,
+            "max_tilt_deg": float(np.rad2deg(np.max(log.tilt))) if log.tilt else 0.0,
+            "suspended": bool(judge.get("suspended", False)),
+            "trigger": judge.get("trigger"),
+            "t_disturbance": self.t_disturbance,
+            "t_judge": judge.get("t_judge"),
+            "t_start": judge.get("t_start"),
+            "t_stopped": None,
+            "steps_after_judge": None,
+            "stop_distance_m": None,
+            "zmp_margin_min_m": None,
+            "eq13_lhs_m": judge.get("eq13_lhs_m"),
+            "eq13_rhs_m": judge.get("eq13_rhs_m"),
+            "eq13_satisfied": judge.get("eq13_satisfied"),
+            "state": judge.get("state"),
+            "t_e_s": self.settings.suspension.t_e,
+            "stop_strategy": self.settings.suspension.strategy,
+            "mode": mode,
+        }
+        if judge.get("eq13_v_y_mps") is not None:
+            record["eq13_v_y_mps"] = judge["eq13_v_y_mps"]
+        t_judge, t_s = record["t_judge"], record["t_start"]
+        if t_judge is not None:
+            record["steps_after_judge"] = sum(1 for td in log.touchdowns if td[0] > t_judge)
+        if t_s is not None and len(t):
+            i_s = int(np.searchsorted(t, t_s))
+            t_rest = rest_time(t, com, log.contacts, i_s)
+            record["t_stopped"] = t_rest
+            i_end = int(np.searchsorted(t, t_rest)) if t_rest is not None else len(t) - 1
+            i_end = max(i_end, i_s)
+            seg = margins[i_s : i_end + 1]
+            seg = seg[np.isfinite(seg)]
+            record["zmp_margin_min_m"] = float(seg.min()) if len(seg) else None
+            if t_rest is not None:
+                record["stop_distance_m"] = float(np.hypot(*(com[i_end, :2] - com[i_s, :2])))
+        return record
+
+
+def rest_time(
+    t: np.ndarray, com: np.ndarray, contacts: list[tuple[str, ...]], start: int,
+    speed: float = 0.01, hold: float = 1.0,
+) -> float | None:
+    """First time after index ``start`` from which the CoM speed stays below ``speed`` (m/s)
+    with both soles on the floor for ``hold`` s: "at rest in double support"."""
+    if len(t) < 3:
+        return None
+    dt = float(t[1] - t[0])
+    vel = np.linalg.norm(np.diff(com[:, :2], axis=0), axis=1) / dt
+    # a 50 ms moving average keeps sensor-free ground truth but ignores contact chatter
+    k = max(1, int(round(0.05 / dt)))
+    vel = np.convolve(vel, np.ones(k) / k, mode="same")
+    still = (vel < speed) & np.array([len(c) == 2 for c in contacts[1:]])
+    need = int(round(hold / dt))
+    run = 0
+    for i in range(max(start, 0), len(still)):
+        run = run + 1 if still[i] else 0
+        if run >= need:
+            return float(t[i - need + 1])
+    return None

@@ -19,6 +19,9 @@
       <interfaceWhiteList>
         <address>127.0.0.1</address>
       </interfaceWhiteList>
+      <!-- unicast discovery reaches participant ids 0..N-1 only (default N = 4): a graph of
+           five nodes plus tools needs more, or its later participants never meet -->
+      <maxInitialPeersRange>32</maxInitialPeersRange>
     </transport_descriptor>
     <transport_descriptor>
       <transport_id>hrp2_shm</transport_id>

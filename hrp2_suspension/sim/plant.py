@@ -65,14 +65,16 @@ class Plant:
         robot: RobotModel,
         plan: GaitPlan,
         initial: np.ndarray,
+        noise: SensorNoise | None = None,
     ) -> None:
-        """``initial`` is the Pattern Generator's first configuration (Pinocchio q)."""
+        """``initial`` is the Pattern Generator's first configuration (Pinocchio q); ``noise``
+        the sensor noise when ``spec.noise`` is on (default: :class:`SensorNoise`)."""
         self.spec = spec
         self.settings = settings
         self.robot = robot
         self.plan = plan
         self.scenario = build_scenario(spec.scenario, spec.options, plan, spec.duration)
-        noise = SensorNoise() if spec.noise else SensorNoise.off()
+        noise = (noise or SensorNoise()) if spec.noise else SensorNoise.off()
         self.hw = MujocoRobot(spec.seed, noise, self.scenario.terrain, self.scenario.floor_height)
         if abs(self.hw.dt - settings.physics_dt) > 1e-12:
             raise ConfigurationError(f"model timestep {self.hw.dt} s != physics_dt")

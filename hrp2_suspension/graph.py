@@ -1,0 +1,204 @@
+"""Start, watch and stop the five node processes (the bringup), and run a scenario on them.
+
+Children are started with their YAML, ``use_sim_time`` (all but the bridge, which is the
+clock) and the loopback Fast DDS profile unless the user chose one, and stopped by signalling
+their own pid: SIGINT, then SIGTERM after a grace period, then SIGKILL.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .nodes.common import run_spec_to_json
+from .ros_env import default_ros_env, find_share_file
+from .spec import RunSpec
+
+NODES = ("mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer", "joint_servo")
+DEFAULT_DOMAIN_ID = 42  # bringup and suspend must meet: a fixed default, overridable
+
+
+class GraphError(RuntimeError):
+    """A child died, the graph never connected, or the run did not finish."""
+
+
+def config_dir(path: Path | None = None) -> Path:
+    if path is not None:
+        return path
+    found = find_share_file("config/mujoco_bridge.yaml")
+    if found is None:
+        raise GraphError("cannot find config/*.yaml (source tree or share/hrp2_suspension)")
+    return found.parent
+
+
+def domain_id(env: dict[str, str] | None = None) -> int:
+    value = (env or os.environ).get("ROS_DOMAIN_ID", "")
+    return int(value) if value.strip().isdigit() else DEFAULT_DOMAIN_ID
+
+
+def node_command(name: str, spec: RunSpec, mode: str, configs: Path,
+                 extra: dict[str, str] | None = None) -> list[str]:
+    """The command line of one node process."""
+    cmd = [sys.executable, "-m", f"hrp2_suspension.nodes.{name}", "--ros-args",
+           "--params-file", str(configs / f"{name}.yaml"),
+           "-p", f"use_sim_time:={'false' if name == 'mujoco_bridge' else 'true'}",
+           "-p", f"run_spec:='{run_spec_to_json(spec)}'", "-p", f"mode:={mode}"]
+    for key, value in (extra or {}).items():
+        cmd += ["-p", f"{key}:={value}"]
+    return cmd
+
+
+@dataclass
+class Child:
+    name: str
+    process: subprocess.Popen
+    log_path: Path
+
+    def tail(self, lines: int = 15) -> str:
+        try:
+            text = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        return "\n".join(text[-lines:])
+
+
+@dataclass
+class Graph:
+    """The five processes of one run."""
+
+    spec: RunSpec
+    mode: str = "lockstep"
+    configs: Path | None = None
+    env: dict[str, str] | None = None
+    log_dir: Path | None = None
+    bridge_params: dict[str, str] = field(default_factory=dict)
+    inherit_output: bool = False
+    children: list[Child] = field(default_factory=list)
+
+    def start(self) -> None:
+        configs = config_dir(self.configs)
+        env = self.env or default_ros_env(domain_id=domain_id())
+        log_dir = self.log_dir or Path(tempfile.mkdtemp(prefix="hrp2_graph_"))
+        log_dir.mkdir(parents=True, exist_ok=True)
+        for name in NODES:
+            extra = self.bridge_params if name == "mujoco_bridge" else None
+            log_path = log_dir / f"{name}.log"
+            out = None if self.inherit_output else open(log_path, "wb")  # noqa: SIM115
+            proc = subprocess.Popen(node_command(name, self.spec, self.mode, configs, extra),
+                                    env=env, stdout=out, stderr=subprocess.STDOUT if out else None,
+                                    stdin=subprocess.DEVNULL)
+            if out is not None:
+                out.close()
+            self.children.append(Child(name, proc, log_path))
+
+    def dead(self) -> list[Child]:
+        return [c for c in self.children if c.process.poll() is not None]
+
+    def stop(self, grace: float = 5.0) -> dict[str, int]:
+        """Stop every child by its pid; returns the exit codes."""
+        for c in self.children:
+            if c.process.poll() is None:
+                c.process.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + grace
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            for c in self.children:
+                remaining = max(0.0, deadline - time.monotonic())
+                try:
+                    c.process.wait(timeout=remaining)
+                except subprocess.TimeoutExpired:
+                    c.process.send_signal(sig)
+            deadline = time.monotonic() + 2.0
+        for c in self.children:
+            c.process.wait()
+        return {c.name: c.process.returncode for c in self.children}
+
+
+def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
+              timeout: float | None = None, progress: bool = False) -> dict:
+    """Run ``spec`` on the node graph and return the result record (``mode`` set).
+
+    The operator scenario's stop request is sent through the ``motion_suspension/suspend``
+    service when sim time reaches ``stop_at``. Raises :class:`GraphError` when a node dies, the
+    graph does not finish in ``timeout`` wall seconds, or the bridge writes no result.
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+    from std_srvs.srv import Trigger
+
+    from .nodes import topics
+    from .nodes.common import CLOCK_QOS
+    from .nodes.convert import stamp_ns
+
+    work = Path(tempfile.mkdtemp(prefix="hrp2_run_"))
+    result_path = work / "result.json"
+    dom = 100 + os.getpid() % 100 if "ROS_DOMAIN_ID" not in os.environ else domain_id()
+    env = default_ros_env(domain_id=dom)
+    graph = Graph(spec, mode, configs, env, work, {"result_path": str(result_path)})
+    timeout = timeout if timeout is not None else 120.0 + 30.0 * spec.duration
+    stop_at = spec.options.stop_at if spec.scenario == "operator" else None
+    if spec.scenario == "operator" and stop_at is None:
+        from .core.gait import GaitPlan
+        from .sim.plant import gait_parameters
+        from .sim.scenarios import build_scenario
+
+        events = build_scenario(spec.scenario, spec.options, GaitPlan(gait_parameters(spec)),
+                                spec.duration).events
+        stop_at = events[0].t
+    os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",
+                                            "RMW_IMPLEMENTATION", "ROS_DOMAIN_ID") if k in env})
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=dom)
+    node = rclpy.create_node("hrp2_run", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    sim = {"t": 0.0}
+    node.create_subscription(Clock, topics.CLOCK,
+                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9), CLOCK_QOS)
+    client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
+    future = None
+    graph.start()
+    wall0 = time.monotonic()
+    last_print = wall0
+    codes: dict[str, int] = {}
+    try:
+        while True:
+            executor.spin_once(timeout_sec=0.02)
+            bridge = graph.children[0]
+            if bridge.process.poll() is not None:
+                break
+            dead = [c for c in graph.dead() if c.name != "mujoco_bridge"]
+            if dead:
+                c = dead[0]
+                raise GraphError(f"node {c.name} died with exit code {c.process.returncode}:\n"
+                                 f"{c.tail()}")
+            if stop_at is not None and future is None and sim["t"] >= stop_at:
+                future = client.call_async(Trigger.Request())
+            if time.monotonic() - wall0 > timeout:
+                raise GraphError(f"the run did not finish within {timeout:.0f} s wall "
+                                 f"(sim time {sim['t']:.3f} s)")
+            if progress and time.monotonic() - last_print > 2.0:
+                last_print = time.monotonic()
+                print(f"  graph: sim time {sim['t']:.2f} s", file=sys.stderr)
+    finally:
+        codes = graph.stop()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    if codes.get("mujoco_bridge") != 0 or not result_path.is_file():
+        raise GraphError(f"mujoco_bridge exited with {codes.get('mujoco_bridge')} and no "
+                         f"result:\n{graph.children[0].tail()}")
+    bad = {n: c for n, c in codes.items() if c != 0}
+    if bad:
+        raise GraphError(f"nodes exited non-zero after the run: {bad}")
+    result = json.loads(result_path.read_text())
+    result["mode"] = mode
+    result["graph_log_dir"] = str(work)
+    return result

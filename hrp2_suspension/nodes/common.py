@@ -1,0 +1,172 @@
+"""What every node shares: parameter declaration from :mod:`hrp2_suspension.params`, QoS per
+stream, the run specification parameter, and a ``main`` that turns errors into exit codes."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import traceback
+from collections.abc import Callable
+from dataclasses import asdict, fields
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+from ..params import NODE_PARAMS, ParameterError, ParamSpec, validate
+from ..sim.scenarios import ScenarioOptions
+from ..spec import RunSpec
+
+# sensor streams: a late sample is worthless, so best effort; deep enough for a 1 kHz burst
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                        reliability=ReliabilityPolicy.BEST_EFFORT)
+# commands and references: losing one would desynchronise the lockstep
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                         reliability=ReliabilityPolicy.RELIABLE)
+# the judge's status: a subscriber joining late still gets the latest state
+STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                       reliability=ReliabilityPolicy.RELIABLE)
+
+_TYPES = {
+    "float": ParameterType.PARAMETER_DOUBLE,
+    "int": ParameterType.PARAMETER_INTEGER,
+    "bool": ParameterType.PARAMETER_BOOL,
+    "str": ParameterType.PARAMETER_STRING,
+    "float_list": ParameterType.PARAMETER_DOUBLE_ARRAY,
+    "str_list": ParameterType.PARAMETER_STRING_ARRAY,
+}
+
+RUN_SPEC = ParamSpec(
+    "run_spec", "str", "{}",
+    "the run as JSON: scenario, speed_kmh, duration, seed, noise, step_period, ds_ratio, "
+    "options {obstacle_x, obstacle_height, drop_height, rise_height, drop_x, stop_at, slip_x, "
+    "friction, fault_at, fault_joint, fault_fraction}",
+    read_only=True,
+)
+MODE = ParamSpec("mode", "str", "lockstep",
+                 "lockstep (the bridge steps when the servo's command for the step has arrived) "
+                 "or realtime (the bridge steps on the wall clock)", read_only=True)
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    d = ParameterDescriptor(name=spec.name, type=_TYPES[spec.kind],
+                            description=spec.description, read_only=spec.read_only)
+    if spec.kind == "float" and (spec.minimum is not None or spec.maximum is not None):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.minimum if spec.minimum is not None else -1e300),
+            to_value=float(spec.maximum if spec.maximum is not None else 1e300), step=0.0)]
+    elif spec.kind == "int" and (spec.minimum is not None or spec.maximum is not None):
+        d.integer_range = [IntegerRange(
+            from_value=int(spec.minimum if spec.minimum is not None else -(2**62)),
+            to_value=int(spec.maximum if spec.maximum is not None else 2**62), step=1)]
+    return d
+
+
+def _default(spec: ParamSpec) -> Any:
+    if spec.kind in ("float_list", "str_list"):
+        return list(spec.default)
+    return spec.default
+
+
+def declare_node_parameters(node: Node, name: str,
+                            extra: tuple[ParamSpec, ...] = ()) -> dict[str, Any]:
+    """Declare every parameter of ``name`` (with descriptors and ranges) plus ``extra``;
+    return the validated values. A bad value raises ParameterError naming it."""
+    values: dict[str, Any] = {}
+    for spec in NODE_PARAMS[name] + extra:
+        try:
+            param = node.declare_parameter(spec.name, _default(spec), descriptor(spec))
+        except Exception as exc:  # rclpy raises several types for a value outside the range
+            raise ParameterError(f"{name}.{spec.name}: {exc}") from exc
+        values[spec.name] = param.value
+    own = {k: v for k, v in values.items() if k not in {s.name for s in extra}}
+    checked = validate(name, own)
+    checked.update({s.name: values[s.name] for s in extra})
+    return checked
+
+
+def run_spec_from_json(text: str) -> RunSpec:
+    """A RunSpec from the ``run_spec`` parameter; unknown keys are an error."""
+    try:
+        data = json.loads(text or "{}")
+    except json.JSONDecodeError as exc:
+        raise ParameterError(f"run_spec: not JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ParameterError("run_spec: expected a JSON object")
+    options = data.pop("options", {}) or {}
+    known = {f.name for f in fields(RunSpec)} - {"options"}
+    unknown = set(data) - known
+    if unknown:
+        raise ParameterError(f"run_spec: unknown keys {sorted(unknown)}")
+    opt_known = {f.name for f in fields(ScenarioOptions)}
+    if set(options) - opt_known:
+        raise ParameterError(f"run_spec.options: unknown keys {sorted(set(options) - opt_known)}")
+    return RunSpec(**data, options=ScenarioOptions(**options))
+
+
+def run_spec_to_json(spec: RunSpec) -> str:
+    data = asdict(spec)
+    return json.dumps(data)
+
+
+def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
+    """Spin the node made by ``factory`` until SIGINT/SIGTERM (exit 0) or an error (exit 1;
+    a bad parameter: exit 2 with the parameter named)."""
+    rclpy.init(args=sys.argv)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        if executor_name == "events":
+            from rclpy.experimental import EventsExecutor
+
+            executor = EventsExecutor()
+        else:
+            from rclpy.executors import SingleThreadedExecutor
+
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+
+        def stop(signum: int, frame: object) -> None:  # noqa: ARG001
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, stop)
+        try:
+            while rclpy.ok() and not getattr(node, "finished", False):
+                executor.spin_once(timeout_sec=0.1)
+        except KeyboardInterrupt:
+            pass
+        code = int(getattr(node, "exit_code", 0))
+    except ParameterError as exc:
+        print(f"{exc}", file=sys.stderr)
+        code = 2
+    except KeyboardInterrupt:
+        code = 0
+    except Exception:  # a crash is a non-zero exit, with its traceback
+        traceback.print_exc()
+        code = 1
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

@@ -1,0 +1,288 @@
+"""Messages <-> core types. Pure functions, no node state; every decoder validates its input and
+raises :class:`MessageError` (never anything else) for a message it cannot use."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, WrenchStamped
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Header
+
+from ..core.gait import Phase
+from ..core.judge import JudgeState
+from ..core.robot import JOINT_NAMES, SIDES, matrix_to_rpy, rpy_to_matrix
+from ..core.types import FootWrench, References
+
+NS_PER_S = 1_000_000_000
+
+
+class MessageError(ValueError):
+    """A message that cannot be converted (wrong names or lengths, non-finite values...)."""
+
+
+# ---------------------------------------------------------------------------------- time
+def to_ns(t: float) -> int:
+    """Seconds to integer nanoseconds, rounded to the microsecond (ticks are whole ms)."""
+    return int(round(t * 1e6)) * 1000
+
+
+def stamp(t: float) -> Time:
+    ns = to_ns(t)
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+def stamp_ns(msg_stamp: Time) -> int:
+    return int(msg_stamp.sec) * NS_PER_S + int(msg_stamp.nanosec)
+
+
+def seconds(ns: int) -> float:
+    return ns / NS_PER_S
+
+
+def header(t: float, frame: str = "world") -> Header:
+    return Header(stamp=stamp(t), frame_id=frame)
+
+
+# ---------------------------------------------------------------------------------- checks
+def _finite(values: np.ndarray, what: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise MessageError(f"{what}: non-finite value")
+    return arr
+
+
+def _joint_vector(msg: JointState, field: str, what: str, allow_nan: bool = False) -> np.ndarray:
+    names = list(msg.name)
+    values = list(getattr(msg, field))
+    if tuple(names) != JOINT_NAMES:
+        raise MessageError(f"{what}: joint names {names[:3]}... are not the 12 leg joints in order")
+    if len(values) != len(JOINT_NAMES):
+        raise MessageError(f"{what}: {field} has {len(values)} values, expected 12")
+    arr = np.asarray(values, dtype=float)
+    if not allow_nan and not np.all(np.isfinite(arr)):
+        raise MessageError(f"{what}: non-finite {field}")
+    return arr
+
+
+def _vec(p: Point) -> np.ndarray:
+    return np.array([p.x, p.y, p.z], dtype=float)
+
+
+def _point(v: np.ndarray) -> Point:
+    return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def _pose(pos: np.ndarray, rpy: np.ndarray) -> Pose:
+    import pinocchio as pin
+
+    q = pin.Quaternion(rpy_to_matrix(rpy))
+    pose = Pose()
+    pose.position = _point(pos)
+    pose.orientation.x, pose.orientation.y = float(q.x), float(q.y)
+    pose.orientation.z, pose.orientation.w = float(q.z), float(q.w)
+    return pose
+
+
+def _pose_rpy(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+    o = pose.orientation
+    x, y, z, w = float(o.x), float(o.y), float(o.z), float(o.w)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not math.isfinite(n) or n < 1e-6:
+        raise MessageError("pose: invalid quaternion")
+    x, y, z, w = x / n, y / n, z / n, w / n
+    rot = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    return _finite(_vec(pose.position), "pose position"), matrix_to_rpy(rot)
+
+
+# ---------------------------------------------------------------------------------- references
+def references_to_msgs(ref: References, frame: str = "world") -> dict[str, object]:
+    """The five messages of one reference sample (see nodes/topics.py), keyed by topic suffix."""
+    h = header(ref.t, frame)
+    joints = JointState(header=h, name=list(JOINT_NAMES), position=[float(v) for v in ref.joints])
+    zmp = PointStamped(header=h, point=Point(x=float(ref.zmp[0]), y=float(ref.zmp[1]), z=0.0))
+    body = PoseArray(header=h)
+    body.poses = [_pose(ref.body_pos, ref.body_rpy)] + [
+        Pose(position=_point(v)) for v in (ref.body_vel, ref.body_acc, ref.com, ref.com_vel)
+    ]
+    feet = PoseArray(header=h)
+    feet.poses = [_pose(ref.soles[s], ref.sole_rpy[s]) for s in SIDES]
+    phase = Header(stamp=h.stamp, frame_id=ref.phase.value)
+    return {"joint_reference": joints, "zmp_reference": zmp, "body": body, "feet": feet,
+            "phase": phase}
+
+
+_SUPPORT = {Phase.RIGHT: "right", Phase.LEFT: "left"}
+
+
+def references_from_msgs(parts: dict[str, object]) -> References:
+    """Assemble a reference from its five messages (all with one stamp)."""
+    try:
+        joints_msg = parts["joint_reference"]
+        zmp_msg = parts["zmp_reference"]
+        body_msg = parts["body"]
+        feet_msg = parts["feet"]
+        phase_msg = parts["phase"]
+    except KeyError as exc:
+        raise MessageError(f"reference part {exc} missing") from exc
+    t = seconds(stamp_ns(joints_msg.header.stamp))
+    joints = _joint_vector(joints_msg, "position", "joint_reference")
+    if len(body_msg.poses) != 5:
+        raise MessageError(f"body: {len(body_msg.poses)} poses, expected 5")
+    if len(feet_msg.poses) != 2:
+        raise MessageError(f"feet: {len(feet_msg.poses)} poses, expected 2")
+    body_pos, body_rpy = _pose_rpy(body_msg.poses[0])
+    vel, acc, com, com_vel = (
+        _finite(_vec(p.position), "body") for p in body_msg.poses[1:5]
+    )
+    soles, sole_rpy = {}, {}
+    for side, pose in zip(SIDES, feet_msg.poses, strict=True):
+        soles[side], sole_rpy[side] = _pose_rpy(pose)
+    try:
+        phase = Phase(phase_msg.frame_id)
+    except ValueError as exc:
+        raise MessageError(f"phase: unknown '{phase_msg.frame_id}'") from exc
+    zmp = _finite(np.array([zmp_msg.point.x, zmp_msg.point.y]), "zmp_reference")
+    return References(
+        t=t, joints=joints, body_pos=body_pos, body_vel=vel, body_acc=acc, body_rpy=body_rpy,
+        soles=soles, sole_rpy=sole_rpy, zmp=zmp, com=com, com_vel=com_vel, phase=phase,
+        support=_SUPPORT.get(phase),
+    )
+
+
+# ---------------------------------------------------------------------------------- sensors
+def joint_state_msg(t: float, position: np.ndarray, velocity: np.ndarray | None = None,
+                    effort: np.ndarray | None = None) -> JointState:
+    msg = JointState(header=header(t, "base"), name=list(JOINT_NAMES))
+    msg.position = [float(v) for v in position]
+    if velocity is not None:
+        msg.velocity = [float(v) for v in velocity]
+    if effort is not None:
+        msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def joints_from_msg(msg: JointState, what: str = "joint_states",
+                    allow_nan: bool = False) -> tuple[float, np.ndarray, np.ndarray]:
+    """(t, position, velocity) of a JointState; velocity may be empty (zeros)."""
+    pos = _joint_vector(msg, "position", what, allow_nan)
+    vel = (_joint_vector(msg, "velocity", what, allow_nan) if len(msg.velocity)
+           else np.zeros(len(JOINT_NAMES)))
+    return seconds(stamp_ns(msg.header.stamp)), pos, vel
+
+
+def effort_from_msg(msg: JointState, what: str = "effort") -> tuple[float, np.ndarray]:
+    return seconds(stamp_ns(msg.header.stamp)), _joint_vector(msg, "effort", what)
+
+
+def imu_msg(t: float, gyro: np.ndarray, accel: np.ndarray) -> Imu:
+    msg = Imu(header=header(t, "imu"))
+    msg.orientation_covariance[0] = -1.0  # no orientation estimate in this message
+    g, a = msg.angular_velocity, msg.linear_acceleration
+    g.x, g.y, g.z = (float(v) for v in gyro)
+    a.x, a.y, a.z = (float(v) for v in accel)
+    return msg
+
+
+def imu_from_msg(msg: Imu) -> tuple[float, np.ndarray, np.ndarray]:
+    """(t, gyro, accel); NaN/Inf are passed through: the monitor, not the decoder, judges them."""
+    g, a = msg.angular_velocity, msg.linear_acceleration
+    return (seconds(stamp_ns(msg.header.stamp)), np.array([g.x, g.y, g.z], dtype=float),
+            np.array([a.x, a.y, a.z], dtype=float))
+
+
+def wrench_msg(t: float, side: str, w: FootWrench) -> WrenchStamped:
+    msg = WrenchStamped(header=header(t, f"{side[0]}_ft"))
+    f, tq = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, f.z = (float(v) for v in w.force)
+    tq.x, tq.y, tq.z = (float(v) for v in w.torque)
+    return msg
+
+
+def wrench_from_msg(msg: WrenchStamped) -> tuple[float, FootWrench]:
+    f, tq = msg.wrench.force, msg.wrench.torque
+    return seconds(stamp_ns(msg.header.stamp)), FootWrench(
+        np.array([f.x, f.y, f.z], dtype=float), np.array([tq.x, tq.y, tq.z], dtype=float)
+    )
+
+
+def servo_error_msg(t: float, error: np.ndarray, torque: np.ndarray,
+                    saturated: np.ndarray) -> JointState:
+    return joint_state_msg(t, error, np.where(saturated, 1.0, 0.0), torque)
+
+
+def servo_error_from_msg(msg: JointState) -> tuple[float, float, bool]:
+    """(t, max |error|, any saturated)."""
+    t, err, sat = joints_from_msg(msg, "servo/error")
+    return t, float(np.max(np.abs(err))), bool(np.any(sat > 0.5))
+
+
+# ---------------------------------------------------------------------------------- status
+def status_msg(t: float, state: JudgeState, system_state: str, eq13: object | None,
+               extra: dict[str, str] | None = None) -> DiagnosticArray:
+    """Every flag and counter of the judge (Fig 5) as one DiagnosticStatus."""
+    values = {
+        "state": system_state,
+        "trigger": state.trigger.value if state.trigger else "",
+        "t_judge": "" if state.t_judge is None else repr(state.t_judge),
+        "t_s": "" if state.t_s is None else repr(state.t_s),
+        "aflag": str(int(state.aflag)),
+        "sflag": str(int(state.sflag)),
+        "epsilon_j": repr(state.epsilon_j),
+    }
+    for source, s in state.sources.items():
+        values[f"{source.value}.eflag"] = str(int(s.eflag))
+        values[f"{source.value}.count"] = str(s.count)
+        values[f"{source.value}.jflag"] = str(int(s.jflag))
+        values[f"{source.value}.value"] = repr(s.value)
+    if eq13 is not None:
+        values["eq13_lhs_m"] = repr(eq13.lhs)
+        values["eq13_rhs_m"] = repr(eq13.rhs)
+        values["eq13_v_y_mps"] = repr(eq13.v_y)
+        values["eq13_satisfied"] = str(bool(eq13.satisfied))
+    values.update(extra or {})
+    level = DiagnosticStatus.OK
+    if state.sflag or state.jflag:
+        level = DiagnosticStatus.WARN
+    status = DiagnosticStatus(
+        level=level, name="motion_suspension", hardware_id="hrp2c",
+        message=system_state + (f" ({state.trigger.value})" if state.trigger else ""),
+        values=[KeyValue(key=k, value=v) for k, v in values.items()],
+    )
+    return DiagnosticArray(header=header(t, ""), status=[status])
+
+
+def status_values(msg: DiagnosticArray) -> dict[str, str]:
+    for status in msg.status:
+        if status.name == "motion_suspension":
+            return {kv.key: kv.value for kv in status.values}
+    raise MessageError("status: no motion_suspension entry")
+
+
+def judge_summary_from_status(values: dict[str, str]) -> dict:
+    """The judge's part of the result record from the last status."""
+    def opt(key: str) -> float | None:
+        v = values.get(key, "")
+        return float(v) if v else None
+
+    out: dict = {
+        "suspended": values.get("sflag") == "1",
+        "trigger": values.get("trigger") or None,
+        "t_judge": opt("t_judge"),
+        "t_start": opt("t_s"),
+        "state": values.get("state"),
+    }
+    if "eq13_lhs_m" in values:
+        out.update(eq13_lhs_m=opt("eq13_lhs_m"), eq13_rhs_m=opt("eq13_rhs_m"),
+                   eq13_v_y_mps=opt("eq13_v_y_mps"),
+                   eq13_satisfied=values.get("eq13_satisfied") == "True")
+    return out

@@ -1,0 +1,123 @@
+"""``joint_servo`` node: the 1 kHz PD servo on ``stabilizer/joint_command``, stepping on every
+``joint_states`` sample; publishes ``servo/effort_command`` and ``servo/error``."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from ..core.gait import GaitPlan
+from ..core.robot import JOINT_NAMES
+from ..core.servo import JointServo, ServoConfig
+from ..params import settings_from_config
+from ..sim.plant import gait_parameters
+from ..sim.scenarios import build_scenario
+from . import topics
+from .common import (
+    COMMAND_QOS,
+    MODE,
+    RUN_SPEC,
+    SENSOR_QOS,
+    declare_node_parameters,
+    run_node,
+    run_spec_from_json,
+)
+from .convert import (
+    MessageError,
+    joint_state_msg,
+    joints_from_msg,
+    servo_error_msg,
+    stamp_ns,
+    to_ns,
+)
+
+
+class JointServoNode(Node):
+    def __init__(self) -> None:
+        super().__init__("joint_servo")
+        values = declare_node_parameters(self, "joint_servo", (RUN_SPEC, MODE))
+        self.lockstep = values["mode"] == "lockstep"
+        own = {k: v for k, v in values.items() if k not in ("run_spec", "mode")}
+        settings = settings_from_config(overrides={"joint_servo": own})
+        spec = run_spec_from_json(values["run_spec"])
+        self.config: ServoConfig = settings.servo
+        from ..core.pattern import PatternGenerator
+        from ..core.robot import RobotModel
+
+        # the initial command is the pattern's first pose, as the bridge sets the robot
+        pattern = PatternGenerator(RobotModel(), gait_parameters(spec), settings.pattern)
+        self.servo = JointServo(self.config, pattern.initial[7:])
+        plan: GaitPlan = pattern.plan
+        self.events = [e for e in build_scenario(spec.scenario, spec.options, plan,
+                                                 spec.duration).events if e.kind == "servo_weak"]
+        self.tick_ns = to_ns(settings.pattern.dt)
+        self.step_ns = to_ns(settings.servo.dt)
+        self.commands: dict[int, np.ndarray] = {}
+        self.pending: list[JointState] = []
+        self.rejected = 0
+        self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, SENSOR_QOS)
+        self.create_subscription(JointState, topics.JOINT_COMMAND, self.on_command, COMMAND_QOS)
+        self.effort_pub = self.create_publisher(JointState, topics.EFFORT_COMMAND, COMMAND_QOS)
+        self.error_pub = self.create_publisher(JointState, topics.SERVO_ERROR, COMMAND_QOS)
+
+    def on_command(self, msg: JointState) -> None:
+        try:
+            _, q, _ = joints_from_msg(msg, "stabilizer/joint_command")
+        except MessageError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected joint command: {exc}")
+            return
+        self.commands[stamp_ns(msg.header.stamp)] = q
+        self._drain()
+
+    def on_joints(self, msg: JointState) -> None:
+        self.pending.append(msg)
+        self._drain()
+
+    def _drain(self) -> None:
+        while self.pending:
+            msg = self.pending[0]
+            t_ns = stamp_ns(msg.header.stamp)
+            if t_ns % self.tick_ns == 0:
+                key = t_ns + self.tick_ns
+                if key in self.commands:
+                    self.servo.set_command(self.commands.pop(key))
+                elif self.lockstep:
+                    return  # wait for the stabilizer's command of this tick
+                elif self.commands:  # realtime: the newest command there is
+                    newest = max(self.commands)
+                    self.servo.set_command(self.commands.pop(newest))
+                    self.commands.clear()
+            self.pending.pop(0)
+            self._step(msg, t_ns)
+
+    def _step(self, msg: JointState, t_ns: int) -> None:
+        t = t_ns * 1e-9
+        while self.events and self.events[0].t <= t + 1e-9:
+            e = self.events.pop(0)
+            self.servo.set_torque_limit(e.joint, e.fraction * self.config.torque_limit[e.joint])
+        try:
+            _, q, dq = joints_from_msg(msg, allow_nan=False)
+        except MessageError as exc:
+            # no usable measurement: hold the last torque rather than guess (the judge sees
+            # the invalid joint states itself)
+            self.rejected += 1
+            self.get_logger().warning(f"rejected joint_states: {exc}", throttle_duration_sec=1.0)
+            torque = self.servo.torque
+        else:
+            torque = self.servo.step(q, dq)
+        self.effort_pub.publish(joint_state_msg(t, np.zeros(len(JOINT_NAMES)), None, torque))
+        if (t_ns + self.step_ns) % self.tick_ns == 0:
+            self.error_pub.publish(servo_error_msg(t, self.servo.error, self.servo.torque,
+                                                   self.servo.saturated))
+
+
+def main() -> None:
+    sys.exit(run_node(JointServoNode))
+
+
+if __name__ == "__main__":
+    main()

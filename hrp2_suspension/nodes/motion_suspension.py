@@ -1,0 +1,124 @@
+"""``motion_suspension`` node: Judge of Suspension + Suspension Motion Generator (Fig 4) between
+``pattern/*`` and ``suspension/*``, the operator's stop service and the status topic."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from ..core.robot import RobotModel
+from ..core.types import References
+from ..core.units import MotionSuspensionUnit
+from ..params import settings_from_config
+from . import topics
+from .base import ReferenceAssembler, SensorCache, _part_types
+from .common import COMMAND_QOS, MODE, RUN_SPEC, STATUS_QOS, declare_node_parameters, run_node
+from .convert import (
+    MessageError,
+    references_to_msgs,
+    servo_error_from_msg,
+    stamp_ns,
+    status_msg,
+    to_ns,
+)
+
+SUSPEND_EVENTS = "motion_suspension/suspend_events"
+
+
+class MotionSuspensionNode(Node):
+    def __init__(self) -> None:
+        super().__init__("motion_suspension")
+        values = declare_node_parameters(self, "motion_suspension", (RUN_SPEC, MODE))
+        self.lockstep = values["mode"] == "lockstep"
+        own = {k: v for k, v in values.items() if k not in ("run_spec", "mode")}
+        settings = settings_from_config(overrides={"motion_suspension": own})
+        robot = RobotModel()
+        z_c = float(robot.stance(settings.pattern.body_height)["com"][2])
+        self.unit = MotionSuspensionUnit(robot, settings.judge, settings.judge_kalman,
+                                         settings.suspension, z_c, settings.pattern.dt)
+        self.dt_ns = to_ns(settings.pattern.dt)
+        self.physics_ns = to_ns(settings.physics_dt)
+        self.rejected: dict[str, int] = {}
+        self.pending: list[References] = []
+        self.servo_ns = -1
+        self.servo_error = (0.0, False)
+        self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject)
+        self.refs = ReferenceAssembler(self, topics.PATTERN, self.on_reference, self._reject)
+        self.create_subscription(JointState, topics.SERVO_ERROR, self.on_servo, COMMAND_QOS)
+        self.pubs = {part: self.create_publisher(t, f"{topics.SUSPENSION}/{part}", COMMAND_QOS)
+                     for part, t in _part_types().items()}
+        self.status_pub = self.create_publisher(DiagnosticArray, topics.STATUS, STATUS_QOS)
+        self.events_pub = self.create_publisher(String, SUSPEND_EVENTS, COMMAND_QOS)
+        self.create_service(Trigger, topics.SUSPEND_SERVICE, self.on_suspend)
+        self.ticks = 0
+
+    # ------------------------------------------------------------------ inputs
+    def _reject(self, what: str, exc: Exception) -> None:
+        self.rejected[what] = self.rejected.get(what, 0) + 1
+        if self.rejected[what] in (1, 100, 10000):
+            self.get_logger().warning(f"rejected {what} ({self.rejected[what]}x): {exc}")
+
+    def on_imu(self, dt: float, gyro: np.ndarray, accel: np.ndarray) -> None:
+        self.unit.on_imu(gyro, accel, dt)
+
+    def on_servo(self, msg: JointState) -> None:
+        try:
+            _, err, sat = servo_error_from_msg(msg)
+        except MessageError as exc:
+            self._reject(topics.SERVO_ERROR, exc)
+            return
+        self.servo_ns = stamp_ns(msg.header.stamp)
+        self.servo_error = (err, sat)
+        self._try_tick()
+
+    def on_reference(self, ref: References) -> None:
+        self.pending.append(ref)
+        self._try_tick()
+
+    def on_suspend(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        new = self.unit.request_stop()
+        state = self.unit.system.state.value
+        trigger = self.unit.system.judge.state.trigger
+        response.success = True
+        response.message = (
+            f"{'new stop request' if new else 'already latched, nothing changed'}; "
+            f"state {state}; first source {trigger.value if trigger else '-'}"
+        )
+        self.events_pub.publish(String(data=f"suspend new={new} state={state}"))
+        return response
+
+    # ------------------------------------------------------------------ the 5 ms tick
+    def _ready(self, ref: References) -> bool:
+        """Lockstep: the sensors of the tick (stamp ref.t - dt) and the servo's error of the
+        step before it have arrived. Realtime: the latest data will do."""
+        if not self.lockstep:
+            return self.sensors.joint_pos is not None and len(self.sensors.wrenches) == 2
+        t_ns = to_ns(ref.t) - self.dt_ns
+        if not self.sensors.complete_at(t_ns):
+            return False
+        return t_ns == 0 or self.servo_ns >= t_ns - self.physics_ns
+
+    def _try_tick(self) -> None:
+        while self.pending and self._ready(self.pending[0]):
+            ref = self.pending.pop(0)
+            out, state = self.unit.tick(ref, self.sensors.reading(), *self.servo_error)
+            for part, msg in references_to_msgs(out).items():
+                self.pubs[part].publish(msg)
+            extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}
+            self.status_pub.publish(status_msg(out.t, state, self.unit.system.state.value,
+                                               self.unit.system.eq13, extra))
+            self.ticks += 1
+
+
+def main() -> None:
+    sys.exit(run_node(MotionSuspensionNode))
+
+
+if __name__ == "__main__":
+    main()

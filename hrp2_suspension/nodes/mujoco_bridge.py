@@ -1,0 +1,252 @@
+"""``mujoco_bridge`` node: the simulated hardware. Publishes /clock and the sensors every 1 ms
+step, applies ``servo/effort_command``; scores the run (ground truth) and writes the result.
+
+lockstep: a step is taken when the servo's command for it has arrived (deterministic, as the
+one-process loop). realtime: steps on the wall clock with the latest command; a step whose
+command is missing is a missed deadline (counted and reported).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+
+from ..core.pattern import PatternGenerator
+from ..core.robot import SIDES, RobotModel
+from ..core.servo import JointServo
+from ..params import ParamSpec, noise_from_config, settings_from_config
+from ..sim.plant import Plant, gait_parameters
+from . import topics
+from .common import (
+    CLOCK_QOS,
+    COMMAND_QOS,
+    MODE,
+    RUN_SPEC,
+    SENSOR_QOS,
+    STATUS_QOS,
+    declare_node_parameters,
+    run_node,
+    run_spec_from_json,
+)
+from .convert import (
+    MessageError,
+    effort_from_msg,
+    imu_msg,
+    joint_state_msg,
+    judge_summary_from_status,
+    stamp,
+    stamp_ns,
+    status_values,
+    to_ns,
+    wrench_msg,
+)
+
+RESULT_PATH = ParamSpec("result_path", "str", "",
+                        "write the result record (JSON) here when the run ends", read_only=True)
+STALL_TIMEOUT = ParamSpec("stall_timeout", "float", 10.0,
+                          "lockstep: wall seconds without the servo's command before giving up",
+                          minimum=0.1, maximum=3600.0)
+# who must be connected before the first step (topic: minimum number of peers)
+_SUBSCRIBERS = {topics.JOINT_STATES: 3, topics.IMU: 2, topics.CLOCK: 4}
+_PUBLISHERS = {topics.EFFORT_COMMAND: 1, topics.JOINT_COMMAND: 1,
+               f"{topics.PATTERN}/phase": 1, f"{topics.SUSPENSION}/phase": 1}
+
+
+class MujocoBridgeNode(Node):
+    def __init__(self) -> None:
+        super().__init__("mujoco_bridge")
+        values = declare_node_parameters(self, "mujoco_bridge",
+                                         (RUN_SPEC, MODE, RESULT_PATH, STALL_TIMEOUT))
+        self.mode = values["mode"]
+        if self.mode not in ("lockstep", "realtime"):
+            from ..params import ParameterError
+
+            raise ParameterError(f"mujoco_bridge.mode: '{self.mode}' is not lockstep/realtime")
+        spec = run_spec_from_json(values["run_spec"])
+        self.spec = spec
+        own = {k: v for k, v in values.items()
+               if k not in ("run_spec", "mode", "result_path", "stall_timeout")}
+        settings = settings_from_config(overrides={"mujoco_bridge": own})
+        noise = noise_from_config(overrides={"mujoco_bridge": own})
+        self.settings = settings
+        robot = RobotModel()
+        pattern = PatternGenerator(robot, gait_parameters(spec), settings.pattern)
+        self.plant = Plant(spec, settings, robot, pattern.plan, pattern.initial, noise=noise)
+        self.plant.settle(JointServo(settings.servo, self.plant.initial_joints))
+        self.hw = self.plant.hw
+        self.result_path = values["result_path"]
+        self.stall_timeout = values["stall_timeout"]
+        self.dt_ns = to_ns(settings.physics_dt)
+        self.tick_ns = to_ns(settings.pattern.dt)
+        self.n_steps = int(round(spec.duration / settings.physics_dt))
+        self.step_index = 0
+        self.effort: np.ndarray | None = None
+        self.efforts: dict[int, np.ndarray] = {}
+        self.missed = 0
+        self.rejected = 0
+        self.status: dict[str, str] = {}
+        self.finished = False
+        self.exit_code = 0
+        self.started = False
+        self.wall0 = 0.0
+        self.last_progress = time.monotonic()
+        self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, SENSOR_QOS)
+        self.pub_imu = self.create_publisher(Imu, topics.IMU, SENSOR_QOS)
+        self.pub_wrench = {s: self.create_publisher(WrenchStamped, topics.WRENCH[s], SENSOR_QOS)
+                           for s in SIDES}
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, CLOCK_QOS)
+        self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_effort, COMMAND_QOS)
+        self.create_subscription(DiagnosticArray, topics.STATUS, self.on_status, STATUS_QOS)
+        self.sensors = self.hw.read_sensors()
+        self._ready_since: float | None = None
+        self.wait_timer = self.create_timer(0.05, self._wait_for_graph)
+        self.step_timer = None
+
+    # ------------------------------------------------------------------ start-up
+    def _connected(self) -> bool:
+        subs = all(self.count_subscribers(t) >= n for t, n in _SUBSCRIBERS.items())
+        pubs = all(self.count_publishers(t) >= n for t, n in _PUBLISHERS.items())
+        return subs and pubs
+
+    def _wait_for_graph(self) -> None:
+        if self.started:
+            return
+        if not self._connected():
+            self._ready_since = None
+            return
+        now = time.monotonic()
+        if self._ready_since is None:
+            self._ready_since = now
+            return
+        if now - self._ready_since < 1.0:  # let every pair of nodes match, not just ours
+            return
+        self.started = True
+        self.wait_timer.cancel()
+        self.get_logger().info(f"graph connected; {self.mode} run of {self.spec.duration} s")
+        self.wall0 = time.perf_counter()
+        self.last_effort_wall = time.monotonic()
+        self._begin_step()
+        if self.mode == "realtime":
+            self.step_timer = self.create_timer(self.settings.physics_dt, self._realtime_step)
+        else:
+            self.step_timer = self.create_timer(0.5, self._watchdog)
+
+    # ------------------------------------------------------------------ stepping
+    def _begin_step(self) -> None:
+        """Sensors of the current step out: events, record, publish."""
+        plant, s = self.plant, self.sensors
+        if plant.has_events:
+            plant.apply_events(s)
+        t_ns = self.step_index * self.dt_ns
+        if t_ns % self.tick_ns == 0:
+            plant.record(s)
+            if plant.fell:
+                self._finish()
+                return
+        t = t_ns * 1e-9
+        self.pub_clock.publish(Clock(clock=stamp(t)))
+        self.pub_joints.publish(joint_state_msg(t, s.joint_pos, s.joint_vel,
+                                                self.effort if self.effort is not None else None))
+        self.pub_imu.publish(imu_msg(t, s.gyro, s.accel))
+        for side in SIDES:
+            self.pub_wrench[side].publish(wrench_msg(t, side, s.wrenches[side]))
+
+    def _advance(self, torque: np.ndarray) -> None:
+        self.effort = torque
+        self.hw.step(torque)
+        self.step_index += 1
+        self.sensors = self.hw.read_sensors()
+        if self.step_index >= self.n_steps:
+            self._finish()
+            return
+        self._begin_step()
+        now = time.monotonic()
+        if now - self.last_progress > 5.0:
+            self.last_progress = now
+            self.get_logger().info(f"sim time {self.step_index * self.dt_ns * 1e-9:.2f} s")
+
+    def on_effort(self, msg: JointState) -> None:
+        if self.finished:
+            return
+        try:
+            _, torque = effort_from_msg(msg, "servo/effort_command")
+        except MessageError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected effort command: {exc}")
+            return
+        t_ns = stamp_ns(msg.header.stamp)
+        self.last_effort_wall = time.monotonic()
+        if self.mode == "realtime":
+            self.efforts[t_ns] = torque
+            return
+        if t_ns != self.step_index * self.dt_ns:
+            self.rejected += 1  # a stale or duplicate command: not for this step
+            return
+        self._advance(torque)
+
+    def _realtime_step(self) -> None:
+        if self.finished:
+            return
+        t_ns = self.step_index * self.dt_ns
+        torque = self.efforts.pop(t_ns, None)
+        if torque is None:
+            self.missed += 1
+            torque = self.effort if self.effort is not None else np.zeros(12)
+        self.efforts = {k: v for k, v in self.efforts.items() if k > t_ns}
+        self._advance(torque)
+
+    def _watchdog(self) -> None:
+        if self.finished:
+            return
+        if time.monotonic() - self.last_effort_wall > self.stall_timeout:
+            self.get_logger().error(
+                f"lockstep stalled: no servo/effort_command for step "
+                f"{self.step_index * self.dt_ns * 1e-9:.3f} s in {self.stall_timeout} s")
+            self.exit_code = 3
+            self._finish()
+
+    def on_status(self, msg: DiagnosticArray) -> None:
+        try:
+            self.status = status_values(msg)
+        except MessageError:
+            self.rejected += 1
+
+    # ------------------------------------------------------------------ the end
+    def _finish(self) -> None:
+        if self.finished:
+            return
+        self.finished = True
+        wall = time.perf_counter() - self.wall0
+        result = self.plant.result(judge_summary_from_status(self.status), wall, self.mode)
+        steps = max(self.step_index, 1)
+        result["deadline_misses"] = self.missed
+        result["deadline_miss_ratio"] = self.missed / steps
+        result["rejected_messages"] = self.rejected
+        if self.result_path:
+            path = Path(self.result_path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(result, indent=2) + "\n")
+            import pickle
+
+            with open(path.with_suffix(".log.pkl"), "wb") as f:
+                pickle.dump(self.plant.log, f)
+        self.get_logger().info(
+            f"run ended at {result['sim_time_s']:.3f} s sim ({wall:.1f} s wall): "
+            f"fell {result['fell']}, suspended {result['suspended']} ({result['trigger']})")
+
+
+def main() -> None:
+    sys.exit(run_node(MujocoBridgeNode))
+
+
+if __name__ == "__main__":
+    main()

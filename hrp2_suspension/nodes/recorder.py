@@ -1,0 +1,230 @@
+"""Bag recorder node: raw subscriptions on every graph topic, written to an MCAP bag.
+
+Each topic is subscribed with ``raw=True`` so the callback receives the serialized CDR bytes as
+they came off the wire and writes them unchanged (as rosbag2 does). Bytes made by
+``rclpy.serialization.serialize_message`` carry extra trailing bytes and uninitialised padding that
+strict readers (rosbags) reject, so the recorder never re-serializes.
+
+Log time is the node's clock: with ``use_sim_time`` it is the stamp of the latest ``/clock``
+message the recorder received (``/clock`` messages themselves are logged at their own stamp),
+otherwise the system time.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from hrp2_suspension.bag import (
+    BagError,
+    BagWriter,
+    decode_clock_ns,
+    get_message_class,
+    normalize_topic,
+    qos_yaml,
+)
+from hrp2_suspension.nodes import topics as T
+
+# operator stop requests, published by the graph when the stop service is called
+SUSPEND_EVENTS = 'motion_suspension/suspend_events'
+SUSPEND_EVENTS_TYPE = 'std_msgs/msg/String'
+DEFAULT_TOPICS: dict[str, str] = {**T.TOPIC_TYPES, SUSPEND_EVENTS: SUSPEND_EVENTS_TYPE}
+SENSOR_TOPICS = frozenset(
+    normalize_topic(t) for t in (T.JOINT_STATES, T.IMU, *T.WRENCH.values())
+)
+DEPTH = 1000
+PROGRESS_PERIOD_S = 2.0
+
+
+def qos_for_topic(topic: str) -> QoSProfile:
+    """Subscription QoS of a graph topic (the contract in ``topics.py``).
+
+    Sensor streams best-effort keep-last 1000; status reliable transient-local depth 1; everything
+    else (commands, references, events, /clock) reliable keep-last 1000.
+    """
+    name = normalize_topic(topic)
+    if name in SENSOR_TOPICS:
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.VOLATILE,
+        )
+    if name == normalize_topic(T.STATUS):
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def qos_metadata(qos: QoSProfile) -> str:
+    """``offered_qos_profiles`` YAML of a profile (stored in the bag's channel metadata)."""
+    reliability = 'best_effort' if qos.reliability == ReliabilityPolicy.BEST_EFFORT else 'reliable'
+    durability = (
+        'transient_local' if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL else 'volatile'
+    )
+    return qos_yaml(reliability, durability, qos.depth)
+
+
+class BagRecorder(Node):
+    """Record topics of the graph into an MCAP bag (raw CDR bytes, log time = node clock)."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        topics: Mapping[str, str] | None = None,
+        *,
+        use_sim_time: bool | None = None,
+        progress: bool = False,
+        compression: str = 'zstd',
+        node_name: str = 'bag_recorder',
+        **node_kwargs: Any,
+    ) -> None:
+        """Open the bag and subscribe.
+
+        Args:
+            path: output ``.mcap`` file (overwritten).
+            topics: ``{topic: msgtype}`` to record; default :data:`DEFAULT_TOPICS`.
+            use_sim_time: set the node's ``use_sim_time`` parameter (None: leave it as given by
+                ``parameter_overrides`` / the command line; default false).
+            progress: print messages written and sim time on stderr every 2 s wall.
+            compression: chunk compression (``zstd``, ``lz4``, ``none``).
+            node_name: node name.
+            **node_kwargs: passed to :class:`rclpy.node.Node` (``context``,
+                ``parameter_overrides``, ...).
+
+        Raises:
+            BagError: the file cannot be created or a message type is unknown.
+        """
+        if use_sim_time is not None:
+            overrides = list(node_kwargs.pop('parameter_overrides', None) or [])
+            overrides.append(Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time))
+            node_kwargs['parameter_overrides'] = overrides
+        super().__init__(node_name, **node_kwargs)
+        wanted = {normalize_topic(k): v for k, v in (topics or DEFAULT_TOPICS).items()}
+        classes = {}
+        for topic, msgtype in wanted.items():
+            try:
+                classes[topic] = get_message_class(msgtype)
+            except KeyError as exc:
+                raise BagError(
+                    f'{path}: topic {topic}: unknown message type {msgtype}: {exc}'
+                ) from None
+        self._lock = threading.Lock()
+        self._writer = BagWriter(path, compression=compression)
+        self.path = self._writer.path
+        self.progress = progress
+        self._sim = bool(self.get_parameter('use_sim_time').value)
+        self._clock_topic = normalize_topic(T.CLOCK)
+        self._last_clock_ns = 0
+        self._next_progress = time.monotonic() + PROGRESS_PERIOD_S
+        self._subscriptions_by_topic = {}
+        for topic, msgtype in wanted.items():
+            qos = qos_for_topic(topic)
+            self._writer.add_topic(topic, msgtype, qos_metadata(qos))
+            self._subscriptions_by_topic[topic] = self.create_subscription(
+                classes[topic], topic, self._callback(topic), qos, raw=True
+            )
+        if self._sim and self._clock_topic not in wanted:
+            # track sim time even when /clock itself is not recorded
+            from rosgraph_msgs.msg import Clock
+
+            self._subscriptions_by_topic[self._clock_topic] = self.create_subscription(
+                Clock, self._clock_topic, self._on_clock_only, qos_for_topic(self._clock_topic),
+                raw=True,
+            )
+
+    def _callback(self, topic: str) -> Any:
+        if topic == self._clock_topic:
+            return self._on_clock
+        return lambda data: self._record(topic, data)
+
+    def _on_clock_only(self, data: bytes) -> None:
+        self._last_clock_ns = max(self._last_clock_ns, decode_clock_ns(data))
+
+    def _on_clock(self, data: bytes) -> None:
+        stamp = decode_clock_ns(data)
+        with self._lock:
+            self._last_clock_ns = max(self._last_clock_ns, stamp)
+            self._write(self._clock_topic, stamp, data)
+
+    def _record(self, topic: str, data: bytes) -> None:
+        with self._lock:
+            self._write(topic, self.log_time_ns(), data)
+
+    def _write(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        if self._writer.closed:
+            return
+        self._writer.write(topic, log_time_ns, data)
+        if self.progress and time.monotonic() >= self._next_progress:
+            self._next_progress = time.monotonic() + PROGRESS_PERIOD_S
+            self._print_progress()
+
+    def log_time_ns(self) -> int:
+        """Current log time: latest /clock stamp (sim time) or the system time."""
+        if self._sim:
+            return self._last_clock_ns
+        return self.get_clock().now().nanoseconds
+
+    def record_event(self, topic: str, msgtype: str, data: bytes | Any) -> None:
+        """Record one message on ``topic`` at the current log time (e.g. a service request).
+
+        Args:
+            topic: topic to log it on (added to the bag if new).
+            msgtype: its message type.
+            data: raw CDR bytes, or a message instance (serialized with rclpy; such bytes may carry
+                trailing padding, prefer raw bytes for strict readers).
+        """
+        if not isinstance(data, bytes | bytearray | memoryview):
+            from rclpy.serialization import serialize_message
+
+            data = serialize_message(data)
+        with self._lock:
+            if not self._writer.has_topic(topic):
+                self._writer.add_topic(topic, msgtype, qos_metadata(qos_for_topic(topic)))
+            self._write(normalize_topic(topic), self.log_time_ns(), bytes(data))
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic (fully qualified names)."""
+        with self._lock:
+            return dict(self._writer.counts)
+
+    @property
+    def message_count(self) -> int:
+        """Messages written in total."""
+        with self._lock:
+            return self._writer.message_count
+
+    def _print_progress(self) -> None:
+        n = self._writer.message_count
+        t = self.log_time_ns() * 1e-9
+        clock = f'sim time {t:.3f} s' if self._sim else f'time {t:.3f} s'
+        print(f'[record] {self.path}: {n} messages, {clock}', file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        """Stop recording and finalise the bag (idempotent); the node stays alive."""
+        with self._lock:
+            if self._writer.closed:
+                return
+            for sub in self._subscriptions_by_topic.values():
+                self.destroy_subscription(sub)
+            self._subscriptions_by_topic.clear()
+            if self.progress:
+                self._print_progress()
+            self._writer.close()
+
+    def destroy_node(self) -> None:
+        """Finalise the bag, then destroy the node."""
+        self.close()
+        super().destroy_node()

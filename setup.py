@@ -26,6 +26,11 @@ setup(
     entry_points={
         'console_scripts': [
             'hrp2-suspension = hrp2_suspension.cli:main',
+            'mujoco_bridge = hrp2_suspension.nodes.mujoco_bridge:main',
+            'pattern_generator = hrp2_suspension.nodes.pattern_generator:main',
+            'motion_suspension = hrp2_suspension.nodes.motion_suspension:main',
+            'stabilizer = hrp2_suspension.nodes.stabilizer:main',
+            'joint_servo = hrp2_suspension.nodes.joint_servo:main',
         ],
     },
 )

@@ -119,33 +119,106 @@ def cmd_run(args: argparse.Namespace) -> int:
         settings = settings_from_config(Path(args.config) if args.config else None)
         if args.t_e is not None:
             settings.suspension = replace(settings.suspension, t_e=args.t_e)
-        loop = ClosedLoop(spec, settings)
+        if args.graph:
+            from .core.gait import GaitPlan
+            from .sim.plant import gait_parameters
+            from .sim.scenarios import build_scenario
+
+            # the same checks as the one-process run, before any process starts
+            build_scenario(spec.scenario, spec.options, GaitPlan(gait_parameters(spec)),
+                           spec.duration)
+        else:
+            loop = ClosedLoop(spec, settings)
     except (ScenarioError, ParameterError, ConfigurationError, ValueError) as exc:
         # every configuration check raises a ValueError subclass naming the bad value
         raise UsageError(str(exc)) from exc
+    if args.graph:
+        return _run_graph(args, spec, settings)
     result = loop.run()
+    _write_outputs(args, result, loop.log, loop.hw.model, loop.settings)
+    return 0
+
+
+def _write_outputs(args: argparse.Namespace, result: dict, log: object, model: object,
+                   settings: object) -> None:
     if args.json:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(result, indent=2) + "\n")
-    g = loop.robot.geometry
     if args.plot:
-        from . import plots
+        from .plots import plot_run
 
-        plot_run = getattr(plots, "plot_run", None)
-        if plot_run is not None:
-            plot_run(loop.log, result, loop.settings.judge, Path(args.plot),
-                     (g.sole_half_length, g.sole_half_width))
-        else:
-            plots.plot_walk(loop.log, result, Path(args.plot),
-                            (g.sole_half_length, g.sole_half_width))
+        plot_run(log, result, settings.judge, Path(args.plot))
     if args.frames:
         from .frames import frame_times, render_strip
 
         times = frame_times(result, args.frame_dt, result["sim_time_s"])
-        render_strip(loop.hw.model, loop.log.qpos, loop.log.t, times, Path(args.frames))
+        render_strip(model, log.qpos, log.t, times, Path(args.frames))
     print(summary(result))
+
+
+def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
+    import pickle
+
+    from .core.pattern import PatternGenerator
+    from .core.robot import RobotModel
+    from .graph import GraphError, run_graph
+    from .sim.plant import Plant, gait_parameters
+
+    params: dict[str, dict[str, str]] = {}
+    if args.t_e is not None:
+        params["motion_suspension"] = {"suspension.t_e": repr(float(args.t_e))}
+    configs = Path(args.config) if args.config else None
+    try:
+        result = run_graph(spec, args.mode, configs, progress=sys.stderr.isatty(),
+                           node_params=params)
+    except GraphError as exc:
+        print(f"hrp2-suspension: the node graph failed: {exc}", file=sys.stderr)
+        return 1
+    log_path = Path(result["graph_log_dir"]) / "result.log.pkl"
+    with open(log_path, "rb") as f:
+        log = pickle.load(f)
+    model = None
+    if args.frames:  # the world of the run, for rendering only
+        robot = RobotModel()
+        pattern = PatternGenerator(robot, gait_parameters(spec), settings.pattern)
+        model = Plant(spec, settings, robot, pattern.plan, pattern.initial).hw.model
+    _write_outputs(args, result, log, model, settings)
     return 0
+
+
+def cmd_bringup(args: argparse.Namespace) -> int:
+    from .core.gait import GaitPlan
+    from .graph import bringup
+    from .sim.plant import gait_parameters
+    from .sim.scenarios import ScenarioError, ScenarioOptions, build_scenario
+    from .spec import RunSpec
+
+    if args.scenario not in SCENARIOS:
+        raise UsageError(f"unknown scenario '{args.scenario}'; choose one of: "
+                         f"{', '.join(SCENARIOS)}")
+    speed = args.speed_kmh if args.speed_kmh is not None else DEFAULT_SPEED_KMH.get(
+        args.scenario, 1.35)
+    if not (math.isfinite(speed) and 0.0 < speed <= MAX_SPEED_KMH):
+        raise UsageError(f"--speed-kmh must be in (0, {MAX_SPEED_KMH}] km/h, got {speed}")
+    _positive("duration", args.duration)
+    spec = RunSpec(scenario=args.scenario, speed_kmh=speed, duration=args.duration,
+                   seed=args.seed, options=ScenarioOptions())
+    try:
+        build_scenario(spec.scenario, spec.options, GaitPlan(gait_parameters(spec)),
+                       spec.duration)
+    except (ScenarioError, ValueError) as exc:
+        raise UsageError(str(exc)) from exc
+    return bringup(spec, args.mode, Path(args.config) if args.config else None)
+
+
+def cmd_suspend(args: argparse.Namespace) -> int:
+    from .graph import suspend
+
+    _positive("timeout", args.timeout)
+    ok, message = suspend(args.timeout)
+    print(message, file=sys.stdout if ok else sys.stderr)
+    return 0 if ok else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -173,6 +246,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--frame-dt", type=float, default=0.25, help="time between frames, s")
     run.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
     run.add_argument("--t-e", type=float, default=None, help="T_e of eqs 10-11, s")
+    run.add_argument("--graph", action="store_true",
+                     help="run on the five-process ROS 2 node graph instead of one process")
+    run.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                     help="graph mode (with --graph)")
     sc = run.add_argument_group("scenario options")
     sc.add_argument("--obstacle-x", type=float, help="obstacle: centre of the object, m")
     sc.add_argument("--obstacle-height", type=float, default=0.01, help="obstacle: height, m")
@@ -187,6 +264,21 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--fault-fraction", type=float, default=0.25,
                     help="servo_fault: remaining share of the torque limit")
     run.set_defaults(func=cmd_run)
+
+    up = sub.add_parser("bringup", help="start the five nodes (ROS_DOMAIN_ID default 42) and "
+                        "stop them on Ctrl-C or when the run ends")
+    up.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    up.add_argument("--scenario", default="walk", help="scenario the bridge simulates")
+    up.add_argument("--speed-kmh", type=float, default=None, help="walking speed, km/h")
+    up.add_argument("--duration", type=float, default=120.0, help="simulated time, s")
+    up.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    up.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
+    up.set_defaults(func=cmd_bringup)
+
+    stop = sub.add_parser("suspend", help="the operator terminal: ask the running graph to stop "
+                          "(motion_suspension/suspend)")
+    stop.add_argument("--timeout", type=float, default=10.0, help="wait this long, s")
+    stop.set_defaults(func=cmd_suspend)
     return parser
 
 

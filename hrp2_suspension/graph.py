@@ -79,6 +79,7 @@ class Graph:
     env: dict[str, str] | None = None
     log_dir: Path | None = None
     bridge_params: dict[str, str] = field(default_factory=dict)
+    node_params: dict[str, dict[str, str]] = field(default_factory=dict)
     inherit_output: bool = False
     children: list[Child] = field(default_factory=list)
 
@@ -88,7 +89,9 @@ class Graph:
         log_dir = self.log_dir or Path(tempfile.mkdtemp(prefix="hrp2_graph_"))
         log_dir.mkdir(parents=True, exist_ok=True)
         for name in NODES:
-            extra = self.bridge_params if name == "mujoco_bridge" else None
+            extra = dict(self.node_params.get(name, {}))
+            if name == "mujoco_bridge":
+                extra.update(self.bridge_params)
             log_path = log_dir / f"{name}.log"
             out = None if self.inherit_output else open(log_path, "wb")  # noqa: SIM115
             proc = subprocess.Popen(node_command(name, self.spec, self.mode, configs, extra),
@@ -121,7 +124,8 @@ class Graph:
 
 
 def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
-              timeout: float | None = None, progress: bool = False) -> dict:
+              timeout: float | None = None, progress: bool = False,
+              node_params: dict[str, dict[str, str]] | None = None) -> dict:
     """Run ``spec`` on the node graph and return the result record (``mode`` set).
 
     The operator scenario's stop request is sent through the ``motion_suspension/suspend``
@@ -141,7 +145,8 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     result_path = work / "result.json"
     dom = 100 + os.getpid() % 100 if "ROS_DOMAIN_ID" not in os.environ else domain_id()
     env = default_ros_env(domain_id=dom)
-    graph = Graph(spec, mode, configs, env, work, {"result_path": str(result_path)})
+    graph = Graph(spec, mode, configs, env, work, {"result_path": str(result_path)},
+                  node_params or {})
     timeout = timeout if timeout is not None else 120.0 + 30.0 * spec.duration
     stop_at = spec.options.stop_at if spec.scenario == "operator" else None
     if spec.scenario == "operator" and stop_at is None:
@@ -202,3 +207,117 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     result["mode"] = mode
     result["graph_log_dir"] = str(work)
     return result
+
+
+def _ros_session(env: dict[str, str], name: str):
+    """rclpy context + node + executor in this process, on ``env``'s DDS setup."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",
+                                            "RMW_IMPLEMENTATION", "ROS_DOMAIN_ID") if k in env})
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID)))
+    node = rclpy.create_node(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    return rclpy, context, node, executor
+
+
+def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
+            connect_timeout: float = 60.0) -> int:
+    """Start the five nodes, report the judge's state changes, stop them all on Ctrl-C or when
+    the run ends. Returns the exit code (0, or 1 when a node died)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rosgraph_msgs.msg import Clock
+
+    from .nodes import topics
+    from .nodes.common import CLOCK_QOS, STATUS_QOS
+    from .nodes.convert import stamp_ns, status_values
+
+    env = default_ros_env(domain_id=domain_id())
+    work = Path(tempfile.mkdtemp(prefix="hrp2_bringup_"))
+    graph = Graph(spec, mode, configs, env, work)
+    rclpy, context, node, executor = _ros_session(env, "hrp2_bringup")
+    sim = {"t": -1.0}
+    last = {"state": None}
+
+    def on_status(msg: DiagnosticArray) -> None:
+        values = status_values(msg)
+        state = (values.get("state"), values.get("trigger"))
+        if state != last["state"]:
+            last["state"] = state
+            print(f"[bringup] t = {stamp_ns(msg.header.stamp) * 1e-9:.3f} s: state {state[0]}"
+                  f"{', trigger ' + state[1] if state[1] else ''}", flush=True)
+
+    node.create_subscription(Clock, topics.CLOCK,
+                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9), CLOCK_QOS)
+    node.create_subscription(DiagnosticArray, topics.STATUS, on_status, STATUS_QOS)
+    print(f"[bringup] starting {', '.join(NODES)} ({mode}, ROS_DOMAIN_ID "
+          f"{env['ROS_DOMAIN_ID']}, logs in {work})", flush=True)
+    graph.start()
+    code = 0
+    wall0 = time.monotonic()
+    connected = False
+    try:
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            if not connected and sim["t"] >= 0.0:
+                connected = True
+                print("[bringup] graph connected, walking", flush=True)
+            if not connected and time.monotonic() - wall0 > connect_timeout:
+                print(f"[bringup] the graph did not connect in {connect_timeout:.0f} s",
+                      file=sys.stderr)
+                code = 1
+                break
+            dead = graph.dead()
+            if dead:
+                c = dead[0]
+                if c.name == "mujoco_bridge" and c.process.returncode == 0:
+                    print(f"[bringup] the run ended at {sim['t']:.3f} s", flush=True)
+                else:
+                    print(f"[bringup] {c.name} died with exit code {c.process.returncode}:\n"
+                          f"{c.tail()}", file=sys.stderr)
+                    code = 1
+                break
+    except KeyboardInterrupt:
+        print("[bringup] Ctrl-C: stopping the nodes", flush=True)
+    finally:
+        codes = graph.stop()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    bad = {n: c for n, c in codes.items() if c != 0}
+    if bad and code == 0:
+        print(f"[bringup] nodes exited non-zero: {bad}", file=sys.stderr)
+        code = 1
+    return code
+
+
+def suspend(timeout: float = 10.0) -> tuple[bool, str]:
+    """Call ``motion_suspension/suspend`` (the operator terminal). Returns (success, message)."""
+    from std_srvs.srv import Trigger
+
+    from .nodes import topics
+
+    env = default_ros_env(domain_id=domain_id())
+    rclpy, context, node, executor = _ros_session(env, "hrp2_operator_terminal")
+    try:
+        client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
+        deadline = time.monotonic() + timeout
+        while not client.service_is_ready():
+            executor.spin_once(timeout_sec=0.1)
+            if time.monotonic() > deadline:
+                return False, (f"no {topics.SUSPEND_SERVICE} service within {timeout:.0f} s "
+                               f"(ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}): is the graph running?")
+        future = client.call_async(Trigger.Request())
+        while not future.done():
+            executor.spin_once(timeout_sec=0.1)
+            if time.monotonic() > deadline:
+                return False, "the stop request timed out"
+        response = future.result()
+        return bool(response.success), str(response.message)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)

@@ -15,10 +15,11 @@ from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Header
 
 from ..core.pattern import PatternGenerator
 from ..core.robot import SIDES, RobotModel
@@ -106,6 +107,15 @@ class MujocoBridgeNode(Node):
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, CLOCK_QOS)
         self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_effort, COMMAND_QOS)
         self.create_subscription(DiagnosticArray, topics.STATUS, self.on_status, STATUS_QOS)
+        # what the controllers did, kept by stamp to complete the run's log (plots, report)
+        self.by_stamp: dict[str, dict[int, object]] = {"status": {}, "zmp": {}, "body": {},
+                                                        "phase": {}}
+        for part, msg_type, key in (("zmp_reference", PointStamped, "zmp"),
+                                    ("body", PoseArray, "body"), ("phase", Header, "phase")):
+            self.create_subscription(
+                msg_type, f"{topics.SUSPENSION}/{part}",
+                lambda m, key=key: self.by_stamp[key].__setitem__(
+                    stamp_ns(m.stamp if key == "phase" else m.header.stamp), m), COMMAND_QOS)
         self.sensors = self.hw.read_sensors()
         self._ready_since: float | None = None
         self.wait_timer = self.create_timer(0.05, self._wait_for_graph)
@@ -219,6 +229,32 @@ class MujocoBridgeNode(Node):
             self.status = status_values(msg)
         except MessageError:
             self.rejected += 1
+            return
+        self.by_stamp["status"][stamp_ns(msg.header.stamp)] = self.status
+
+    def _complete_log(self) -> None:
+        """The references and judge flags of each logged tick (stamped one period later)."""
+        log = self.plant.log
+        nan2 = np.full(2, np.nan)
+        for t in log.t:
+            key = to_ns(t) + self.tick_ns
+            zmp = self.by_stamp["zmp"].get(key)
+            body = self.by_stamp["body"].get(key)
+            phase = self.by_stamp["phase"].get(key)
+            st = self.by_stamp["status"].get(key, {})
+            log.zmp_ref.append(np.array([zmp.point.x, zmp.point.y]) if zmp else nan2)
+            log.com_ref.append(np.array([body.poses[3].position.x, body.poses[3].position.y,
+                                         body.poses[3].position.z]) if body else np.full(3, np.nan))
+            log.phase.append(phase.frame_id if phase else "")
+            log.attitude.append(nan2)
+            for source in log.value:
+                log.value[source].append(float(st.get(f"{source}.value", "nan")))
+                log.eflag[source].append(st.get(f"{source}.eflag") == "1")
+                log.count[source].append(int(st.get(f"{source}.count", "0")))
+                log.jflag[source].append(st.get(f"{source}.jflag") == "1")
+            log.aflag.append(st.get("aflag") == "1")
+            log.sflag.append(st.get("sflag") == "1")
+            log.state.append(st.get("state", ""))
 
     # ------------------------------------------------------------------ the end
     def _finish(self) -> None:
@@ -231,6 +267,7 @@ class MujocoBridgeNode(Node):
         result["deadline_misses"] = self.missed
         result["deadline_miss_ratio"] = self.missed / steps
         result["rejected_messages"] = self.rejected
+        self._complete_log()
         if self.result_path:
             path = Path(self.result_path)
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -182,7 +182,8 @@ class PatternGenerator:
         self._advance_stage1()
         self._s1.popleft()
         self.k += 1
-        t = self.k * dt
+        # whole microseconds, as a message stamp carries it: both wirings see the same t
+        t = round(self.k * dt * 1e6) * 1000 / 1e9
         q = self._output_configuration()
         body = q[:3].copy()
         joints = q[7:].copy()

@@ -109,9 +109,12 @@ class SensorCache:
         if ns <= self.imu_ns:
             self._on_reject(topics.IMU, MessageError("out-of-order stamp"))
             return
-        dt = (ns - self.imu_ns) * 1e-9 if self.imu_ns >= 0 else 0.001
+        first = self.imu_ns < 0
+        dt = (ns - self.imu_ns) / 1e9
         self.gyro, self.accel, self.imu_ns = gyro, accel, ns
-        if self._on_imu is not None:
+        # the first sample only starts the clock: a filter step needs the interval before it
+        # (the one-process loop, too, filters from the first sample after a physics step)
+        if self._on_imu is not None and not first:
             self._on_imu(dt, gyro, accel)
         self._on_any()
 
@@ -127,6 +130,6 @@ class SensorCache:
         return ok and (not joints or self.joint_ns >= ns)
 
     def reading(self) -> SensorReading:
-        t = self.imu_ns * 1e-9
+        t = self.imu_ns / 1e9
         return SensorReading(t=t, joint_pos=self.joint_pos, joint_vel=self.joint_vel,
                              gyro=self.gyro, accel=self.accel, wrenches=dict(self.wrenches))

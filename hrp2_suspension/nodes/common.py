@@ -25,6 +25,7 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from rclpy.signals import SignalHandlerOptions
 
 from ..params import NODE_PARAMS, ParameterError, ParamSpec, validate
 from ..sim.scenarios import ScenarioOptions
@@ -127,8 +128,20 @@ def run_spec_to_json(spec: RunSpec) -> str:
 
 def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
     """Spin the node made by ``factory`` until SIGINT/SIGTERM (exit 0) or an error (exit 1;
-    a bad parameter: exit 2 with the parameter named)."""
-    rclpy.init(args=sys.argv)
+    a bad parameter: exit 2 with the parameter named).
+
+    SIGINT and SIGTERM only set a flag that the spin loop checks (every 0.1 s at most): an
+    exception raised by a signal handler lands inside whatever callback is running, where the
+    executor logs it as a FATAL callback error with its stack, or cuts a lockstep step or the
+    bridge's result file in half.
+    """
+    stop_signal: list[int] = []
+
+    def request_stop(signum: int, frame: object) -> None:  # noqa: ARG001
+        stop_signal.append(signum)
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     try:
@@ -142,16 +155,8 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
 
             executor = SingleThreadedExecutor()
         executor.add_node(node)
-
-        def stop(signum: int, frame: object) -> None:  # noqa: ARG001
-            raise KeyboardInterrupt
-
-        signal.signal(signal.SIGTERM, stop)
-        try:
-            while rclpy.ok() and not getattr(node, "finished", False):
-                executor.spin_once(timeout_sec=0.1)
-        except KeyboardInterrupt:
-            pass
+        while not stop_signal and rclpy.ok() and not getattr(node, "finished", False):
+            executor.spin_once(timeout_sec=0.1)
         code = int(getattr(node, "exit_code", 0))
     except ParameterError as exc:
         print(f"{exc}", file=sys.stderr)
@@ -169,4 +174,6 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code

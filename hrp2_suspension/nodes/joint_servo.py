@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import numpy as np
 from rclpy.node import Node
@@ -36,8 +37,9 @@ from .convert import (
 
 
 class JointServoNode(Node):
-    def __init__(self) -> None:
-        super().__init__("joint_servo")
+    def __init__(self, **kwargs: Any) -> None:
+        """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
+        super().__init__("joint_servo", **kwargs)
         values = declare_node_parameters(self, "joint_servo", (RUN_SPEC, MODE))
         self.lockstep = values["mode"] == "lockstep"
         own = {k: v for k, v in values.items() if k not in ("run_spec", "mode")}

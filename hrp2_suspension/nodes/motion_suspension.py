@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -32,8 +33,9 @@ SUSPEND_EVENTS = "motion_suspension/suspend_events"
 
 
 class MotionSuspensionNode(Node):
-    def __init__(self) -> None:
-        super().__init__("motion_suspension")
+    def __init__(self, **kwargs: Any) -> None:
+        """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
+        super().__init__("motion_suspension", **kwargs)
         values = declare_node_parameters(self, "motion_suspension", (RUN_SPEC, MODE))
         self.lockstep = values["mode"] == "lockstep"
         own = {k: v for k, v in values.items() if k not in ("run_spec", "mode")}

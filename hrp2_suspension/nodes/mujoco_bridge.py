@@ -12,6 +12,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -63,8 +64,9 @@ _PUBLISHERS = {topics.EFFORT_COMMAND: 1, topics.JOINT_COMMAND: 1,
 
 
 class MujocoBridgeNode(Node):
-    def __init__(self) -> None:
-        super().__init__("mujoco_bridge")
+    def __init__(self, **kwargs: Any) -> None:
+        """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
+        super().__init__("mujoco_bridge", **kwargs)
         values = declare_node_parameters(self, "mujoco_bridge",
                                          (RUN_SPEC, MODE, RESULT_PATH, STALL_TIMEOUT))
         self.mode = values["mode"]

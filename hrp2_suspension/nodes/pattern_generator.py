@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -31,8 +32,9 @@ def _part_types() -> dict[str, type]:
 
 
 class PatternGeneratorNode(Node):
-    def __init__(self) -> None:
-        super().__init__("pattern_generator")
+    def __init__(self, **kwargs: Any) -> None:
+        """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
+        super().__init__("pattern_generator", **kwargs)
         values = declare_node_parameters(self, "pattern_generator", (RUN_SPEC, MODE))
         spec = run_spec_from_json(values["run_spec"])
         settings = settings_from_config(overrides={"pattern_generator": {

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped
@@ -20,8 +21,9 @@ from .convert import header, to_ns
 
 
 class StabilizerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("stabilizer")
+    def __init__(self, **kwargs: Any) -> None:
+        """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
+        super().__init__("stabilizer", **kwargs)
         values = declare_node_parameters(self, "stabilizer", (RUN_SPEC, MODE))
         self.lockstep = values["mode"] == "lockstep"
         own = {k: v for k, v in values.items() if k not in ("run_spec", "mode")}

@@ -1,0 +1,93 @@
+"""The node graph as five processes (lockstep and realtime), against the one-process run."""
+
+from __future__ import annotations
+
+import os
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hrp2_suspension.graph import run_graph
+from hrp2_suspension.loop import ClosedLoop
+from hrp2_suspension.sim.scenarios import ScenarioOptions
+from hrp2_suspension.spec import RunSpec
+
+TICK = 0.005
+
+
+def node_processes(domain: str) -> list[int]:
+    """Pids of node processes on our ROS domain still alive."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes()
+            env = (entry / "environ").read_bytes()
+        except OSError:
+            continue
+        if b"hrp2_suspension.nodes." in cmd and f"ROS_DOMAIN_ID={domain}".encode() in env:
+            pids.append(int(entry.name))
+    return pids
+
+
+def graph_log(result: dict):
+    with open(Path(result["graph_log_dir"]) / "result.log.pkl", "rb") as f:
+        return pickle.load(f)
+
+
+@pytest.fixture(scope="module")
+def obstacle_pair() -> tuple[dict, dict, object, object]:
+    spec = RunSpec(scenario="obstacle", speed_kmh=1.35, duration=7.5)
+    loop = ClosedLoop(spec)
+    in_process = loop.run()
+    graph = run_graph(spec, "lockstep")
+    return in_process, graph, loop.log, graph_log(graph)
+
+
+def test_lockstep_obstacle_matches_the_one_process_run(obstacle_pair) -> None:
+    one, graph, log1, log2 = obstacle_pair
+    assert graph["mode"] == "lockstep"
+    assert graph["suspended"] is True and graph["trigger"] == "posture"
+    assert graph["fell"] is False and graph["steps_after_judge"] <= 1
+    assert graph["trigger"] == one["trigger"]
+    assert graph["fell"] == one["fell"]
+    assert graph["steps_after_judge"] == one["steps_after_judge"]
+    assert abs(graph["t_judge"] - one["t_judge"]) <= TICK + 1e-9
+    assert abs(graph["t_start"] - one["t_start"]) <= TICK + 1e-9
+    com1, com2 = np.asarray(log1.com), np.asarray(log2.com)
+    n = min(len(com1), len(com2))
+    assert n >= len(com1) - 1
+    assert float(np.max(np.abs(com1[:n] - com2[:n]))) < 1e-3  # CoM within 1 mm
+
+
+def test_graph_log_is_complete_for_the_pictures(obstacle_pair) -> None:
+    _, graph, _, log = obstacle_pair
+    assert len(log.zmp_ref) == len(log.t) == len(log.sflag)
+    assert any(log.sflag) and any(log.jflag["posture"])
+    assert np.isfinite(np.asarray(log.zmp_ref)[:-1]).all()
+
+
+def test_operator_stop_through_the_service() -> None:
+    domain = os.environ["ROS_DOMAIN_ID"]
+    spec = RunSpec(scenario="operator", speed_kmh=1.35, duration=6.5,
+                   options=ScenarioOptions(stop_at=4.9))
+    result = run_graph(spec, "lockstep")
+    assert result["trigger"] == "operator"
+    assert result["suspended"] is True and result["fell"] is False
+    assert result["steps_after_judge"] <= 1
+    assert result["t_judge"] >= 4.9 - 1e-9
+    assert node_processes(domain) == []  # nothing left behind
+
+
+def test_realtime_mode_walks_and_counts_deadlines() -> None:
+    # whether the robot keeps its balance in realtime mode depends on the machine's load (the
+    # benchmark measures the deadline misses); the test checks the mode runs and reports them
+    result = run_graph(RunSpec(scenario="walk", speed_kmh=1.35, duration=2.0), "realtime")
+    assert result["mode"] == "realtime"
+    assert 0.0 <= result["deadline_miss_ratio"] <= 1.0
+    assert result["deadline_misses"] == round(result["deadline_miss_ratio"] * 2000)
+    if not result["fell"]:
+        assert result["sim_time_s"] == pytest.approx(2.0, abs=0.01)

@@ -10,6 +10,7 @@ Each node loads ``share/hrp2_suspension/config/<node>.yaml`` and gets ``mode`` a
 ``FASTRTPS_DEFAULT_PROFILES_FILE=<share>/config/fastdds_loopback.xml``.
 """
 
+# ruff: noqa: I001  (ruff takes launch for this repository's launch/ folder, not the package)
 import os
 
 from ament_index_python.packages import get_package_share_directory

@@ -53,8 +53,7 @@ def install(tmp_path_factory) -> Path:
     env["COLCON_HOME"] = str(work / "colcon_home")  # no user defaults / mixins
     cmd = [str(colcon), "--log-base", str(work / "log"), "build",
            "--base-paths", str(work / "src"),
-           "--build-base", str(work / "build"), "--install-base", str(work / "install"),
-           "--event-handlers", "console_direct-"]
+           "--build-base", str(work / "build"), "--install-base", str(work / "install")]
     proc = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=50)
     assert proc.returncode == 0, f"colcon build failed:\n{proc.stdout}\n{proc.stderr}"
     assert "1 package finished" in proc.stdout, proc.stdout

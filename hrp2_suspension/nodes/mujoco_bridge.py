@@ -95,6 +95,8 @@ class MujocoBridgeNode(Node):
         self.effort: np.ndarray | None = None
         self.efforts: dict[int, np.ndarray] = {}
         self.missed = 0
+        self.round_trips: list[float] = []  # wall s from sensors out to the step's command in
+        self._sent_at = 0.0
         self.rejected = 0
         self.status: dict[str, str] = {}
         self.finished = False
@@ -171,6 +173,7 @@ class MujocoBridgeNode(Node):
         self.pub_imu.publish(imu_msg(t, s.gyro, s.accel))
         for side in SIDES:
             self.pub_wrench[side].publish(wrench_msg(t, side, s.wrenches[side]))
+        self._sent_at = time.perf_counter()
 
     def _advance(self, torque: np.ndarray) -> None:
         self.effort = torque
@@ -203,6 +206,7 @@ class MujocoBridgeNode(Node):
         if t_ns != self.step_index * self.dt_ns:
             self.rejected += 1  # a stale or duplicate command: not for this step
             return
+        self.round_trips.append(time.perf_counter() - self._sent_at)
         self._advance(torque)
 
     def _realtime_step(self) -> None:
@@ -269,6 +273,13 @@ class MujocoBridgeNode(Node):
         result["deadline_misses"] = self.missed
         result["deadline_miss_ratio"] = self.missed / steps
         result["rejected_messages"] = self.rejected
+        if self.round_trips:
+            rt = np.asarray(self.round_trips) * 1e3
+            result["bridge_servo_bridge_ms"] = {
+                "median": float(np.median(rt)), "p99": float(np.percentile(rt, 99)),
+                "tick_median": float(np.median(rt[::5])), "tick_p99":
+                float(np.percentile(rt[::5], 99)),
+            }
         self._complete_log()
         if self.result_path:
             path = Path(self.result_path)

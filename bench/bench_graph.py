@@ -12,7 +12,6 @@ Not a test: it asserts nothing.
 from __future__ import annotations
 
 import argparse
-import json
 
 from hrp2_suspension.graph import run_graph
 from hrp2_suspension.spec import RunSpec
@@ -41,7 +40,6 @@ def main() -> None:
         print(f"| realtime mode, {args.realtime_s:.0f} s: 1 ms deadlines missed | "
               f"{100 * real['deadline_miss_ratio']:.2f} % ({real['deadline_misses']}) |")
         print(f"| realtime mode: fell | {real['fell']} (at {real['t_fall']}) |")
-    print(json.dumps({"lockstep": lock}, default=str)[:0])
 
 
 if __name__ == "__main__":

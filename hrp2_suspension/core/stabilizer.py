@@ -138,12 +138,11 @@ class Stabilizer:
             f_world = rot @ w.force
             fz[s] = float(f_world[2])
             cops[s] = None if cop is None else (pos + shift + rot @ np.array([cop[0], cop[1], 0]))
-        total = sum(max(fz[s], 0.0) for s in SIDES)
+        loaded = [s for s in SIDES if cops[s] is not None and fz[s] > 0.0]
+        total = sum(fz[s] for s in loaded)
         act_zmp = None
-        if total > 1.0:
-            act_zmp = sum(
-                max(fz[s], 0.0) * cops[s][:2] for s in SIDES if cops[s] is not None
-            ) / total
+        if total > 1.0:  # no foot loaded (airborne, or a dead sensor): no measured ZMP
+            act_zmp = sum(fz[s] * cops[s][:2] for s in loaded) / total
         self.act_zmp = act_zmp
         # --- the ZMP law -------------------------------------------------------------------
         p_d = (

@@ -8,6 +8,7 @@ wirings simulate, disturb and score a run the same way.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -55,94 +56,65 @@ def check_periods(settings: Settings) -> int:
     return int(round(ratio))
 
 
-class Plant:
-    """The simulated robot and world of one run."""
+@dataclass
+class GroundTruth:
+    """What only the simulator knows at one instant (scored, never fed to a controller)."""
 
-    def __init__(
-        self,
-        spec: RunSpec,
-        settings: Settings,
-        robot: RobotModel,
-        plan: GaitPlan,
-        initial: np.ndarray,
-        noise: SensorNoise | None = None,
-    ) -> None:
-        """``initial`` is the Pattern Generator's first configuration (Pinocchio q); ``noise``
-        the sensor noise when ``spec.noise`` is on (default: :class:`SensorNoise`)."""
+    t: float
+    waist_pos: np.ndarray
+    waist_rot: np.ndarray  # 3x3
+    com: np.ndarray
+    soles: dict[str, tuple[np.ndarray, np.ndarray]]  # true sole (position, rotation)
+    contacts: set[str]  # soles touching the floor or terrain
+    other_contact: bool  # any other geom touching it
+    disturbance_contact: bool  # a sole touches the scenario's disturbance (object, patch...)
+    qpos: np.ndarray | None = None  # the full MuJoCo state (for pictures)
+
+
+class RunRecorder:
+    """Scores a run from ground truth + the F/T sensors, tick by tick: fall, CoM, measured ZMP
+    against the true support polygon, steps, disturbance onset. Needs no simulator, so a bag's
+    ground-truth topic gives the same record as the live run."""
+
+    def __init__(self, spec: RunSpec, settings: Settings, gait: GaitParameters,
+                 nominal_waist: float, ground_height: float,
+                 initial_soles: dict[str, np.ndarray], sole_half: tuple[float, float],
+                 ankle_height: float) -> None:
         self.spec = spec
         self.settings = settings
-        self.robot = robot
-        self.plan = plan
-        self.scenario = build_scenario(spec.scenario, spec.options, plan, spec.duration)
-        noise = (noise or SensorNoise()) if spec.noise else SensorNoise.off()
-        self.hw = MujocoRobot(spec.seed, noise, self.scenario.terrain, self.scenario.floor_height)
-        if abs(self.hw.dt - settings.physics_dt) > 1e-12:
-            raise ConfigurationError(f"model timestep {self.hw.dt} s != physics_dt")
-        q0 = initial
-        self.hw.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[7:])
-        self.initial_joints = q0[7:].copy()
-        self.nominal_waist = float(q0[2])
+        self.gait = gait
+        self.nominal_waist = nominal_waist
+        self.ground_height = ground_height
+        self.sole_half = sole_half
+        self.ankle_height = ankle_height
         self.log = Log()
         self.fell: str | None = None
         self.t_fall: float | None = None
         self.t_disturbance: float | None = None
         self._off_since: dict[str, float | None] = {side: None for side in SIDES}
-        self._lift_pos = {side: self.hw.sole_pose(side)[0] for side in SIDES}
-        self._events = sorted(self.scenario.events, key=lambda e: e.t)
-        self._disturbance_ids = {self.hw.model.geom(n).id for n in self.scenario.disturbance_geoms}
+        self._lift_pos = {side: np.asarray(initial_soles[side], dtype=float).copy()
+                          for side in SIDES}
 
-    def settle(self, servo: JointServo) -> None:
-        """The robot stands on ``servo`` for the settle time, then the clock restarts at 0."""
-        self.hw.settle(servo, self.settings.settle_time)
-        self._lift_pos = {side: self.hw.sole_pose(side)[0] for side in SIDES}
-
-    # ------------------------------------------------------------------ events
-    def due_events(self) -> list[Event]:
-        """Events whose time has come (each returned once); the plant applies its own
-        (``imu_freeze``) and returns all of them for the caller's share."""
-        t = self.hw.time
-        due = []
-        while self._events and self._events[0].t <= t + 1e-9:
-            due.append(self._events.pop(0))
-        return due
-
-    def apply_events(
-        self, sensors: SensorReading, handler: Callable[[Event], None] | None = None
-    ) -> None:
-        for event in self.due_events():
-            if self.t_disturbance is None:
-                self.t_disturbance = self.hw.time
-            if event.kind == "imu_freeze":
-                self.hw.freeze_imu(sensors)
-            elif handler is not None:
-                handler(event)
-
-    @property
-    def has_events(self) -> bool:
-        return bool(self._events)
-
-    # ------------------------------------------------------------------ ground truth
-    def record(self, sensors: SensorReading) -> None:
-        """Log the ground truth of this control tick (and notice a fall)."""
-        hw, log, g = self.hw, self.log, self.robot.geometry
-        t = hw.time
-        soles_in_contact, other = hw.floor_contacts()
-        if self.t_disturbance is None and self._disturbance_ids and self._touching_disturbance():
+    def add(self, truth: GroundTruth, sensors: SensorReading) -> None:
+        """Log one control tick (and notice a fall)."""
+        log = self.log
+        t = truth.t
+        soles_in_contact = truth.contacts
+        if self.t_disturbance is None and truth.disturbance_contact:
             self.t_disturbance = t
-        waist_pos, waist_rot = hw.waist_pose()
-        tilt = tilt_of(waist_rot)
-        reason = fall_reason(
-            FallState(waist_pos[2] - self.scenario.ground_height, self.nominal_waist, tilt, other)
-        )
+        tilt = tilt_of(truth.waist_rot)
+        reason = fall_reason(FallState(truth.waist_pos[2] - self.ground_height,
+                                       self.nominal_waist, tilt, truth.other_contact))
         if reason and not self.fell:
             self.fell, self.t_fall = reason, t
         # measured ZMP: F/T CoPs placed with the true sole poses
-        poses = {side: hw.sole_pose(side) for side in SIDES}
+        poses = truth.soles
+        hl, hw = self.sole_half
         cops, fz = {}, {}
         for side in SIDES:
             pos, rot = poses[side]
             w = sensors.wrenches[side]
-            cop = foot_cop(w.force, w.torque, g.ankle_height)
+            cop = foot_cop(w.force, w.torque, self.ankle_height)
             fz[side] = float((rot @ w.force)[2])
             cops[side] = None if cop is None else pos + rot @ np.array([cop[0], cop[1], 0.0])
         total = sum(max(fz[s], 0.0) for s in SIDES if cops[s] is not None)
@@ -155,7 +127,7 @@ class Plant:
                 for side in soles_in_contact:
                     pos, rot = poses[side]
                     yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
-                    corners.append(sole_corners(pos, yaw, g.sole_half_length, g.sole_half_width))
+                    corners.append(sole_corners(pos, yaw, hl, hw))
                 polygon = corners[0] if len(corners) == 1 else convex_hull(np.vstack(corners))
                 margin = signed_distance(zmp, polygon)
         # steps from ground-truth contact: a sole off the floor >= 50 ms that lands >= 5 cm
@@ -177,24 +149,14 @@ class Plant:
                 self._off_since[side] = None
                 self._lift_pos[side] = landing.copy()
         log.t.append(t)
-        log.com.append(hw.com())
+        log.com.append(np.asarray(truth.com, dtype=float).copy())
         log.zmp.append(zmp)
         log.zmp_margin.append(margin)
         log.tilt.append(tilt)
         log.contacts.append(tuple(sorted(soles_in_contact)))
         log.soles.append({side: poses[side][0].copy() for side in SIDES})
-        log.qpos.append(hw.data.qpos.copy())
-
-    def _touching_disturbance(self) -> bool:
-        d = self.hw.data
-        soles = self.hw.sole_geoms
-        for i in range(d.ncon):
-            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
-            if (g1 in self._disturbance_ids and g2 in soles) or (
-                g2 in self._disturbance_ids and g1 in soles
-            ):
-                return True
-        return False
+        if truth.qpos is not None:
+            log.qpos.append(truth.qpos.copy())
 
     # ------------------------------------------------------------------ the result record
     def result(self, judge: dict, wall: float, mode: str) -> dict:
@@ -207,7 +169,7 @@ class Plant:
         valid = np.isfinite(margins)
         inside = float(np.mean(margins[valid] >= 0.0)) if valid.any() else 0.0
         sim_time = float(t[-1]) if len(t) else 0.0
-        walk_time = max(0.0, sim_time - self.plan.params.stand_time)
+        walk_time = max(0.0, sim_time - self.gait.stand_time)
         record = {
             "scenario": self.spec.scenario,
             "speed_kmh": self.spec.speed_kmh,
@@ -220,7 +182,7 @@ class Plant:
             "t_fall": self.t_fall,
             "distance_m": float(com[-1, 0] - com[0, 0]) if len(com) else 0.0,
             "walking_time_s": walk_time,
-            "commanded_distance_m": self.plan.params.speed * walk_time,
+            "commanded_distance_m": self.gait.speed * walk_time,
             "steps": len(log.touchdowns),
             "zmp_inside_ratio": inside,
             "max_tilt_deg": float(np.rad2deg(np.max(log.tilt))) if log.tilt else 0.0,
@@ -259,6 +221,115 @@ class Plant:
                 record["stop_distance_m"] = float(np.hypot(*(com[i_end, :2] - com[i_s, :2])))
         return record
 
+
+class Plant:
+    """The simulated robot and world of one run."""
+
+    def __init__(
+        self,
+        spec: RunSpec,
+        settings: Settings,
+        robot: RobotModel,
+        plan: GaitPlan,
+        initial: np.ndarray,
+        noise: SensorNoise | None = None,
+    ) -> None:
+        """``initial`` is the Pattern Generator's first configuration (Pinocchio q); ``noise``
+        the sensor noise when ``spec.noise`` is on (default: :class:`SensorNoise`)."""
+        self.spec = spec
+        self.settings = settings
+        self.robot = robot
+        self.plan = plan
+        self.scenario = build_scenario(spec.scenario, spec.options, plan, spec.duration)
+        noise = (noise or SensorNoise()) if spec.noise else SensorNoise.off()
+        self.hw = MujocoRobot(spec.seed, noise, self.scenario.terrain, self.scenario.floor_height)
+        if abs(self.hw.dt - settings.physics_dt) > 1e-12:
+            raise ConfigurationError(f"model timestep {self.hw.dt} s != physics_dt")
+        q0 = initial
+        self.hw.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[7:])
+        self.initial_joints = q0[7:].copy()
+        self.nominal_waist = float(q0[2])
+        self._make_recorder()
+        self._events = sorted(self.scenario.events, key=lambda e: e.t)
+        self._disturbance_ids = {self.hw.model.geom(n).id for n in self.scenario.disturbance_geoms}
+
+    def _make_recorder(self) -> None:
+        g = self.robot.geometry
+        self.recorder = RunRecorder(
+            self.spec, self.settings, self.plan.params, self.nominal_waist,
+            self.scenario.ground_height, {side: self.hw.sole_pose(side)[0] for side in SIDES},
+            (g.sole_half_length, g.sole_half_width), g.ankle_height)
+
+    def settle(self, servo: JointServo) -> None:
+        """The robot stands on ``servo`` for the settle time, then the clock restarts at 0."""
+        self.hw.settle(servo, self.settings.settle_time)
+        self._make_recorder()
+
+    # ------------------------------------------------------------------ events
+    def due_events(self) -> list[Event]:
+        """Events whose time has come (each returned once); the plant applies its own
+        (``imu_freeze``) and returns all of them for the caller's share."""
+        t = self.hw.time
+        due = []
+        while self._events and self._events[0].t <= t + 1e-9:
+            due.append(self._events.pop(0))
+        return due
+
+    def apply_events(
+        self, sensors: SensorReading, handler: Callable[[Event], None] | None = None
+    ) -> None:
+        for event in self.due_events():
+            if self.recorder.t_disturbance is None:
+                self.recorder.t_disturbance = self.hw.time
+            if event.kind == "imu_freeze":
+                self.hw.freeze_imu(sensors)
+            elif handler is not None:
+                handler(event)
+
+    @property
+    def has_events(self) -> bool:
+        return bool(self._events)
+
+    # ------------------------------------------------------------------ ground truth
+    def ground_truth(self, with_qpos: bool = True) -> GroundTruth:
+        hw = self.hw
+        contacts, other = hw.floor_contacts()
+        waist_pos, waist_rot = hw.waist_pose()
+        return GroundTruth(
+            t=hw.time, waist_pos=waist_pos, waist_rot=waist_rot, com=hw.com(),
+            soles={side: hw.sole_pose(side) for side in SIDES}, contacts=contacts,
+            other_contact=other,
+            disturbance_contact=bool(self._disturbance_ids) and self._touching_disturbance(),
+            qpos=hw.data.qpos.copy() if with_qpos else None,
+        )
+
+    def record(self, sensors: SensorReading) -> GroundTruth:
+        """Score this control tick; returns the ground truth it used."""
+        truth = self.ground_truth()
+        self.recorder.add(truth, sensors)
+        return truth
+
+    @property
+    def log(self) -> Log:
+        return self.recorder.log
+
+    @property
+    def fell(self) -> str | None:
+        return self.recorder.fell
+
+    def result(self, judge: dict, wall: float, mode: str) -> dict:
+        return self.recorder.result(judge, wall, mode)
+
+    def _touching_disturbance(self) -> bool:
+        d = self.hw.data
+        soles = self.hw.sole_geoms
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
+            if (g1 in self._disturbance_ids and g2 in soles) or (
+                g2 in self._disturbance_ids and g1 in soles
+            ):
+                return True
+        return False
 
 def rest_time(
     t: np.ndarray, com: np.ndarray, contacts: list[tuple[str, ...]], start: int,

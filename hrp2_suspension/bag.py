@@ -611,3 +611,38 @@ def decode_clock_ns(data: bytes) -> int:
     order = '<' if data[1] == 1 else '>'
     sec, nsec = struct.unpack_from(order + 'iI', data, 4)
     return sec * 1_000_000_000 + nsec
+
+
+def _plain(value: Any) -> Any:
+    """An rclpy message as plain Python (dicts, lists, numbers) for the CDR encoder."""
+    if hasattr(value, 'get_fields_and_field_types'):
+        return {f: _plain(getattr(value, f)) for f in value.get_fields_and_field_types()}
+    if isinstance(value, (bytes, bytearray)):
+        return value[0] if len(value) == 1 else list(value)
+    if hasattr(value, 'tolist'):  # numpy arrays and scalars, array.array: numbers only
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+class MessageEncoder:
+    """Exact CDR bytes of rclpy messages, as they travel on the wire.
+
+    ``rclpy.serialization.serialize_message`` returns its buffer with trailing bytes beyond the
+    message (up to 8 here, leftover memory) that strict readers such as rosbags reject, so bags
+    written without DDS use the MCAP ROS 2 encoder on the message's plain form instead.
+    """
+
+    def __init__(self) -> None:
+        self._encoders: dict[str, Any] = {}
+
+    def encode(self, msgtype: str, msg: Any) -> bytes:
+        msgtype = full_msgtype(msgtype)
+        fn = self._encoders.get(msgtype)
+        if fn is None:
+            from mcap_ros2._dynamic import serialize_dynamic
+
+            fn = serialize_dynamic(msgtype, message_definition(msgtype))[msgtype]
+            self._encoders[msgtype] = fn
+        return bytes(fn(_plain(msg)))

@@ -63,8 +63,9 @@ def summary(result: dict) -> str:
     """A short human-readable account of a run (and of its stop, if any)."""
     lines = [
         f"{result['scenario']} at {result['speed_kmh']:.2f} km/h, seed {result['seed']} "
-        f"({result['mode']}): {result['sim_time_s']:.2f} s simulated in "
-        f"{result['wall_time_s']:.1f} s ({result['real_time_factor']:.1f}x real time)",
+        f"({result['mode']}): {result['sim_time_s']:.2f} s simulated"
+        + (f" in {result['wall_time_s']:.1f} s ({result['real_time_factor']:.1f}x real time)"
+           if result.get("real_time_factor") else ""),
         f"  fell {result['fell']}; distance {result['distance_m']:.3f} m "
         f"({result['commanded_distance_m']:.3f} m commanded); {result['steps']} steps; "
         f"ZMP inside the support polygon {100 * result['zmp_inside_ratio']:.1f} % of ticks",
@@ -128,7 +129,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             build_scenario(spec.scenario, spec.options, GaitPlan(gait_parameters(spec)),
                            spec.duration)
         else:
-            loop = ClosedLoop(spec, settings)
+            loop = ClosedLoop(spec, settings, Path(args.bag) if args.bag else None)
     except (ScenarioError, ParameterError, ConfigurationError, ValueError) as exc:
         # every configuration check raises a ValueError subclass naming the bad value
         raise UsageError(str(exc)) from exc
@@ -171,7 +172,7 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
     configs = Path(args.config) if args.config else None
     try:
         result = run_graph(spec, args.mode, configs, progress=sys.stderr.isatty(),
-                           node_params=params)
+                           node_params=params, bag=Path(args.bag) if args.bag else None)
     except GraphError as exc:
         print(f"hrp2-suspension: the node graph failed: {exc}", file=sys.stderr)
         return 1
@@ -221,6 +222,41 @@ def cmd_suspend(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from .bag import BagError
+    from .report import write_report
+
+    try:
+        result = write_report(Path(args.bag), Path(args.json) if args.json else None,
+                              Path(args.plot) if args.plot else None)
+    except BagError as exc:
+        print(f"hrp2-suspension: error: {exc}", file=sys.stderr)
+        return 2
+    print(summary(result))
+    return 0
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from .graph import record
+
+    return record(Path(args.output), args.topics or None)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from .bag import BagError
+    from .graph import replay
+
+    if not (math.isfinite(args.rate) and args.rate > 0) and args.rate != math.inf:
+        raise UsageError(f"--rate must be > 0, got {args.rate}")
+    if not math.isfinite(args.start) or args.start < 0:
+        raise UsageError(f"--start must be >= 0 s, got {args.start}")
+    try:
+        return replay(Path(args.bag), args.rate, args.topics or None, args.start, args.loop)
+    except BagError as exc:
+        print(f"hrp2-suspension: error: {exc}", file=sys.stderr)
+        return 2
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hrp2-suspension",
@@ -250,6 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run on the five-process ROS 2 node graph instead of one process")
     run.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                      help="graph mode (with --graph)")
+    run.add_argument("--bag", metavar="PATH", help="record every topic into this MCAP file")
     sc = run.add_argument_group("scenario options")
     sc.add_argument("--obstacle-x", type=float, help="obstacle: centre of the object, m")
     sc.add_argument("--obstacle-height", type=float, default=0.01, help="obstacle: height, m")
@@ -279,6 +316,27 @@ def build_parser() -> argparse.ArgumentParser:
                           "(motion_suspension/suspend)")
     stop.add_argument("--timeout", type=float, default=10.0, help="wait this long, s")
     stop.set_defaults(func=cmd_suspend)
+
+    rec = sub.add_parser("record", help="record the running graph's topics into an MCAP bag "
+                         "until Ctrl-C")
+    rec.add_argument("--output", default="run.mcap", help="bag file to write")
+    rec.add_argument("--topics", nargs="*", help="topics to record (default: all of the graph)")
+    rec.set_defaults(func=cmd_record)
+
+    rep = sub.add_parser("replay", help="publish a bag's messages with their timing and /clock")
+    rep.add_argument("bag", help="MCAP file")
+    rep.add_argument("--rate", type=float, default=1.0, help="speed factor (inf: as fast as "
+                     "possible)")
+    rep.add_argument("--topics", nargs="*", help="only these topics")
+    rep.add_argument("--start", type=float, default=0.0, help="skip the first S seconds")
+    rep.add_argument("--loop", action="store_true", help="play again and again")
+    rep.set_defaults(func=cmd_replay)
+
+    rpt = sub.add_parser("report", help="result record and pictures from a bag alone")
+    rpt.add_argument("bag", help="MCAP file")
+    rpt.add_argument("--json", metavar="PATH")
+    rpt.add_argument("--plot", metavar="PATH")
+    rpt.set_defaults(func=cmd_report)
     return parser
 
 

@@ -125,7 +125,8 @@ class Graph:
 
 def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
               timeout: float | None = None, progress: bool = False,
-              node_params: dict[str, dict[str, str]] | None = None) -> dict:
+              node_params: dict[str, dict[str, str]] | None = None,
+              bag: Path | None = None) -> dict:
     """Run ``spec`` on the node graph and return the result record (``mode`` set).
 
     The operator scenario's stop request is sent through the ``motion_suspension/suspend``
@@ -169,6 +170,12 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
                              lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9), CLOCK_QOS)
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     future = None
+    recorder = None
+    if bag is not None:  # every topic of the graph, raw, with sim time as log time
+        from .nodes.recorder import BagRecorder
+
+        recorder = BagRecorder(bag, use_sim_time=True, progress=progress, context=context)
+        executor.add_node(recorder)
     graph.start()
     wall0 = time.monotonic()
     last_print = wall0
@@ -193,7 +200,14 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
                 last_print = time.monotonic()
                 print(f"  graph: sim time {sim['t']:.2f} s", file=sys.stderr)
     finally:
+        if recorder is not None:  # the last messages in flight
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.02)
         codes = graph.stop()
+        if recorder is not None:
+            recorder.close()
+            recorder.destroy_node()
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
@@ -321,3 +335,63 @@ def suspend(timeout: float = 10.0) -> tuple[bool, str]:
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
+
+
+def record(output: Path, topic_names: list[str] | None = None) -> int:
+    """Record the running graph (ROS_DOMAIN_ID default 42) until Ctrl-C."""
+    from .nodes.recorder import DEFAULT_TOPICS, BagRecorder
+
+    env = default_ros_env(domain_id=domain_id())
+    rclpy, context, node, executor = _ros_session(env, "hrp2_record")
+    wanted = None
+    if topic_names:
+        unknown = [t for t in topic_names if t.lstrip("/") not in
+                   {k.lstrip("/") for k in DEFAULT_TOPICS}]
+        if unknown:
+            print(f"hrp2-suspension: error: unknown topics {unknown}", file=sys.stderr)
+            return 2
+        wanted = {k: v for k, v in DEFAULT_TOPICS.items()
+                  if k.lstrip("/") in {t.lstrip("/") for t in topic_names}}
+    recorder = BagRecorder(output, wanted, use_sim_time=True, progress=True, context=context)
+    executor.add_node(recorder)
+    print(f"[record] writing {output} (ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}); Ctrl-C to stop",
+          flush=True)
+    try:
+        while True:
+            executor.spin_once(timeout_sec=0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        recorder.close()
+        print(f"[record] {recorder.message_count} messages in {output}", flush=True)
+        recorder.destroy_node()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    return 0
+
+
+def replay(bag: Path, rate: float, topic_names: list[str] | None, start: float,
+           loop: bool) -> int:
+    """Publish a bag's messages with their timing and /clock (ROS_DOMAIN_ID default 42)."""
+    from .nodes.replay import BagPlayer
+
+    env = default_ros_env(domain_id=domain_id())
+    rclpy, context, node, executor = _ros_session(env, "hrp2_replay")
+    player = None
+    try:
+        # everything is checked before a single message is published
+        player = BagPlayer(bag, rate=rate, topics=topic_names, start_s=start, loop=loop,
+                           progress=True, context=context)
+        player.wait_for_subscribers(2.0)
+        count = player.play()
+        print(f"[replay] published {count} messages from {bag}", flush=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if player is not None:
+            player.destroy_node()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    return 0

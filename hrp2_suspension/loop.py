@@ -8,6 +8,7 @@ joint command (Fig 3).
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -61,7 +62,9 @@ def record_judge(log: Log, state: JudgeState, system_state: str, ref: References
 class ClosedLoop:
     """Build every block for a :class:`RunSpec` and run it."""
 
-    def __init__(self, spec: RunSpec, settings: Settings | None = None) -> None:
+    def __init__(self, spec: RunSpec, settings: Settings | None = None,
+                 bag: Path | None = None) -> None:
+        """``bag``: also record the run as the node graph would publish it (MCAP)."""
         self.spec = spec
         self.settings = settings or Settings()
         s = self.settings
@@ -90,10 +93,17 @@ class ClosedLoop:
         self.log = self.plant.log
         self.reference: References | None = None
         self._operator_request = False
+        self.bag = None
+        if bag is not None:
+            from .recording import RunBag
+
+            self.bag = RunBag(bag, spec)
 
     def _on_event(self, event: Event) -> None:
         if event.kind == "operator_stop":
             self._operator_request = True
+            if self.bag is not None:
+                self.bag.event(self.hw.time, "suspend (scenario operator request)")
         elif event.kind == "servo_weak":
             self.servo.set_torque_limit(
                 event.joint, event.fraction * self.servo.config.torque_limit[event.joint]
@@ -112,8 +122,10 @@ class ClosedLoop:
             bool(np.any(self.servo.saturated)),
         )
         self.reference = out
-        self.servo.set_command(self.stabilizer_unit.tick(out, sensors))
+        q_cmd = self.stabilizer_unit.tick(out, sensors)
+        self.servo.set_command(q_cmd)
         record_judge(self.log, state, self.suspension.state.value, out, self.judge_kalman.angle)
+        self._tick_outputs = (ref, out, state, q_cmd)
 
     @property
     def fell(self) -> str | None:
@@ -126,20 +138,33 @@ class ClosedLoop:
         sensors = self.hw.read_sensors()
         dt = self.settings.physics_dt
         plant = self.plant
+        tau = None
         for i in range(n_steps):
             if plant.has_events:
                 plant.apply_events(sensors, self._on_event)
+            bag = self.bag
+            if bag is not None:
+                bag.step(self.hw.time, sensors, tau if i else None)
             if i % self.substeps == 0:
                 self.control_tick(sensors)
-                plant.record(sensors)
+                truth = plant.record(sensors)
+                if bag is not None:
+                    ref, out, state, q_cmd = self._tick_outputs
+                    bag.tick(self.hw.time, ref, out, state, self.suspension.state.value,
+                             self.suspension.eq13, q_cmd, truth, self.stabilizer.act_zmp)
                 if plant.fell:
                     break
             tau = self.servo.step(sensors.joint_pos, sensors.joint_vel)
+            if bag is not None:
+                bag.servo(self.hw.time, tau, self.servo.error, self.servo.saturated,
+                          (i + 1) % self.substeps == 0)
             self.hw.step(tau)
             sensors = self.hw.read_sensors()
             self.stabilizer_unit.on_imu(sensors.gyro, sensors.accel, dt)
             self.suspension_unit.on_imu(sensors.gyro, sensors.accel, dt)
         wall = time.perf_counter() - wall0
+        if self.bag is not None:
+            self.bag.close()
         return self.result(wall)
 
     def result(self, wall: float) -> dict:

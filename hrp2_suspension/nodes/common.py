@@ -60,6 +60,7 @@ RUN_SPEC = ParamSpec(
     "friction, fault_at, fault_joint, fault_fraction}",
     read_only=True,
 )
+MODES = ("lockstep", "realtime")
 MODE = ParamSpec("mode", "str", "lockstep",
                  "lockstep (the bridge steps when the servo's command for the step has arrived) "
                  "or realtime (the bridge steps on the wall clock)", read_only=True)
@@ -96,6 +97,8 @@ def declare_node_parameters(node: Node, name: str,
         except Exception as exc:  # rclpy raises several types for a value outside the range
             raise ParameterError(f"{name}.{spec.name}: {exc}") from exc
         values[spec.name] = param.value
+    if "mode" in values and values["mode"] not in MODES:  # else anything but lockstep = realtime
+        raise ParameterError(f"{name}.mode: '{values['mode']}' is not one of {', '.join(MODES)}")
     own = {k: v for k, v in values.items() if k not in {s.name for s in extra}}
     checked = validate(name, own)
     checked.update({s.name: values[s.name] for s in extra})

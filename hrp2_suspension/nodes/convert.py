@@ -269,10 +269,16 @@ def status_values(msg: DiagnosticArray) -> dict[str, str]:
 
 
 def judge_summary_from_status(values: dict[str, str]) -> dict:
-    """The judge's part of the result record from the last status."""
+    """The judge's part of the result record from the last status (MessageError for a time or
+    eq 13 field that is neither empty nor a number)."""
     def opt(key: str) -> float | None:
         v = values.get(key, "")
-        return float(v) if v else None
+        if not v:
+            return None
+        try:
+            return float(v)
+        except ValueError as exc:
+            raise MessageError(f"status: {key} = {v[:40]!r} is not a number") from exc
 
     out: dict = {
         "suspended": values.get("sflag") == "1",
@@ -286,3 +292,72 @@ def judge_summary_from_status(values: dict[str, str]) -> dict:
                    eq13_v_y_mps=opt("eq13_v_y_mps"),
                    eq13_satisfied=values.get("eq13_satisfied") == "True")
     return out
+
+
+# ---------------------------------------------------------------------------------- ground truth
+def _gt_names(nq: int) -> list[str]:
+    names = [f"waist.{k}" for k in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+    names += [f"com.{k}" for k in ("x", "y", "z")]
+    for side in SIDES:
+        names += [f"{side}_sole.{k}" for k in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+    names += ["contact.right", "contact.left", "contact.other", "contact.disturbance"]
+    names += [f"qpos.{i}" for i in range(nq)]
+    return names
+
+
+def _quat(rot: np.ndarray) -> list[float]:
+    import pinocchio as pin
+
+    q = pin.Quaternion(np.asarray(rot, dtype=float))
+    return [float(q.x), float(q.y), float(q.z), float(q.w)]
+
+
+def _rot(xyzw: np.ndarray) -> np.ndarray:
+    import pinocchio as pin
+
+    x, y, z, w = (float(v) for v in xyzw)
+    q = pin.Quaternion(w, x, y, z)
+    q.normalize()
+    return q.toRotationMatrix()
+
+
+def ground_truth_msg(truth: object) -> JointState:
+    """``sim/ground_truth``: a :class:`~hrp2_suspension.sim.plant.GroundTruth` as channels."""
+    qpos = truth.qpos if truth.qpos is not None else np.zeros(0)
+    values = list(truth.waist_pos) + _quat(truth.waist_rot) + list(truth.com)
+    for side in SIDES:
+        pos, rot = truth.soles[side]
+        values += list(pos) + _quat(rot)
+    values += [float("right" in truth.contacts), float("left" in truth.contacts),
+               float(truth.other_contact), float(truth.disturbance_contact)]
+    values += list(qpos)
+    return JointState(header=header(truth.t, "world"), name=_gt_names(len(qpos)),
+                      position=[float(v) for v in values])
+
+
+def ground_truth_from_msg(msg: JointState) -> object:
+    from ..sim.plant import GroundTruth
+
+    names = list(msg.name)
+    values = np.asarray(msg.position, dtype=float)
+    fixed = _gt_names(0)
+    n = len(fixed)
+    if len(names) != len(values) or names[:n] != fixed:
+        raise MessageError("sim/ground_truth: unexpected channels")
+    v = dict(zip(names, values, strict=True))
+
+    def vec(prefix: str, keys: str) -> np.ndarray:
+        return np.array([v[f"{prefix}.{k}"] for k in keys.split()])
+
+    soles = {side: (vec(f"{side}_sole", "x y z"), _rot(vec(f"{side}_sole", "qx qy qz qw")))
+             for side in SIDES}
+    nq = len(names) - n
+    return GroundTruth(
+        t=seconds(stamp_ns(msg.header.stamp)),
+        waist_pos=vec("waist", "x y z"), waist_rot=_rot(vec("waist", "qx qy qz qw")),
+        com=vec("com", "x y z"), soles=soles,
+        contacts={side for side in SIDES if v[f"contact.{side}"] > 0.5},
+        other_contact=v["contact.other"] > 0.5,
+        disturbance_contact=v["contact.disturbance"] > 0.5,
+        qpos=values[n:] if nq else None,
+    )

@@ -97,7 +97,7 @@ class JointServoNode(Node):
             self._step(msg, t_ns)
 
     def _step(self, msg: JointState, t_ns: int) -> None:
-        t = t_ns * 1e-9
+        t = t_ns / 1e9
         while self.events and self.events[0].t <= t + 1e-9:
             e = self.events.pop(0)
             self.servo.set_torque_limit(e.joint, e.fraction * self.config.torque_limit[e.joint])

@@ -20,7 +20,7 @@ from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 
 from ..core.pattern import PatternGenerator
 from ..core.robot import SIDES, RobotModel
@@ -38,10 +38,12 @@ from .common import (
     declare_node_parameters,
     run_node,
     run_spec_from_json,
+    run_spec_to_json,
 )
 from .convert import (
     MessageError,
     effort_from_msg,
+    ground_truth_msg,
     imu_msg,
     joint_state_msg,
     judge_summary_from_status,
@@ -61,6 +63,21 @@ STALL_TIMEOUT = ParamSpec("stall_timeout", "float", 10.0,
 _SUBSCRIBERS = {topics.JOINT_STATES: 3, topics.IMU: 2, topics.CLOCK: 4}
 _PUBLISHERS = {topics.EFFORT_COMMAND: 1, topics.JOINT_COMMAND: 1,
                f"{topics.PATTERN}/phase": 1, f"{topics.SUSPENSION}/phase": 1}
+
+
+def _check_status(values: dict[str, str]) -> None:
+    """MessageError unless the result record (:meth:`MujocoBridgeNode._finish`) and the run log
+    (:meth:`MujocoBridgeNode._complete_log`) can read ``values``: a bad status is rejected when
+    it arrives rather than crashing the end of the run."""
+    judge_summary_from_status(values)
+    for key, value in values.items():
+        try:
+            if key.endswith(".count"):
+                int(value)
+            elif key.endswith(".value"):
+                float(value)
+        except ValueError as exc:
+            raise MessageError(f"status: {key} = {value[:40]!r} is not a number") from exc
 
 
 class MujocoBridgeNode(Node):
@@ -109,6 +126,9 @@ class MujocoBridgeNode(Node):
         self.pub_wrench = {s: self.create_publisher(WrenchStamped, topics.WRENCH[s], SENSOR_QOS)
                            for s in SIDES}
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, CLOCK_QOS)
+        self.pub_truth = self.create_publisher(JointState, topics.GROUND_TRUTH, COMMAND_QOS)
+        self.pub_spec = self.create_publisher(String, topics.RUN_SPEC, STATUS_QOS)
+        self.pub_spec.publish(String(data=run_spec_to_json(spec)))
         self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_effort, COMMAND_QOS)
         self.create_subscription(DiagnosticArray, topics.STATUS, self.on_status, STATUS_QOS)
         # what the controllers did, kept by stamp to complete the run's log (plots, report)
@@ -161,12 +181,12 @@ class MujocoBridgeNode(Node):
         if plant.has_events:
             plant.apply_events(s)
         t_ns = self.step_index * self.dt_ns
+        t = t_ns / 1e9
         if t_ns % self.tick_ns == 0:
-            plant.record(s)
+            self.pub_truth.publish(ground_truth_msg(plant.record(s)))
             if plant.fell:
                 self._finish()
                 return
-        t = t_ns * 1e-9
         self.pub_clock.publish(Clock(clock=stamp(t)))
         self.pub_joints.publish(joint_state_msg(t, s.joint_pos, s.joint_vel,
                                                 self.effort if self.effort is not None else None))
@@ -232,35 +252,19 @@ class MujocoBridgeNode(Node):
 
     def on_status(self, msg: DiagnosticArray) -> None:
         try:
-            self.status = status_values(msg)
+            values = status_values(msg)
+            _check_status(values)
         except MessageError:
             self.rejected += 1
             return
-        self.by_stamp["status"][stamp_ns(msg.header.stamp)] = self.status
+        self.status = values
+        self.by_stamp["status"][stamp_ns(msg.header.stamp)] = values
 
     def _complete_log(self) -> None:
-        """The references and judge flags of each logged tick (stamped one period later)."""
-        log = self.plant.log
-        nan2 = np.full(2, np.nan)
-        for t in log.t:
-            key = to_ns(t) + self.tick_ns
-            zmp = self.by_stamp["zmp"].get(key)
-            body = self.by_stamp["body"].get(key)
-            phase = self.by_stamp["phase"].get(key)
-            st = self.by_stamp["status"].get(key, {})
-            log.zmp_ref.append(np.array([zmp.point.x, zmp.point.y]) if zmp else nan2)
-            log.com_ref.append(np.array([body.poses[3].position.x, body.poses[3].position.y,
-                                         body.poses[3].position.z]) if body else np.full(3, np.nan))
-            log.phase.append(phase.frame_id if phase else "")
-            log.attitude.append(nan2)
-            for source in log.value:
-                log.value[source].append(float(st.get(f"{source}.value", "nan")))
-                log.eflag[source].append(st.get(f"{source}.eflag") == "1")
-                log.count[source].append(int(st.get(f"{source}.count", "0")))
-                log.jflag[source].append(st.get(f"{source}.jflag") == "1")
-            log.aflag.append(st.get("aflag") == "1")
-            log.sflag.append(st.get("sflag") == "1")
-            log.state.append(st.get("state", ""))
+        from ..report import complete_log
+
+        b = self.by_stamp
+        complete_log(self.plant.log, b["status"], b["zmp"], b["body"], b["phase"], self.tick_ns)
 
     # ------------------------------------------------------------------ the end
     def _finish(self) -> None:

@@ -34,9 +34,9 @@ from hrp2_suspension.bag import (
 from hrp2_suspension.nodes import topics as T
 
 # operator stop requests, published by the graph when the stop service is called
-SUSPEND_EVENTS = 'motion_suspension/suspend_events'
+SUSPEND_EVENTS = T.SUSPEND_EVENTS
 SUSPEND_EVENTS_TYPE = 'std_msgs/msg/String'
-DEFAULT_TOPICS: dict[str, str] = {**T.TOPIC_TYPES, SUSPEND_EVENTS: SUSPEND_EVENTS_TYPE}
+DEFAULT_TOPICS: dict[str, str] = dict(T.TOPIC_TYPES)
 SENSOR_TOPICS = frozenset(
     normalize_topic(t) for t in (T.JOINT_STATES, T.IMU, *T.WRENCH.values())
 )
@@ -56,9 +56,10 @@ def qos_for_topic(topic: str) -> QoSProfile:
             history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.VOLATILE,
         )
-    if name == normalize_topic(T.STATUS):
+    if name in (normalize_topic(T.STATUS), normalize_topic(T.RUN_SPEC)):
+        # transient-local to get the latest one on joining, deep to miss none after that
         return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL,
         )
     return QoSProfile(

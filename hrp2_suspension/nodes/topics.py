@@ -22,6 +22,10 @@ foot frame). ``servo/effort_command`` (JointState: effort, stamped with the step
 where the torque saturated, 0.0 elsewhere; published the step before each 5 ms tick),
 ``stabilizer/joint_command`` (JointState: position, stamped with the reference time),
 ``zmp`` (PointStamped: measured ZMP), ``motion_suspension/status`` (DiagnosticArray).
+The simulator also publishes what only it knows, for scoring and bags: ``sim/ground_truth``
+(JointState whose ``name`` lists channels and ``position`` their values: waist pose, CoM, sole
+poses, contact flags, the MuJoCo qpos; every 5 ms) and ``sim/run_spec`` (String, JSON, once,
+transient-local). ``motion_suspension/suspend_events`` (String) marks each operator request.
 
 QoS: sensor streams best-effort keep-last (a late sample is worthless; in lockstep mode the bridge
 waits for the servo's command of each step, so none is lost on loopback); commands, references and
@@ -41,6 +45,9 @@ ZMP = "zmp"
 STATUS = "motion_suspension/status"
 SUSPEND_SERVICE = "motion_suspension/suspend"
 CLOCK = "/clock"
+GROUND_TRUTH = "sim/ground_truth"  # JointState of named channels, see convert.ground_truth_msg
+RUN_SPEC = "sim/run_spec"  # std_msgs/String: the run's RunSpec as JSON (transient-local)
+SUSPEND_EVENTS = "motion_suspension/suspend_events"  # std_msgs/String per operator request
 REFERENCE_PARTS = ("joint_reference", "zmp_reference", "body", "feet", "phase")
 PATTERN = "pattern"
 SUSPENSION = "suspension"
@@ -57,6 +64,9 @@ TOPIC_TYPES: dict[str, str] = {
     JOINT_COMMAND: "sensor_msgs/msg/JointState",
     ZMP: "geometry_msgs/msg/PointStamped",
     STATUS: "diagnostic_msgs/msg/DiagnosticArray",
+    GROUND_TRUTH: "sensor_msgs/msg/JointState",
+    RUN_SPEC: "std_msgs/msg/String",
+    SUSPEND_EVENTS: "std_msgs/msg/String",
 }
 _PART_TYPES = {
     "joint_reference": "sensor_msgs/msg/JointState",

@@ -98,7 +98,7 @@ class RunRecorder:
     def add(self, truth: GroundTruth, sensors: SensorReading) -> None:
         """Log one control tick (and notice a fall)."""
         log = self.log
-        t = truth.t
+        t = round(truth.t * 1e6) / 1e6  # whole microseconds, as stamps carry them
         soles_in_contact = truth.contacts
         if self.t_disturbance is None and truth.disturbance_contact:
             self.t_disturbance = t
@@ -207,7 +207,11 @@ class RunRecorder:
             record["eq13_v_y_mps"] = judge["eq13_v_y_mps"]
         t_judge, t_s = record["t_judge"], record["t_start"]
         if t_judge is not None:
-            record["steps_after_judge"] = sum(1 for td in log.touchdowns if td[0] > t_judge)
+            # t_judge is a reference time (the tick's sim time + one period): a touchdown seen
+            # at that instant comes after the decision
+            record["steps_after_judge"] = sum(
+                1 for td in log.touchdowns if td[0] >= t_judge - 1e-9
+            )
         if t_s is not None and len(t):
             i_s = int(np.searchsorted(t, t_s))
             t_rest = rest_time(t, com, log.contacts, i_s)

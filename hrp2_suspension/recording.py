@@ -1,0 +1,90 @@
+"""Record a one-process run into an MCAP bag with the same topics, types and stamps as the node
+graph publishes, so ``report`` and ``replay`` treat both alike."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+
+from .bag import BagWriter, MessageEncoder
+from .core.judge import JudgeState
+from .core.robot import SIDES
+from .core.types import References, SensorReading
+from .nodes import topics
+from .nodes.common import run_spec_to_json
+from .nodes.convert import (
+    ground_truth_msg,
+    header,
+    imu_msg,
+    joint_state_msg,
+    references_to_msgs,
+    servo_error_msg,
+    stamp,
+    status_msg,
+    to_ns,
+    wrench_msg,
+)
+from .spec import RunSpec
+
+
+class RunBag:
+    """Writes what the graph's nodes would publish, message for message."""
+
+    def __init__(self, path: Path, spec: RunSpec) -> None:
+        self.writer = BagWriter(path)
+        self.encoder = MessageEncoder()
+        for topic, msgtype in topics.TOPIC_TYPES.items():
+            self.writer.add_topic(topic, msgtype)
+        self.write(topics.RUN_SPEC, 0.0, String(data=run_spec_to_json(spec)))
+
+    def write(self, topic: str, t: float, msg: object) -> None:
+        msgtype = topics.TOPIC_TYPES[topic]
+        self.writer.write(topic, to_ns(t), self.encoder.encode(msgtype, msg))
+
+    def step(self, t: float, sensors: SensorReading, effort: np.ndarray | None) -> None:
+        """The bridge's 1 kHz output at sim time t."""
+        self.write(topics.CLOCK, t, Clock(clock=stamp(t)))
+        self.write(topics.JOINT_STATES, t,
+                   joint_state_msg(t, sensors.joint_pos, sensors.joint_vel, effort))
+        self.write(topics.IMU, t, imu_msg(t, sensors.gyro, sensors.accel))
+        for side in SIDES:
+            self.write(topics.WRENCH[side], t, wrench_msg(t, side, sensors.wrenches[side]))
+
+    def servo(self, t: float, torque: np.ndarray, error: np.ndarray, saturated: np.ndarray,
+              with_error: bool) -> None:
+        self.write(topics.EFFORT_COMMAND, t,
+                   joint_state_msg(t, np.zeros(len(torque)), None, torque))
+        if with_error:
+            self.write(topics.SERVO_ERROR, t, servo_error_msg(t, error, torque, saturated))
+
+    def tick(self, t: float, pattern: References, out: References, state: JudgeState,
+             system_state: str, eq13: object, q_cmd: np.ndarray, truth: object,
+             act_zmp: np.ndarray | None) -> None:
+        """The 5 ms outputs: references, status, joint command, ground truth."""
+        for part, msg in references_to_msgs(pattern).items():
+            self.write(f"{topics.PATTERN}/{part}", t, msg)
+        for part, msg in references_to_msgs(out).items():
+            self.write(f"{topics.SUSPENSION}/{part}", t, msg)
+        self.write(topics.STATUS, t, status_msg(out.t, state, system_state, eq13))
+        from sensor_msgs.msg import JointState
+
+        from .core.robot import JOINT_NAMES
+
+        self.write(topics.JOINT_COMMAND, t, JointState(
+            header=header(out.t, "base"), name=list(JOINT_NAMES),
+            position=[float(v) for v in q_cmd]))
+        if act_zmp is not None:
+            from geometry_msgs.msg import Point, PointStamped
+
+            self.write(topics.ZMP, t, PointStamped(header=header(out.t, "world"), point=Point(
+                x=float(act_zmp[0]), y=float(act_zmp[1]), z=0.0)))
+        self.write(topics.GROUND_TRUTH, t, ground_truth_msg(truth))
+
+    def event(self, t: float, text: str) -> None:
+        self.write(topics.SUSPEND_EVENTS, t, String(data=text))
+
+    def close(self) -> None:
+        self.writer.close()

@@ -1,0 +1,141 @@
+"""The result record and the run's log rebuilt from a bag alone (``hrp2-suspension report``).
+
+The bag's ``sim/ground_truth`` and foot wrenches are scored by the same
+:class:`~hrp2_suspension.sim.plant.RunRecorder` as the live run; the judge's part comes from the
+``motion_suspension/status`` messages, the references from ``suspension/*``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .bag import BagError, BagReader, require_topics
+from .core.robot import SIDES, RobotModel
+from .core.types import SensorReading
+from .nodes import topics
+from .nodes.common import run_spec_from_json
+from .nodes.convert import (
+    MessageError,
+    ground_truth_from_msg,
+    judge_summary_from_status,
+    stamp_ns,
+    status_values,
+    to_ns,
+    wrench_from_msg,
+)
+from .spec import Log, RunSpec
+
+NEEDED = (topics.RUN_SPEC, topics.GROUND_TRUTH, topics.WRENCH["right"], topics.WRENCH["left"],
+          topics.STATUS, f"{topics.SUSPENSION}/zmp_reference", f"{topics.SUSPENSION}/body",
+          f"{topics.SUSPENSION}/phase")
+
+
+def complete_log(log: Log, status: dict[int, dict[str, str]], zmp: dict[int, object],
+                 body: dict[int, object], phase: dict[int, object], tick_ns: int) -> None:
+    """Fill the references and judge flags of each logged tick from messages kept by stamp
+    (references and status of the tick at t are stamped t + one period)."""
+    nan2 = np.full(2, np.nan)
+    for t in log.t:
+        key = to_ns(t) + tick_ns
+        z, b, p, st = zmp.get(key), body.get(key), phase.get(key), status.get(key, {})
+        log.zmp_ref.append(np.array([z.point.x, z.point.y]) if z else nan2)
+        log.com_ref.append(np.array([b.poses[3].position.x, b.poses[3].position.y,
+                                     b.poses[3].position.z]) if b else np.full(3, np.nan))
+        log.phase.append(p.frame_id if p else "")
+        log.attitude.append(nan2)
+        for source in log.value:
+            log.value[source].append(float(st.get(f"{source}.value", "nan")))
+            log.eflag[source].append(st.get(f"{source}.eflag") == "1")
+            log.count[source].append(int(st.get(f"{source}.count", "0")))
+            log.jflag[source].append(st.get(f"{source}.jflag") == "1")
+        log.aflag.append(st.get("aflag") == "1")
+        log.sflag.append(st.get("sflag") == "1")
+        log.state.append(st.get("state", ""))
+
+
+def report(path: Path) -> tuple[dict, Log, RunSpec]:
+    """(result record, log, run spec) of the run recorded in ``path``. Raises BagError."""
+    from .core.pattern import PatternGenerator
+    from .params import settings_from_config
+    from .sim.plant import RunRecorder, gait_parameters
+    from .sim.scenarios import build_scenario
+
+    with BagReader(path) as reader:
+        require_topics(reader, NEEDED)
+        spec: RunSpec | None = None
+        wrenches: dict[int, dict[str, object]] = {}
+        truths: list[tuple[int, object]] = []
+        status: dict[int, dict[str, str]] = {}
+        zmp: dict[int, object] = {}
+        body: dict[int, object] = {}
+        phase: dict[int, object] = {}
+        last_status: dict[str, str] = {}
+        for topic, msgtype, _, data in reader.messages():
+            name = topic.lstrip("/")
+            if name == topics.RUN_SPEC:
+                spec = run_spec_from_json(reader.decode(msgtype, data).data)
+            elif name in (topics.WRENCH["right"], topics.WRENCH["left"]):
+                msg = reader.decode(msgtype, data)
+                side = "right" if name == topics.WRENCH["right"] else "left"
+                wrenches.setdefault(stamp_ns(msg.header.stamp), {})[side] = msg
+            elif name == topics.GROUND_TRUTH:
+                msg = reader.decode(msgtype, data)
+                truths.append((stamp_ns(msg.header.stamp), msg))
+            elif name == topics.STATUS:
+                msg = reader.decode(msgtype, data)
+                try:
+                    last_status = status_values(msg)
+                except MessageError as exc:
+                    raise BagError(f"{path}: bad status message: {exc}") from exc
+                status[stamp_ns(msg.header.stamp)] = last_status
+            elif name == f"{topics.SUSPENSION}/zmp_reference":
+                msg = reader.decode(msgtype, data)
+                zmp[stamp_ns(msg.header.stamp)] = msg
+            elif name == f"{topics.SUSPENSION}/body":
+                msg = reader.decode(msgtype, data)
+                body[stamp_ns(msg.header.stamp)] = msg
+            elif name == f"{topics.SUSPENSION}/phase":
+                msg = reader.decode(msgtype, data)
+                phase[stamp_ns(msg.stamp)] = msg
+    if spec is None or not truths:
+        raise BagError(f"{path}: no run specification or no ground truth in the bag")
+    settings = settings_from_config()
+    robot = RobotModel()
+    gait = gait_parameters(spec)
+    pattern = PatternGenerator(robot, gait, settings.pattern)
+    scenario = build_scenario(spec.scenario, spec.options, pattern.plan, spec.duration)
+    first = ground_truth_from_msg(truths[0][1])
+    g = robot.geometry
+    recorder = RunRecorder(spec, settings, gait, float(pattern.initial[2]),
+                           scenario.ground_height, {s: first.soles[s][0] for s in SIDES},
+                           (g.sole_half_length, g.sole_half_width), g.ankle_height)
+    for t_ns, msg in truths:
+        w = wrenches.get(t_ns, {})
+        if len(w) != 2:
+            raise BagError(f"{path}: no foot wrenches stamped {t_ns * 1e-9:.3f} s")
+        sensors = SensorReading(t=t_ns / 1e9, joint_pos=None, joint_vel=None, gyro=None,
+                                accel=None,
+                                wrenches={s: wrench_from_msg(w[s])[1] for s in SIDES})
+        recorder.add(ground_truth_from_msg(msg), sensors)
+    if scenario.events and recorder.t_disturbance is None:
+        recorder.t_disturbance = scenario.events[0].t
+    complete_log(recorder.log, status, zmp, body, phase, to_ns(settings.pattern.dt))
+    result = recorder.result(judge_summary_from_status(last_status), 0.0, "bag")
+    result["bag"] = str(path)
+    return result, recorder.log, spec
+
+
+def write_report(path: Path, json_path: Path | None, plot_path: Path | None) -> dict:
+    result, log, _ = report(path)
+    if json_path is not None:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(result, indent=2) + "\n")
+    if plot_path is not None:
+        from .params import settings_from_config
+        from .plots import plot_run
+
+        plot_run(log, result, settings_from_config().judge, plot_path)
+    return result

@@ -1,0 +1,675 @@
+"""The five node executables, one node in-process, and the message decoders of nodes/convert.py.
+
+- processes: every node starts with its shipped YAML and stops cleanly on SIGINT; a YAML with an
+  out-of-range value makes its node exit 2 naming the parameter, without a traceback;
+- in-process (a fresh rclpy.Context per test): the motion_suspension stop service and its
+  transient-local status;
+- convert.py: round trips, rejections, and a fuzz of every decoder (only MessageError escapes).
+
+Every ROS participant uses the loopback Fast DDS profile (conftest.py / default_ros_env) and a
+domain id of this module's own.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, WrenchStamped
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+from hrp2_suspension.core.gait import Phase
+from hrp2_suspension.core.judge import JudgeState, Source, SourceState
+from hrp2_suspension.core.pattern import PatternConfig, PatternGenerator
+from hrp2_suspension.core.robot import JOINT_NAMES, SIDES, RobotModel
+from hrp2_suspension.core.suspension import Eq13
+from hrp2_suspension.core.types import FootWrench, References
+from hrp2_suspension.nodes import convert, topics
+from hrp2_suspension.nodes.base import _part_types
+from hrp2_suspension.nodes.common import COMMAND_QOS, SENSOR_QOS, STATUS_QOS
+from hrp2_suspension.nodes.convert import MessageError
+from hrp2_suspension.nodes.motion_suspension import MotionSuspensionNode
+from hrp2_suspension.nodes.mujoco_bridge import _check_status
+from hrp2_suspension.params import ParameterError
+from hrp2_suspension.ros_env import default_ros_env
+from hrp2_suspension.sim.plant import gait_parameters
+from hrp2_suspension.spec import RunSpec
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIG = REPO / "config"
+NODES = ("mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer", "joint_servo")
+RUN_SPEC = '{"duration": 5.0}'
+
+
+def _domain(base: int) -> int:
+    """A domain id of ours (150-199), never the session's default one (conftest.py)."""
+    return base if str(base) != os.environ.get("ROS_DOMAIN_ID") else base + 1
+
+
+DOMAIN_GRAPH = _domain(171)  # the five processes at once
+DOMAIN_BAD = _domain(174)  # the bad-parameter processes
+DOMAIN_IN_PROCESS = _domain(177)
+
+
+# ---------------------------------------------------------------------------- processes
+def node_command(name: str, params_file: Path) -> list[str]:
+    """As graph.node_command: the module, its YAML, use_sim_time (all but the bridge)."""
+    return [sys.executable, "-m", f"hrp2_suspension.nodes.{name}", "--ros-args",
+            "--params-file", str(params_file),
+            "-p", f"use_sim_time:={'false' if name == 'mujoco_bridge' else 'true'}",
+            "-p", f"run_spec:='{RUN_SPEC}'"]
+
+
+class Proc:
+    """One node process; stdout/stderr to files (no pipe to fill up)."""
+
+    def __init__(self, name: str, params_file: Path, env: dict[str, str], logs: Path) -> None:
+        self.name = name
+        self.out_path, self.err_path = logs / f"{name}.out", logs / f"{name}.err"
+        with open(self.out_path, "wb") as out, open(self.err_path, "wb") as err:
+            self.p = subprocess.Popen(node_command(name, params_file), env=env, cwd=logs,
+                                      stdin=subprocess.DEVNULL, stdout=out, stderr=err)
+
+    def output(self) -> tuple[str, str]:
+        return (self.out_path.read_text(errors="replace"),
+                self.err_path.read_text(errors="replace"))
+
+    def describe(self) -> str:
+        out, err = self.output()
+        return f"{self.name} (exit {self.p.poll()}):\n--- stdout\n{out}\n--- stderr\n{err}"
+
+    def kill(self) -> None:
+        if self.p.poll() is None:
+            self.p.kill()
+        self.p.wait(timeout=10)
+
+
+def _env(tmp_path: Path, domain: int) -> dict[str, str]:
+    env = default_ros_env(domain_id=domain)
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(CONFIG / "fastdds_loopback.xml")
+    env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+    env["ROS_LOG_DIR"] = str(tmp_path / "ros_log")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _no_traceback(proc: Proc) -> None:
+    out, err = proc.output()
+    for marker in ("Traceback", "Error occurred at", "[FATAL]", "Exception in"):
+        assert marker not in out + err, proc.describe()
+
+
+# what each node creates last in its constructor: once the probe sees it, the node is built
+_LAST_ENDPOINT = {
+    "mujoco_bridge": ("sub", "/suspension/phase"),
+    "pattern_generator": ("sub", "/clock"),
+    "motion_suspension": ("srv", "/motion_suspension/suspend"),
+    "stabilizer": ("pub", "/zmp"),
+    "joint_servo": ("pub", "/servo/error"),
+}
+
+
+def _wait_constructed(procs: dict[str, Proc], domain: int, timeout: float) -> None:
+    """Until every node's last endpoint is on the graph (a probe node on ``domain``)."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    probe = rclpy.create_node("test_probe", context=ctx)
+    lookups: dict[str, Callable] = {"sub": probe.get_subscriber_names_and_types_by_node,
+                                    "pub": probe.get_publisher_names_and_types_by_node,
+                                    "srv": probe.get_service_names_and_types_by_node}
+    missing = set(procs)
+    deadline = time.monotonic() + timeout
+    try:
+        while missing and time.monotonic() < deadline:
+            for name in sorted(missing):
+                dead = procs[name].p.poll() is not None
+                assert not dead, f"died while starting: {procs[name].describe()}"
+                kind, endpoint = _LAST_ENDPOINT[name]
+                try:
+                    names = {n for n, _ in lookups[kind](name, "/")}
+                except Exception:  # not discovered yet
+                    continue
+                if endpoint in names:
+                    missing.discard(name)
+            time.sleep(0.2)
+    finally:
+        probe.destroy_node()
+        rclpy.shutdown(context=ctx)
+    assert not missing, f"not constructed in {timeout} s: {sorted(missing)}"
+
+
+def _wait_for(predicate: Callable[[], bool], timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.1)
+    return predicate()
+
+
+def test_every_node_runs_and_exits_0_on_sigint(tmp_path) -> None:
+    """All five at once (they form the graph and the bridge starts stepping): each is built,
+    stays alive 3 s, and exits 0 within 10 s of SIGINT, printing no traceback."""
+    env = _env(tmp_path, DOMAIN_GRAPH)
+    procs: dict[str, Proc] = {}
+    try:
+        for name in NODES:
+            procs[name] = Proc(name, CONFIG / f"{name}.yaml", env, tmp_path)
+        _wait_constructed(procs, DOMAIN_GRAPH, timeout=45.0)
+        bridge = procs["mujoco_bridge"]
+        # the graph meets: SIGINT then lands in a lockstep run, in the middle of callbacks
+        assert _wait_for(lambda: "graph connected" in "".join(bridge.output()), 30.0), \
+            bridge.describe()
+        time.sleep(3.0)
+        for proc in procs.values():
+            assert proc.p.poll() is None, f"exited early: {proc.describe()}"
+            _no_traceback(proc)
+        t0 = time.monotonic()
+        for proc in procs.values():
+            proc.p.send_signal(signal.SIGINT)
+        for proc in procs.values():
+            try:
+                proc.p.wait(timeout=max(0.1, t0 + 10.0 - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pytest.fail(f"still running 10 s after SIGINT: {proc.describe()}")
+        for proc in procs.values():
+            assert proc.p.returncode == 0, proc.describe()
+            _no_traceback(proc)
+    finally:
+        for proc in procs.values():
+            proc.kill()
+
+
+def _yaml(name: str) -> dict:
+    return yaml.safe_load((CONFIG / f"{name}.yaml").read_text())
+
+
+def _bad(name: str, change: Callable[[dict], None]) -> dict:
+    data = _yaml(name)
+    change(data[name]["ros__parameters"])
+    return data
+
+
+# node -> (the bad YAML, what its error must name)
+BAD_PARAMS = {
+    "motion_suspension": (
+        _bad("motion_suspension", lambda p: p["judge"].__setitem__("posture_count_max", -3)),
+        "motion_suspension.judge.posture_count_max"),
+    "joint_servo": (
+        _bad("joint_servo", lambda p: p.__setitem__("kp", p["kp"][:11])), "joint_servo.kp"),
+    "stabilizer": (
+        _bad("stabilizer", lambda p: p.__setitem__("damping_gain", 0.0)),
+        "stabilizer.damping_gain"),
+    "mujoco_bridge": (
+        _bad("mujoco_bridge", lambda p: p["noise"].__setitem__("gyro", 2.0)),
+        "mujoco_bridge.noise.gyro"),
+    "pattern_generator": (
+        _bad("pattern_generator", lambda p: p.__setitem__("speed_kmh", 7.5)),
+        "pattern_generator.speed_kmh"),
+}
+
+
+def test_out_of_range_yaml_value_exits_2_naming_it(tmp_path) -> None:
+    """One bad value per node (all five processes at once): exit 2 within 15 s, the parameter
+    named on stderr, no traceback."""
+    env = _env(tmp_path, DOMAIN_BAD)
+    procs: dict[str, Proc] = {}
+    failures = []
+    try:
+        for name, (data, _) in BAD_PARAMS.items():
+            params = tmp_path / f"{name}_bad.yaml"
+            params.write_text(yaml.safe_dump(data))
+            procs[name] = Proc(name, params, env, tmp_path)
+        t0 = time.monotonic()
+        for name, proc in procs.items():
+            try:
+                proc.p.wait(timeout=max(0.1, t0 + 15.0 - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                failures.append(f"still running after 15 s: {proc.describe()}")
+                continue
+            out, err = proc.output()
+            needle = BAD_PARAMS[name][1]
+            if proc.p.returncode != 2 or needle not in err or "Traceback" in out + err:
+                failures.append(f"expected exit 2 naming {needle}: {proc.describe()}")
+    finally:
+        for proc in procs.values():
+            proc.kill()
+    assert not failures, "\n\n".join(failures)
+
+
+def test_bad_yaml_is_only_the_one_value() -> None:
+    """The bad files differ from the shipped ones in exactly the value under test."""
+    for name, (data, needle) in BAD_PARAMS.items():
+        shipped = _yaml(name)[name]["ros__parameters"]
+        bad = data[name]["ros__parameters"]
+        flat = {}
+        for src, out in ((shipped, "a"), (bad, "b")):
+            stack = [("", src)]
+            while stack:
+                prefix, d = stack.pop()
+                for k, v in d.items():
+                    if isinstance(v, dict):
+                        stack.append((f"{prefix}{k}.", v))
+                    else:
+                        flat.setdefault(prefix + k, {})[out] = v
+        changed = [k for k, v in flat.items() if v.get("a") != v.get("b")]
+        assert [f"{name}.{k}" for k in changed] == [needle]
+
+
+# ---------------------------------------------------------------------------- in-process
+class Session:
+    def __init__(self, ctx: rclpy.Context, executor: SingleThreadedExecutor) -> None:
+        self.ctx = ctx
+        self.executor = executor
+        self.nodes: list = []
+
+    def add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float = 10.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+
+@pytest.fixture
+def ros():
+    """A fresh rclpy context (own domain id, no signal handlers) with an executor."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_IN_PROCESS,
+               signal_handler_options=SignalHandlerOptions.NO)
+    session = Session(ctx, SingleThreadedExecutor(context=ctx))
+    try:
+        yield session
+    finally:
+        session.executor.shutdown()
+        for node in session.nodes:
+            node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture(scope="module")
+def first_reference() -> References:
+    pattern = PatternGenerator(RobotModel(), gait_parameters(RunSpec(duration=5.0)),
+                               PatternConfig())
+    return pattern.tick()
+
+
+def test_motion_suspension_stop_service_and_latched_status(ros, first_reference) -> None:
+    node = ros.add(MotionSuspensionNode(context=ros.ctx,
+                                        parameter_overrides=[Parameter("mode", value="realtime")]))
+    assert node.lockstep is False
+    client_node = ros.add(rclpy.create_node("test_operator", context=ros.ctx))
+    client = client_node.create_client(Trigger, topics.SUSPEND_SERVICE)
+    assert ros.spin_until(client.service_is_ready)
+
+    def calls(n: int) -> list[Trigger.Response]:
+        futures = [client.call_async(Trigger.Request()) for _ in range(n)]
+        assert ros.spin_until(lambda: all(f.done() for f in futures))
+        return [f.result() for f in futures]
+
+    (first,) = calls(1)
+    assert first.success and first.message.startswith("new stop request"), first.message
+    # batches of 10: the service queues are keep-last 10
+    later = [r for _ in range(100) for r in calls(10)]
+    assert len(later) == 1000
+    assert all(r.success and r.message.startswith("already latched") for r in later)
+    assert "first source operator" in later[-1].message
+
+    # one tick: sensors of the tick (stamped ref.t - dt), the servo's error, the 5 references
+    ref = first_reference
+    t_sensors = ref.t - 0.005
+    sensors = {
+        topics.IMU: (Imu, SENSOR_QOS,
+                     convert.imu_msg(t_sensors, np.zeros(3), np.array([0.0, 0.0, 9.81]))),
+        topics.JOINT_STATES: (JointState, SENSOR_QOS,
+                              convert.joint_state_msg(t_sensors, ref.joints, np.zeros(12))),
+        topics.SERVO_ERROR: (JointState, COMMAND_QOS, convert.servo_error_msg(
+            t_sensors, np.zeros(12), np.zeros(12), np.zeros(12, dtype=bool))),
+    }
+    for side in SIDES:
+        wrench = FootWrench(np.array([0.0, 0.0, 285.0]), np.zeros(3))
+        sensors[topics.WRENCH[side]] = (WrenchStamped, SENSOR_QOS,
+                                        convert.wrench_msg(t_sensors, side, wrench))
+    pubs = {topic: (client_node.create_publisher(t, topic, qos), msg)
+            for topic, (t, qos, msg) in sensors.items()}
+    parts = {part: client_node.create_publisher(t, f"{topics.PATTERN}/{part}", COMMAND_QOS)
+             for part, t in _part_types().items()}
+    forwarded: list[JointState] = []
+    client_node.create_subscription(JointState, f"{topics.SUSPENSION}/joint_reference",
+                                    forwarded.append, COMMAND_QOS)
+    everything = [p for p, _ in pubs.values()] + list(parts.values())
+    assert ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in everything))
+    for pub, msg in pubs.values():
+        pub.publish(msg)
+    s = node.sensors
+    assert ros.spin_until(lambda: s.imu_ns == 0 and s.joint_pos is not None
+                          and len(s.wrenches) == 2 and node.servo_ns == 0)
+    assert node.ticks == 0
+    for part, msg in convert.references_to_msgs(ref).items():
+        parts[part].publish(msg)
+    assert ros.spin_until(lambda: node.ticks == 1 and forwarded)
+    assert convert.stamp_ns(forwarded[0].header.stamp) == convert.to_ns(ref.t)
+
+    # a subscriber that joins after the status was published still gets it (transient local)
+    statuses: list[DiagnosticArray] = []
+    client_node.create_subscription(DiagnosticArray, topics.STATUS, statuses.append, STATUS_QOS)
+    assert ros.spin_until(lambda: bool(statuses))
+    status = statuses[0]
+    assert convert.stamp_ns(status.header.stamp) == convert.to_ns(ref.t)
+    values = convert.status_values(status)
+    assert values["trigger"] == "operator"
+    assert values["operator.jflag"] == "1"
+    summary = convert.judge_summary_from_status(values)
+    assert summary["trigger"] == "operator"
+    assert summary["t_judge"] == 0.0  # the request came before the first tick
+    assert summary["suspended"] is True and summary["t_start"] == pytest.approx(ref.t)
+    assert node.ticks == 1  # nothing else ticked
+
+
+def _node_classes() -> dict[str, type]:
+    from hrp2_suspension.nodes.joint_servo import JointServoNode
+    from hrp2_suspension.nodes.mujoco_bridge import MujocoBridgeNode
+    from hrp2_suspension.nodes.pattern_generator import PatternGeneratorNode
+    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+
+    return {"mujoco_bridge": MujocoBridgeNode, "pattern_generator": PatternGeneratorNode,
+            "motion_suspension": MotionSuspensionNode, "stabilizer": StabilizerNode,
+            "joint_servo": JointServoNode}
+
+
+@pytest.mark.parametrize("name", NODES)
+def test_unknown_mode_is_a_parameter_error(ros, name) -> None:
+    """Every node refuses a mode other than lockstep/realtime (the controllers used to take
+    anything but 'lockstep' for realtime while the bridge refused it)."""
+    cls = _node_classes()[name]
+    with pytest.raises(ParameterError, match=rf"^{name}\.mode: 'real-time' is not one of"):
+        ros.add(cls(context=ros.ctx, parameter_overrides=[Parameter("mode", value="real-time")]))
+
+
+# ---------------------------------------------------------------------------- convert.py
+def _varied(ref: References, phase: Phase) -> References:
+    """``ref`` with non-trivial attitudes and every vector distinct."""
+    return dataclasses.replace(
+        ref, t=12.345, phase=phase, support={Phase.RIGHT: "right", Phase.LEFT: "left"}.get(phase),
+        joints=ref.joints + np.linspace(-0.1, 0.1, 12),
+        body_rpy=np.array([0.05, -0.12, 0.7]), body_vel=np.array([0.3, -0.02, 0.01]),
+        body_acc=np.array([0.1, 0.2, -0.3]), com_vel=np.array([0.31, -0.03, 0.0]),
+        sole_rpy={"right": np.array([0.0, 0.2, -0.4]), "left": np.array([-0.1, 0.0, 3.0])},
+        zmp=np.array([0.123, -0.045]),
+    )
+
+
+def _assert_same(a: References, b: References) -> None:
+    assert b.t == pytest.approx(a.t, abs=1e-9)
+    for f in ("joints", "body_pos", "body_vel", "body_acc", "body_rpy", "zmp", "com", "com_vel"):
+        np.testing.assert_allclose(getattr(b, f), getattr(a, f), atol=1e-12, err_msg=f)
+    for side in SIDES:
+        np.testing.assert_allclose(b.soles[side], a.soles[side], atol=1e-12)
+        np.testing.assert_allclose(b.sole_rpy[side], a.sole_rpy[side], atol=1e-12)
+    assert b.phase == a.phase and b.support == a.support
+
+
+@pytest.mark.parametrize("phase", list(Phase))
+def test_references_round_trip(first_reference, phase) -> None:
+    ref = _varied(first_reference, phase)
+    msgs = convert.references_to_msgs(ref)
+    assert set(msgs) == set(topics.REFERENCE_PARTS)
+    stamps = {convert.stamp_ns(m.stamp if k == "phase" else m.header.stamp)
+              for k, m in msgs.items()}
+    assert stamps == {convert.to_ns(ref.t)}
+    _assert_same(ref, convert.references_from_msgs(msgs))
+
+
+def test_pattern_reference_round_trip(first_reference) -> None:
+    _assert_same(first_reference,
+                 convert.references_from_msgs(convert.references_to_msgs(first_reference)))
+
+
+def _broken(change: Callable[[dict], None], ref: References) -> dict:
+    msgs = convert.references_to_msgs(ref)
+    change(msgs)
+    return msgs
+
+
+def _set(obj, attr, value):
+    setattr(obj, attr, value)
+
+
+REFERENCE_DEFECTS = {
+    "swapped joint names": lambda m: _set(m["joint_reference"], "name",
+                                          [JOINT_NAMES[1], JOINT_NAMES[0], *JOINT_NAMES[2:]]),
+    "11 joint names": lambda m: _set(m["joint_reference"], "name", list(JOINT_NAMES[:11])),
+    "11 positions": lambda m: _set(m["joint_reference"], "position",
+                                   list(m["joint_reference"].position)[:11]),
+    "NaN position": lambda m: m["joint_reference"].position.__setitem__(3, math.nan),
+    "4 body poses": lambda m: _set(m["body"], "poses", list(m["body"].poses)[:4]),
+    "3 feet": lambda m: _set(m["feet"], "poses", [*m["feet"].poses, Pose()]),
+    "zero quaternion": lambda m: _set(m["feet"].poses[1].orientation, "w", 0.0),
+    "NaN body position": lambda m: _set(m["body"].poses[0].position, "x", math.nan),
+    "Inf CoM": lambda m: _set(m["body"].poses[3].position, "z", math.inf),
+    "NaN quaternion": lambda m: _set(m["body"].poses[0].orientation, "x", math.nan),
+    "NaN ZMP": lambda m: _set(m["zmp_reference"].point, "y", math.nan),
+    "unknown phase": lambda m: _set(m["phase"], "frame_id", "flying"),
+    "missing part": lambda m: m.pop("feet"),
+}
+
+
+@pytest.mark.parametrize("defect", list(REFERENCE_DEFECTS))
+def test_bad_reference_is_a_message_error(first_reference, defect) -> None:
+    with pytest.raises(MessageError):
+        convert.references_from_msgs(_broken(REFERENCE_DEFECTS[defect], first_reference))
+
+
+def test_joint_decoders_reject_names_lengths_nan() -> None:
+    q = np.linspace(-0.5, 0.5, 12)
+    msg = convert.joint_state_msg(1.5, q, 2 * q, 3 * q)
+    t, pos, vel = convert.joints_from_msg(msg)
+    assert t == 1.5
+    np.testing.assert_array_equal(pos, q)
+    np.testing.assert_array_equal(vel, 2 * q)
+    np.testing.assert_array_equal(convert.effort_from_msg(msg)[1], 3 * q)
+    no_vel = convert.joint_state_msg(1.5, q)
+    np.testing.assert_array_equal(convert.joints_from_msg(no_vel)[2], np.zeros(12))
+    for bad in (
+        convert.joint_state_msg(1.5, q[:11]),
+        convert.joint_state_msg(1.5, q, q[:5]),
+        convert.joint_state_msg(1.5, np.where(np.arange(12) == 4, np.nan, q)),
+        JointState(name=list(reversed(JOINT_NAMES)), position=list(q)),
+        JointState(name=[*JOINT_NAMES, "HEAD"], position=[*q, 0.0]),
+    ):
+        with pytest.raises(MessageError):
+            convert.joints_from_msg(bad)
+    nan_ok = convert.joint_state_msg(1.5, np.full(12, np.nan))
+    assert np.isnan(convert.joints_from_msg(nan_ok, allow_nan=True)[1]).all()
+    with pytest.raises(MessageError):
+        convert.effort_from_msg(convert.joint_state_msg(1.5, q, None, np.full(12, np.inf)))
+    err = convert.servo_error_msg(2.0, np.array([0.01] * 11 + [-0.2]), np.zeros(12),
+                                  np.arange(12) == 7)
+    assert convert.servo_error_from_msg(err) == (2.0, pytest.approx(0.2), True)
+
+
+def test_sensor_messages_round_trip() -> None:
+    t, gyro, accel = convert.imu_from_msg(convert.imu_msg(0.25, np.array([0.1, -0.2, 0.3]),
+                                                          np.array([0.4, 0.5, 9.6])))
+    assert t == 0.25
+    np.testing.assert_allclose(gyro, [0.1, -0.2, 0.3])
+    np.testing.assert_allclose(accel, [0.4, 0.5, 9.6])
+    w = FootWrench(np.array([1.0, -2.0, 300.0]), np.array([0.5, -0.25, 0.0]))
+    t, back = convert.wrench_from_msg(convert.wrench_msg(0.003, "left", w))
+    assert t == pytest.approx(0.003, abs=1e-12)
+    np.testing.assert_allclose(back.force, w.force)
+    np.testing.assert_allclose(back.torque, w.torque)
+
+
+def test_status_round_trip() -> None:
+    state = JudgeState(t=1.3, aflag=True, epsilon_j=0.004, sflag=True, t_judge=1.25,
+                       trigger=Source.IMPACT, t_s=1.3)
+    state.sources[Source.IMPACT] = SourceState(eflag=True, count=1, jflag=True, value=912.5)
+    msg = convert.status_msg(1.3, state, "suspending", Eq13(lhs=0.05, rhs=0.12, v_y=0.01),
+                             {"rejected.imu/data_raw": "3"})
+    (entry,) = msg.status
+    assert entry.level == DiagnosticStatus.WARN
+    assert entry.message == "suspending (impact)"
+    values = convert.status_values(msg)
+    assert values["impact.count"] == "1" and values["impact.value"] == "912.5"
+    assert values["rejected.imu/data_raw"] == "3"
+    _check_status(values)  # the bridge accepts it
+    assert convert.judge_summary_from_status(values) == {
+        "suspended": True, "trigger": "impact", "t_judge": 1.25, "t_start": 1.3,
+        "state": "suspending", "eq13_lhs_m": 0.05, "eq13_rhs_m": 0.12, "eq13_v_y_mps": 0.01,
+        "eq13_satisfied": True,
+    }
+    idle = convert.status_values(convert.status_msg(0.5, JudgeState(t=0.5), "walking", None))
+    assert convert.judge_summary_from_status(idle) == {
+        "suspended": False, "trigger": None, "t_judge": None, "t_start": None,
+        "state": "walking"}
+    with pytest.raises(MessageError):
+        convert.status_values(DiagnosticArray(status=[DiagnosticStatus(name="other")]))
+    for key in ("t_judge", "eq13_rhs_m"):
+        with pytest.raises(MessageError):
+            convert.judge_summary_from_status({**values, key: "soon"})
+    for key in ("impact.count", "slip.value"):
+        with pytest.raises(MessageError):
+            _check_status({**values, key: "many"})
+
+
+# ---------------------------------------------------------------------------- fuzz
+FUZZ = settings(max_examples=200, deadline=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+floats = st.floats(allow_nan=True, allow_infinity=True)
+small_floats = st.one_of(st.floats(-10.0, 10.0), floats)
+stamps = st.builds(Time, sec=st.integers(-(2**31), 2**31 - 1),
+                   nanosec=st.integers(0, 2**32 - 1))
+joint_names = st.one_of(
+    st.just(list(JOINT_NAMES)),
+    st.permutations(JOINT_NAMES).map(list),
+    st.lists(st.one_of(st.sampled_from(JOINT_NAMES), st.text(max_size=12)), max_size=14),
+)
+vectors = st.one_of(st.lists(small_floats, min_size=12, max_size=12),
+                    st.lists(small_floats, max_size=14))
+
+
+@st.composite
+def joint_states(draw) -> JointState:
+    return JointState(header=Header(stamp=draw(stamps)), name=draw(joint_names),
+                      position=draw(vectors), velocity=draw(st.one_of(st.just([]), vectors)),
+                      effort=draw(st.one_of(st.just([]), vectors)))
+
+
+def _point(draw) -> Point:
+    return Point(x=draw(small_floats), y=draw(small_floats), z=draw(small_floats))
+
+
+@st.composite
+def poses(draw) -> Pose:
+    pose = Pose(position=_point(draw))
+    o = pose.orientation
+    if draw(st.booleans()):  # a unit quaternion, the usual case
+        q = np.array([draw(st.floats(-1.0, 1.0)) for _ in range(4)])
+        n = float(np.linalg.norm(q))
+        q = q / n if n > 1e-3 else np.array([0.0, 0.0, 0.0, 1.0])
+        o.x, o.y, o.z, o.w = (float(v) for v in q)
+    else:
+        o.x, o.y, o.z, o.w = (draw(floats) for _ in range(4))
+    return pose
+
+
+@st.composite
+def reference_parts(draw) -> dict[str, object]:
+    stamp = draw(stamps)
+    parts: dict[str, object] = {
+        "joint_reference": JointState(header=Header(stamp=stamp), name=draw(joint_names),
+                                      position=draw(vectors)),
+        "zmp_reference": PointStamped(header=Header(stamp=stamp), point=_point(draw)),
+        "body": PoseArray(header=Header(stamp=stamp),
+                          poses=draw(st.lists(poses(), min_size=0, max_size=7))),
+        "feet": PoseArray(header=Header(stamp=stamp),
+                          poses=draw(st.lists(poses(), min_size=0, max_size=4))),
+        "phase": Header(stamp=stamp, frame_id=draw(st.one_of(
+            st.sampled_from([p.value for p in Phase]), st.text(max_size=15)))),
+    }
+    for part in draw(st.lists(st.sampled_from(topics.REFERENCE_PARTS), max_size=2)):
+        parts.pop(part, None)
+    return parts
+
+
+@st.composite
+def diagnostic_arrays(draw) -> DiagnosticArray:
+    keys = st.one_of(
+        st.sampled_from(["state", "trigger", "t_judge", "t_s", "sflag", "eq13_lhs_m",
+                         "eq13_rhs_m", "eq13_v_y_mps", "eq13_satisfied", "impact.count",
+                         "posture.value", "operator.jflag"]),
+        st.text(max_size=12))
+    value_text = st.one_of(st.text(max_size=10), floats.map(repr), st.integers().map(str))
+    statuses = st.lists(st.builds(
+        DiagnosticStatus,
+        name=st.one_of(st.just("motion_suspension"), st.text(max_size=20)),
+        values=st.lists(st.builds(KeyValue, key=keys, value=value_text), max_size=8)),
+        max_size=3)
+    return DiagnosticArray(status=draw(statuses))
+
+
+def _only_message_errors(fn: Callable, *args, **kwargs) -> None:
+    with contextlib.suppress(MessageError):
+        fn(*args, **kwargs)
+
+
+@FUZZ
+@given(joint_states(), st.booleans())
+def test_fuzz_joint_decoders(msg, allow_nan) -> None:
+    _only_message_errors(convert.joints_from_msg, msg, allow_nan=allow_nan)
+    _only_message_errors(convert.effort_from_msg, msg)
+    _only_message_errors(convert.servo_error_from_msg, msg)
+
+
+@FUZZ
+@given(reference_parts())
+def test_fuzz_references_from_msgs(parts) -> None:
+    try:
+        ref = convert.references_from_msgs(parts)
+    except MessageError:
+        return
+    # what gets through is a complete, finite reference
+    for v in (ref.joints, ref.body_pos, ref.body_vel, ref.body_acc, ref.body_rpy, ref.zmp,
+              ref.com, ref.com_vel, *ref.soles.values(), *ref.sole_rpy.values()):
+        assert np.all(np.isfinite(v))
+    assert ref.phase in set(Phase)
+
+
+@FUZZ
+@given(diagnostic_arrays())
+def test_fuzz_status_decoders(msg) -> None:
+    try:
+        values = convert.status_values(msg)
+    except MessageError:
+        return
+    _only_message_errors(convert.judge_summary_from_status, values)
+    _only_message_errors(_check_status, values)

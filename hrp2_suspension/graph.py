@@ -146,8 +146,10 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     result_path = work / "result.json"
     dom = 100 + os.getpid() % 100 if "ROS_DOMAIN_ID" not in os.environ else domain_id()
     env = default_ros_env(domain_id=dom)
-    graph = Graph(spec, mode, configs, env, work, {"result_path": str(result_path)},
-                  node_params or {})
+    bridge = {"result_path": str(result_path)}
+    if bag is not None:  # the recorder must hear the first step too
+        bridge["extra_subscribers"] = "1"
+    graph = Graph(spec, mode, configs, env, work, bridge, node_params or {})
     timeout = timeout if timeout is not None else 120.0 + 30.0 * spec.duration
     stop_at = spec.options.stop_at if spec.scenario == "operator" else None
     if spec.scenario == "operator" and stop_at is None:
@@ -180,9 +182,15 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     wall0 = time.monotonic()
     last_print = wall0
     codes: dict[str, int] = {}
+    def drain(budget: int = 500) -> None:
+        # spin_once runs one callback: a recorder on 20 topics needs many per loop
+        for _ in range(budget):
+            executor.spin_once(timeout_sec=0.0)
+        executor.spin_once(timeout_sec=0.005)
+
     try:
         while True:
-            executor.spin_once(timeout_sec=0.02)
+            drain()
             bridge = graph.children[0]
             if bridge.process.poll() is not None:
                 break
@@ -200,10 +208,12 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
                 last_print = time.monotonic()
                 print(f"  graph: sim time {sim['t']:.2f} s", file=sys.stderr)
     finally:
-        if recorder is not None:  # the last messages in flight
-            end = time.monotonic() + 0.5
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.02)
+        if recorder is not None:  # the messages still queued, until none arrives for 0.5 s
+            idle_since, last = time.monotonic(), -1
+            while time.monotonic() - idle_since < 0.5:
+                drain()
+                if recorder.message_count != last:
+                    last, idle_since = recorder.message_count, time.monotonic()
         codes = graph.stop()
         if recorder is not None:
             recorder.close()
@@ -395,3 +405,112 @@ def replay(bag: Path, rate: float, topic_names: list[str] | None, start: float,
         node.destroy_node()
         rclpy.shutdown(context=context)
     return 0
+
+
+JUDGE_INPUTS = ("/clock", "imu/data_raw", "joint_states", "foot/right/wrench",
+                "foot/left/wrench", "servo/error", "pattern/joint_reference",
+                "pattern/zmp_reference", "pattern/body", "pattern/feet", "pattern/phase")
+
+
+def rejudge(bag: Path, rate: float = 1.0, configs: Path | None = None,
+            timeout: float = 120.0) -> dict:
+    """Feed a bag's sensor and pattern topics to a fresh ``motion_suspension`` process and return
+    its decisions (the judge's part of the result record) — regression testing of the judge on
+    recorded data. Raises BagError for an unusable bag, GraphError when the node fails."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from .bag import BagReader, require_topics
+    from .nodes import topics
+    from .nodes.common import STATUS_QOS
+    from .nodes.convert import judge_summary_from_status, stamp_ns, status_values
+    from .nodes.replay import BagPlayer
+
+    with BagReader(bag) as reader:
+        require_topics(reader, JUDGE_INPUTS)
+        # the operator's requests, replayed as service calls at their sim time
+        requests = [t_ns / 1e9 for topic, _, t_ns, _ in reader.messages([topics.SUSPEND_EVENTS])
+                    ] if topics.SUSPEND_EVENTS in {k.lstrip("/") for k in reader.topics()} else []
+        last_ref_ns = max(stamp_ns(reader.decode(msgtype, data).stamp)
+                          for _, msgtype, _, data in reader.messages(["pattern/phase"]))
+    dom = 100 + os.getpid() % 100 if "ROS_DOMAIN_ID" not in os.environ else domain_id()
+    env = default_ros_env(domain_id=dom)
+    rclpy, context, node, executor = _ros_session(env, "hrp2_rejudge")
+    latest: dict[str, str] = {}
+    seen = {"stamp": -1}
+
+    def on_status(m: DiagnosticArray) -> None:
+        latest.update(status_values(m))
+        seen["stamp"] = stamp_ns(m.header.stamp)
+
+    node.create_subscription(DiagnosticArray, topics.STATUS, on_status, STATUS_QOS)
+    from rosgraph_msgs.msg import Clock
+    from std_srvs.srv import Trigger
+
+    from .nodes.common import CLOCK_QOS
+
+    sim = {"t": -1.0}
+    node.create_subscription(Clock, topics.CLOCK,
+                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) / 1e9), CLOCK_QOS)
+    client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
+    work = Path(tempfile.mkdtemp(prefix="hrp2_rejudge_"))
+    cmd = node_command("motion_suspension", RunSpec(), "lockstep", config_dir(configs))
+    log = open(work / "motion_suspension.log", "wb")  # noqa: SIM115
+    proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL)
+    log.close()
+    child = Child("motion_suspension", proc, work / "motion_suspension.log")
+    player = None
+    try:
+        player = BagPlayer(bag, rate=rate, topics=list(JUDGE_INPUTS), context=context)
+        executor.add_node(player)
+        deadline = time.monotonic() + timeout
+        # every input matched before the first message (a volatile writer drops what it sends
+        # before that, and the node would wait for it forever)
+        def matched() -> bool:
+            return "motion_suspension" in node.get_node_names() and all(
+                player.count_subscribers(t) >= 1 for t in JUDGE_INPUTS if t != "/clock")
+
+        while not matched():
+            executor.spin_once(timeout_sec=0.05)
+            if proc.poll() is not None:
+                raise GraphError(f"motion_suspension exited with {proc.returncode}:\n"
+                                 f"{child.tail()}")
+            if time.monotonic() > deadline:
+                raise GraphError("motion_suspension did not subscribe in time")
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        import threading
+
+        thread = threading.Thread(target=player.play, daemon=True)
+        thread.start()
+        while thread.is_alive():
+            executor.spin_once(timeout_sec=0.002)
+            if requests and sim["t"] >= requests[0]:
+                requests.pop(0)
+                client.call_async(Trigger.Request())
+            if time.monotonic() > deadline:
+                player.stop()
+                raise GraphError("replay did not finish in time")
+        # the node works through what is still queued: wait for its last tick's status
+        idle_since, last = time.monotonic(), seen["stamp"]
+        while seen["stamp"] < last_ref_ns and time.monotonic() - idle_since < 3.0:
+            executor.spin_once(timeout_sec=0.02)
+            if seen["stamp"] != last:
+                last, idle_since = seen["stamp"], time.monotonic()
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        if player is not None:
+            player.destroy_node()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    if not latest:
+        raise GraphError(f"the fresh motion_suspension published no status:\n{child.tail()}")
+    return judge_summary_from_status(latest)

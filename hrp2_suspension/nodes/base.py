@@ -8,7 +8,7 @@ from collections.abc import Callable
 from rclpy.node import Node
 
 from ..core.robot import SIDES
-from ..core.types import FootWrench, References, SensorReading
+from ..core.types import References, SensorReading
 from . import topics
 from .common import COMMAND_QOS, SENSOR_QOS
 from .convert import (
@@ -65,33 +65,44 @@ class ReferenceAssembler:
 
 
 class SensorCache:
-    """Latest joint states, IMU and foot wrenches with their stamps (ns). ``on_imu`` sees every
-    IMU sample in order (the attitude filters); ``on_any`` runs after each message."""
+    """Joint states, IMU and foot wrenches kept by stamp (ns), so a tick uses the samples of its
+    own instant whatever order messages arrive in (a live lockstep graph and a bag replayed at
+    any rate give the same result). IMU samples reach the attitude filters (``on_imu``) in stamp
+    order and only up to the tick being computed (:meth:`advance_filters`), exactly as in the
+    one-process loop; in ``immediate`` mode (realtime) they are filtered on arrival."""
+
+    HISTORY = 4000  # samples kept per stream (4 s at 1 kHz)
 
     def __init__(self, node: Node, on_imu: Callable[[float, object, object], None] | None,
                  on_any: Callable[[], None], on_reject: Callable[[str, Exception], None],
-                 joints: bool = True, wrenches: bool = True) -> None:
+                 immediate: bool = False) -> None:
         from geometry_msgs.msg import WrenchStamped
         from sensor_msgs.msg import Imu, JointState
 
-        self.joint_ns = -1
-        self.imu_ns = -1
-        self.wrench_ns = {s: -1 for s in SIDES}
-        self.joint_pos = self.joint_vel = None
-        self.gyro = self.accel = None
-        self.wrenches: dict[str, FootWrench] = {}
+        self.history: dict[str, dict[int, object]] = {
+            "joints": {}, "imu": {}, "right": {}, "left": {}}
+        self.latest_ns = {k: -1 for k in self.history}
+        self.filtered_ns = -1  # last IMU stamp given to the filters
+        self._imu_queue: list[int] = []
+        self.immediate = immediate
         self._on_imu = on_imu
         self._on_any = on_any
         self._on_reject = on_reject
-        self.subscriptions = [node.create_subscription(Imu, topics.IMU, self._imu, SENSOR_QOS)]
-        if joints:
+        self.subscriptions = [
+            node.create_subscription(Imu, topics.IMU, self._imu, SENSOR_QOS),
+            node.create_subscription(JointState, topics.JOINT_STATES, self._joints, SENSOR_QOS),
+        ]
+        for side in SIDES:
             self.subscriptions.append(node.create_subscription(
-                JointState, topics.JOINT_STATES, self._joints, SENSOR_QOS))
-        if wrenches:
-            for side in SIDES:
-                self.subscriptions.append(node.create_subscription(
-                    WrenchStamped, topics.WRENCH[side],
-                    lambda msg, side=side: self._wrench(side, msg), SENSOR_QOS))
+                WrenchStamped, topics.WRENCH[side],
+                lambda msg, side=side: self._wrench(side, msg), SENSOR_QOS))
+
+    def _store(self, stream: str, ns: int, sample: object) -> None:
+        h = self.history[stream]
+        h[ns] = sample
+        if len(h) > self.HISTORY:
+            del h[min(h)]
+        self.latest_ns[stream] = max(self.latest_ns[stream], ns)
 
     def _joints(self, msg: object) -> None:
         try:
@@ -99,37 +110,50 @@ class SensorCache:
         except MessageError as exc:
             self._on_reject(topics.JOINT_STATES, exc)
             return
-        self.joint_pos, self.joint_vel = pos, vel
-        self.joint_ns = stamp_ns(msg.header.stamp)
+        self._store("joints", stamp_ns(msg.header.stamp), (pos, vel))
         self._on_any()
 
     def _imu(self, msg: object) -> None:
-        t, gyro, accel = imu_from_msg(msg)
+        _, gyro, accel = imu_from_msg(msg)
         ns = stamp_ns(msg.header.stamp)
-        if ns <= self.imu_ns:
-            self._on_reject(topics.IMU, MessageError("out-of-order stamp"))
+        if ns <= self.filtered_ns or ns in self.history["imu"]:
+            self._on_reject(topics.IMU, MessageError("out-of-order or repeated stamp"))
             return
-        first = self.imu_ns < 0
-        dt = (ns - self.imu_ns) / 1e9
-        self.gyro, self.accel, self.imu_ns = gyro, accel, ns
-        # the first sample only starts the clock: a filter step needs the interval before it
-        # (the one-process loop, too, filters from the first sample after a physics step)
-        if self._on_imu is not None and not first:
-            self._on_imu(dt, gyro, accel)
+        self._store("imu", ns, (gyro, accel))
+        self._imu_queue.append(ns)
+        if self.immediate:
+            self.advance_filters(ns)
         self._on_any()
 
     def _wrench(self, side: str, msg: object) -> None:
         _, w = wrench_from_msg(msg)
-        self.wrenches[side] = w
-        self.wrench_ns[side] = stamp_ns(msg.header.stamp)
+        self._store(side, stamp_ns(msg.header.stamp), w)
         self._on_any()
 
-    def complete_at(self, ns: int, joints: bool = True) -> bool:
-        """Every stream has its sample stamped ``ns`` (or later)."""
-        ok = self.imu_ns >= ns and all(v >= ns for v in self.wrench_ns.values())
-        return ok and (not joints or self.joint_ns >= ns)
+    def advance_filters(self, up_to_ns: int) -> None:
+        """Give the filters every IMU sample stamped <= ``up_to_ns`` not given yet, in order.
+        The first sample only starts the clock: a filter step needs the interval before it."""
+        self._imu_queue.sort()
+        while self._imu_queue and self._imu_queue[0] <= up_to_ns:
+            ns = self._imu_queue.pop(0)
+            gyro, accel = self.history["imu"][ns]
+            if self.filtered_ns >= 0 and self._on_imu is not None:
+                self._on_imu((ns - self.filtered_ns) / 1e9, gyro, accel)
+            self.filtered_ns = ns
 
-    def reading(self) -> SensorReading:
-        t = self.imu_ns / 1e9
-        return SensorReading(t=t, joint_pos=self.joint_pos, joint_vel=self.joint_vel,
-                             gyro=self.gyro, accel=self.accel, wrenches=dict(self.wrenches))
+    def complete_at(self, ns: int) -> bool:
+        """Every stream has its sample stamped ``ns``."""
+        return all(ns in h for h in self.history.values())
+
+    def have_any(self) -> bool:
+        return all(v >= 0 for v in self.latest_ns.values())
+
+    def reading_at(self, ns: int | None = None) -> SensorReading:
+        """The samples stamped ``ns`` (default: the latest of each stream)."""
+        h = self.history
+        pick = {k: (ns if ns is not None else self.latest_ns[k]) for k in h}
+        pos, vel = h["joints"][pick["joints"]]
+        gyro, accel = h["imu"][pick["imu"]]
+        return SensorReading(t=pick["imu"] / 1e9, joint_pos=pos, joint_vel=vel, gyro=gyro,
+                             accel=accel,
+                             wrenches={s: h[s][pick[s]] for s in SIDES})

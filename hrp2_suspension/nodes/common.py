@@ -31,11 +31,13 @@ from ..params import NODE_PARAMS, ParameterError, ParamSpec, validate
 from ..sim.scenarios import ScenarioOptions
 from ..spec import RunSpec
 
-# sensor streams: a late sample is worthless, so best effort; deep enough for a 1 kHz burst
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                        reliability=ReliabilityPolicy.BEST_EFFORT)
+# sensor streams: reliable too. Lockstep computes each tick from the samples of its own
+# instant, so a lost sample would stall the graph or change the run; on loopback reliability
+# costs little. Deep enough for a replayed bag's bursts.
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                        reliability=ReliabilityPolicy.RELIABLE)
 # commands and references: losing one would desynchronise the lockstep
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                          reliability=ReliabilityPolicy.RELIABLE)
 # the judge's status: a subscriber joining late still gets the latest state
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,

@@ -48,9 +48,10 @@ class MotionSuspensionNode(Node):
         self.physics_ns = to_ns(settings.physics_dt)
         self.rejected: dict[str, int] = {}
         self.pending: list[References] = []
-        self.servo_ns = -1
-        self.servo_error = (0.0, False)
-        self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject)
+        self.servo_error = (0.0, False)  # the latest (realtime mode)
+        self.servo_errors: dict[int, tuple[float, bool]] = {}  # by stamp (lockstep)
+        self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject,
+                                   immediate=not self.lockstep)
         self.refs = ReferenceAssembler(self, topics.PATTERN, self.on_reference, self._reject)
         self.create_subscription(JointState, topics.SERVO_ERROR, self.on_servo, COMMAND_QOS)
         self.pubs = {part: self.create_publisher(t, f"{topics.SUSPENSION}/{part}", COMMAND_QOS)
@@ -75,8 +76,8 @@ class MotionSuspensionNode(Node):
         except MessageError as exc:
             self._reject(topics.SERVO_ERROR, exc)
             return
-        self.servo_ns = stamp_ns(msg.header.stamp)
         self.servo_error = (err, sat)
+        self.servo_errors[stamp_ns(msg.header.stamp)] = (err, sat)
         self._try_tick()
 
     def on_reference(self, ref: References) -> None:
@@ -100,16 +101,25 @@ class MotionSuspensionNode(Node):
         """Lockstep: the sensors of the tick (stamp ref.t - dt) and the servo's error of the
         step before it have arrived. Realtime: the latest data will do."""
         if not self.lockstep:
-            return self.sensors.joint_pos is not None and len(self.sensors.wrenches) == 2
+            return self.sensors.have_any()
         t_ns = to_ns(ref.t) - self.dt_ns
         if not self.sensors.complete_at(t_ns):
             return False
-        return t_ns == 0 or self.servo_ns >= t_ns - self.physics_ns
+        return t_ns == 0 or (t_ns - self.physics_ns) in self.servo_errors
 
     def _try_tick(self) -> None:
         while self.pending and self._ready(self.pending[0]):
             ref = self.pending.pop(0)
-            out, state = self.unit.tick(ref, self.sensors.reading(), *self.servo_error)
+            if self.lockstep:
+                t_ns = to_ns(ref.t) - self.dt_ns
+                self.sensors.advance_filters(t_ns)
+                reading = self.sensors.reading_at(t_ns)
+                servo = self.servo_errors.pop(t_ns - self.physics_ns, (0.0, False))
+                for old in [k for k in self.servo_errors if k < t_ns]:
+                    del self.servo_errors[old]
+            else:
+                reading, servo = self.sensors.reading_at(), self.servo_error
+            out, state = self.unit.tick(ref, reading, *servo)
             for part, msg in references_to_msgs(out).items():
                 self.pubs[part].publish(msg)
             extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}

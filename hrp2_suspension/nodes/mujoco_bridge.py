@@ -56,11 +56,16 @@ from .convert import (
 
 RESULT_PATH = ParamSpec("result_path", "str", "",
                         "write the result record (JSON) here when the run ends", read_only=True)
+EXTRA_SUBSCRIBERS = ParamSpec(
+    "extra_subscribers", "int", 0,
+    "listeners besides the four nodes (e.g. a bag recorder) that every topic must have before "
+    "the first step", minimum=0, maximum=100, read_only=True)
 STALL_TIMEOUT = ParamSpec("stall_timeout", "float", 10.0,
                           "lockstep: wall seconds without the servo's command before giving up",
                           minimum=0.1, maximum=3600.0)
 # who must be connected before the first step (topic: minimum number of peers)
-_SUBSCRIBERS = {topics.JOINT_STATES: 3, topics.IMU: 2, topics.CLOCK: 4}
+_SUBSCRIBERS = {topics.JOINT_STATES: 3, topics.IMU: 2, topics.WRENCH["right"]: 2,
+                topics.WRENCH["left"]: 2, topics.CLOCK: 4}
 _PUBLISHERS = {topics.EFFORT_COMMAND: 1, topics.JOINT_COMMAND: 1,
                f"{topics.PATTERN}/phase": 1, f"{topics.SUSPENSION}/phase": 1}
 
@@ -85,7 +90,8 @@ class MujocoBridgeNode(Node):
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("mujoco_bridge", **kwargs)
         values = declare_node_parameters(self, "mujoco_bridge",
-                                         (RUN_SPEC, MODE, RESULT_PATH, STALL_TIMEOUT))
+                                         (RUN_SPEC, MODE, RESULT_PATH, STALL_TIMEOUT,
+                                          EXTRA_SUBSCRIBERS))
         self.mode = values["mode"]
         if self.mode not in ("lockstep", "realtime"):
             from ..params import ParameterError
@@ -94,7 +100,9 @@ class MujocoBridgeNode(Node):
         spec = run_spec_from_json(values["run_spec"])
         self.spec = spec
         own = {k: v for k, v in values.items()
-               if k not in ("run_spec", "mode", "result_path", "stall_timeout")}
+               if k not in ("run_spec", "mode", "result_path", "stall_timeout",
+                            "extra_subscribers")}
+        self.extra = int(values["extra_subscribers"])
         settings = settings_from_config(overrides={"mujoco_bridge": own})
         noise = noise_from_config(overrides={"mujoco_bridge": own})
         self.settings = settings
@@ -147,7 +155,8 @@ class MujocoBridgeNode(Node):
 
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:
-        subs = all(self.count_subscribers(t) >= n for t, n in _SUBSCRIBERS.items())
+        subs = all(self.count_subscribers(t) >= n + self.extra for t, n in _SUBSCRIBERS.items())
+        subs = subs and self.count_subscribers(topics.GROUND_TRUTH) >= self.extra
         pubs = all(self.count_publishers(t) >= n for t, n in _PUBLISHERS.items())
         return subs and pubs
 

@@ -47,15 +47,10 @@ PROGRESS_PERIOD_S = 2.0
 def qos_for_topic(topic: str) -> QoSProfile:
     """Subscription QoS of a graph topic (the contract in ``topics.py``).
 
-    Sensor streams best-effort keep-last 1000; status reliable transient-local depth 1; everything
-    else (commands, references, events, /clock) reliable keep-last 1000.
+    Every stream reliable keep-last 1000 (a bag that misses a sample cannot be replayed into a
+    lockstep node); status and the run spec also transient-local.
     """
     name = normalize_topic(topic)
-    if name in SENSOR_TOPICS:
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.VOLATILE,
-        )
     if name in (normalize_topic(T.STATUS), normalize_topic(T.RUN_SPEC)):
         # transient-local to get the latest one on joining, deep to miss none after that
         return QoSProfile(

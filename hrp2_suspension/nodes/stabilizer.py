@@ -33,7 +33,8 @@ class StabilizerNode(Node):
         self.dt_ns = to_ns(settings.pattern.dt)
         self.rejected: dict[str, int] = {}
         self.pending: list[References] = []
-        self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject)
+        self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject,
+                                   immediate=not self.lockstep)
         self.refs = ReferenceAssembler(self, topics.SUSPENSION, self.on_reference, self._reject)
         self.command_pub = self.create_publisher(JointState, topics.JOINT_COMMAND, COMMAND_QOS)
         self.zmp_pub = self.create_publisher(PointStamped, topics.ZMP, SENSOR_QOS)
@@ -52,13 +53,19 @@ class StabilizerNode(Node):
 
     def _ready(self, ref: References) -> bool:
         if not self.lockstep:
-            return self.sensors.joint_pos is not None and len(self.sensors.wrenches) == 2
+            return self.sensors.have_any()
         return self.sensors.complete_at(to_ns(ref.t) - self.dt_ns)
 
     def _try_tick(self) -> None:
         while self.pending and self._ready(self.pending[0]):
             ref = self.pending.pop(0)
-            q_cmd = self.unit.tick(ref, self.sensors.reading())
+            if self.lockstep:
+                t_ns = to_ns(ref.t) - self.dt_ns
+                self.sensors.advance_filters(t_ns)
+                reading = self.sensors.reading_at(t_ns)
+            else:
+                reading = self.sensors.reading_at()
+            q_cmd = self.unit.tick(ref, reading)
             h = header(ref.t, "base")
             self.command_pub.publish(JointState(header=h, name=list(JOINT_NAMES),
                                                 position=[float(v) for v in q_cmd]))

@@ -27,10 +27,10 @@ The simulator also publishes what only it knows, for scoring and bags: ``sim/gro
 poses, contact flags, the MuJoCo qpos; every 5 ms) and ``sim/run_spec`` (String, JSON, once,
 transient-local). ``motion_suspension/suspend_events`` (String) marks each operator request.
 
-QoS: sensor streams best-effort keep-last (a late sample is worthless; in lockstep mode the bridge
-waits for the servo's command of each step, so none is lost on loopback); commands, references and
-/clock reliable keep-last (losing one would desynchronise the lockstep); status reliable and
-transient-local depth 1 (a late subscriber gets the latest state).
+QoS (nodes/common.py): every stream reliable keep-last 200 -- lockstep computes each tick from
+the samples of its own instant, so a lost sample would stall the graph or change the run, and
+on loopback reliability costs little; /clock reliable; status reliable and transient-local
+depth 1 (a late subscriber gets the latest state).
 """
 
 from __future__ import annotations

@@ -1,0 +1,124 @@
+"""Issue "MCAP bags": a recorded graph run reads back everywhere, the report from the bag alone
+matches the run, and replaying the reference bags into a fresh motion_suspension reproduces
+their decisions."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+from hrp2_suspension.bag import BagReader
+from hrp2_suspension.cli import main
+from hrp2_suspension.graph import rejudge, run_graph
+from hrp2_suspension.report import report
+from hrp2_suspension.spec import RunSpec
+
+BAGS = Path(__file__).resolve().parent.parent / "bags"
+REFERENCE = sorted(BAGS.glob("*.mcap"))
+TICK = 0.005
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
+    bag = tmp_path_factory.mktemp("bag") / "obstacle.mcap"
+    result = run_graph(RunSpec(scenario="obstacle", speed_kmh=1.35, duration=6.5), "lockstep",
+                       bag=bag)
+    return result, bag
+
+
+def test_rosbags_reads_every_message(recorded) -> None:
+    _, bag = recorded
+    counts: dict[str, int] = {}
+    with AnyReader([bag]) as reader:
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)  # raises on a single bad message
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+    steps = 6500  # 1 ms steps of 6.5 s, each publishing the sensors and /clock
+    ticks = 1300  # 5 ms ticks
+    for topic in ("/clock", "/joint_states", "/imu/data_raw", "/foot/right/wrench",
+                  "/foot/left/wrench", "/servo/effort_command"):
+        assert counts[topic] == steps, topic
+    for topic in ("/pattern/phase", "/pattern/body", "/suspension/joint_reference",
+                  "/suspension/feet", "/motion_suspension/status", "/stabilizer/joint_command",
+                  "/sim/ground_truth", "/servo/error"):
+        assert counts[topic] == ticks, topic
+    assert counts["/sim/run_spec"] == 1
+
+
+def test_report_from_the_bag_alone_matches_the_run(recorded) -> None:
+    result, bag = recorded
+    from_bag, log, spec = report(bag)
+    assert spec.scenario == "obstacle"
+    for key in ("trigger", "suspended", "fell", "steps_after_judge"):
+        assert from_bag[key] == result[key], key
+    for key in ("t_judge", "t_start", "t_disturbance"):
+        assert from_bag[key] == pytest.approx(result[key], abs=TICK), key
+    assert from_bag["distance_m"] == pytest.approx(result["distance_m"], abs=1e-6)
+    assert len(log.t) == len(log.sflag) and any(log.jflag["posture"])
+
+
+def test_report_command_writes_json_and_plot(recorded, tmp_path: Path) -> None:
+    _, bag = recorded
+    out, png = tmp_path / "r.json", tmp_path / "r.png"
+    assert main(["report", str(bag), "--json", str(out), "--plot", str(png)]) == 0
+    assert json.loads(out.read_text())["trigger"] == "posture"
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("bag", REFERENCE, ids=[b.stem for b in REFERENCE])
+def test_reference_bag_decisions_are_reproduced(bag: Path) -> None:
+    recorded_result, _, _ = report(bag)
+    fresh = rejudge(bag, rate=1.0)
+    assert fresh["trigger"] == recorded_result["trigger"]
+    assert fresh["suspended"] is True
+    assert fresh["t_judge"] == pytest.approx(recorded_result["t_judge"], abs=TICK + 1e-9)
+    assert fresh["t_start"] == pytest.approx(recorded_result["t_start"], abs=TICK + 1e-9)
+
+
+def test_reference_bags_exist() -> None:
+    names = {b.stem for b in REFERENCE}
+    assert {"obstacle_1.35kmh", "impact_2.8kmh", "operator_1.35kmh"} <= names
+    for b in REFERENCE:
+        assert b.stat().st_size < 8_000_000  # a few MB
+
+
+def test_bad_bags_are_refused_with_the_file_named(tmp_path: Path, capsys) -> None:
+    good = REFERENCE[0]
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    truncated = tmp_path / "truncated.mcap"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    corrupt = tmp_path / "corrupt.mcap"
+    data = bytearray(good.read_bytes())
+    data[len(data) // 3 : len(data) // 3 + 64] = b"\xff" * 64
+    corrupt.write_bytes(bytes(data))
+    for bad in (empty, truncated, corrupt, tmp_path / "missing.mcap"):
+        assert main(["report", str(bad)]) == 2
+        err = capsys.readouterr().err
+        assert str(bad) in err and "Traceback" not in err
+        assert main(["replay", str(bad)]) == 2
+        err = capsys.readouterr().err
+        assert str(bad) in err and "Traceback" not in err
+
+
+def test_bag_without_the_needed_topics(tmp_path: Path, capsys) -> None:
+    from hrp2_suspension.bag import BagWriter
+
+    bag = tmp_path / "clock_only.mcap"
+    with BagWriter(bag) as w:
+        w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    assert main(["report", str(bag)]) == 2
+    assert "sim/ground_truth" in capsys.readouterr().err
+    with BagReader(bag) as r:
+        assert r.message_count == 0
+
+
+def test_copy_of_a_reference_bag_reports(tmp_path: Path) -> None:
+    target = tmp_path / "copy.mcap"
+    shutil.copy(REFERENCE[0], target)
+    result, _, _ = report(target)
+    assert result["suspended"] is True

@@ -16,11 +16,12 @@ $(STAMP): requirements.txt setup.py | $(BIN)/python
 	$(BIN)/pip install -e . --no-deps
 	touch $@
 
-# the paper's Fig 8 experiment: an unexpected 1 cm object under a landing foot at 1.35 km/h
+# the paper's Fig 8 experiment: an unexpected 1 cm object under a landing foot at 1.35 km/h,
+# on the five-process node graph in lockstep mode (drop --graph for the one-process run)
 demo: install
 	mkdir -p out
-	MUJOCO_GL=egl $(BIN)/hrp2-suspension run obstacle --speed-kmh 1.35 --duration 10 \
-		--json out/demo.json --plot out/demo.png --frames out/demo_frames.png
+	MUJOCO_GL=egl $(BIN)/hrp2-suspension run obstacle --graph --speed-kmh 1.35 --duration 8 \
+		--json out/demo.json --plot out/demo.png --frames out/demo_frames.png --bag out/demo.mcap
 
 demo-walk: install
 	mkdir -p out

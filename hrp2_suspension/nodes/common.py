@@ -39,8 +39,9 @@ SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
 # commands and references: losing one would desynchronise the lockstep
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                          reliability=ReliabilityPolicy.RELIABLE)
-# the judge's status: a subscriber joining late still gets the latest state
-STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+# the judge's status: a subscriber joining late still gets the latest state (transient-local);
+# deep enough that a recorder misses none of the 200 Hz updates
+STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,

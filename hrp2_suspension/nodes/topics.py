@@ -30,7 +30,7 @@ transient-local). ``motion_suspension/suspend_events`` (String) marks each opera
 QoS (nodes/common.py): every stream reliable keep-last 200 -- lockstep computes each tick from
 the samples of its own instant, so a lost sample would stall the graph or change the run, and
 on loopback reliability costs little; /clock reliable; status reliable and transient-local
-depth 1 (a late subscriber gets the latest state).
+depth 200 (a late subscriber gets the latest state; a recorder misses none).
 """
 
 from __future__ import annotations

@@ -393,7 +393,8 @@ def test_record_and_replay_round_trip(
 
     with AnyReader([path]) as reader:  # recorded wire bytes + event + QoS metadata
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
-        assert qos['/joint_states'][0].reliability.name == 'BEST_EFFORT'
+        # every stream is recorded reliably (a bag missing a sample cannot be replayed)
+        assert qos['/joint_states'][0].reliability.name == 'RELIABLE'
         assert qos['/zmp'][0].reliability.name == 'RELIABLE'
         assert qos['/zmp'][0].depth == 1000
         decoded = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()]

@@ -369,8 +369,8 @@ def test_motion_suspension_stop_service_and_latched_status(ros, first_reference)
     for pub, msg in pubs.values():
         pub.publish(msg)
     s = node.sensors
-    assert ros.spin_until(lambda: s.imu_ns == 0 and s.joint_pos is not None
-                          and len(s.wrenches) == 2 and node.servo_ns == 0)
+    assert ros.spin_until(lambda: s.latest_ns["imu"] == 0 and s.have_any()
+                          and 0 in node.servo_errors)
     assert node.ticks == 0
     for part, msg in convert.references_to_msgs(ref).items():
         parts[part].publish(msg)

@@ -33,11 +33,11 @@ from ..spec import RunSpec
 
 # sensor streams: reliable too. Lockstep computes each tick from the samples of its own
 # instant, so a lost sample would stall the graph or change the run; on loopback reliability
-# costs little. Deep enough for a replayed bag's bursts.
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+# costs little. Deep (1 s at 1 kHz) so a slow listener such as a recorder loses nothing.
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE)
 # commands and references: losing one would desynchronise the lockstep
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE)
 # the judge's status: a subscriber joining late still gets the latest state (transient-local);
 # deep enough that a recorder misses none of the 200 Hz updates

@@ -65,7 +65,12 @@ STALL_TIMEOUT = ParamSpec("stall_timeout", "float", 10.0,
                           minimum=0.1, maximum=3600.0)
 # who must be connected before the first step (topic: minimum number of peers)
 _SUBSCRIBERS = {topics.JOINT_STATES: 3, topics.IMU: 2, topics.WRENCH["right"]: 2,
-                topics.WRENCH["left"]: 2, topics.CLOCK: 4}
+                topics.WRENCH["left"]: 2, topics.CLOCK: 4, topics.EFFORT_COMMAND: 1,
+                topics.SERVO_ERROR: 1, topics.JOINT_COMMAND: 1, topics.STATUS: 1,
+                topics.GROUND_TRUTH: 0, topics.RUN_SPEC: 0, topics.ZMP: 0}
+for _part in topics.REFERENCE_PARTS:  # pattern/* -> motion_suspension, suspension/* -> stabilizer
+    _SUBSCRIBERS[f"{topics.PATTERN}/{_part}"] = 1
+    _SUBSCRIBERS[f"{topics.SUSPENSION}/{_part}"] = 1
 _PUBLISHERS = {topics.EFFORT_COMMAND: 1, topics.JOINT_COMMAND: 1,
                f"{topics.PATTERN}/phase": 1, f"{topics.SUSPENSION}/phase": 1}
 
@@ -155,8 +160,8 @@ class MujocoBridgeNode(Node):
 
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:
+        # every stream must reach its consumers (and an extra listener such as a recorder)
         subs = all(self.count_subscribers(t) >= n + self.extra for t, n in _SUBSCRIBERS.items())
-        subs = subs and self.count_subscribers(topics.GROUND_TRUTH) >= self.extra
         pubs = all(self.count_publishers(t) >= n for t, n in _PUBLISHERS.items())
         return subs and pubs
 

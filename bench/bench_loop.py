@@ -58,7 +58,7 @@ def main() -> None:
     timed(loop.kalman, "update", acc, "attitude Kalman filter (1 kHz)")
     timed(loop.stabilizer, "step", acc, "stabilizer (200 Hz)")
     timed(loop.pattern, "tick", acc, "pattern generator (200 Hz)")
-    timed(loop, "_record", acc, "logging + metrics (200 Hz)")
+    timed(loop.plant, "record", acc, "ground truth + metrics (200 Hz)")
     timed(loop.suspension, "step", acc, "motion suspension: judge (200 Hz)")
     timed(loop.slip_observer, "update", acc, "slip observer (200 Hz)")
     timed(loop.monitor, "check", acc, "sensor monitor (200 Hz)")

@@ -157,3 +157,71 @@ class SensorCache:
         return SensorReading(t=pick["imu"] / 1e9, joint_pos=pos, joint_vel=vel, gyro=gyro,
                              accel=accel,
                              wrenches={s: h[s][pick[s]] for s in SIDES})
+
+
+class ControllerNode(Node):
+    """What the four controller nodes share: their parameters (with ``run_spec`` and ``mode``)
+    and settings; for the two 5 ms nodes also the reference assembly, the sensor cache and the
+    choice of the samples a tick uses."""
+
+    def __init__(self, name: str, **kwargs: object) -> None:
+        """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
+        from ..params import settings_from_config
+        from .common import MODE, RUN_SPEC, declare_node_parameters, run_spec_from_json
+
+        super().__init__(name, **kwargs)
+        values = declare_node_parameters(self, name, (RUN_SPEC, MODE))
+        self.lockstep = values["mode"] == "lockstep"
+        own = {k: v for k, v in values.items() if k not in ("run_spec", "mode")}
+        self.settings = settings_from_config(overrides={name: own})
+        self.spec = run_spec_from_json(values["run_spec"])
+        self.rejected: dict[str, int] = {}
+        self.pending: list[References] = []
+
+    def listen(self, stage: str) -> None:
+        """Subscribe the sensors and the ``stage``'s references (the 5 ms nodes)."""
+        from .convert import to_ns
+
+        self.dt_ns = to_ns(self.settings.pattern.dt)
+        self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject,
+                                   immediate=not self.lockstep)
+        self.refs = ReferenceAssembler(self, stage, self.on_reference, self._reject)
+
+    def _reject(self, what: str, exc: Exception) -> None:
+        self.rejected[what] = self.rejected.get(what, 0) + 1
+        if self.rejected[what] in (1, 100, 10000):
+            self.get_logger().warning(f"rejected {what} ({self.rejected[what]}x): {exc}")
+
+    def on_imu(self, dt: float, gyro: object, accel: object) -> None:
+        self.unit.on_imu(gyro, accel, dt)
+
+    def on_reference(self, ref: References) -> None:
+        self.pending.append(ref)
+        self._try_tick()
+
+    def tick_ns(self, ref: References) -> int:
+        """Stamp of the samples the tick of ``ref`` uses (one period before it)."""
+        from .convert import to_ns
+
+        return to_ns(ref.t) - self.dt_ns
+
+    def _ready(self, ref: References) -> bool:
+        """Lockstep: the sensors of the tick have arrived. Realtime: the latest will do."""
+        if not self.lockstep:
+            return self.sensors.have_any()
+        return self.sensors.complete_at(self.tick_ns(ref))
+
+    def tick_reading(self, ref: References) -> SensorReading:
+        """The samples of the tick (lockstep: of its instant, filters advanced up to it)."""
+        if not self.lockstep:
+            return self.sensors.reading_at()
+        t_ns = self.tick_ns(ref)
+        self.sensors.advance_filters(t_ns)
+        return self.sensors.reading_at(t_ns)
+
+    def _try_tick(self) -> None:
+        while self.pending and self._ready(self.pending[0]):
+            self.process(self.pending.pop(0))
+
+    def process(self, ref: References) -> None:
+        raise NotImplementedError

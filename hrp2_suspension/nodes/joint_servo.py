@@ -7,25 +7,16 @@ import sys
 from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ..core.gait import GaitPlan
 from ..core.robot import JOINT_NAMES
 from ..core.servo import JointServo, ServoConfig
-from ..params import settings_from_config
 from ..sim.plant import gait_parameters
 from ..sim.scenarios import build_scenario
 from . import topics
-from .common import (
-    COMMAND_QOS,
-    MODE,
-    RUN_SPEC,
-    SENSOR_QOS,
-    declare_node_parameters,
-    run_node,
-    run_spec_from_json,
-)
+from .base import ControllerNode
+from .common import COMMAND_QOS, SENSOR_QOS, run_node
 from .convert import (
     MessageError,
     joint_state_msg,
@@ -36,15 +27,11 @@ from .convert import (
 )
 
 
-class JointServoNode(Node):
+class JointServoNode(ControllerNode):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("joint_servo", **kwargs)
-        values = declare_node_parameters(self, "joint_servo", (RUN_SPEC, MODE))
-        self.lockstep = values["mode"] == "lockstep"
-        own = {k: v for k, v in values.items() if k not in ("run_spec", "mode")}
-        settings = settings_from_config(overrides={"joint_servo": own})
-        spec = run_spec_from_json(values["run_spec"])
+        settings, spec = self.settings, self.spec
         self.config: ServoConfig = settings.servo
         from ..core.pattern import PatternGenerator
         from ..core.robot import RobotModel

@@ -6,9 +6,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -16,10 +14,9 @@ from std_srvs.srv import Trigger
 from ..core.robot import RobotModel
 from ..core.types import References
 from ..core.units import MotionSuspensionUnit
-from ..params import settings_from_config
 from . import topics
-from .base import ReferenceAssembler, SensorCache, _part_types
-from .common import COMMAND_QOS, MODE, RUN_SPEC, STATUS_QOS, declare_node_parameters, run_node
+from .base import ControllerNode, _part_types
+from .common import COMMAND_QOS, STATUS_QOS, run_node
 from .convert import (
     MessageError,
     references_to_msgs,
@@ -32,27 +29,19 @@ from .convert import (
 SUSPEND_EVENTS = "motion_suspension/suspend_events"
 
 
-class MotionSuspensionNode(Node):
+class MotionSuspensionNode(ControllerNode):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("motion_suspension", **kwargs)
-        values = declare_node_parameters(self, "motion_suspension", (RUN_SPEC, MODE))
-        self.lockstep = values["mode"] == "lockstep"
-        own = {k: v for k, v in values.items() if k not in ("run_spec", "mode")}
-        settings = settings_from_config(overrides={"motion_suspension": own})
+        settings = self.settings
         robot = RobotModel()
         z_c = float(robot.stance(settings.pattern.body_height)["com"][2])
         self.unit = MotionSuspensionUnit(robot, settings.judge, settings.judge_kalman,
                                          settings.suspension, z_c, settings.pattern.dt)
-        self.dt_ns = to_ns(settings.pattern.dt)
         self.physics_ns = to_ns(settings.physics_dt)
-        self.rejected: dict[str, int] = {}
-        self.pending: list[References] = []
         self.servo_error = (0.0, False)  # the latest (realtime mode)
         self.servo_errors: dict[int, tuple[float, bool]] = {}  # by stamp (lockstep)
-        self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject,
-                                   immediate=not self.lockstep)
-        self.refs = ReferenceAssembler(self, topics.PATTERN, self.on_reference, self._reject)
+        self.listen(topics.PATTERN)
         self.create_subscription(JointState, topics.SERVO_ERROR, self.on_servo, COMMAND_QOS)
         self.pubs = {part: self.create_publisher(t, f"{topics.SUSPENSION}/{part}", COMMAND_QOS)
                      for part, t in _part_types().items()}
@@ -60,15 +49,6 @@ class MotionSuspensionNode(Node):
         self.events_pub = self.create_publisher(String, SUSPEND_EVENTS, COMMAND_QOS)
         self.create_service(Trigger, topics.SUSPEND_SERVICE, self.on_suspend)
         self.ticks = 0
-
-    # ------------------------------------------------------------------ inputs
-    def _reject(self, what: str, exc: Exception) -> None:
-        self.rejected[what] = self.rejected.get(what, 0) + 1
-        if self.rejected[what] in (1, 100, 10000):
-            self.get_logger().warning(f"rejected {what} ({self.rejected[what]}x): {exc}")
-
-    def on_imu(self, dt: float, gyro: np.ndarray, accel: np.ndarray) -> None:
-        self.unit.on_imu(gyro, accel, dt)
 
     def on_servo(self, msg: JointState) -> None:
         try:
@@ -78,10 +58,6 @@ class MotionSuspensionNode(Node):
             return
         self.servo_error = (err, sat)
         self.servo_errors[stamp_ns(msg.header.stamp)] = (err, sat)
-        self._try_tick()
-
-    def on_reference(self, ref: References) -> None:
-        self.pending.append(ref)
         self._try_tick()
 
     def on_suspend(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -98,34 +74,27 @@ class MotionSuspensionNode(Node):
 
     # ------------------------------------------------------------------ the 5 ms tick
     def _ready(self, ref: References) -> bool:
-        """Lockstep: the sensors of the tick (stamp ref.t - dt) and the servo's error of the
-        step before it have arrived. Realtime: the latest data will do."""
-        if not self.lockstep:
-            return self.sensors.have_any()
-        t_ns = to_ns(ref.t) - self.dt_ns
-        if not self.sensors.complete_at(t_ns):
+        """Lockstep also needs the servo's error of the step before the tick's sensors."""
+        if not super()._ready(ref):
             return False
-        return t_ns == 0 or (t_ns - self.physics_ns) in self.servo_errors
+        t_ns = self.tick_ns(ref)
+        return not self.lockstep or t_ns == 0 or (t_ns - self.physics_ns) in self.servo_errors
 
-    def _try_tick(self) -> None:
-        while self.pending and self._ready(self.pending[0]):
-            ref = self.pending.pop(0)
-            if self.lockstep:
-                t_ns = to_ns(ref.t) - self.dt_ns
-                self.sensors.advance_filters(t_ns)
-                reading = self.sensors.reading_at(t_ns)
-                servo = self.servo_errors.pop(t_ns - self.physics_ns, (0.0, False))
-                for old in [k for k in self.servo_errors if k < t_ns]:
-                    del self.servo_errors[old]
-            else:
-                reading, servo = self.sensors.reading_at(), self.servo_error
-            out, state = self.unit.tick(ref, reading, *servo)
-            for part, msg in references_to_msgs(out).items():
-                self.pubs[part].publish(msg)
-            extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}
-            self.status_pub.publish(status_msg(out.t, state, self.unit.system.state.value,
-                                               self.unit.system.eq13, extra))
-            self.ticks += 1
+    def process(self, ref: References) -> None:
+        reading = self.tick_reading(ref)
+        servo = self.servo_error
+        if self.lockstep:
+            t_ns = self.tick_ns(ref)
+            servo = self.servo_errors.pop(t_ns - self.physics_ns, (0.0, False))
+            for old in [k for k in self.servo_errors if k < t_ns]:
+                del self.servo_errors[old]
+        out, state = self.unit.tick(ref, reading, *servo)
+        for part, msg in references_to_msgs(out).items():
+            self.pubs[part].publish(msg)
+        extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}
+        self.status_pub.publish(status_msg(out.t, state, self.unit.system.state.value,
+                                           self.unit.system.eq13, extra))
+        self.ticks += 1
 
 
 def main() -> None:

@@ -282,13 +282,18 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
     graph.start()
     code = 0
     wall0 = time.monotonic()
+    last_print = wall0
     connected = False
     try:
         while True:
             executor.spin_once(timeout_sec=0.05)
             if not connected and sim["t"] >= 0.0:
                 connected = True
+                last_print = time.monotonic()
                 print("[bringup] graph connected, walking", flush=True)
+            if connected and time.monotonic() - last_print > 2.0:
+                last_print = time.monotonic()
+                print(f"[bringup] sim time {sim['t']:.2f} s", flush=True)
             if not connected and time.monotonic() - wall0 > connect_timeout:
                 print(f"[bringup] the graph did not connect in {connect_timeout:.0f} s",
                       file=sys.stderr)

@@ -91,3 +91,54 @@ def test_realtime_mode_walks_and_counts_deadlines() -> None:
     assert 0 <= result["deadline_misses"] <= 2000
     if not result["fell"]:
         assert result["sim_time_s"] == pytest.approx(2.0, abs=0.01)
+
+
+def test_bringup_and_the_operator_terminal(tmp_path: Path) -> None:
+    """`hrp2-suspension bringup` + `hrp2-suspension suspend` twice while walking, then Ctrl-C:
+    the robot stops, the status names the operator, the second call changes nothing."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from hrp2_suspension.ros_env import default_ros_env
+
+    domain = str(int(os.environ["ROS_DOMAIN_ID"]) % 100 + 120)
+    env = default_ros_env(domain_id=int(domain))
+    cli = [sys.executable, "-m", "hrp2_suspension.cli"]
+    log = tmp_path / "bringup.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(cli + ["bringup", "--duration", "60"], env=env, stdout=out,
+                                stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 90
+        while "graph connected" not in log.read_text():
+            assert proc.poll() is None, log.read_text()
+            assert time.monotonic() < deadline, log.read_text()
+            time.sleep(0.5)
+        import re
+
+        def sim_time() -> float:
+            times = re.findall(r"sim time ([0-9.]+) s", log.read_text())
+            return float(times[-1]) if times else 0.0
+
+        while sim_time() < 4.0:  # walking (the stand phase lasts 3 s)
+            assert proc.poll() is None, log.read_text()
+            assert time.monotonic() < deadline, log.read_text()
+            time.sleep(0.5)
+        first = subprocess.run(cli + ["suspend"], env=env, capture_output=True, text=True,
+                               timeout=60)
+        second = subprocess.run(cli + ["suspend"], env=env, capture_output=True, text=True,
+                                timeout=60)
+        assert first.returncode == 0 and "new stop request" in first.stdout, first
+        assert second.returncode == 0 and "already latched" in second.stdout, second
+        assert "first source operator" in second.stdout
+        deadline = time.monotonic() + 60
+        while "state stopped, trigger operator" not in log.read_text():  # stopped by the request
+            assert time.monotonic() < deadline, log.read_text()
+            time.sleep(0.5)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=30)
+    assert code == 0, log.read_text()
+    assert node_processes(domain) == []

@@ -5,10 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
-from .sim.scenarios import DEFAULT_SPEED_KMH, SCENARIOS
+# offscreen rendering for --frames: MuJoCo reads this when it is first imported (just below)
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from .sim.scenarios import DEFAULT_SPEED_KMH, SCENARIOS  # noqa: E402
 
 MAX_SPEED_KMH = 5.0
 
@@ -154,7 +158,10 @@ def _write_outputs(args: argparse.Namespace, result: dict, log: object, model: o
         from .frames import frame_times, render_strip
 
         times = frame_times(result, args.frame_dt, result["sim_time_s"])
-        render_strip(model, log.qpos, log.t, times, Path(args.frames))
+        try:
+            render_strip(model, log.qpos, log.t, times, Path(args.frames))
+        except RuntimeError as exc:  # no OpenGL context: the message says what to set
+            print(f"hrp2-suspension: --frames: {exc}", file=sys.stderr)
     print(summary(result))
 
 

@@ -140,12 +140,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.graph:
         return _run_graph(args, spec, settings)
     result = loop.run()
-    _write_outputs(args, result, loop.log, loop.hw.model, loop.settings)
-    return 0
+    return _write_outputs(args, result, loop.log, loop.hw.model, loop.settings)
 
 
 def _write_outputs(args: argparse.Namespace, result: dict, log: object, model: object,
-                   settings: object) -> None:
+                   settings: object) -> int:
+    """Record, pictures, summary; 1 when a picture could not be made, else 0."""
+    code = 0
     if args.json:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -162,7 +163,9 @@ def _write_outputs(args: argparse.Namespace, result: dict, log: object, model: o
             render_strip(model, log.qpos, log.t, times, Path(args.frames))
         except RuntimeError as exc:  # no OpenGL context: the message says what to set
             print(f"hrp2-suspension: --frames: {exc}", file=sys.stderr)
+            code = 1
     print(summary(result))
+    return code
 
 
 def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
@@ -191,8 +194,7 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
         robot = RobotModel()
         pattern = PatternGenerator(robot, gait_parameters(spec), settings.pattern)
         model = Plant(spec, settings, robot, pattern.plan, pattern.initial).hw.model
-    _write_outputs(args, result, log, model, settings)
-    return 0
+    return _write_outputs(args, result, log, model, settings)
 
 
 def cmd_bringup(args: argparse.Namespace) -> int:

@@ -376,8 +376,11 @@ def test_record_and_replay_round_trip(
         clock.clock.nanosec = i * 1_000_000
         pubs[T.CLOCK].publish(clock)
         assert wait_for(lambda i=i: recorder.log_time_ns() == i * 1_000_000)
-        pubs[T.JOINT_STATES].publish(sample('sensor_msgs/msg/JointState', i))
-        pubs[T.ZMP].publish(sample('geometry_msgs/msg/PointStamped', i))
+        for topic, msgtype in ((T.JOINT_STATES, 'sensor_msgs/msg/JointState'),
+                               (T.ZMP, 'geometry_msgs/msg/PointStamped')):
+            msg = sample(msgtype, i)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = 0, i * 1_000_000  # sim time
+            pubs[topic].publish(msg)
         time.sleep(0.002)
     assert wait_for(lambda: recorder.message_count == 3 * n)
     recorder.record_event(SUSPEND_EVENTS, 'std_msgs/msg/String', sample('std_msgs/msg/String', 1))
@@ -396,15 +399,18 @@ def test_record_and_replay_round_trip(
         # every stream is recorded reliably (a bag missing a sample cannot be replayed)
         assert qos['/joint_states'][0].reliability.name == 'RELIABLE'
         assert qos['/zmp'][0].reliability.name == 'RELIABLE'
-        assert qos['/zmp'][0].depth == 1000
+        assert qos['/zmp'][0].depth == 5000
         decoded = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()]
         assert len(decoded) == 3 * n + 1
 
     # replay into a fresh subscriber
     sink = ros.node('sink')
     got: dict[str, list[Any]] = {T.CLOCK: [], T.JOINT_STATES: [], T.ZMP: []}
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    volatile = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)  # a controller's
     for topic, cls in ((T.CLOCK, Clock), (T.JOINT_STATES, JointState), (T.ZMP, PointStamped)):
-        sink.create_subscription(cls, topic, got[topic].append, qos_for_topic(topic))
+        sink.create_subscription(cls, topic, got[topic].append, volatile)
     player = BagPlayer(path, rate=2.0, topics=[T.JOINT_STATES, T.ZMP], context=ros.context)
     assert player.topics == ['/clock', '/joint_states', '/zmp']
     assert player.wait_for_subscribers(10.0)
@@ -415,8 +421,13 @@ def test_record_and_replay_round_trip(
     assert elapsed >= 0.9 * (n - 1) * 1e-3 / 2.0
     assert wait_for(lambda: all(len(v) == n for v in got.values()))
     assert [m.clock.nanosec for m in got[T.CLOCK]] == [i * 1_000_000 for i in range(1, n + 1)]
-    assert got[T.ZMP] == [sample('geometry_msgs/msg/PointStamped', i) for i in range(1, n + 1)]
-    assert got[T.JOINT_STATES][-1] == sample('sensor_msgs/msg/JointState', n)
+    def stamped(msgtype: str, i: int) -> Any:
+        msg = sample(msgtype, i)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 0, i * 1_000_000
+        return msg
+
+    assert got[T.ZMP] == [stamped('geometry_msgs/msg/PointStamped', i) for i in range(1, n + 1)]
+    assert got[T.JOINT_STATES][-1] == stamped('sensor_msgs/msg/JointState', n)
     player.destroy_node()
 
 

@@ -92,16 +92,14 @@ class PatternGenerator:
             self.stage2 = PreviewController(gains2)
         self._rot = np.eye(3)
         self._zmp_table = np.zeros((0, 2))
-        # body - CoM (horizontal) of the last solve, kept per user so each guess is close
-        self._body_offset = {u: (np.zeros(2), np.zeros(2)) for u in ("stage1", "output")}
         self.k = 0  # output sample index
         self.j1 = 0  # stage-1 sample index
         lead = self.n2 + 1 if self.stage2 is not None else 0
-        self._lead = lead
         # stage-1 history for indices k .. j1: (cart state, q)
         self._s1: deque[tuple[np.ndarray, np.ndarray]] = deque()
         self._zmp_err = SlidingWindow(self.n2 + 2)  # e(j) = p_ref(j) - p_mb(j), j = k ..
-        # converge the body-CoM offset once, so that every later guess starts close
+        # body - CoM (horizontal) of the last two solves, per user, to extrapolate each guess;
+        # converged once here so that every later guess starts close
         body0, _ = robot.body_for_com(
             np.array([mid[0], mid[1], 0.0]), np.array([mid[0], mid[1], config.body_height]),
             self._rot, self._soles(0.0), 10,

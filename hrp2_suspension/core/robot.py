@@ -56,7 +56,6 @@ class LegGeometry:
     ankle_height: float  # ankle axes above the sole
     sole_half_length: float
     sole_half_width: float
-    sole_offset_x: float  # sole box centre ahead of the ankle
 
     def hip(self, side: str) -> np.ndarray:
         h = self.hip_offset.copy()
@@ -102,6 +101,19 @@ def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
     return np.array([roll, pitch, yaw])
 
 
+def _sole_half_size(path: Path) -> tuple[float, float]:
+    """Half length and width of the sole boxes (the MJCF's ``sole`` default class)."""
+    import xml.etree.ElementTree as ET
+
+    for default in ET.parse(path).getroot().iter("default"):
+        if default.get("class") == "sole":
+            geom = default.find("geom")
+            if geom is not None and geom.get("size"):
+                hx, hy, _ = (float(v) for v in geom.get("size").split())
+                return hx, hy
+    raise KinematicsError(f"{path}: no 'sole' default class with a box size")
+
+
 class RobotModel:
     """Pinocchio model of the shipped MJCF plus the analytic leg IK of HRP-2-type legs."""
 
@@ -125,14 +137,14 @@ class RobotModel:
         knee = m.jointPlacements[m.getJointId("RLEG_KNEE")].translation
         ankle = m.jointPlacements[m.getJointId("RLEG_ANKLE_P")].translation
         sole = m.frames[self.sole_frame["right"]].placement.translation
+        half_length, half_width = _sole_half_size(self.path)
         return LegGeometry(
             hip_offset=np.array(hip_y, dtype=float),
             thigh=float(-knee[2]),
             shank=float(-ankle[2]),
             ankle_height=float(-sole[2]),
-            sole_half_length=0.12,
-            sole_half_width=0.07,
-            sole_offset_x=0.0,
+            sole_half_length=half_length,
+            sole_half_width=half_width,
         )
 
     # ------------------------------------------------------------------ configuration helpers

@@ -33,18 +33,18 @@ from ..spec import RunSpec
 
 # sensor streams: reliable too. Lockstep computes each tick from the samples of its own
 # instant, so a lost sample would stall the graph or change the run; on loopback reliability
-# costs little. Deep (1 s at 1 kHz) so a slow listener such as a recorder loses nothing.
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+# costs little. Deep (5 s at 1 kHz) so a slow listener such as a recorder loses nothing.
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                         reliability=ReliabilityPolicy.RELIABLE)
 # commands and references: losing one would desynchronise the lockstep
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                          reliability=ReliabilityPolicy.RELIABLE)
 # the judge's status: a subscriber joining late still gets the latest state (transient-local);
 # deep enough that a recorder misses none of the 200 Hz updates
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                        reliability=ReliabilityPolicy.RELIABLE)
 
 _TYPES = {
@@ -183,3 +183,16 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return code
+
+
+def _transient(qos: QoSProfile) -> QoSProfile:
+    return QoSProfile(history=qos.history, depth=qos.depth, reliability=qos.reliability,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+# the publishing side of each stream: transient-local, so a listener that matches late (a bag
+# recorder) still receives what was published before from the writer's history; subscriptions
+# stay volatile (a controller wants no history)
+PUB_SENSOR_QOS = _transient(SENSOR_QOS)
+PUB_COMMAND_QOS = _transient(COMMAND_QOS)
+PUB_CLOCK_QOS = _transient(CLOCK_QOS)

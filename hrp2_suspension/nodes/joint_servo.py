@@ -16,7 +16,7 @@ from ..sim.plant import gait_parameters
 from ..sim.scenarios import build_scenario
 from . import topics
 from .base import ControllerNode
-from .common import COMMAND_QOS, SENSOR_QOS, run_node
+from .common import COMMAND_QOS, PUB_COMMAND_QOS, SENSOR_QOS, run_node
 from .convert import (
     MessageError,
     joint_state_msg,
@@ -49,8 +49,8 @@ class JointServoNode(ControllerNode):
         self.rejected = 0
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, SENSOR_QOS)
         self.create_subscription(JointState, topics.JOINT_COMMAND, self.on_command, COMMAND_QOS)
-        self.effort_pub = self.create_publisher(JointState, topics.EFFORT_COMMAND, COMMAND_QOS)
-        self.error_pub = self.create_publisher(JointState, topics.SERVO_ERROR, COMMAND_QOS)
+        self.effort_pub = self.create_publisher(JointState, topics.EFFORT_COMMAND, PUB_COMMAND_QOS)
+        self.error_pub = self.create_publisher(JointState, topics.SERVO_ERROR, PUB_COMMAND_QOS)
 
     def on_command(self, msg: JointState) -> None:
         try:

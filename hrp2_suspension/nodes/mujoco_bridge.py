@@ -29,11 +29,12 @@ from ..params import ParamSpec, noise_from_config, settings_from_config
 from ..sim.plant import Plant, gait_parameters
 from . import topics
 from .common import (
-    CLOCK_QOS,
     COMMAND_QOS,
     MODE,
+    PUB_CLOCK_QOS,
+    PUB_COMMAND_QOS,
+    PUB_SENSOR_QOS,
     RUN_SPEC,
-    SENSOR_QOS,
     STATUS_QOS,
     declare_node_parameters,
     run_node,
@@ -134,12 +135,12 @@ class MujocoBridgeNode(Node):
         self.started = False
         self.wall0 = 0.0
         self.last_progress = time.monotonic()
-        self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, SENSOR_QOS)
-        self.pub_imu = self.create_publisher(Imu, topics.IMU, SENSOR_QOS)
-        self.pub_wrench = {s: self.create_publisher(WrenchStamped, topics.WRENCH[s], SENSOR_QOS)
+        self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, PUB_SENSOR_QOS)
+        self.pub_imu = self.create_publisher(Imu, topics.IMU, PUB_SENSOR_QOS)
+        self.pub_wrench = {s: self.create_publisher(WrenchStamped, topics.WRENCH[s], PUB_SENSOR_QOS)
                            for s in SIDES}
-        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, CLOCK_QOS)
-        self.pub_truth = self.create_publisher(JointState, topics.GROUND_TRUTH, COMMAND_QOS)
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, PUB_CLOCK_QOS)
+        self.pub_truth = self.create_publisher(JointState, topics.GROUND_TRUTH, PUB_COMMAND_QOS)
         self.pub_spec = self.create_publisher(String, topics.RUN_SPEC, STATUS_QOS)
         self.pub_spec.publish(String(data=run_spec_to_json(spec)))
         self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_effort, COMMAND_QOS)

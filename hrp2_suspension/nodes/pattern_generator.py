@@ -15,8 +15,8 @@ from ..sim.plant import gait_parameters
 from . import topics
 from .common import (
     CLOCK_QOS,
-    COMMAND_QOS,
     MODE,
+    PUB_COMMAND_QOS,
     RUN_SPEC,
     declare_node_parameters,
     run_node,
@@ -42,7 +42,7 @@ class PatternGeneratorNode(Node):
         self.pattern = PatternGenerator(RobotModel(), gait_parameters(spec), settings.pattern)
         self.dt_ns = to_ns(settings.pattern.dt)
         self.next_ns = 0
-        self.pubs = {part: self.create_publisher(t, f"{topics.PATTERN}/{part}", COMMAND_QOS)
+        self.pubs = {part: self.create_publisher(t, f"{topics.PATTERN}/{part}", PUB_COMMAND_QOS)
                      for part, t in _part_types().items()}
         self.create_subscription(Clock, topics.CLOCK, self.on_clock, CLOCK_QOS)
 

@@ -27,6 +27,7 @@ from hrp2_suspension.bag import (
     BagError,
     BagWriter,
     decode_clock_ns,
+    full_msgtype,
     get_message_class,
     normalize_topic,
     qos_yaml,
@@ -40,14 +41,34 @@ DEFAULT_TOPICS: dict[str, str] = dict(T.TOPIC_TYPES)
 SENSOR_TOPICS = frozenset(
     normalize_topic(t) for t in (T.JOINT_STATES, T.IMU, *T.WRENCH.values())
 )
-DEPTH = 1000
+DEPTH = 5000  # 5 s of a 1 kHz stream: a recorder that lags behind loses nothing
 PROGRESS_PERIOD_S = 2.0
+
+
+# message types whose CDR starts with a builtin_interfaces/Time stamp (a std_msgs/Header first)
+STAMPED_TYPES = frozenset({
+    'sensor_msgs/msg/JointState', 'sensor_msgs/msg/Imu', 'geometry_msgs/msg/WrenchStamped',
+    'geometry_msgs/msg/PointStamped', 'geometry_msgs/msg/PoseArray', 'std_msgs/msg/Header',
+    'diagnostic_msgs/msg/DiagnosticArray',
+})
+
+
+def _leading_stamp_ns(data: bytes) -> int | None:
+    """The stamp (ns) that opens a stamped message's CDR bytes, or None if it cannot be read."""
+    if len(data) < 12:
+        return None
+    order = 'little' if data[1] & 1 else 'big'  # CDR_LE = 0x0001, CDR_BE = 0x0000
+    sec = int.from_bytes(data[4:8], order, signed=True)
+    nanosec = int.from_bytes(data[8:12], order)
+    if sec < 0 or nanosec >= 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nanosec
 
 
 def qos_for_topic(topic: str) -> QoSProfile:
     """Subscription QoS of a graph topic (the contract in ``topics.py``).
 
-    Every stream reliable keep-last 1000 (a bag that misses a sample cannot be replayed into a
+    Every stream reliable keep-last 5000 (a bag that misses a sample cannot be replayed into a
     lockstep node); status and the run spec also transient-local.
     """
     name = normalize_topic(topic)
@@ -57,9 +78,11 @@ def qos_for_topic(topic: str) -> QoSProfile:
             history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL,
         )
+    # transient-local: what the graph published before this recorder matched is delivered from
+    # the writers' history (the nodes' writers are transient-local too)
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )
 
 
@@ -125,6 +148,7 @@ class BagRecorder(Node):
         self._last_clock_ns = 0
         self._next_progress = time.monotonic() + PROGRESS_PERIOD_S
         self._subscriptions_by_topic = {}
+        self._stamped = {t for t, m in wanted.items() if full_msgtype(m) in STAMPED_TYPES}
         for topic, msgtype in wanted.items():
             qos = qos_for_topic(topic)
             self._writer.add_topic(topic, msgtype, qos_metadata(qos))
@@ -155,8 +179,11 @@ class BagRecorder(Node):
             self._write(self._clock_topic, stamp, data)
 
     def _record(self, topic: str, data: bytes) -> None:
+        # a stamped message is logged at its own stamp: samples that reach a late-matching
+        # recorder from the writer's (transient-local) history still land at their sim time
+        stamp = _leading_stamp_ns(data) if topic in self._stamped else None
         with self._lock:
-            self._write(topic, self.log_time_ns(), data)
+            self._write(topic, self.log_time_ns() if stamp is None else stamp, data)
 
     def _write(self, topic: str, log_time_ns: int, data: bytes) -> None:
         if self._writer.closed:

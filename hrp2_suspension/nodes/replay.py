@@ -30,16 +30,12 @@ PROGRESS_PERIOD_S = 2.0
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 
-def publisher_qos(topic: str) -> QoSProfile:
-    """Publisher QoS of a replayed topic (reliable: compatible with every subscriber)."""
-    if normalize_topic(topic) == normalize_topic(T.STATUS):
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
+def publisher_qos(topic: str) -> QoSProfile:  # noqa: ARG001 (one profile for every topic)
+    """Reliable transient-local keep-last 5000, like the graph's own publishers: every
+    subscriber accepts it (volatile controllers and transient-local recorders alike)."""
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )
 
 

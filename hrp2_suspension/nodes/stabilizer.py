@@ -13,7 +13,7 @@ from ..core.types import References
 from ..core.units import StabilizerUnit
 from . import topics
 from .base import ControllerNode
-from .common import COMMAND_QOS, SENSOR_QOS, run_node
+from .common import PUB_COMMAND_QOS, PUB_SENSOR_QOS, run_node
 from .convert import header
 
 
@@ -24,8 +24,8 @@ class StabilizerNode(ControllerNode):
         s = self.settings
         self.unit = StabilizerUnit(RobotModel(), s.stabilizer, s.kalman, s.judge.stale_ticks)
         self.listen(topics.SUSPENSION)
-        self.command_pub = self.create_publisher(JointState, topics.JOINT_COMMAND, COMMAND_QOS)
-        self.zmp_pub = self.create_publisher(PointStamped, topics.ZMP, SENSOR_QOS)
+        self.command_pub = self.create_publisher(JointState, topics.JOINT_COMMAND, PUB_COMMAND_QOS)
+        self.zmp_pub = self.create_publisher(PointStamped, topics.ZMP, PUB_SENSOR_QOS)
 
     def process(self, ref: References) -> None:
         q_cmd = self.unit.tick(ref, self.tick_reading(ref))

@@ -23,6 +23,7 @@ from .nodes.convert import (
     references_to_msgs,
     servo_error_msg,
     stamp,
+    stamp_ns,
     status_msg,
     to_ns,
     wrench_msg,
@@ -41,8 +42,18 @@ class RunBag:
         self.write(topics.RUN_SPEC, 0.0, String(data=run_spec_to_json(spec)))
 
     def write(self, topic: str, t: float, msg: object) -> None:
+        """Log ``msg`` at its own stamp when it has one (as the graph's recorder does), else
+        at sim time ``t``."""
         msgtype = topics.TOPIC_TYPES[topic]
-        self.writer.write(topic, to_ns(t), self.encoder.encode(msgtype, msg))
+        if hasattr(msg, "header"):
+            log_ns = stamp_ns(msg.header.stamp)
+        elif hasattr(msg, "clock"):
+            log_ns = stamp_ns(msg.clock)
+        elif hasattr(msg, "stamp"):
+            log_ns = stamp_ns(msg.stamp)
+        else:
+            log_ns = to_ns(t)
+        self.writer.write(topic, log_ns, self.encoder.encode(msgtype, msg))
 
     def step(self, t: float, sensors: SensorReading, effort: np.ndarray | None) -> None:
         """The bridge's 1 kHz output at sim time t."""

@@ -122,3 +122,19 @@ def test_copy_of_a_reference_bag_reports(tmp_path: Path) -> None:
     shutil.copy(REFERENCE[0], target)
     result, _, _ = report(target)
     assert result["suspended"] is True
+
+
+def test_one_process_bag_reads_back_and_reports(tmp_path: Path) -> None:
+    from hrp2_suspension.loop import ClosedLoop
+
+    bag = tmp_path / "one.mcap"
+    result = ClosedLoop(RunSpec(scenario="obstacle", speed_kmh=1.35, duration=6.0), bag=bag).run()
+    n = 0
+    with AnyReader([bag]) as reader:
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+            n += 1
+    assert n > 6000 * 6  # 1 kHz sensors, clock and efforts
+    from_bag, _, _ = report(bag)
+    for key in ("trigger", "t_judge", "t_start", "steps_after_judge", "fell"):
+        assert from_bag[key] == result[key], key

@@ -46,7 +46,7 @@ from hrp2_suspension.core.robot import JOINT_NAMES, SIDES, RobotModel
 from hrp2_suspension.core.suspension import Eq13
 from hrp2_suspension.core.types import FootWrench, References
 from hrp2_suspension.nodes import convert, topics
-from hrp2_suspension.nodes.base import _part_types
+from hrp2_suspension.nodes.base import part_types as _part_types
 from hrp2_suspension.nodes.common import COMMAND_QOS, SENSOR_QOS, STATUS_QOS
 from hrp2_suspension.nodes.convert import MessageError
 from hrp2_suspension.nodes.motion_suspension import MotionSuspensionNode

@@ -20,10 +20,9 @@ from .convert import (
     wrench_from_msg,
 )
 
-_PART_MSGS = None
 
-
-def _part_types() -> dict[str, type]:
+def part_types() -> dict[str, type]:
+    """Message class of each reference part (see topics.py)."""
     from geometry_msgs.msg import PointStamped, PoseArray
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Header
@@ -42,7 +41,7 @@ class ReferenceAssembler:
         self._on_reference = on_reference
         self._on_reject = on_reject
         self.subscriptions = []
-        for part, msg_type in _part_types().items():
+        for part, msg_type in part_types().items():
             self.subscriptions.append(node.create_subscription(
                 msg_type, f"{stage}/{part}",
                 lambda msg, part=part: self._add(part, msg), COMMAND_QOS))

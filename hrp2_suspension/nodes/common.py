@@ -35,17 +35,20 @@ from ..spec import RunSpec
 # instant, so a lost sample would stall the graph or change the run; on loopback reliability
 # costs little. Deep (5 s at 1 kHz) so a slow listener such as a recorder loses nothing.
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                        reliability=ReliabilityPolicy.RELIABLE)
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # commands and references: losing one would desynchronise the lockstep
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                         reliability=ReliabilityPolicy.RELIABLE)
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # the judge's status: a subscriber joining late still gets the latest state (transient-local);
 # deep enough that a recorder misses none of the 200 Hz updates
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                       reliability=ReliabilityPolicy.RELIABLE)
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 _TYPES = {
     "float": ParameterType.PARAMETER_DOUBLE,
@@ -185,14 +188,9 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
     return code
 
 
-def _transient(qos: QoSProfile) -> QoSProfile:
-    return QoSProfile(history=qos.history, depth=qos.depth, reliability=qos.reliability,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-# the publishing side of each stream: transient-local, so a listener that matches late (a bag
-# recorder) still receives what was published before from the writer's history; subscriptions
-# stay volatile (a controller wants no history)
-PUB_SENSOR_QOS = _transient(SENSOR_QOS)
-PUB_COMMAND_QOS = _transient(COMMAND_QOS)
-PUB_CLOCK_QOS = _transient(CLOCK_QOS)
+# Every stream is transient-local on both sides: a pair of nodes that matches a moment after the
+# graph started (discovery is pairwise) still receives the first samples from the writer's
+# history instead of stalling the lockstep, and a late recorder records everything.
+PUB_SENSOR_QOS = SENSOR_QOS
+PUB_COMMAND_QOS = COMMAND_QOS
+PUB_CLOCK_QOS = CLOCK_QOS

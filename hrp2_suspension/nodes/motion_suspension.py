@@ -15,7 +15,7 @@ from ..core.robot import RobotModel
 from ..core.types import References
 from ..core.units import MotionSuspensionUnit
 from . import topics
-from .base import ControllerNode, _part_types
+from .base import ControllerNode, part_types
 from .common import COMMAND_QOS, PUB_COMMAND_QOS, STATUS_QOS, run_node
 from .convert import (
     MessageError,
@@ -44,7 +44,7 @@ class MotionSuspensionNode(ControllerNode):
         self.listen(topics.PATTERN)
         self.create_subscription(JointState, topics.SERVO_ERROR, self.on_servo, COMMAND_QOS)
         self.pubs = {part: self.create_publisher(t, f"{topics.SUSPENSION}/{part}", PUB_COMMAND_QOS)
-                     for part, t in _part_types().items()}
+                     for part, t in part_types().items()}
         self.status_pub = self.create_publisher(DiagnosticArray, topics.STATUS, STATUS_QOS)
         self.events_pub = self.create_publisher(String, SUSPEND_EVENTS, PUB_COMMAND_QOS)
         self.create_service(Trigger, topics.SUSPEND_SERVICE, self.on_suspend)

@@ -27,10 +27,11 @@ The simulator also publishes what only it knows, for scoring and bags: ``sim/gro
 poses, contact flags, the MuJoCo qpos; every 5 ms) and ``sim/run_spec`` (String, JSON, once,
 transient-local). ``motion_suspension/suspend_events`` (String) marks each operator request.
 
-QoS (nodes/common.py): every stream reliable keep-last 5000 -- lockstep computes each tick from
-the samples of its own instant, so a lost sample would stall the graph or change the run, and
-on loopback reliability costs little; /clock reliable; status reliable and transient-local
-depth 200 (a late subscriber gets the latest state; a recorder misses none).
+QoS (nodes/common.py): every stream reliable, transient-local, keep-last 5000 on both sides --
+lockstep computes each tick from the samples of its own instant, so a lost sample would stall
+the graph or change the run, and a node pair (or a recorder) that matches a moment late still
+gets the first samples from the writer's history; the status keeps 200 (a late subscriber gets
+the latest state; a recorder misses none).
 """
 
 from __future__ import annotations

@@ -194,7 +194,23 @@ def qos_yaml(reliability: str, durability: str, depth: int) -> str:
     )
 
 
-class BagWriter:
+class _ClosingContext:
+    """``with`` support for a class with ``close()``: the file is closed (a written bag
+    finalised) also when the block raises."""
+
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class BagWriter(_ClosingContext):
     """Write raw CDR messages to an MCAP file in rosbag2's layout (a context manager).
 
     Example::
@@ -228,19 +244,6 @@ class BagWriter:
         self._sequence: dict[str, int] = {}
         self.counts: dict[str, int] = {}
         self.closed = False
-
-    def __enter__(self) -> BagWriter:
-        """Return self."""
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        """Finalise the file (also when the block raised)."""
-        self.close()
 
     def add_topic(self, topic: str, msgtype: str, offered_qos_profiles: str = '') -> None:
         """Register a topic (stored fully qualified) with its message type.
@@ -345,7 +348,7 @@ def _why(exc: BaseException) -> str:
     return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
 
 
-class BagReader:
+class BagReader(_ClosingContext):
     """Open and fully validate an MCAP bag; iterate and decode its raw messages.
 
     Attributes:
@@ -474,19 +477,6 @@ class BagReader:
                     f'corrupt MCAP: {topic} has {count} messages,'
                     f' summary says {expected.get(cid, 0)}'
                 )
-
-    def __enter__(self) -> BagReader:
-        """Return self."""
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        """Close the file."""
-        self.close()
 
     def close(self) -> None:
         """Close the file."""

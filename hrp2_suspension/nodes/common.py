@@ -31,24 +31,24 @@ from ..params import NODE_PARAMS, ParameterError, ParamSpec, validate
 from ..sim.scenarios import ScenarioOptions
 from ..spec import RunSpec
 
-# sensor streams: reliable too. Lockstep computes each tick from the samples of its own
+
+def _stream_qos(depth: int) -> QoSProfile:
+    """Reliable, transient-local, keep-last ``depth``: the QoS of every stream of the graph."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+# Sensor streams are reliable too: lockstep computes each tick from the samples of its own
 # instant, so a lost sample would stall the graph or change the run; on loopback reliability
 # costs little. Deep (5 s at 1 kHz) so a slow listener such as a recorder loses nothing.
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SENSOR_QOS = _stream_qos(5000)
 # commands and references: losing one would desynchronise the lockstep
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+COMMAND_QOS = _stream_qos(5000)
+CLOCK_QOS = _stream_qos(5000)
 # the judge's status: a subscriber joining late still gets the latest state (transient-local);
 # deep enough that a recorder misses none of the 200 Hz updates
-STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATUS_QOS = _stream_qos(200)
 
 _TYPES = {
     "float": ParameterType.PARAMETER_DOUBLE,

@@ -35,6 +35,8 @@ motion_suspension:
       stale_ticks: 4
       # count_max of the invalid/stale sensor source, ticks; >= 1, <= 100000
       sensor_count_max: 2
+      # count_max of the reference source: ticks without a new pattern reference (dead or late pattern generator); >= 1, <= 100000
+      reference_count_max: 2
       # epsilon of eq 8: margin on |distance to right foot - to left foot|, m; > 0.0
       aflag_margin: 0.01
       # equal foot heights of eq 8 within this, m; > 0.0

@@ -19,6 +19,7 @@ from .core.servo import JointServo
 from .core.suspension import MotionSuspensionSystem
 from .core.types import References, SensorReading
 from .core.units import MotionSuspensionUnit, StabilizerUnit
+from .sim.faults import KILL_FAULTS, REFERENCE_FAULTS
 from .sim.plant import Plant, check_periods, gait_parameters
 from .sim.scenarios import Event
 from .spec import ConfigurationError, Log, RunSpec, Settings
@@ -93,6 +94,13 @@ class ClosedLoop:
         self.log = self.plant.log
         self.reference: References | None = None
         self._operator_request = False
+        fault = self.plant.fault
+        if fault is not None and fault.kind in KILL_FAULTS:
+            raise ConfigurationError(f"fault {fault.kind} kills a node process: run it with "
+                                     "--graph")
+        # references lost between the pattern generator and the suspension system
+        self._reference_fault = fault if fault is not None and (
+            fault.kind in REFERENCE_FAULTS) else None
         self.bag = None
         if bag is not None:
             from .recording import RunBag
@@ -115,11 +123,13 @@ class ClosedLoop:
         if self._operator_request:
             self.suspension_unit.request_stop()
             self._operator_request = False
+        lost = self._reference_fault is not None and self._reference_fault.active(sensors.t)
         out, state = self.suspension_unit.tick(
-            ref,
+            None if lost else ref,
             sensors,
             float(np.max(np.abs(self.servo.error))),
             bool(np.any(self.servo.saturated)),
+            t=ref.t,
         )
         self.reference = out
         q_cmd = self.stabilizer_unit.tick(out, sensors)
@@ -135,7 +145,7 @@ class ClosedLoop:
         spec = self.spec
         n_steps = int(round(spec.duration / self.settings.physics_dt))
         wall0 = time.perf_counter()
-        sensors = self.hw.read_sensors()
+        sensors = self.plant.read_sensors()
         dt = self.settings.physics_dt
         plant = self.plant
         tau = None
@@ -159,7 +169,7 @@ class ClosedLoop:
                 bag.servo(self.hw.time, tau, self.servo.error, self.servo.saturated,
                           (i + 1) % self.substeps == 0)
             self.hw.step(tau)
-            sensors = self.hw.read_sensors()
+            sensors = self.plant.read_sensors()
             self.stabilizer_unit.on_imu(sensors.gyro, sensors.accel, dt)
             self.suspension_unit.on_imu(sensors.gyro, sensors.accel, dt)
         wall = time.perf_counter() - wall0

@@ -379,6 +379,8 @@ _JUDGE_TEXT = {
     "servo_count_max": "count_max of the servo source (saturation or tracking error), ticks",
     "stale_ticks": "no new or bit-identical IMU/F-T/encoder sample for this many ticks = stale",
     "sensor_count_max": "count_max of the invalid/stale sensor source, ticks",
+    "reference_count_max": "count_max of the reference source: ticks without a new pattern "
+                           "reference (dead or late pattern generator)",
     "aflag_margin": "epsilon of eq 8: margin on |distance to right foot - to left foot|, m",
     "foot_height_tolerance": "equal foot heights of eq 8 within this, m",
 }

@@ -6,6 +6,11 @@ reaches count_max (eq 4) and is never reset by the judge itself ("due to safety 
 Suspension may start only near the middle of double support: Aflag (eqs 6-8) compares the
 horizontal distances from the body to both reference feet and requires equal foot heights.
 Sflag (eq 9) latches once some Jflag and Aflag are 1 together; t_s is the tick it rises.
+
+One source is this package's addition to the paper's list: ``reference``, the Pattern Generator's
+references missing for a tick (a dead or late pattern generator). With no pattern there is no
+future middle of double support to wait for, so its Jflag starts the suspension at once (an
+exception to eq 9, documented at :meth:`JudgeOfSuspension.step`).
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ class Source(StrEnum):
     SERVO = "servo"  # servo tracking error or torque saturation
     SENSOR = "sensor"  # invalid (NaN/Inf) or stale ("disconnected") sensor data
     OPERATOR = "operator"  # stop request from the operator terminal
+    REFERENCE = "reference"  # the pattern generator's references missing (dead or late)
 
 
 @dataclass(frozen=True)
@@ -45,6 +51,7 @@ class JudgeConfig:
     servo_count_max: int = 4  # ticks of saturation or excessive tracking error
     stale_ticks: int = 4  # no new (or bit-identical) IMU/F-T sample for this many ticks
     sensor_count_max: int = 2
+    reference_count_max: int = 2  # ticks without a new pattern reference before Jflag
     aflag_margin: float = 0.01  # epsilon of eq 8, m
     foot_height_tolerance: float = 1e-4  # m, "equal" foot heights of eq 8
 
@@ -63,6 +70,7 @@ class JudgeConfig:
             Source.SERVO: self.servo_count_max,
             Source.SENSOR: self.sensor_count_max,
             Source.OPERATOR: 1,  # the operator's request latches at once
+            Source.REFERENCE: self.reference_count_max,
         }[source]
 
 
@@ -78,6 +86,7 @@ class JudgeInputs:
     servo_saturated: bool  # any joint at its torque limit
     sensor_fault: bool  # non-finite or stale sensor data seen this tick
     operator_request: bool  # the operator asked to stop (edge or level)
+    reference_lost: bool = False  # no new pattern reference this tick (the last one reused)
 
 
 @dataclass
@@ -152,6 +161,7 @@ class JudgeOfSuspension:
             ),
             Source.SENSOR: (inputs.sensor_fault, float(inputs.sensor_fault)),
             Source.OPERATOR: (inputs.operator_request, float(inputs.operator_request)),
+            Source.REFERENCE: (inputs.reference_lost, float(inputs.reference_lost)),
         }
 
     def request_stop(self) -> bool:
@@ -186,7 +196,10 @@ class JudgeOfSuspension:
         st.aflag, st.epsilon_j = acceptable_period(
             ref, self.config.aflag_margin, self.config.foot_height_tolerance
         )
-        if not st.sflag and st.jflag and st.aflag:  # eq 9
+        # eq 9; a lost pattern will never bring the middle of double support (Aflag), so its
+        # Jflag alone starts the stop (the generator then lands a lifted foot)
+        no_pattern = st.sources[Source.REFERENCE].jflag
+        if not st.sflag and st.jflag and (st.aflag or no_pattern):
             st.sflag = True
             st.t_s = inputs.t
         return st

@@ -65,6 +65,9 @@ class JointServo:
         self.saturated = np.zeros(N_JOINTS, dtype=bool)
         self.torque = np.zeros(N_JOINTS)
         self.command = q0.copy()
+        self._last_q = q0.copy()  # last finite encoder reading per joint
+        self._last_dq = np.zeros(N_JOINTS)
+        self.invalid_samples = 0  # steps with a non-finite q or dq
 
     def set_command(self, q_cmd: np.ndarray) -> None:
         """New joint command (rad); it is reached linearly over one command period."""
@@ -80,7 +83,19 @@ class JointServo:
         self.limit[index] = limit
 
     def step(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """Torques for measured positions ``q`` (rad) and velocities ``dq`` (rad/s)."""
+        """Torques for measured positions ``q`` (rad) and velocities ``dq`` (rad/s).
+
+        A joint whose reading is not finite is dead-reckoned from its last finite position and
+        velocity (the others are not affected), so a corrupt encoder sample never reaches the
+        motors as NaN nor drops their torque."""
+        q = np.asarray(q, dtype=float)
+        dq = np.asarray(dq, dtype=float)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            self.invalid_samples += 1
+            dq = np.where(np.isfinite(dq), dq, self._last_dq)
+            q = np.where(np.isfinite(q), q, self._last_q + dq * self.config.dt)
+        self._last_q = q.copy()
+        self._last_dq = dq.copy()
         moving = self._phase < self.substeps
         if moving:
             self._phase += 1

@@ -8,6 +8,10 @@ reference to stay in the support polygon, is evaluated at t_s and reported.
 
 The stop is one :class:`StopStrategy`; another (e.g. capture-point based) can be added behind the
 same interface.
+
+Beyond the paper: when the Pattern Generator is lost (judge source ``reference``) the stop may
+start in single support. The lifted foot is then lowered, at its memorised x-y, to the support
+foot's height over T_e with a smooth (zero end-speed) profile while the body decelerates.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from .robot import GRAVITY, SIDES, RobotModel, rpy_to_matrix
 from .types import References
 
 STRATEGIES = ("linear_deceleration",)
+LIFTED = 1e-3  # m: a memorised sole this much above the other is in the air and must land
 
 
 @dataclass(frozen=True)
@@ -77,6 +82,14 @@ class Memorised:
     body_vel: np.ndarray
     body_rpy: np.ndarray
     com_offset: np.ndarray  # CoM - body at t_s (the CoM moves with the body)
+
+    @property
+    def support(self) -> str | None:
+        """The foot on the floor when the other is lifted at t_s (None: both down)."""
+        z = {s: float(self.soles[s][2]) for s in SIDES}
+        low = min(SIDES, key=lambda s: z[s])
+        high = max(SIDES, key=lambda s: z[s])
+        return low if z[high] - z[low] > LIFTED else None
 
 
 class StopStrategy(Protocol):
@@ -139,11 +152,27 @@ class LinearDecelerationStop:
             acc = np.zeros(3)
         return pos, vel, acc
 
+    def soles(self, t: float) -> tuple[dict[str, np.ndarray], str | None]:
+        """Sole positions at t (held; a lifted one lands over T_e) and the support foot while
+        one is still in the air."""
+        m = self.memorised
+        assert m is not None, "start() first"
+        soles = {s: m.soles[s].copy() for s in SIDES}
+        support = m.support
+        if support is None:
+            return soles, None
+        lifted = "left" if support == "right" else "right"
+        u = min(max((t - m.t_s) / self.t_e, 0.0), 1.0)
+        drop = float(m.soles[lifted][2] - m.soles[support][2])
+        soles[lifted][2] -= drop * u * u * (3.0 - 2.0 * u)  # smoothstep: lands at rest
+        return soles, (support if u < 1.0 else None)
+
     def references(self, t: float, template: References) -> References:
         m = self.memorised
         assert m is not None, "start() first"
         pos, vel, acc = self.body(t)
-        soles = {s: (m.soles[s], rpy_to_matrix(m.sole_rpy[s])) for s in SIDES}
+        sole_pos, support = self.soles(t)
+        soles = {s: (sole_pos[s], rpy_to_matrix(m.sole_rpy[s])) for s in SIDES}
         joints = self.robot.legs_ik(pos, rpy_to_matrix(m.body_rpy), soles)  # eq 12
         com = pos + m.com_offset
         zmp = com[:2] - self.z_c / GRAVITY * acc[:2]  # cart-table ZMP of the modified motion
@@ -155,13 +184,14 @@ class LinearDecelerationStop:
             body_vel=vel,
             body_acc=acc,
             body_rpy=m.body_rpy.copy(),
-            soles={s: m.soles[s].copy() for s in SIDES},
+            soles=sole_pos,
             sole_rpy={s: m.sole_rpy[s].copy() for s in SIDES},
             zmp=zmp,
             com=np.array([com[0], com[1], template.com[2]]),
             com_vel=vel.copy(),
-            phase=Phase.DOUBLE,
-            support=None,
+            phase=Phase.DOUBLE if support is None else (
+                Phase.RIGHT if support == "right" else Phase.LEFT),
+            support=support,
         )
 
     def finished(self, t: float) -> bool:

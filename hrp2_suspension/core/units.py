@@ -8,6 +8,8 @@ latest reference it handled, and its own sensor monitor.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from .estimation import AttitudeKalmanFilter, KalmanConfig, SensorMonitor, SlipObserver
@@ -15,7 +17,7 @@ from .judge import JudgeConfig, JudgeInputs, JudgeOfSuspension, JudgeState
 from .robot import SIDES, RobotModel
 from .stabilizer import Stabilizer, StabilizerConfig
 from .suspension import LinearDecelerationStop, MotionSuspensionSystem, SuspensionConfig
-from .types import References, SensorReading
+from .types import FootWrench, References, SensorReading
 
 
 def sensor_streams(sensors: SensorReading) -> dict[str, tuple[float, np.ndarray]]:
@@ -53,6 +55,8 @@ class MotionSuspensionUnit:
         strategy = LinearDecelerationStop(robot, suspension.t_e, z_c, suspension.alpha)
         self.system = MotionSuspensionSystem(JudgeOfSuspension(judge), strategy)
         self._body_acc = np.zeros(3)
+        self.last_reference: References | None = None  # the pattern's latest
+        self.references_missed = 0  # ticks run on a reused reference
 
     def on_imu(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
         """One IMU sample; invalid ones are the monitor's business, not the filter's."""
@@ -63,15 +67,45 @@ class MotionSuspensionUnit:
         """The operator terminal's request; True if it was new."""
         return self.system.request_stop()
 
+    def standin_reference(self, t: float) -> References:
+        """The pattern's last reference carried to ``t`` (s) at its body velocity: what a tick
+        without a new reference works on (the judge's ``reference`` source is then raised)."""
+        last = self.last_reference
+        if last is None:
+            raise ValueError("no pattern reference yet: nothing to carry on from")
+        dt = t - last.t
+        shift = last.body_vel * dt
+        return replace(last, t=t, body_pos=last.body_pos + shift,
+                       com=last.com + np.array([shift[0], shift[1], 0.0]),
+                       zmp=last.zmp + shift[:2])
+
     def tick(
         self,
-        ref: References,
+        ref: References | None,
         sensors: SensorReading,
         servo_error_max: float,
         servo_saturated: bool,
+        t: float | None = None,
+        rejected_inputs: int = 0,
     ) -> tuple[References, JudgeState]:
-        """References for the stabilizer from the pattern's and the latest sensor data."""
+        """References for the stabilizer from the pattern's and the latest sensor data.
+
+        ``ref`` None: the pattern's reference of this tick (time ``t``, s) is missing; the last
+        one is carried on and the judge sees a ``reference`` error. ``rejected_inputs``:
+        malformed sensor messages thrown away since the last tick (a ``sensor`` error).
+        """
+        lost = ref is None
+        if ref is None:
+            if t is None:
+                raise ValueError("a tick without a reference needs its time t")
+            ref = self.standin_reference(t)
+            self.references_missed += 1
+        else:
+            self.last_reference = ref
         fault = self.monitor.check(sensor_streams(sensors))
+        if rejected_inputs > 0:
+            fault = True
+            self.monitor.reason = f"{rejected_inputs} malformed sensor messages"
         forces = {side: float(sensors.wrenches[side].force[2]) for side in SIDES}
         # the body's yaw from the gyro: it swings a few degrees a step at 2.8 km/h, which would
         # turn the sole-to-sole vector as much as a slip does
@@ -85,6 +119,7 @@ class MotionSuspensionUnit:
             servo_saturated=servo_saturated,
             sensor_fault=fault,
             operator_request=False,
+            reference_lost=lost,
         )
         out, state = self.system.step(ref, inputs)
         self._body_acc = out.body_acc
@@ -92,8 +127,11 @@ class MotionSuspensionUnit:
 
 
 class StabilizerUnit:
-    """The Stabilizer with its Kalman filter and an IMU monitor: a stale or invalid IMU is not
-    fed back (the stabilizer then takes the attitude of the loaded sole from the encoders)."""
+    """The Stabilizer with its Kalman filter and a sensor monitor. A stale or invalid IMU is not
+    fed back (the stabilizer then takes the attitude of the loaded sole from the encoders); a
+    stale or invalid foot F/T sensor is replaced by the weight the other foot does not carry; a
+    non-finite encoder reading by that joint's last valid one carried on at its speed. Whatever
+    the sensors do, the joint command stays finite."""
 
     def __init__(
         self, robot: RobotModel, config: StabilizerConfig, kalman: KalmanConfig, stale_ticks: int
@@ -103,6 +141,8 @@ class StabilizerUnit:
         self.monitor = SensorMonitor(stale_ticks)
         self.stabilizer = Stabilizer(robot, config)
         self._body_acc = np.zeros(3)
+        self._last_joints: np.ndarray | None = None
+        self._weight = robot.mass * 9.81  # N, what the feet carry together when standing
 
     def on_imu(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
         if _finite_imu(gyro, accel):
@@ -110,8 +150,27 @@ class StabilizerUnit:
 
     def tick(self, ref: References, sensors: SensorReading) -> np.ndarray:
         """Joint command (rad) for the servo."""
-        imu = sensor_streams(sensors)["imu"]
-        self.monitor.check({"imu": imu})
-        attitude = None if "imu" in self.monitor.faults else self.kalman.angle
+        streams = sensor_streams(sensors)
+        self.monitor.check({k: v for k, v in streams.items() if k != "joint_states"})
+        faults = self.monitor.faults
+        attitude = None if "imu" in faults else self.kalman.angle
+        wrenches = dict(sensors.wrenches)
+        bad = [side for side in SIDES if f"foot/{side}/wrench" in faults]
+        if bad:
+            # a faulty foot carries what the other does not (vertical force, centred CoP):
+            # biased but still feedback, and finite
+            good = [side for side in SIDES if side not in bad]
+            other = sum(float(wrenches[side].force[2]) for side in good)
+            load = max(self._weight - other, 0.0) / len(bad)
+            for side in bad:
+                wrenches[side] = FootWrench(np.array([0.0, 0.0, load]), np.zeros(3))
+        joints = np.asarray(sensors.joint_pos, dtype=float)
+        if not np.all(np.isfinite(joints)):
+            # a corrupt encoder sample: the last valid angle carried on at the measured speed
+            last = self._last_joints if self._last_joints is not None else ref.joints
+            vel = np.asarray(sensors.joint_vel, dtype=float)
+            guess = last + np.where(np.isfinite(vel), vel, 0.0) * self.stabilizer.config.dt
+            joints = np.where(np.isfinite(joints), joints, guess)
+        self._last_joints = joints.copy()
         self._body_acc = ref.body_acc
-        return self.stabilizer.step(ref, attitude, sensors.joint_pos, sensors.wrenches)
+        return self.stabilizer.step(ref, attitude, joints, wrenches)

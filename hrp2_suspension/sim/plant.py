@@ -20,8 +20,9 @@ from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
 from ..core.types import SensorReading
 from ..spec import ConfigurationError, Log, RunSpec, Settings
+from .faults import SensorFaults
 from .hardware import MujocoRobot, SensorNoise
-from .scenarios import Event, build_scenario
+from .scenarios import Event, build_scenario, fault_spec
 
 
 def gait_parameters(spec: RunSpec) -> GaitParameters:
@@ -245,6 +246,8 @@ class Plant:
         self.robot = robot
         self.plan = plan
         self.scenario = build_scenario(spec.scenario, spec.options, plan, spec.duration)
+        self.fault = fault_spec(spec.options, plan, spec.duration)
+        self.sensor_faults = SensorFaults(self.fault)
         noise = (noise or SensorNoise()) if spec.noise else SensorNoise.off()
         self.hw = MujocoRobot(spec.seed, noise, self.scenario.terrain, self.scenario.floor_height)
         if abs(self.hw.dt - settings.physics_dt) > 1e-12:
@@ -268,6 +271,14 @@ class Plant:
         """The robot stands on ``servo`` for the settle time, then the clock restarts at 0."""
         self.hw.settle(servo, self.settings.settle_time)
         self._make_recorder()
+
+    def read_sensors(self) -> SensorReading:
+        """What the sensors report now, with the run's sensor fault injected
+        (``sensor_faults.dropped``: the streams that send nothing this step)."""
+        reading = self.sensor_faults.apply(self.hw.read_sensors())
+        if self.sensor_faults.injected == 1 and self.recorder.t_disturbance is None:
+            self.recorder.t_disturbance = reading.t
+        return reading
 
     # ------------------------------------------------------------------ events
     def due_events(self) -> list[Event]:

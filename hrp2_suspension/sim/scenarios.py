@@ -46,6 +46,9 @@ class ScenarioOptions:
     fault_at: float | None = None  # s
     fault_joint: str = "RLEG_KNEE"
     fault_fraction: float = 0.25  # remaining share of the joint torque limit
+    fault: str | None = None  # an injected fault (sim/faults.py), with any scenario
+    fault_duration: float | None = None  # s (None: the fault kind's default)
+    fault_delay: float | None = None  # s, ref_delay: how late the references arrive
 
 
 @dataclass(frozen=True)
@@ -86,6 +89,20 @@ def _check_time(name: str, value: float, duration: float, earliest: float) -> No
         raise ScenarioError(
             f"--{name} {value} s is before walking starts ({earliest:.2f} s): nothing to stop"
         )
+
+
+def fault_spec(options: ScenarioOptions, plan: GaitPlan, duration: float):
+    """The run's injected fault (``options.fault``) or None; ScenarioError for bad options."""
+    from .faults import FaultError, FaultSpec
+
+    if options.fault is None:
+        return None
+    t = options.fault_at if options.fault_at is not None else plan.params.stand_time + 2.3
+    _check_time("fault-at", t, duration, 0.0)
+    try:
+        return FaultSpec.make(options.fault, t, options.fault_duration, options.fault_delay)
+    except FaultError as exc:
+        raise ScenarioError(str(exc)) from exc
 
 
 def build_scenario(

@@ -14,3 +14,8 @@ joint_servo:
     dt: 0.001
     # period of the joint commands it interpolates, s (= pattern_generator.dt); (0.0, 0.1]; read-only
     command_period: 0.005
+    watchdog:
+      # lockstep: wall seconds to wait for the stabilizer's joint command before holding the last one; [0.01, 60.0]
+      lockstep_patience: 1.5
+      # realtime: sim seconds without a new joint command before it reports holding the last one; [0.005, 10.0]
+      command_timeout: 0.02

@@ -48,3 +48,8 @@ motion_suspension:
       alpha: 0.12
       # stop strategy: linear_deceleration; read-only
       strategy: linear_deceleration
+    watchdog:
+      # lockstep: wall seconds to wait for a sensor sample or the pattern's reference of a tick before going on with the latest (a missing reference raises the judge's reference source); [0.01, 60.0]
+      lockstep_patience: 0.5
+      # realtime: sim seconds a pattern reference may lag the sensors before the tick runs without it; [0.001, 10.0]
+      reference_timeout: 0.01

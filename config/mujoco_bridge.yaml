@@ -25,3 +25,10 @@ mujoco_bridge:
       encoder: 1.0e-05
       # joint velocity white-noise std, rad/s (0 disables); [0.0, 1.0]
       encoder_velocity: 0.002
+    watchdog:
+      # lockstep: wall seconds to wait for the servo's torque command before the damped hold takes over; [0.01, 60.0]
+      lockstep_patience: 3.0
+      # realtime: sim seconds without a servo torque command before the damped hold; [0.002, 10.0]
+      servo_timeout: 0.05
+      # damped hold: the servo's kd times this, the servo's kp, about the joint angles when the hold began; [0.0, 100.0]
+      hold_damping: 2.0

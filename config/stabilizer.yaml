@@ -39,3 +39,6 @@ stabilizer:
       bias_walk: 1.0e-05
       # Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad; > 0.0
       accel_angle_noise: 0.03
+    watchdog:
+      # lockstep: wall seconds to wait for a sensor sample of a tick before going on with the latest; [0.01, 60.0]
+      lockstep_patience: 0.5

@@ -12,6 +12,7 @@ from pathlib import Path
 # offscreen rendering for --frames: MuJoCo reads this when it is first imported (just below)
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from .sim.faults import FAULTS  # noqa: E402
 from .sim.scenarios import DEFAULT_SPEED_KMH, SCENARIOS  # noqa: E402
 
 MAX_SPEED_KMH = 5.0
@@ -109,6 +110,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         fault_at=args.fault_at,
         fault_joint=args.fault_joint,
         fault_fraction=args.fault_fraction,
+        fault=args.fault,
+        fault_duration=args.fault_duration,
+        fault_delay=args.fault_delay,
     )
     spec = RunSpec(
         scenario=args.scenario,
@@ -195,6 +199,21 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
         pattern = PatternGenerator(robot, gait_parameters(spec), settings.pattern)
         model = Plant(spec, settings, robot, pattern.plan, pattern.initial).hw.model
     return _write_outputs(args, result, log, model, settings)
+
+
+def cmd_faults(args: argparse.Namespace) -> int:
+    from .fault_matrix import main_rows
+
+    kinds = tuple(args.fault) if args.fault else tuple(FAULTS)
+    for speed in args.speeds:
+        if not math.isfinite(speed) or not 0.0 < speed <= MAX_SPEED_KMH:
+            raise UsageError(f"--speeds must be in (0, {MAX_SPEED_KMH}] km/h, got {speed}")
+    _positive("duration", args.duration)
+    if args.duration < 6.0:
+        raise UsageError(f"--duration must be >= 6 s (the faults come at 5.3 s), got "
+                         f"{args.duration}")
+    return main_rows(kinds, tuple(args.speeds), args.wiring, args.duration,
+                     Path(args.json) if args.json else None)
 
 
 def cmd_bringup(args: argparse.Namespace) -> int:
@@ -305,11 +324,32 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--stop-at", type=float, help="operator: stop request time, s")
     sc.add_argument("--slip-x", type=float, help="slip: start of the low-friction patch, m")
     sc.add_argument("--friction", type=float, default=0.05, help="slip: patch friction")
-    sc.add_argument("--fault-at", type=float, help="imu_fault / servo_fault: fault time, s")
+    sc.add_argument("--fault-at", type=float,
+                    help="--fault, imu_fault, servo_fault: fault time, s (default: 2.3 s into "
+                         "the walk)")
+    sc.add_argument("--fault", choices=tuple(FAULTS), default=None,
+                    help="inject a fault (any scenario; kill_* need --graph): "
+                         + "; ".join(f"{k}: {v[0]}" for k, v in FAULTS.items()))
+    sc.add_argument("--fault-duration", type=float, default=None,
+                    help="how long the fault lasts, s (default: the kind's own)")
+    sc.add_argument("--fault-delay", type=float, default=None,
+                    help="ref_delay: how late the references arrive, s (default 0.05)")
     sc.add_argument("--fault-joint", default="RLEG_KNEE", help="servo_fault: joint name")
     sc.add_argument("--fault-fraction", type=float, default=0.25,
                     help="servo_fault: remaining share of the torque limit")
     run.set_defaults(func=cmd_run)
+
+    fm = sub.add_parser("faults", help="the fault matrix: every fault at each speed, checked "
+                        "(exit 1 when a row fails)")
+    fm.add_argument("--json", help="write the rows here")
+    fm.add_argument("--fault", action="append", choices=tuple(FAULTS),
+                    help="only this fault (repeatable; default: all)")
+    fm.add_argument("--speeds", type=float, nargs="+", default=[1.35, 2.8],
+                    help="walking speeds, km/h")
+    fm.add_argument("--wiring", choices=("graph", "in-process"), default="graph",
+                    help="where the sensor and reference faults run (kill_* always on the graph)")
+    fm.add_argument("--duration", type=float, default=8.0, help="simulated time per run, s")
+    fm.set_defaults(func=cmd_faults)
 
     up = sub.add_parser("bringup", help="start the five nodes (ROS_DOMAIN_ID default 42) and "
                         "stop them on Ctrl-C or when the run ends")

@@ -130,8 +130,10 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     """Run ``spec`` on the node graph and return the result record (``mode`` set).
 
     The operator scenario's stop request is sent through the ``motion_suspension/suspend``
-    service when sim time reaches ``stop_at``. Raises :class:`GraphError` when a node dies, the
-    graph does not finish in ``timeout`` wall seconds, or the bridge writes no result.
+    service when sim time reaches ``stop_at``; a ``kill_<node>`` fault sends that node SIGKILL
+    when sim time reaches ``fault_at`` (``killed`` and ``exit_codes`` in the result). Raises
+    :class:`GraphError` when a node dies (other than the killed one), a survivor exits non-zero,
+    the graph does not finish in ``timeout`` wall seconds, or the bridge writes no result.
     """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -151,15 +153,19 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
         bridge["extra_subscribers"] = "1"
     graph = Graph(spec, mode, configs, env, work, bridge, node_params or {})
     timeout = timeout if timeout is not None else 120.0 + 30.0 * spec.duration
+    from .core.gait import GaitPlan
+    from .sim.faults import KILL_FAULTS
+    from .sim.plant import gait_parameters
+    from .sim.scenarios import build_scenario, fault_spec
+
+    plan = GaitPlan(gait_parameters(spec))
     stop_at = spec.options.stop_at if spec.scenario == "operator" else None
     if spec.scenario == "operator" and stop_at is None:
-        from .core.gait import GaitPlan
-        from .sim.plant import gait_parameters
-        from .sim.scenarios import build_scenario
-
-        events = build_scenario(spec.scenario, spec.options, GaitPlan(gait_parameters(spec)),
-                                spec.duration).events
-        stop_at = events[0].t
+        stop_at = build_scenario(spec.scenario, spec.options, plan, spec.duration).events[0].t
+    fault = fault_spec(spec.options, plan, spec.duration)
+    kill = fault if fault is not None and fault.kind in KILL_FAULTS else None
+    victim = kill.kind.removeprefix("kill_") if kill is not None else None
+    killed = False
     os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",
                                             "RMW_IMPLEMENTATION", "ROS_DOMAIN_ID") if k in env})
     context = rclpy.Context()
@@ -194,7 +200,13 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
             bridge = graph.children[0]
             if bridge.process.poll() is not None:
                 break
-            dead = [c for c in graph.dead() if c.name != "mujoco_bridge"]
+            if victim is not None and not killed and sim["t"] >= kill.t:
+                next(c for c in graph.children if c.name == victim).process.kill()  # SIGKILL
+                killed = True
+                if progress:
+                    print(f"  graph: SIGKILL to {victim} at sim time {sim['t']:.3f} s",
+                          file=sys.stderr)
+            dead = [c for c in graph.dead() if c.name not in ("mujoco_bridge", victim)]
             if dead:
                 c = dead[0]
                 raise GraphError(f"node {c.name} died with exit code {c.process.returncode}:\n"
@@ -224,11 +236,13 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     if codes.get("mujoco_bridge") != 0 or not result_path.is_file():
         raise GraphError(f"mujoco_bridge exited with {codes.get('mujoco_bridge')} and no "
                          f"result:\n{graph.children[0].tail()}")
-    bad = {n: c for n, c in codes.items() if c != 0}
+    bad = {n: c for n, c in codes.items() if c != 0 and not (killed and n == victim)}
     if bad:
         raise GraphError(f"nodes exited non-zero after the run: {bad}")
     result = json.loads(result_path.read_text())
     result["mode"] = mode
+    result["killed"] = victim if killed else None
+    result["exit_codes"] = codes
     result["graph_log_dir"] = str(work)
     return result
 

@@ -229,6 +229,13 @@ def _control_dt(default: float, description: str) -> ParamSpec:
     )
 
 
+def _patience(default: float, waits_for: str) -> ParamSpec:
+    """Lockstep mode's wall-clock patience for an input (a dead producer is noticed after it)."""
+    return ParamSpec("watchdog.lockstep_patience", "float", default,
+                     f"lockstep: wall seconds to wait for {waits_for} before going on without "
+                     "it", minimum=0.01, maximum=60.0)
+
+
 _BRIDGE: tuple[ParamSpec, ...] = (
     ParamSpec(
         "timestep",
@@ -260,6 +267,13 @@ _BRIDGE: tuple[ParamSpec, ...] = (
               "encoder angle white-noise std, rad (0 disables)", minimum=0.0, maximum=0.1),
     ParamSpec("noise.encoder_velocity", "float", _NOISE.encoder_velocity,
               "joint velocity white-noise std, rad/s (0 disables)", minimum=0.0, maximum=1.0),
+    _patience(3.0, "the servo's torque command; then the damped hold takes over"),
+    ParamSpec("watchdog.servo_timeout", "float", 0.05,
+              "realtime: sim seconds without a servo torque command before the damped hold",
+              minimum=0.002, maximum=10.0),
+    ParamSpec("watchdog.hold_damping", "float", 2.0,
+              "damped hold: the servo's kd times this, the servo's kp, about the joint angles "
+              "when the hold began", minimum=0.0, maximum=100.0),
 )
 
 _PATTERN_PARAMS: tuple[ParamSpec, ...] = (
@@ -347,6 +361,7 @@ _STABILIZER_PARAMS: tuple[ParamSpec, ...] = (
               "posture feedback time constant, s", minimum=0.0, maximum=100.0,
               exclusive_minimum=True),
     *_kalman_params(),
+    _patience(0.5, "a sensor sample of a tick; then the tick runs on the latest"),
 )
 
 _SERVO_PARAMS: tuple[ParamSpec, ...] = (
@@ -365,6 +380,10 @@ _SERVO_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("command_period", "float", _SERVO.command_period,
               "period of the joint commands it interpolates, s (= pattern_generator.dt)",
               minimum=0.0, maximum=0.1, read_only=True, exclusive_minimum=True),
+    _patience(1.5, "the stabilizer's joint command; then it holds the last one"),
+    ParamSpec("watchdog.command_timeout", "float", 0.02,
+              "realtime: sim seconds without a new joint command before it reports holding "
+              "the last one", minimum=0.005, maximum=10.0),
 )
 
 _JUDGE_TEXT = {
@@ -412,6 +431,11 @@ _SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
               "alpha of eq 13: about half the foot length, m", minimum=0.0, maximum=0.5),
     ParamSpec("suspension.strategy", "str", _SUSP.strategy,
               f"stop strategy: {', '.join(STRATEGIES)}", read_only=True),
+    _patience(0.5, "a sensor sample or the pattern's reference of a tick; then the tick runs "
+              "on the latest (a missing reference raises the judge's reference source)"),
+    ParamSpec("watchdog.reference_timeout", "float", 0.01,
+              "realtime: sim seconds a pattern reference may lag the sensors before the tick "
+              "runs without it", minimum=0.001, maximum=10.0),
 )
 
 NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {

@@ -1,9 +1,17 @@
-"""Pieces the 5 ms nodes share: assembling references from their five parts by stamp, and
-keeping the latest sensor samples by stamp."""
+"""Pieces the 5 ms nodes share: assembling references from their five parts by stamp, keeping
+the latest sensor samples by stamp, and lockstep's patience with inputs that do not come.
+
+Lockstep waits for each input of a tick so that the graph computes exactly what the one-process
+loop does; a producer that died or a sample that was dropped would stall it for ever. So every
+wait has a wall-clock patience (``watchdog.lockstep_patience``): when it runs out the node goes on
+without the input, as the realtime mode does, and stops waiting for that stream until it sends
+again. What is missing is then seen by the judge (stale sensors, a lost reference).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Hashable
 
 from rclpy.node import Node
 
@@ -19,6 +27,30 @@ from .convert import (
     stamp_ns,
     wrench_from_msg,
 )
+
+
+class Patience:
+    """How long one awaited input has been missing (wall clock, lockstep only)."""
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds = seconds
+        self._key: Hashable | None = None
+        self._since = 0.0
+
+    def expired(self, key: Hashable) -> bool:
+        """True once ``key`` has been waited for ``seconds``; a new key restarts the wait."""
+        now = time.monotonic()
+        if key != self._key:
+            self._key, self._since = key, now
+            return False
+        return now - self._since >= self.seconds
+
+
+def steady_timer(node: Node, period: float, callback: Callable[[], None]) -> object:
+    """A timer on the wall clock, also under ``use_sim_time`` (a stalled graph has no /clock)."""
+    from rclpy.clock import Clock, ClockType
+
+    return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def part_types() -> dict[str, type]:
@@ -82,6 +114,8 @@ class SensorCache:
             "joints": {}, "imu": {}, "right": {}, "left": {}}
         self.latest_ns = {k: -1 for k in self.history}
         self.filtered_ns = -1  # last IMU stamp given to the filters
+        # streams not waited for (lockstep) since the stamp given: they sent nothing in time
+        self.absent: dict[str, int] = {}
         self._imu_queue: list[int] = []
         self.immediate = immediate
         self._on_imu = on_imu
@@ -102,6 +136,8 @@ class SensorCache:
         if len(h) > self.HISTORY:
             del h[min(h)]
         self.latest_ns[stream] = max(self.latest_ns[stream], ns)
+        if stream in self.absent and ns > self.absent[stream]:
+            del self.absent[stream]  # it sends again: wait for it again
 
     def _joints(self, msg: object) -> None:
         try:
@@ -113,7 +149,11 @@ class SensorCache:
         self._on_any()
 
     def _imu(self, msg: object) -> None:
-        _, gyro, accel = imu_from_msg(msg)
+        try:
+            _, gyro, accel = imu_from_msg(msg)
+        except MessageError as exc:
+            self._on_reject(topics.IMU, exc)
+            return
         ns = stamp_ns(msg.header.stamp)
         if ns <= self.filtered_ns or ns in self.history["imu"]:
             self._on_reject(topics.IMU, MessageError("out-of-order or repeated stamp"))
@@ -125,7 +165,11 @@ class SensorCache:
         self._on_any()
 
     def _wrench(self, side: str, msg: object) -> None:
-        _, w = wrench_from_msg(msg)
+        try:
+            _, w = wrench_from_msg(msg)
+        except MessageError as exc:
+            self._on_reject(topics.WRENCH[side], exc)
+            return
         self._store(side, stamp_ns(msg.header.stamp), w)
         self._on_any()
 
@@ -140,9 +184,29 @@ class SensorCache:
                 self._on_imu((ns - self.filtered_ns) / 1e9, gyro, accel)
             self.filtered_ns = ns
 
+    def reached(self, ns: int) -> bool:
+        """Some stream has a sample stamped ``ns`` or later: the hardware got there (when none
+        has, it is the producer that is late, and there is nothing to give up on)."""
+        return max(self.latest_ns.values()) >= ns
+
     def complete_at(self, ns: int) -> bool:
-        """Every stream has its sample stamped ``ns``."""
-        return all(ns in h for h in self.history.values())
+        """Every stream has its sample stamped ``ns`` (or is absent: not waited for)."""
+        return self.reached(ns) and all(ns in h or k in self.absent
+                                        for k, h in self.history.items())
+
+    def missing_at(self, ns: int) -> list[str]:
+        return [k for k, h in self.history.items() if ns not in h and k not in self.absent]
+
+    def usable_at(self, ns: int) -> bool:
+        """Every stream has some sample stamped <= ``ns``."""
+        return all(h and min(h) <= ns for h in self.history.values())
+
+    def give_up_at(self, ns: int) -> list[str]:
+        """Stop waiting for the streams without a sample at ``ns``; returns their names."""
+        missing = self.missing_at(ns)
+        for k in missing:
+            self.absent[k] = ns
+        return missing
 
     def have_any(self) -> bool:
         return all(v >= 0 for v in self.latest_ns.values())
@@ -150,7 +214,10 @@ class SensorCache:
     def reading_at(self, ns: int | None = None) -> SensorReading:
         """The samples stamped ``ns`` (default: the latest of each stream)."""
         h = self.history
-        pick = {k: (ns if ns is not None else self.latest_ns[k]) for k in h}
+        if ns is None:
+            pick = dict(self.latest_ns)
+        else:  # a stream without a sample at ns gives its latest one before
+            pick = {k: ns if ns in v else max(s for s in v if s <= ns) for k, v in h.items()}
         pos, vel = h["joints"][pick["joints"]]
         gyro, accel = h["imu"][pick["imu"]]
         return SensorReading(t=pick["imu"] / 1e9, joint_pos=pos, joint_vel=vel, gyro=gyro,
@@ -160,8 +227,17 @@ class SensorCache:
 
 class ControllerNode(Node):
     """What the four controller nodes share: their parameters (with ``run_spec`` and ``mode``)
-    and settings; for the two 5 ms nodes also the reference assembly, the sensor cache and the
-    choice of the samples a tick uses."""
+    and settings; for the two 5 ms nodes also the reference assembly, the sensor cache, the
+    choice of the samples a tick uses and the lockstep patience.
+
+    A node that sets ``stand_in_missing`` (motion_suspension) runs a tick without its reference
+    when that is overdue: in lockstep after ``watchdog.lockstep_patience`` wall seconds with the
+    tick's sensors there (after that, as soon as they are, until references come again), in
+    realtime once the sensors are ``watchdog.reference_timeout`` sim seconds ahead of it.
+    :meth:`process` then gets ``None``.
+    """
+
+    stand_in_missing = False
 
     def __init__(self, name: str, **kwargs: object) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
@@ -171,11 +247,16 @@ class ControllerNode(Node):
         super().__init__(name, **kwargs)
         values = declare_node_parameters(self, name, (RUN_SPEC, MODE))
         self.lockstep = values["mode"] == "lockstep"
+        self.params = values
         own = {k: v for k, v in values.items() if k not in ("run_spec", "mode")}
         self.settings = settings_from_config(overrides={name: own})
         self.spec = run_spec_from_json(values["run_spec"])
         self.rejected: dict[str, int] = {}
         self.pending: list[References] = []
+        self.patience = Patience(float(values.get("watchdog.lockstep_patience", 1.0)))
+        self.last_t_ns: int | None = None  # reference time of the last tick run
+        self.reference_lost = False
+        self.late_references = 0
 
     def listen(self, stage: str) -> None:
         """Subscribe the sensors and the ``stage``'s references (the 5 ms nodes)."""
@@ -185,6 +266,9 @@ class ControllerNode(Node):
         self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject,
                                    immediate=not self.lockstep)
         self.refs = ReferenceAssembler(self, stage, self.on_reference, self._reject)
+        timeout = self.params.get("watchdog.reference_timeout", 0.01)
+        self.reference_timeout_ns = to_ns(float(timeout))
+        self.patience_timer = steady_timer(self, 0.05, self._try_tick)
 
     def _reject(self, what: str, exc: Exception) -> None:
         self.rejected[what] = self.rejected.get(what, 0) + 1
@@ -195,6 +279,12 @@ class ControllerNode(Node):
         self.unit.on_imu(gyro, accel, dt)
 
     def on_reference(self, ref: References) -> None:
+        from .convert import to_ns
+
+        if self.last_t_ns is not None and to_ns(ref.t) <= self.last_t_ns:
+            self.late_references += 1  # its tick has run without it
+            self._reject("late reference", ValueError(f"reference {ref.t:.3f} s came late"))
+            return
         self.pending.append(ref)
         self._try_tick()
 
@@ -204,23 +294,69 @@ class ControllerNode(Node):
 
         return to_ns(ref.t) - self.dt_ns
 
-    def _ready(self, ref: References) -> bool:
-        """Lockstep: the sensors of the tick have arrived. Realtime: the latest will do."""
+    def _sensors_ready(self, ns: int) -> bool:
+        """Lockstep: the sensors stamped ``ns`` have arrived, or waiting for the missing ones
+        ran out of patience. Realtime: the latest will do."""
+        sensors = self.sensors
         if not self.lockstep:
-            return self.sensors.have_any()
-        return self.sensors.complete_at(self.tick_ns(ref))
+            return sensors.have_any()
+        if sensors.complete_at(ns):
+            return True
+        if not (sensors.reached(ns) and sensors.usable_at(ns)):
+            return False
+        if not self.patience.expired(("sensors", ns)):
+            return False
+        missing = sensors.give_up_at(ns)
+        self.get_logger().error(f"no {', '.join(missing)} sample for {ns / 1e9:.3f} s within "
+                                f"{self.patience.seconds} s: going on without")
+        return True
 
-    def tick_reading(self, ref: References) -> SensorReading:
+    def _ready(self, ref: References) -> bool:
+        return self._sensors_ready(self.tick_ns(ref))
+
+    def _reference_overdue(self) -> bool:
+        """The next tick's reference has not come and its tick should run without it."""
+        if not self.stand_in_missing or self.last_t_ns is None:
+            return False
+        ns = self.last_t_ns  # the next tick's sensor stamp
+        if not self.lockstep:
+            return self.sensors.latest_ns["joints"] - ns >= self.reference_timeout_ns
+        if not self._sensors_ready(ns):
+            return False
+        if self.reference_lost or self.patience.expired(("reference", ns)):
+            if not self.reference_lost:
+                self.get_logger().error(
+                    f"no pattern reference for {(ns + self.dt_ns) / 1e9:.3f} s within "
+                    f"{self.patience.seconds} s: running on the last one")
+            self.reference_lost = True
+            return True
+        return False
+
+    def tick_reading(self, ref: References | None, t_ns: int | None = None) -> SensorReading:
         """The samples of the tick (lockstep: of its instant, filters advanced up to it)."""
         if not self.lockstep:
             return self.sensors.reading_at()
-        t_ns = self.tick_ns(ref)
-        self.sensors.advance_filters(t_ns)
-        return self.sensors.reading_at(t_ns)
+        ns = self.tick_ns(ref) if ref is not None else t_ns - self.dt_ns
+        self.sensors.advance_filters(ns)
+        return self.sensors.reading_at(ns)
 
     def _try_tick(self) -> None:
-        while self.pending and self._ready(self.pending[0]):
-            self.process(self.pending.pop(0))
+        while True:
+            if self.pending:
+                if not self._ready(self.pending[0]):
+                    return
+                ref = self.pending.pop(0)
+                self.reference_lost = False
+                self._run(ref, self.tick_ns(ref) + self.dt_ns)
+            elif self._reference_overdue():
+                self._run(None, self.last_t_ns + self.dt_ns)
+            else:
+                return
 
-    def process(self, ref: References) -> None:
+    def _run(self, ref: References | None, t_ns: int) -> None:
+        self.last_t_ns = t_ns
+        self.process(ref, t_ns)
+
+    def process(self, ref: References | None, t_ns: int) -> None:
+        """One tick at reference time ``t_ns``; ``ref`` None: its reference is missing."""
         raise NotImplementedError

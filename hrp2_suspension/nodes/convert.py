@@ -48,11 +48,25 @@ def header(t: float, frame: str = "world") -> Header:
 
 
 # ---------------------------------------------------------------------------------- checks
+# no quantity this robot exchanges comes near this (rad, rad/s, m, m/s^2, N, Nm): a larger
+# finite value is a corrupt message, rejected like a malformed one
+IMPLAUSIBLE = 1e6
+
+
+def _plausible(arr: np.ndarray, what: str) -> np.ndarray:
+    """MessageError for a finite value beyond :data:`IMPLAUSIBLE` (NaN/Inf pass: the caller
+    decides about those)."""
+    finite = arr[np.isfinite(arr)]
+    if finite.size and float(np.max(np.abs(finite))) > IMPLAUSIBLE:
+        raise MessageError(f"{what}: implausible value {float(np.max(np.abs(finite))):.3g}")
+    return arr
+
+
 def _finite(values: np.ndarray, what: str) -> np.ndarray:
     arr = np.asarray(values, dtype=float)
     if not np.all(np.isfinite(arr)):
         raise MessageError(f"{what}: non-finite value")
-    return arr
+    return _plausible(arr, what)
 
 
 def _joint_vector(msg: JointState, field: str, what: str, allow_nan: bool = False) -> np.ndarray:
@@ -65,7 +79,7 @@ def _joint_vector(msg: JointState, field: str, what: str, allow_nan: bool = Fals
     arr = np.asarray(values, dtype=float)
     if not allow_nan and not np.all(np.isfinite(arr)):
         raise MessageError(f"{what}: non-finite {field}")
-    return arr
+    return _plausible(arr, f"{what}: {field}")
 
 
 def _vec(p: Point) -> np.ndarray:
@@ -194,10 +208,13 @@ def imu_msg(t: float, gyro: np.ndarray, accel: np.ndarray) -> Imu:
 
 
 def imu_from_msg(msg: Imu) -> tuple[float, np.ndarray, np.ndarray]:
-    """(t, gyro, accel); NaN/Inf are passed through: the monitor, not the decoder, judges them."""
+    """(t, gyro, accel); NaN/Inf are passed through: the monitor, not the decoder, judges them.
+    MessageError for an implausible finite value."""
     g, a = msg.angular_velocity, msg.linear_acceleration
-    return (seconds(stamp_ns(msg.header.stamp)), np.array([g.x, g.y, g.z], dtype=float),
-            np.array([a.x, a.y, a.z], dtype=float))
+    gyro = np.array([g.x, g.y, g.z], dtype=float)
+    accel = np.array([a.x, a.y, a.z], dtype=float)
+    _plausible(np.concatenate([gyro, accel]), "imu")
+    return seconds(stamp_ns(msg.header.stamp)), gyro, accel
 
 
 def wrench_msg(t: float, side: str, w: FootWrench) -> WrenchStamped:
@@ -209,10 +226,12 @@ def wrench_msg(t: float, side: str, w: FootWrench) -> WrenchStamped:
 
 
 def wrench_from_msg(msg: WrenchStamped) -> tuple[float, FootWrench]:
+    """(t, wrench); NaN/Inf pass (the monitor's), an implausible finite value is rejected."""
     f, tq = msg.wrench.force, msg.wrench.torque
-    return seconds(stamp_ns(msg.header.stamp)), FootWrench(
-        np.array([f.x, f.y, f.z], dtype=float), np.array([tq.x, tq.y, tq.z], dtype=float)
-    )
+    force = np.array([f.x, f.y, f.z], dtype=float)
+    torque = np.array([tq.x, tq.y, tq.z], dtype=float)
+    _plausible(np.concatenate([force, torque]), "wrench")
+    return seconds(stamp_ns(msg.header.stamp)), FootWrench(force, torque)
 
 
 def servo_error_msg(t: float, error: np.ndarray, torque: np.ndarray,

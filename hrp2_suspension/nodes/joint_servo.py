@@ -1,5 +1,12 @@
 """``joint_servo`` node: the 1 kHz PD servo on ``stabilizer/joint_command``, stepping on every
-``joint_states`` sample; publishes ``servo/effort_command`` and ``servo/error``."""
+``joint_states`` sample; publishes ``servo/effort_command`` and ``servo/error``.
+
+Watchdog on the command's age: when the stabilizer (or what feeds it) is gone the servo holds
+its last command instead of passing zero torque. Lockstep notices after
+``watchdog.lockstep_patience`` wall seconds without the tick's command and then stops waiting
+for commands until one comes in time again; realtime reports holding once the newest command is
+``watchdog.command_timeout`` sim seconds old.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +22,7 @@ from ..core.servo import JointServo, ServoConfig
 from ..sim.plant import gait_parameters
 from ..sim.scenarios import build_scenario
 from . import topics
-from .base import ControllerNode
+from .base import ControllerNode, Patience, steady_timer
 from .common import COMMAND_QOS, PUB_COMMAND_QOS, SENSOR_QOS, run_node
 from .convert import (
     MessageError,
@@ -47,6 +54,12 @@ class JointServoNode(ControllerNode):
         self.commands: dict[int, np.ndarray] = {}
         self.pending: list[JointState] = []
         self.rejected = 0
+        self.patience = Patience(float(self.params["watchdog.lockstep_patience"]))
+        self.command_timeout_ns = to_ns(float(self.params["watchdog.command_timeout"]))
+        self.last_command_ns = 0  # stamp of the command in use
+        self.holding = False  # the watchdog holds the last command
+        self.holds = 0  # times it started holding
+        self.patience_timer = steady_timer(self, 0.05, self._drain)
         self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, SENSOR_QOS)
         self.create_subscription(JointState, topics.JOINT_COMMAND, self.on_command, COMMAND_QOS)
         self.effort_pub = self.create_publisher(JointState, topics.EFFORT_COMMAND, PUB_COMMAND_QOS)
@@ -57,9 +70,14 @@ class JointServoNode(ControllerNode):
             _, q, _ = joints_from_msg(msg, "stabilizer/joint_command")
         except MessageError as exc:
             self.rejected += 1
-            self.get_logger().warning(f"rejected joint command: {exc}")
+            self.get_logger().warning(f"rejected joint command: {exc}",
+                                      throttle_duration_sec=1.0)
             return
-        self.commands[stamp_ns(msg.header.stamp)] = q
+        t_ns = stamp_ns(msg.header.stamp)
+        if t_ns <= self.last_command_ns:
+            self.rejected += 1  # late or repeated: its tick has gone
+            return
+        self.commands[t_ns] = q
         self._drain()
 
     def on_joints(self, msg: JointState) -> None:
@@ -70,18 +88,38 @@ class JointServoNode(ControllerNode):
         while self.pending:
             msg = self.pending[0]
             t_ns = stamp_ns(msg.header.stamp)
-            if t_ns % self.tick_ns == 0:
-                key = t_ns + self.tick_ns
-                if key in self.commands:
-                    self.servo.set_command(self.commands.pop(key))
-                elif self.lockstep:
-                    return  # wait for the stabilizer's command of this tick
-                elif self.commands:  # realtime: the newest command there is
-                    newest = max(self.commands)
-                    self.servo.set_command(self.commands.pop(newest))
-                    self.commands.clear()
+            if t_ns % self.tick_ns == 0 and not self._take_command(t_ns + self.tick_ns):
+                return  # lockstep: wait for the stabilizer's command of this tick
             self.pending.pop(0)
             self._step(msg, t_ns)
+
+    def _take_command(self, key: int) -> bool:
+        """Set the command for the tick ending at ``key`` (ns); False: wait for it."""
+        if key in self.commands:
+            self._use(key)
+            if self.holding:
+                self.holding = False
+                self.get_logger().info(f"joint commands again at {key / 1e9:.3f} s")
+            return True
+        if self.lockstep and not self.holding and not self.patience.expired(key):
+            return False
+        newest = max((k for k in self.commands if k <= key), default=None)
+        if newest is not None:  # realtime (or lockstep without patience): the newest there is
+            self._use(newest)
+        if not self.holding and (self.lockstep or key - self.last_command_ns
+                                 > self.command_timeout_ns):
+            self.holding = True
+            self.holds += 1
+            self.get_logger().error(
+                f"no joint command for {key / 1e9:.3f} s (last {self.last_command_ns / 1e9:.3f}"
+                " s): holding the last command")
+        return True
+
+    def _use(self, key: int) -> None:
+        self.servo.set_command(self.commands.pop(key))
+        self.last_command_ns = key
+        for old in [k for k in self.commands if k < key]:
+            del self.commands[old]
 
     def _step(self, msg: JointState, t_ns: int) -> None:
         t = t_ns / 1e9
@@ -89,10 +127,11 @@ class JointServoNode(ControllerNode):
             e = self.events.pop(0)
             self.servo.set_torque_limit(e.joint, e.fraction * self.config.torque_limit[e.joint])
         try:
-            _, q, dq = joints_from_msg(msg, allow_nan=False)
+            # NaN/Inf in a joint is the servo's to handle (it dead-reckons that joint)
+            _, q, dq = joints_from_msg(msg, allow_nan=True)
         except MessageError as exc:
-            # no usable measurement: hold the last torque rather than guess (the judge sees
-            # the invalid joint states itself)
+            # no usable measurement (wrong names or lengths): hold the last torque rather than
+            # guess (the judge sees the rejected joint states itself)
             self.rejected += 1
             self.get_logger().warning(f"rejected joint_states: {exc}", throttle_duration_sec=1.0)
             torque = self.servo.torque

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any
 
@@ -30,6 +31,8 @@ SUSPEND_EVENTS = "motion_suspension/suspend_events"
 
 
 class MotionSuspensionNode(ControllerNode):
+    stand_in_missing = True  # a dead or late pattern generator: suspend from its last reference
+
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("motion_suspension", **kwargs)
@@ -49,6 +52,8 @@ class MotionSuspensionNode(ControllerNode):
         self.events_pub = self.create_publisher(String, SUSPEND_EVENTS, PUB_COMMAND_QOS)
         self.create_service(Trigger, topics.SUSPEND_SERVICE, self.on_suspend)
         self.ticks = 0
+        self._sensor_rejects_seen = 0
+        self.servo_absent = False  # no servo/error in time (lockstep): not waited for
 
     def on_servo(self, msg: JointState) -> None:
         try:
@@ -58,6 +63,7 @@ class MotionSuspensionNode(ControllerNode):
             return
         self.servo_error = (err, sat)
         self.servo_errors[stamp_ns(msg.header.stamp)] = (err, sat)
+        self.servo_absent = False
         self._try_tick()
 
     def on_suspend(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -73,25 +79,44 @@ class MotionSuspensionNode(ControllerNode):
         return response
 
     # ------------------------------------------------------------------ the 5 ms tick
-    def _ready(self, ref: References) -> bool:
-        """Lockstep also needs the servo's error of the step before the tick's sensors."""
-        if not super()._ready(ref):
+    def _sensors_ready(self, ns: int) -> bool:
+        """Lockstep also needs the servo's error of the step before the tick's sensors (or,
+        when the servo is gone, the patience to run out: the latest is used)."""
+        if not super()._sensors_ready(ns):
             return False
-        t_ns = self.tick_ns(ref)
-        return not self.lockstep or t_ns == 0 or (t_ns - self.physics_ns) in self.servo_errors
+        if (not self.lockstep or ns == 0 or self.servo_absent
+                or (ns - self.physics_ns) in self.servo_errors):
+            return True
+        if not self.patience.expired(("servo", ns)):
+            return False
+        self.servo_absent = True
+        self.get_logger().error(f"no servo/error for {ns / 1e9:.3f} s within "
+                                f"{self.patience.seconds} s: the servo counts as failed")
+        return True
 
-    def process(self, ref: References) -> None:
-        reading = self.tick_reading(ref)
+    def _sensor_rejects(self) -> int:
+        """Malformed sensor messages since the last tick (the judge's sensor source)."""
+        sensor_topics = (topics.IMU, topics.JOINT_STATES, *topics.WRENCH.values())
+        total = sum(self.rejected.get(t, 0) for t in sensor_topics)
+        new, self._sensor_rejects_seen = total - self._sensor_rejects_seen, total
+        return new
+
+    def process(self, ref: References | None, t_ns: int) -> None:
+        reading = self.tick_reading(ref, t_ns)
         servo = self.servo_error
         if self.lockstep:
-            t_ns = self.tick_ns(ref)
-            servo = self.servo_errors.pop(t_ns - self.physics_ns, (0.0, False))
-            for old in [k for k in self.servo_errors if k < t_ns]:
+            ns = t_ns - self.dt_ns
+            # a servo that reports nothing is failing: a servo error (unknown tracking, flagged)
+            fallback = (math.inf, True) if self.servo_absent else self.servo_error
+            servo = self.servo_errors.pop(ns - self.physics_ns, fallback)
+            for old in [k for k in self.servo_errors if k < ns]:
                 del self.servo_errors[old]
-        out, state = self.unit.tick(ref, reading, *servo)
+        out, state = self.unit.tick(ref, reading, *servo, t=t_ns / 1e9,
+                                    rejected_inputs=self._sensor_rejects())
         for part, msg in references_to_msgs(out).items():
             self.pubs[part].publish(msg)
         extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}
+        extra["references_missed"] = str(self.unit.references_missed)
         self.status_pub.publish(status_msg(out.t, state, self.unit.system.state.value,
                                            self.unit.system.eq13, extra))
         self.ticks += 1

@@ -4,6 +4,12 @@ step, applies ``servo/effort_command``; scores the run (ground truth) and writes
 lockstep: a step is taken when the servo's command for it has arrived (deterministic, as the
 one-process loop). realtime: steps on the wall clock with the latest command; a step whose
 command is missing is a missed deadline (counted and reported).
+
+Watchdog: when the servo's commands stop (lockstep: ``watchdog.lockstep_patience`` wall seconds;
+realtime: ``watchdog.servo_timeout`` sim seconds) the bridge, as a motor driver would, switches
+for the rest of the run to a damped hold about the joint angles of that instant and reports it
+in the result record (``watchdog``). It never applies zero torque to every joint: the result
+counts such steps (``zero_torque_steps``).
 """
 
 from __future__ import annotations
@@ -61,9 +67,6 @@ EXTRA_SUBSCRIBERS = ParamSpec(
     "extra_subscribers", "int", 0,
     "listeners besides the four nodes (e.g. a bag recorder) that every topic must have before "
     "the first step", minimum=0, maximum=100, read_only=True)
-STALL_TIMEOUT = ParamSpec("stall_timeout", "float", 10.0,
-                          "lockstep: wall seconds without the servo's command before giving up",
-                          minimum=0.1, maximum=3600.0)
 # who must be connected before the first step (topic: minimum number of peers)
 _SUBSCRIBERS = {topics.JOINT_STATES: 3, topics.IMU: 2, topics.WRENCH["right"]: 2,
                 topics.WRENCH["left"]: 2, topics.CLOCK: 4, topics.EFFORT_COMMAND: 1,
@@ -96,8 +99,7 @@ class MujocoBridgeNode(Node):
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("mujoco_bridge", **kwargs)
         values = declare_node_parameters(self, "mujoco_bridge",
-                                         (RUN_SPEC, MODE, RESULT_PATH, STALL_TIMEOUT,
-                                          EXTRA_SUBSCRIBERS))
+                                         (RUN_SPEC, MODE, RESULT_PATH, EXTRA_SUBSCRIBERS))
         self.mode = values["mode"]
         if self.mode not in ("lockstep", "realtime"):
             from ..params import ParameterError
@@ -106,8 +108,7 @@ class MujocoBridgeNode(Node):
         spec = run_spec_from_json(values["run_spec"])
         self.spec = spec
         own = {k: v for k, v in values.items()
-               if k not in ("run_spec", "mode", "result_path", "stall_timeout",
-                            "extra_subscribers")}
+               if k not in ("run_spec", "mode", "result_path", "extra_subscribers")}
         self.extra = int(values["extra_subscribers"])
         settings = settings_from_config(overrides={"mujoco_bridge": own})
         noise = noise_from_config(overrides={"mujoco_bridge": own})
@@ -115,15 +116,27 @@ class MujocoBridgeNode(Node):
         robot = RobotModel()
         pattern = PatternGenerator(robot, gait_parameters(spec), settings.pattern)
         self.plant = Plant(spec, settings, robot, pattern.plan, pattern.initial, noise=noise)
-        self.plant.settle(JointServo(settings.servo, self.plant.initial_joints))
+        settle_servo = JointServo(settings.servo, self.plant.initial_joints)
+        self.plant.settle(settle_servo)
         self.hw = self.plant.hw
         self.result_path = values["result_path"]
-        self.stall_timeout = values["stall_timeout"]
+        self.patience = float(values["watchdog.lockstep_patience"])
+        self.servo_timeout_ns = to_ns(float(values["watchdog.servo_timeout"]))
+        self.hold_kp = np.asarray(settings.servo.kp, dtype=float)
+        self.hold_kd = np.asarray(settings.servo.kd, dtype=float) * float(
+            values["watchdog.hold_damping"])
+        self.hold_limit = np.asarray(settings.servo.torque_limit, dtype=float)
+        self.hold_q: np.ndarray | None = None  # the damped hold's target once it is on
+        self.watchdog: dict | None = None  # what the watchdog did (result record)
+        self.zero_torque_steps = 0
+        self.last_effort_ns = 0
         self.dt_ns = to_ns(settings.physics_dt)
         self.tick_ns = to_ns(settings.pattern.dt)
         self.n_steps = int(round(spec.duration / settings.physics_dt))
         self.step_index = 0
-        self.effort: np.ndarray | None = None
+        # the torque the robot stood on at the end of settling: a step before the servo's
+        # first command (realtime) never runs on zero torque
+        self.effort: np.ndarray = settle_servo.torque.copy()
         self.efforts: dict[int, np.ndarray] = {}
         self.missed = 0
         self.round_trips: list[float] = []  # wall s from sensors out to the step's command in
@@ -154,7 +167,7 @@ class MujocoBridgeNode(Node):
                 msg_type, f"{topics.SUSPENSION}/{part}",
                 lambda m, key=key: self.by_stamp[key].__setitem__(
                     stamp_ns(m.stamp if key == "phase" else m.header.stamp), m), COMMAND_QOS)
-        self.sensors = self.hw.read_sensors()
+        self.sensors = self.plant.read_sensors()
         self._ready_since: float | None = None
         self.wait_timer = self.create_timer(0.05, self._wait_for_graph)
         self.step_timer = None
@@ -187,7 +200,7 @@ class MujocoBridgeNode(Node):
         if self.mode == "realtime":
             self.step_timer = self.create_timer(self.settings.physics_dt, self._realtime_step)
         else:
-            self.step_timer = self.create_timer(0.5, self._watchdog)
+            self.step_timer = self.create_timer(0.05, self._watchdog)
 
     # ------------------------------------------------------------------ stepping
     def _begin_step(self) -> None:
@@ -203,18 +216,20 @@ class MujocoBridgeNode(Node):
                 self._finish()
                 return
         self.pub_clock.publish(Clock(clock=stamp(t)))
-        self.pub_joints.publish(joint_state_msg(t, s.joint_pos, s.joint_vel,
-                                                self.effort if self.effort is not None else None))
-        self.pub_imu.publish(imu_msg(t, s.gyro, s.accel))
+        self.pub_joints.publish(joint_state_msg(t, s.joint_pos, s.joint_vel, self.effort))
+        if "imu" not in plant.sensor_faults.dropped:
+            self.pub_imu.publish(imu_msg(t, s.gyro, s.accel))
         for side in SIDES:
             self.pub_wrench[side].publish(wrench_msg(t, side, s.wrenches[side]))
         self._sent_at = time.perf_counter()
 
     def _advance(self, torque: np.ndarray) -> None:
+        if not np.any(torque) and self.plant.fell is None:
+            self.zero_torque_steps += 1  # the robot would go limp: must stay 0
         self.effort = torque
         self.hw.step(torque)
         self.step_index += 1
-        self.sensors = self.hw.read_sensors()
+        self.sensors = self.plant.read_sensors()
         if self.step_index >= self.n_steps:
             self._finish()
             return
@@ -234,7 +249,10 @@ class MujocoBridgeNode(Node):
             self.get_logger().warning(f"rejected effort command: {exc}")
             return
         t_ns = stamp_ns(msg.header.stamp)
+        if self.hold_q is not None:
+            return  # the hold, once on, stays on: a servo that comes back is not trusted
         self.last_effort_wall = time.monotonic()
+        self.last_effort_ns = max(self.last_effort_ns, t_ns)
         if self.mode == "realtime":
             self.efforts[t_ns] = torque
             return
@@ -248,22 +266,47 @@ class MujocoBridgeNode(Node):
         if self.finished:
             return
         t_ns = self.step_index * self.dt_ns
+        if self.hold_q is None and t_ns - self.last_effort_ns > self.servo_timeout_ns:
+            self._start_hold(f"no servo/effort_command for {self.servo_timeout_ns / 1e6:.0f} ms "
+                             "of sim time")
+        if self.hold_q is not None:
+            self._advance(self._hold_torque())
+            return
         torque = self.efforts.pop(t_ns, None)
         if torque is None:
             self.missed += 1
-            torque = self.effort if self.effort is not None else np.zeros(12)
+            torque = self.effort  # the last one (the settled stance's before the first)
         self.efforts = {k: v for k, v in self.efforts.items() if k > t_ns}
         self._advance(torque)
 
     def _watchdog(self) -> None:
-        if self.finished:
+        if self.finished or self.hold_q is not None:
             return
-        if time.monotonic() - self.last_effort_wall > self.stall_timeout:
-            self.get_logger().error(
-                f"lockstep stalled: no servo/effort_command for step "
-                f"{self.step_index * self.dt_ns * 1e-9:.3f} s in {self.stall_timeout} s")
-            self.exit_code = 3
-            self._finish()
+        if time.monotonic() - self.last_effort_wall > self.patience:
+            self._start_hold(f"no servo/effort_command for step "
+                             f"{self.step_index * self.dt_ns * 1e-9:.3f} s in {self.patience} s")
+            self.hold_timer = self.create_timer(0.001, self._hold_steps)
+
+    # ------------------------------------------------------------------ the damped hold
+    def _start_hold(self, reason: str) -> None:
+        q, _ = self.hw.joint_state()
+        self.hold_q = q
+        t = self.step_index * self.dt_ns * 1e-9
+        self.watchdog = {"action": "damped_hold", "t": t, "reason": reason}
+        self.get_logger().error(f"servo watchdog at {t:.3f} s: {reason}; damped hold of every "
+                                "joint about its present angle")
+
+    def _hold_torque(self) -> np.ndarray:
+        q, dq = self.hw.joint_state()
+        raw = self.hold_kp * (self.hold_q - q) - self.hold_kd * dq
+        return np.clip(raw, -self.hold_limit, self.hold_limit)
+
+    def _hold_steps(self) -> None:
+        """Lockstep after the watchdog: the bridge steps on its own, a few steps per call."""
+        for _ in range(5):
+            if self.finished:
+                return
+            self._advance(self._hold_torque())
 
     def on_status(self, msg: DiagnosticArray) -> None:
         try:
@@ -292,6 +335,9 @@ class MujocoBridgeNode(Node):
         result["deadline_misses"] = self.missed
         result["deadline_miss_ratio"] = self.missed / steps
         result["rejected_messages"] = self.rejected
+        result["watchdog"] = self.watchdog
+        result["zero_torque_steps"] = self.zero_torque_steps
+        result["fault"] = None if self.plant.fault is None else self.plant.fault.kind
         if self.round_trips:
             rt = np.asarray(self.round_trips) * 1e3
             result["bridge_servo_bridge_ms"] = {

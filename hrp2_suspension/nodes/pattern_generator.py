@@ -1,4 +1,6 @@
-"""``pattern_generator`` node: one Pattern Generator tick per 5 ms of sim time (/clock)."""
+"""``pattern_generator`` node: one Pattern Generator tick per 5 ms of sim time (/clock).
+
+Reference faults (``ref_drop``, ``ref_delay``) are injected here, on the way out."""
 
 from __future__ import annotations
 
@@ -9,7 +11,9 @@ from rosgraph_msgs.msg import Clock
 
 from ..core.pattern import PatternGenerator
 from ..core.robot import RobotModel
+from ..sim.faults import REFERENCE_FAULTS
 from ..sim.plant import gait_parameters
+from ..sim.scenarios import fault_spec
 from . import topics
 from .base import ControllerNode, part_types
 from .common import CLOCK_QOS, PUB_COMMAND_QOS, run_node
@@ -26,6 +30,10 @@ class PatternGeneratorNode(ControllerNode):
         self.next_ns = 0
         self.pubs = {part: self.create_publisher(t, f"{topics.PATTERN}/{part}", PUB_COMMAND_QOS)
                      for part, t in part_types().items()}
+        fault = fault_spec(self.spec.options, self.pattern.plan, self.spec.duration)
+        self.fault = fault if fault is not None and fault.kind in REFERENCE_FAULTS else None
+        self.delayed: list[tuple[int, dict[str, object]]] = []  # (publish at ns, messages)
+        self.dropped = 0
         self.create_subscription(Clock, topics.CLOCK, self.on_clock, CLOCK_QOS)
 
     def on_clock(self, msg: Clock) -> None:
@@ -33,9 +41,22 @@ class PatternGeneratorNode(ControllerNode):
         now = stamp_ns(msg.clock)
         while self.next_ns <= now:
             ref = self.pattern.tick()
-            for part, m in references_to_msgs(ref).items():
-                self.pubs[part].publish(m)
+            msgs = references_to_msgs(ref)
+            f = self.fault
+            if f is not None and f.active(self.next_ns / 1e9):
+                if f.kind == "ref_drop":
+                    self.dropped += 1
+                else:
+                    self.delayed.append((self.next_ns + to_ns(f.delay), msgs))
+            else:
+                self._publish(msgs)
             self.next_ns += self.dt_ns
+        while self.delayed and self.delayed[0][0] <= now:
+            self._publish(self.delayed.pop(0)[1])
+
+    def _publish(self, msgs: dict[str, object]) -> None:
+        for part, m in msgs.items():
+            self.pubs[part].publish(m)
 
 
 def main() -> None:

@@ -27,7 +27,8 @@ class StabilizerNode(ControllerNode):
         self.command_pub = self.create_publisher(JointState, topics.JOINT_COMMAND, PUB_COMMAND_QOS)
         self.zmp_pub = self.create_publisher(PointStamped, topics.ZMP, PUB_SENSOR_QOS)
 
-    def process(self, ref: References) -> None:
+    def process(self, ref: References | None, t_ns: int) -> None:  # noqa: ARG002
+        assert ref is not None  # the stabilizer always has its reference (no stand-in)
         q_cmd = self.unit.tick(ref, self.tick_reading(ref))
         self.command_pub.publish(JointState(header=header(ref.t, "base"), name=list(JOINT_NAMES),
                                             position=[float(v) for v in q_cmd]))

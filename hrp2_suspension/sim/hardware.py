@@ -183,6 +183,12 @@ class MujocoRobot:
             },
         )
 
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The motor drivers' own encoders (no noise, no injected fault): positions (rad) and
+        velocities (rad/s), for the bridge's damped hold."""
+        d = self.data
+        return d.qpos[self._qadr].copy(), d.qvel[self._dadr].copy()
+
     def freeze_imu(self, reading: SensorReading) -> None:
         """Fault injection: from now on the IMU repeats this reading's gyro and accelerometer."""
         self._imu_frozen = np.concatenate([reading.gyro, reading.accel])

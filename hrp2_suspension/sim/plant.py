@@ -276,7 +276,8 @@ class Plant:
         """What the sensors report now, with the run's sensor fault injected
         (``sensor_faults.dropped``: the streams that send nothing this step)."""
         reading = self.sensor_faults.apply(self.hw.read_sensors())
-        if self.sensor_faults.injected == 1 and self.recorder.t_disturbance is None:
+        fault = self.fault  # any kind: the disturbance onset of the run is the fault's
+        if fault is not None and self.recorder.t_disturbance is None and fault.active(reading.t):
             self.recorder.t_disturbance = reading.t
         return reading
 

@@ -1,0 +1,160 @@
+"""The fault matrix (``hrp2-suspension faults``): every injected fault at each speed, with what
+the robot did, checked against what must be true:
+
+* it did not fall, and no step applied zero torque to every joint while it stood;
+* a fault the judge can see was suspended by the expected source, at most one step after the
+  judgement;
+* after a killed node every surviving node exited 0 (:func:`~hrp2_suspension.graph.run_graph`
+  raises otherwise; the row then records the error and fails).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from .sim.faults import FAULTS, KILL_FAULTS
+from .spec import RunSpec
+
+SPEEDS_KMH = (1.35, 2.8)
+DURATION_S = 8.0  # the fault at 5.3 s (2.3 s into the walk) leaves 2.7 s to stop and rest
+
+
+def expected_source(kind: str) -> str | None:
+    return FAULTS[kind][2]
+
+
+def check_row(row: dict) -> list[str]:
+    """What is wrong with one outcome (empty: the row holds)."""
+    problems = []
+    if row.get("error"):
+        return [f"run failed: {row['error'].splitlines()[0]}"]
+    if row["fell"]:
+        problems.append("fell")
+    if row["zero_torque_steps"]:
+        problems.append(f"{row['zero_torque_steps']} steps of zero torque on every joint")
+    want = row["expected_source"]
+    if want is not None:
+        if not row["suspended"]:
+            problems.append(f"not suspended (expected source {want})")
+        elif row["trigger"] != want:
+            problems.append(f"suspended by {row['trigger']}, expected {want}")
+        if row["steps_after_judge"] is not None and row["steps_after_judge"] > 1:
+            problems.append(f"{row['steps_after_judge']} steps after the judgement")
+    return problems
+
+
+def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: float,
+            error: str | None = None) -> dict:
+    """One row of the matrix from a run's result record."""
+    r = result or {}
+    row = {
+        "fault": kind, "speed_kmh": speed, "wiring": wiring,
+        "expected_source": expected_source(kind),
+        "fault_at_s": r.get("fault_at_s"),
+        "suspended": r.get("suspended"), "trigger": r.get("trigger"),
+        "t_judge": r.get("t_judge"), "t_start": r.get("t_start"),
+        "steps_after_judge": r.get("steps_after_judge"), "fell": r.get("fell"),
+        "state": r.get("state"), "killed": r.get("killed"),
+        "watchdog": (r.get("watchdog") or {}).get("action"),
+        "zero_torque_steps": r.get("zero_torque_steps", 0),
+        "exit_codes": r.get("exit_codes"), "wall_s": round(wall, 1), "error": error,
+    }
+    if row["t_judge"] is not None and row["fault_at_s"] is not None:
+        row["judge_delay_s"] = round(row["t_judge"] - row["fault_at_s"], 4)
+    else:
+        row["judge_delay_s"] = None
+    row["problems"] = check_row(row)
+    row["ok"] = not row["problems"]
+    return row
+
+
+def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
+            seed: int = 0) -> dict:
+    """Run the walk with fault ``kind`` at ``speed`` km/h: ``graph`` (the five nodes, lockstep)
+    or ``in-process`` (not for kill_* faults)."""
+    from .sim.scenarios import ScenarioOptions
+
+    spec = RunSpec(scenario="walk", speed_kmh=speed, duration=duration, seed=seed,
+                   options=ScenarioOptions(fault=kind))
+    fault_at = spec.stand_time + 2.3
+    wall0 = time.monotonic()
+    try:
+        if wiring == "graph" or kind in KILL_FAULTS:
+            from .graph import run_graph
+
+            result = run_graph(spec, "lockstep")
+            wiring = "graph"
+        else:
+            from .loop import ClosedLoop
+
+            result = ClosedLoop(spec).run()
+            result.update(killed=None, watchdog=None, zero_torque_steps=0, exit_codes=None)
+    except Exception as exc:  # a failed row is recorded, not hidden; the command fails
+        return outcome(kind, speed, wiring, None, time.monotonic() - wall0,
+                       f"{type(exc).__name__}: {exc}")
+    result["fault_at_s"] = fault_at
+    return outcome(kind, speed, wiring, result, time.monotonic() - wall0)
+
+
+def run_matrix(kinds: tuple[str, ...] = tuple(FAULTS), speeds: tuple[float, ...] = SPEEDS_KMH,
+               wiring: str = "graph", duration: float = DURATION_S,
+               on_row: Callable[[dict], None] | None = None) -> list[dict]:
+    rows = []
+    for speed in speeds:
+        for kind in kinds:
+            row = run_one(kind, speed, wiring, duration)
+            rows.append(row)
+            if on_row is not None:
+                on_row(row)
+    return rows
+
+
+def _cell(value: object) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def markdown(rows: list[dict]) -> str:
+    """The matrix as a Markdown table (the README's)."""
+    head = ("fault", "km/h", "wiring", "expected", "suspended", "source", "judged after fault, s",
+            "steps after judge", "fell", "watchdog / killed", "holds")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        extra = " / ".join(v for v in (r["watchdog"], r["killed"] and f"killed {r['killed']}")
+                           if v) or "-"
+        lines.append("| " + " | ".join(_cell(v) for v in (
+            r["fault"], r["speed_kmh"], r["wiring"], r["expected_source"], r["suspended"],
+            r["trigger"], r["judge_delay_s"], r["steps_after_judge"], r["fell"], extra,
+            "yes" if r["ok"] else "NO: " + "; ".join(r["problems"]))) + " |")
+    return "\n".join(lines)
+
+
+def write(rows: list[dict], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"rows": rows, "all_ok": all(r["ok"] for r in rows)},
+                               indent=2) + "\n")
+
+
+def main_rows(kinds: tuple[str, ...], speeds: tuple[float, ...], wiring: str,
+              duration: float, json_path: Path | None) -> int:
+    """Run, print each row as it comes and the table at the end; 0 when every row holds."""
+    def show(row: dict) -> None:
+        print(f"[faults] {row['fault']} at {row['speed_kmh']} km/h ({row['wiring']}): "
+              f"{'ok' if row['ok'] else 'FAILED: ' + '; '.join(row['problems'])} "
+              f"({row['wall_s']} s)", file=sys.stderr, flush=True)
+
+    rows = run_matrix(kinds, speeds, wiring, duration, show)
+    if json_path is not None:
+        write(rows, json_path)
+    print(markdown(rows))
+    return 0 if all(r["ok"] for r in rows) else 1
+

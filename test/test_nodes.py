@@ -673,3 +673,137 @@ def test_fuzz_status_decoders(msg) -> None:
         return
     _only_message_errors(convert.judge_summary_from_status, values)
     _only_message_errors(_check_status, values)
+
+
+# ---------------------------------------------------------------------------- node callbacks
+@pytest.fixture(scope="module")
+def fuzz_nodes():
+    """The five nodes in one context, never spun: their subscription callbacks are called
+    directly with whatever hypothesis makes."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_IN_PROCESS + 1,
+               signal_handler_options=SignalHandlerOptions.NO)
+    nodes = {name: cls(context=ctx) for name, cls in _node_classes().items()}
+    try:
+        yield nodes
+    finally:
+        for node in nodes.values():
+            node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+@st.composite
+def imus(draw) -> Imu:
+    msg = Imu(header=Header(stamp=draw(stamps)))
+    for v in (msg.angular_velocity, msg.linear_acceleration):
+        v.x, v.y, v.z = (draw(st.one_of(small_floats, st.floats(-1e300, 1e300)))
+                         for _ in range(3))
+    return msg
+
+
+@st.composite
+def wrenches(draw) -> WrenchStamped:
+    msg = WrenchStamped(header=Header(stamp=draw(stamps)))
+    for v in (msg.wrench.force, msg.wrench.torque):
+        v.x, v.y, v.z = (draw(st.one_of(st.floats(-2000.0, 2000.0), floats)) for _ in range(3))
+    return msg
+
+
+# near the nodes' own stamps (0 and the first ticks) as well as anywhere
+near_stamps = st.one_of(stamps, st.integers(0, 40).map(lambda k: Time(sec=0, nanosec=k * 10**6)))
+
+
+@st.composite
+def plausible_joint_states(draw) -> JointState:
+    """Right names and lengths, any values, stamps near the run's start: what gets past the
+    decoders into the controllers."""
+    return JointState(header=Header(stamp=draw(near_stamps)), name=list(JOINT_NAMES),
+                      position=[draw(st.one_of(st.floats(-3.0, 3.0), floats))
+                                for _ in range(12)],
+                      velocity=[draw(st.one_of(st.floats(-10.0, 10.0), floats))
+                                for _ in range(12)],
+                      effort=[draw(st.floats(-500.0, 500.0)) for _ in range(12)])
+
+
+@FUZZ
+@given(st.lists(st.one_of(
+    st.tuples(st.just("imu"), imus()), st.tuples(st.just("joints"), joint_states()),
+    st.tuples(st.just("joints"), plausible_joint_states()),
+    st.tuples(st.sampled_from(SIDES), wrenches()),
+    st.tuples(st.just("parts"), reference_parts()),
+    st.tuples(st.just("servo"), st.one_of(joint_states(), plausible_joint_states())),
+    st.tuples(st.just("status"), diagnostic_arrays()),
+    st.tuples(st.just("clock"), stamps)), min_size=1, max_size=12))
+def test_fuzz_every_node_callback_rejects_and_never_raises(fuzz_nodes, inputs) -> None:
+    """Whatever arrives on any input of any node (wrong names or lengths, NaN, huge values,
+    stamps in any order), no exception escapes a callback: a node would exit on one."""
+    from rosgraph_msgs.msg import Clock
+
+    n = fuzz_nodes
+    five_ms = ("motion_suspension", "stabilizer")
+    for kind, msg in inputs:
+        if kind == "imu":
+            for name in five_ms:
+                n[name].sensors._imu(msg)
+        elif kind == "joints":
+            for name in five_ms:
+                n[name].sensors._joints(msg)
+            n["joint_servo"].on_joints(msg)
+        elif kind in SIDES:
+            for name in five_ms:
+                n[name].sensors._wrench(kind, msg)
+        elif kind == "parts":
+            for name in five_ms:
+                for part, m in msg.items():
+                    n[name].refs._add(part, m)
+        elif kind == "servo":
+            n["motion_suspension"].on_servo(msg)
+            n["joint_servo"].on_command(msg)
+            n["mujoco_bridge"].on_effort(msg)
+        elif kind == "status":
+            n["mujoco_bridge"].on_status(msg)
+        else:
+            n["pattern_generator"].on_clock(Clock(clock=msg))
+    for name in five_ms:  # the patience timers' work too
+        n[name]._try_tick()
+    n["joint_servo"]._drain()
+    assert len(n["motion_suspension"].refs._parts) <= 64  # bounded whatever the stamps
+
+
+def test_joint_servo_holds_its_last_command_when_commands_stop(ros) -> None:
+    """Lockstep: no command for the tick within the patience -> the servo goes on holding the
+    last command (not zero torque), and waits for commands again once one comes in time."""
+    from hrp2_suspension.nodes.joint_servo import JointServoNode
+
+    node = ros.add(JointServoNode(context=ros.ctx, parameter_overrides=[
+        Parameter("watchdog.lockstep_patience", value=0.3)]))
+    peer = ros.add(rclpy.create_node("test_servo_peer", context=ros.ctx))
+    joints = peer.create_publisher(JointState, topics.JOINT_STATES, SENSOR_QOS)
+    commands = peer.create_publisher(JointState, topics.JOINT_COMMAND, COMMAND_QOS)
+    efforts: list[JointState] = []
+    peer.create_subscription(JointState, topics.EFFORT_COMMAND, efforts.append, COMMAND_QOS)
+    assert ros.spin_until(lambda: joints.get_subscription_count() > 0
+                          and commands.get_subscription_count() > 0
+                          and peer.count_subscribers(topics.EFFORT_COMMAND) > 0
+                          and node.count_publishers(topics.EFFORT_COMMAND) > 0)
+    q_cmd = node.servo.command.copy()
+    q = q_cmd - 0.01  # 10 mrad off the command: a holding servo pushes back
+    joints.publish(convert.joint_state_msg(0.0, q, np.zeros(12)))
+    t0 = time.monotonic()
+    ros.spin_until(lambda: False, timeout=0.15)
+    assert efforts == []  # lockstep: waiting for the command of the tick
+    assert ros.spin_until(lambda: bool(efforts), timeout=3.0)
+    assert time.monotonic() - t0 >= 0.3
+    assert node.holding and node.holds == 1
+    torque = np.asarray(efforts[0].effort)
+    np.testing.assert_allclose(torque, np.asarray(node.config.kp) * 0.01, rtol=1e-9)
+    # the rest of the tick runs on without waiting; a command in time ends the hold
+    for k in range(1, 5):
+        joints.publish(convert.joint_state_msg(k * 0.001, q, np.zeros(12)))
+    commands.publish(JointState(header=convert.header(0.010, "base"), name=list(JOINT_NAMES),
+                                position=[float(v) for v in q_cmd + 0.02]))
+    assert ros.spin_until(lambda: 10_000_000 in node.commands and len(efforts) >= 5)
+    joints.publish(convert.joint_state_msg(0.005, q, np.zeros(12)))
+    assert ros.spin_until(lambda: len(efforts) >= 6)
+    assert not node.holding and node.last_command_ns == 10_000_000
+

@@ -78,9 +78,15 @@ class ReferenceAssembler:
                 msg_type, f"{stage}/{part}",
                 lambda msg, part=part: self._add(part, msg), COMMAND_QOS))
 
+    MAX_PENDING = 64  # stamps with parts waiting for the rest (bounded: garbage stamps)
+
     def _add(self, part: str, msg: object) -> None:
         st = msg.stamp if part == "phase" else msg.header.stamp
         key = stamp_ns(st)
+        if key not in self._parts and len(self._parts) >= self.MAX_PENDING:
+            oldest = min(self._parts)
+            del self._parts[oldest]
+            self._on_reject(f"reference {oldest}", MessageError("never completed"))
         parts = self._parts.setdefault(key, {})
         parts[part] = msg
         if len(parts) == len(topics.REFERENCE_PARTS):

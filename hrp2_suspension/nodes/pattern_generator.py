@@ -19,6 +19,8 @@ from .base import ControllerNode, part_types
 from .common import CLOCK_QOS, PUB_COMMAND_QOS, run_node
 from .convert import references_to_msgs, stamp_ns, to_ns
 
+MAX_CLOCK_JUMP_NS = 1_000_000_000
+
 
 class PatternGeneratorNode(ControllerNode):
     def __init__(self, **kwargs: Any) -> None:
@@ -34,11 +36,19 @@ class PatternGeneratorNode(ControllerNode):
         self.fault = fault if fault is not None and fault.kind in REFERENCE_FAULTS else None
         self.delayed: list[tuple[int, dict[str, object]]] = []  # (publish at ns, messages)
         self.dropped = 0
+        self.clock_rejected = 0
         self.create_subscription(Clock, topics.CLOCK, self.on_clock, CLOCK_QOS)
 
     def on_clock(self, msg: Clock) -> None:
-        """One tick per 5 ms of sim time reached (several if /clock jumped)."""
+        """One tick per 5 ms of sim time reached (several if /clock jumped a little; a jump of
+        more than a second is a broken clock: rejected, and the references stop)."""
         now = stamp_ns(msg.clock)
+        if now - self.next_ns > MAX_CLOCK_JUMP_NS:
+            self.clock_rejected += 1
+            self.get_logger().error(
+                f"/clock jumped from {self.next_ns / 1e9:.3f} s to {now / 1e9:.3f} s: ignored",
+                throttle_duration_sec=1.0)
+            return
         while self.next_ns <= now:
             ref = self.pattern.tick()
             msgs = references_to_msgs(ref)

@@ -33,7 +33,7 @@ FAULTS: dict[str, tuple[str, float | None, str | None]] = {
     "kill_pattern_generator": ("SIGKILL of pattern_generator", None, "reference"),
     "kill_motion_suspension": ("SIGKILL of motion_suspension", None, None),
     "kill_stabilizer": ("SIGKILL of stabilizer", None, None),
-    "kill_joint_servo": ("SIGKILL of joint_servo", None, None),
+    "kill_joint_servo": ("SIGKILL of joint_servo", None, "servo"),
 }
 SENSOR_FAULTS = ("imu_freeze", "imu_dropout", "imu_nan", "imu_inf", "joint_nan", "wrench_nan",
                  "ft_dead")

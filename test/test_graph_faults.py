@@ -1,0 +1,74 @@
+"""Faults on the five-process graph (lockstep): a killed node, a sensor that sends nothing.
+
+Each run walks at 1.35 km/h and gets its fault 2.3 s into the walk (5.3 s); the fault matrix
+(``hrp2-suspension faults``) runs every kind at both speeds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hrp2_suspension.graph import run_graph
+from hrp2_suspension.sim.scenarios import ScenarioOptions
+from hrp2_suspension.spec import RunSpec
+
+FAULT_AT = 5.3
+
+
+def run(kind: str) -> dict:
+    spec = RunSpec(speed_kmh=1.35, duration=7.5, options=ScenarioOptions(fault=kind))
+    return run_graph(spec, "lockstep")
+
+
+def log_text(result: dict, node: str) -> str:
+    return (Path(result["graph_log_dir"]) / f"{node}.log").read_text(errors="replace")
+
+
+def assert_survived(result: dict, victim: str | None) -> None:
+    assert result["fell"] is False
+    assert result["zero_torque_steps"] == 0  # never limp while standing
+    assert result["killed"] == victim
+    codes = result["exit_codes"]
+    if victim is not None:
+        assert codes[victim] == -9  # SIGKILL
+    assert all(code == 0 for name, code in codes.items() if name != victim), codes
+
+
+def test_killed_pattern_generator_motion_suspension_stops_from_its_last_reference() -> None:
+    result = run("kill_pattern_generator")
+    assert_survived(result, "pattern_generator")
+    assert result["suspended"] is True and result["trigger"] == "reference"
+    assert FAULT_AT <= result["t_judge"] <= FAULT_AT + 0.05
+    assert result["t_start"] == result["t_judge"]  # no Aflag to wait for
+    assert result["steps_after_judge"] <= 1
+    assert result["state"] == "stopped"
+    assert "running on the last one" in log_text(result, "motion_suspension")
+
+
+def test_killed_stabilizer_servo_holds_its_last_command() -> None:
+    result = run("kill_stabilizer")
+    assert_survived(result, "stabilizer")
+    assert result["watchdog"] is None  # the servo kept commanding: no damped hold needed
+    assert "holding the last command" in log_text(result, "joint_servo")
+
+
+def test_killed_joint_servo_bridge_switches_to_a_damped_hold_and_reports_it() -> None:
+    result = run("kill_joint_servo")
+    assert_survived(result, "joint_servo")
+    watchdog = result["watchdog"]
+    assert watchdog["action"] == "damped_hold"
+    assert FAULT_AT <= watchdog["t"] <= FAULT_AT + 0.1
+    # the judge sees the silent servo (no servo/error) and suspends
+    assert result["suspended"] is True and result["trigger"] == "servo"
+    assert result["sim_time_s"] == pytest.approx(7.5, abs=0.01)  # ran to the end
+
+
+def test_imu_dropout_is_judged_from_the_stale_imu() -> None:
+    result = run("imu_dropout")
+    assert_survived(result, None)
+    assert result["suspended"] is True and result["trigger"] == "sensor"
+    assert result["steps_after_judge"] <= 1
+    assert FAULT_AT <= result["t_judge"] <= FAULT_AT + 0.05
+    assert "no imu sample" in log_text(result, "motion_suspension")

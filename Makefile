@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo demo-walk test lint bench sweep clean distclean
+.PHONY: install demo demo-walk test lint bench sweep faults clean distclean
 
 install: $(STAMP)
 
@@ -40,6 +40,12 @@ bench: install
 # long sweeps (about 5 minutes on 2 cores): the README's results table
 sweep: install
 	$(BIN)/python bench/sweep_suspension.py --json out/sweep.json
+
+# every injected fault at 1.35 and 2.8 km/h on the node graph (about 13 minutes): the README's
+# fault matrix; exits 1 when a row fails
+faults: install
+	mkdir -p out
+	MUJOCO_GL=egl $(BIN)/hrp2-suspension faults --json out/faults.json > out/faults.md
 
 clean:
 	rm -rf out build install log .pytest_cache .ruff_cache .hypothesis *.egg-info

@@ -807,3 +807,28 @@ def test_joint_servo_holds_its_last_command_when_commands_stop(ros) -> None:
     assert ros.spin_until(lambda: len(efforts) >= 6)
     assert not node.holding and node.last_command_ns == 10_000_000
 
+
+
+def test_sros2_policy_is_the_graph_contract(fuzz_nodes) -> None:
+    """The shipped SROS2 policy is generated from security.NODE_IO, and NODE_IO is what each
+    node really publishes and subscribes (/clock aside: use_sim_time subscribes it)."""
+    from hrp2_suspension.security import NODE_IO, NODE_SERVICES, OPERATOR, policy_xml
+
+    shipped = Path(__file__).resolve().parent.parent / "config/sros2/hrp2_suspension.policy.xml"
+    assert shipped.read_text() == policy_xml()
+
+    def absolute(names) -> set[str]:
+        return {n if n.startswith("/") else "/" + n for n in names}
+
+    for name, node in fuzz_nodes.items():
+        io = NODE_IO[name]
+        published = {p.topic_name for p in node.publishers} - {"/parameter_events", "/rosout"}
+        subscribed = {s.topic_name for s in node.subscriptions} - {"/parameter_events"}
+        assert published == absolute(io.publish), name
+        assert subscribed - {"/clock"} == absolute(io.subscribe) - {"/clock"}, name
+        own = {f"/{name}/{s}" for s in NODE_SERVICES}
+        served = absolute(s.srv_name for s in node.services)
+        assert own <= served, name
+        assert served - own == absolute(io.reply), name
+    assert NODE_IO[OPERATOR].request == (topics.SUSPEND_SERVICE,)
+    assert NODE_IO[OPERATOR].publish == NODE_IO[OPERATOR].subscribe == ()

@@ -12,7 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.xml')),
+        ('share/' + package_name + '/config/sros2', glob('config/sros2/*.xml')),
         ('share/' + package_name + '/models', glob('hrp2_suspension/models/*.xml')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
     ],

@@ -75,6 +75,13 @@ def summary(result: dict) -> str:
         f"({result['commanded_distance_m']:.3f} m commanded); {result['steps']} steps; "
         f"ZMP inside the support polygon {100 * result['zmp_inside_ratio']:.1f} % of ticks",
     ]
+    if result.get("fault"):
+        wd = result.get("watchdog")
+        lines.append(
+            f"  fault {result['fault']} at {_fmt(result['t_disturbance'], ' s')}"
+            + (f"; {result['killed']} killed" if result.get("killed") else "")
+            + (f"; bridge watchdog: {wd['action']} at {wd['t']:.3f} s" if wd else "")
+            + f"; zero-torque steps {result.get('zero_torque_steps', '-')}")
     if result["suspended"]:
         lines += [
             f"  suspended: trigger {result['trigger']}; disturbance at "

@@ -92,7 +92,7 @@ def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
             from .loop import ClosedLoop
 
             result = ClosedLoop(spec).run()
-            result.update(killed=None, watchdog=None, zero_torque_steps=0, exit_codes=None)
+            result.update(killed=None, watchdog=None, exit_codes=None)
     except Exception as exc:  # a failed row is recorded, not hidden; the command fails
         return outcome(kind, speed, wiring, None, time.monotonic() - wall0,
                        f"{type(exc).__name__}: {exc}")

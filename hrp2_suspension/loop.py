@@ -94,6 +94,7 @@ class ClosedLoop:
         self.log = self.plant.log
         self.reference: References | None = None
         self._operator_request = False
+        self.zero_torque_steps = 0
         fault = self.plant.fault
         if fault is not None and fault.kind in KILL_FAULTS:
             raise ConfigurationError(f"fault {fault.kind} kills a node process: run it with "
@@ -165,6 +166,8 @@ class ClosedLoop:
                 if plant.fell:
                     break
             tau = self.servo.step(sensors.joint_pos, sensors.joint_vel)
+            if not np.any(tau) and plant.fell is None:
+                self.zero_torque_steps += 1  # the robot would go limp: must stay 0
             if bag is not None:
                 bag.servo(self.hw.time, tau, self.servo.error, self.servo.saturated,
                           (i + 1) % self.substeps == 0)
@@ -178,4 +181,6 @@ class ClosedLoop:
         return self.result(wall)
 
     def result(self, wall: float) -> dict:
-        return self.plant.result(judge_summary(self.suspension), wall, "in-process")
+        result = self.plant.result(judge_summary(self.suspension), wall, "in-process")
+        result["zero_torque_steps"] = self.zero_torque_steps
+        return result

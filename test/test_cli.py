@@ -28,6 +28,14 @@ VENV_BIN = Path(sys.executable).parent
         (["run", "walk", "--duration", "4000"], "--duration"),
         (["run", "walk", "--step-period", "0"], "--step-period"),
         (["run", "walk", "--ds-ratio", "0.9"], "--ds-ratio"),
+        (["run", "walk", "--duration", "7", "--fault", "kill_stabilizer"], "--graph"),
+        (["run", "walk", "--duration", "5", "--fault", "imu_nan"], "--fault-at"),
+        (["run", "walk", "--duration", "7", "--fault", "imu_nan", "--fault-duration", "-1"],
+         "--fault-duration"),
+        (["run", "walk", "--duration", "7", "--fault", "ref_delay", "--fault-delay", "60"],
+         "--fault-delay"),
+        (["faults", "--duration", "3"], "--duration"),
+        (["faults", "--speeds", "9"], "--speeds"),
     ],
 )
 def test_bad_run_values_exit_2(argv, needle, capsys) -> None:

@@ -75,6 +75,7 @@ def test_share_files_installed(install) -> None:
     configs = {p.name for p in (share / "config").glob("*.yaml")}
     assert configs == {f"{n}.yaml" for n in NODES}
     assert (share / "config" / "fastdds_loopback.xml").is_file()
+    assert (share / "config" / "sros2" / "hrp2_suspension.policy.xml").is_file()
     assert (share / "models" / "hrp2c.xml").is_file()
     assert (share / "launch" / "hrp2_suspension.launch.py").is_file()
     assert (share / "package.xml").is_file()

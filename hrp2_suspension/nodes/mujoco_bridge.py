@@ -337,7 +337,6 @@ class MujocoBridgeNode(Node):
         result["rejected_messages"] = self.rejected
         result["watchdog"] = self.watchdog
         result["zero_torque_steps"] = self.zero_torque_steps
-        result["fault"] = None if self.plant.fault is None else self.plant.fault.kind
         if self.round_trips:
             rt = np.asarray(self.round_trips) * 1e3
             result["bridge_servo_bridge_ms"] = {

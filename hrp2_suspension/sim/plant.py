@@ -173,6 +173,7 @@ class RunRecorder:
         walk_time = max(0.0, sim_time - self.gait.stand_time)
         record = {
             "scenario": self.spec.scenario,
+            "fault": self.spec.options.fault,
             "speed_kmh": self.spec.speed_kmh,
             "seed": self.spec.seed,
             "sim_time_s": sim_time,

@@ -45,7 +45,8 @@ sweep: install
 # fault matrix; exits 1 when a row fails
 faults: install
 	mkdir -p out
-	MUJOCO_GL=egl $(BIN)/hrp2-suspension faults --json out/faults.json > out/faults.md
+	MUJOCO_GL=egl $(BIN)/hrp2-suspension faults --json out/faults.json --plot out/faults.png \
+		> out/faults.md
 
 clean:
 	rm -rf out build install log .pytest_cache .ruff_cache .hypothesis *.egg-info

@@ -220,7 +220,8 @@ def cmd_faults(args: argparse.Namespace) -> int:
         raise UsageError(f"--duration must be >= 6 s (the faults come at 5.3 s), got "
                          f"{args.duration}")
     return main_rows(kinds, tuple(args.speeds), args.wiring, args.duration,
-                     Path(args.json) if args.json else None)
+                     Path(args.json) if args.json else None,
+                     Path(args.plot) if args.plot else None)
 
 
 def cmd_bringup(args: argparse.Namespace) -> int:
@@ -349,6 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     fm = sub.add_parser("faults", help="the fault matrix: every fault at each speed, checked "
                         "(exit 1 when a row fails)")
     fm.add_argument("--json", help="write the rows here")
+    fm.add_argument("--plot", help="draw the matrix as a grid (PNG)")
     fm.add_argument("--fault", action="append", choices=tuple(FAULTS),
                     help="only this fault (repeatable; default: all)")
     fm.add_argument("--speeds", type=float, nargs="+", default=[1.35, 2.8],

@@ -145,7 +145,7 @@ def write(rows: list[dict], path: Path) -> None:
 
 
 def main_rows(kinds: tuple[str, ...], speeds: tuple[float, ...], wiring: str,
-              duration: float, json_path: Path | None) -> int:
+              duration: float, json_path: Path | None, plot_path: Path | None = None) -> int:
     """Run, print each row as it comes and the table at the end; 0 when every row holds."""
     def show(row: dict) -> None:
         print(f"[faults] {row['fault']} at {row['speed_kmh']} km/h ({row['wiring']}): "
@@ -155,6 +155,10 @@ def main_rows(kinds: tuple[str, ...], speeds: tuple[float, ...], wiring: str,
     rows = run_matrix(kinds, speeds, wiring, duration, show)
     if json_path is not None:
         write(rows, json_path)
+    if plot_path is not None:
+        from .plots import plot_fault_matrix
+
+        plot_fault_matrix(rows, plot_path)
     print(markdown(rows))
     return 0 if all(r["ok"] for r in rows) else 1
 

@@ -557,3 +557,47 @@ def _save(fig, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
+
+
+def plot_fault_matrix(rows: list[dict], path: Path) -> None:
+    """The fault matrix as a grid: one row per fault, one column per speed; green when the row
+    holds, red when not; each cell names the source that stopped the robot, how long after the
+    fault it was judged and the steps after the judgement (or the watchdog that acted)."""
+    faults = list(dict.fromkeys(r["fault"] for r in rows))
+    speeds = sorted({r["speed_kmh"] for r in rows})
+    cell = {(r["fault"], r["speed_kmh"]): r for r in rows}
+    fig, ax = plt.subplots(figsize=(3.0 + 3.2 * len(speeds), 0.42 * len(faults) + 1.2))
+    for i, fault in enumerate(faults):
+        for j, speed in enumerate(speeds):
+            r = cell.get((fault, speed))
+            if r is None:
+                continue
+            ax.add_patch(Rectangle((j, i), 0.96, 0.9, color="#9fd89f" if r["ok"] else "#f19c9c"))
+            if r.get("error"):
+                text = "run failed"
+            elif r["suspended"]:
+                delay = r["judge_delay_s"]
+                text = (f"{r['trigger']}" + (f" +{1e3 * delay:.0f} ms" if delay is not None
+                                            else "") + f", {r['steps_after_judge']} steps")
+            else:
+                text = "not suspended"
+            extra = [x for x in (r.get("watchdog"), r.get("killed") and "killed") if x]
+            if extra:
+                text += " | " + ", ".join(extra)
+            if r.get("fell"):
+                text += " | FELL"
+            ax.text(j + 0.48, i + 0.45, text, ha="center", va="center", fontsize=8)
+    ax.set_xlim(0, len(speeds))
+    ax.set_ylim(len(faults), 0)
+    ax.set_xticks([j + 0.48 for j in range(len(speeds))], [f"{s:g} km/h" for s in speeds])
+    ax.set_yticks([i + 0.45 for i in range(len(faults))], faults, fontsize=8)
+    ax.tick_params(length=0)
+    for spine in ax.spines.values():
+        spine.set_visible(False)
+    held = sum(r["ok"] for r in rows)
+    ax.set_title(f"Fault matrix: {held} of {len(rows)} rows hold (no fall, no zero torque, "
+                 "expected source, <= 1 step)", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -264,3 +264,25 @@ def test_fault_matrix_rows_are_checked() -> None:
     table = markdown([row, failed])
     assert table.count("\n") == 3 and "| imu_nan | 1.35 | graph | sensor | yes | sensor |" in table
     assert "NO: run failed" in table
+
+
+def test_fault_matrix_picture(tmp_path) -> None:
+    from hrp2_suspension.plots import plot_fault_matrix
+
+    base = {"suspended": True, "trigger": "sensor", "t_judge": 5.31, "t_start": 5.52,
+            "steps_after_judge": 0, "fell": False, "state": "stopped", "killed": None,
+            "watchdog": None, "zero_torque_steps": 0, "exit_codes": None, "fault_at_s": 5.3}
+    rows = [outcome(kind, speed, "graph", {**base, "fell": kind == "ft_dead" and speed > 2},
+                    10.0) for kind in ("imu_nan", "ft_dead") for speed in (1.35, 2.8)]
+    rows.append(outcome("kill_joint_servo", 1.35, "graph",
+                        {**base, "trigger": "servo", "killed": "joint_servo",
+                         "watchdog": {"action": "damped_hold", "t": 5.33}}, 10.0))
+    path = tmp_path / "m.png"
+    plot_fault_matrix(rows, path)
+    assert path.stat().st_size > 10_000
+    import matplotlib.image
+
+    img = matplotlib.image.imread(path)
+    red = (img[..., 0] > 0.9) & (img[..., 1] < 0.7) & (img[..., 2] < 0.7)
+    green = (img[..., 1] > 0.8) & (img[..., 0] < 0.7)
+    assert red.sum() > 1000 and green.sum() > 3 * red.sum()  # one failed row of five

@@ -584,8 +584,8 @@ def plot_fault_matrix(rows: list[dict], path: Path) -> None:
             extra = [x for x in (r.get("watchdog"), r.get("killed") and "killed") if x]
             if extra:
                 text += " | " + ", ".join(extra)
-            if r.get("fell"):
-                text += " | FELL"
+            if not r["ok"] and not r.get("error"):
+                text += " | " + r["problems"][0]
             ax.text(j + 0.48, i + 0.45, text, ha="center", va="center", fontsize=8)
     ax.set_xlim(0, len(speeds))
     ax.set_ylim(len(faults), 0)

@@ -97,15 +97,15 @@ class JointServoNode(ControllerNode):
         """Set the command for the tick ending at ``key`` (ns); False: wait for it."""
         if key in self.commands:
             self._use(key)
-            if self.holding:
-                self.holding = False
-                self.get_logger().info(f"joint commands again at {key / 1e9:.3f} s")
             return True
         if self.lockstep and not self.holding and not self.patience.expired(key):
             return False
         newest = max((k for k in self.commands if k <= key), default=None)
         if newest is not None:  # realtime (or lockstep without patience): the newest there is
-            self._use(newest)
+            # lockstep: a late command is used, but only one in time ends the hold
+            self._use(newest, resume=not self.lockstep)
+            if not self.lockstep:
+                return True
         if not self.holding and (self.lockstep or key - self.last_command_ns
                                  > self.command_timeout_ns):
             self.holding = True
@@ -115,9 +115,12 @@ class JointServoNode(ControllerNode):
                 " s): holding the last command")
         return True
 
-    def _use(self, key: int) -> None:
+    def _use(self, key: int, resume: bool = True) -> None:
         self.servo.set_command(self.commands.pop(key))
         self.last_command_ns = key
+        if self.holding and resume:
+            self.holding = False
+            self.get_logger().info(f"joint commands again at {key / 1e9:.3f} s")
         for old in [k for k in self.commands if k < key]:
             del self.commands[old]
 

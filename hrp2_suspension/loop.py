@@ -155,7 +155,8 @@ class ClosedLoop:
                 plant.apply_events(sensors, self._on_event)
             bag = self.bag
             if bag is not None:
-                bag.step(self.hw.time, sensors, tau if i else None)
+                bag.step(self.hw.time, sensors, tau if i else None,
+                         plant.sensor_faults.dropped)
             if i % self.substeps == 0:
                 self.control_tick(sensors)
                 truth = plant.record(sensors)

@@ -55,12 +55,14 @@ class RunBag:
             log_ns = to_ns(t)
         self.writer.write(topic, log_ns, self.encoder.encode(msgtype, msg))
 
-    def step(self, t: float, sensors: SensorReading, effort: np.ndarray | None) -> None:
-        """The bridge's 1 kHz output at sim time t."""
+    def step(self, t: float, sensors: SensorReading, effort: np.ndarray | None,
+             dropped: frozenset[str] | set[str] = frozenset()) -> None:
+        """The bridge's 1 kHz output at sim time t (``dropped``: streams that sent nothing)."""
         self.write(topics.CLOCK, t, Clock(clock=stamp(t)))
         self.write(topics.JOINT_STATES, t,
                    joint_state_msg(t, sensors.joint_pos, sensors.joint_vel, effort))
-        self.write(topics.IMU, t, imu_msg(t, sensors.gyro, sensors.accel))
+        if "imu" not in dropped:
+            self.write(topics.IMU, t, imu_msg(t, sensors.gyro, sensors.accel))
         for side in SIDES:
             self.write(topics.WRENCH[side], t, wrench_msg(t, side, sensors.wrenches[side]))
 

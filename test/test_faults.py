@@ -286,3 +286,15 @@ def test_fault_matrix_picture(tmp_path) -> None:
     red = (img[..., 0] > 0.9) & (img[..., 1] < 0.7) & (img[..., 2] < 0.7)
     green = (img[..., 1] > 0.8) & (img[..., 0] < 0.7)
     assert red.sum() > 1000 and green.sum() > 3 * red.sum()  # one failed row of five
+
+
+def test_a_dropped_imu_is_missing_from_the_bag_too(tmp_path) -> None:
+    from hrp2_suspension.bag import BagReader
+
+    spec = RunSpec(duration=6.0, options=ScenarioOptions(fault="imu_dropout", fault_at=5.0))
+    ClosedLoop(spec, bag=tmp_path / "d.mcap").run()
+    with BagReader(tmp_path / "d.mcap") as reader:
+        counts: dict[str, int] = {}
+        for topic, _, _, _ in reader.messages(["imu/data_raw", "joint_states"]):
+            counts[topic] = counts.get(topic, 0) + 1
+    assert counts == {"/joint_states": 6000, "/imu/data_raw": 5000}

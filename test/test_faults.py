@@ -73,7 +73,8 @@ def test_fault_spec_checks_its_values() -> None:
 
 
 @pytest.mark.parametrize("kind", ["imu_freeze", "imu_dropout", "imu_nan", "imu_inf",
-                                  "joint_nan", "wrench_nan", "ft_dead"])
+                                  "joint_nan", "joint_inf", "wrench_nan", "wrench_inf",
+                                  "ft_dead"])
 def test_sensor_faults_alter_only_their_stream_and_only_while_active(walking_refs, kind) -> None:
     rng = np.random.default_rng(1)
     faults = SensorFaults(FaultSpec(kind, 1.0, 0.05))
@@ -92,8 +93,10 @@ def test_sensor_faults_alter_only_their_stream_and_only_while_active(walking_ref
     assert np.array_equal(bad.joint_pos, clean.joint_pos, equal_nan=True) == (kind != "joint_nan")
     if kind == "joint_nan":
         assert np.isnan(bad.joint_pos).sum() == 1
+    assert np.isinf(bad.joint_vel).sum() == (kind == "joint_inf")
     right_changed = not np.array_equal(bad.wrenches["right"].force, clean.wrenches["right"].force)
-    assert right_changed == (kind in ("wrench_nan", "ft_dead"))
+    assert right_changed == (kind in ("wrench_nan", "wrench_inf", "ft_dead"))
+    assert faults.clean is clean  # what the sensors really measured, for the scoring
     np.testing.assert_array_equal(bad.wrenches["left"].force, clean.wrenches["left"].force)
     after = reading(refs[220], rng)  # t = 1.095 s: over (0.05 s)
     assert faults.apply(after) is after
@@ -229,6 +232,7 @@ def test_malformed_sensor_messages_are_a_sensor_error(robot, walking_refs) -> No
 # ---------------------------------------------------------------------------- closed loop
 @pytest.mark.parametrize(("kind", "speed", "source"), [
     ("imu_nan", 1.35, "sensor"), ("joint_nan", 2.8, "sensor"), ("ft_dead", 2.8, "sensor"),
+    ("wrench_inf", 2.8, "sensor"), ("joint_inf", 1.35, "sensor"),
     ("imu_dropout", 1.35, "sensor"), ("ref_drop", 2.8, "reference"),
 ])
 def test_one_process_faults_stop_within_one_step_without_falling(kind, speed, source) -> None:

@@ -8,6 +8,7 @@ latest reference it handled, and its own sensor monitor.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -25,7 +26,7 @@ def sensor_streams(sensors: SensorReading) -> dict[str, tuple[float, np.ndarray]
     w = sensors.wrenches
     return {
         "imu": (sensors.t, np.concatenate([sensors.gyro, sensors.accel])),
-        "joint_states": (sensors.t, sensors.joint_pos),
+        "joint_states": (sensors.t, np.concatenate([sensors.joint_pos, sensors.joint_vel])),
         "foot/right/wrench": (sensors.t, np.concatenate([w["right"].force, w["right"].torque])),
         "foot/left/wrench": (sensors.t, np.concatenate([w["left"].force, w["left"].torque])),
     }
@@ -106,7 +107,9 @@ class MotionSuspensionUnit:
         if rejected_inputs > 0:
             fault = True
             self.monitor.reason = f"{rejected_inputs} malformed sensor messages"
+        # a non-finite force is the sensor source's, not an impact (nor a slip)
         forces = {side: float(sensors.wrenches[side].force[2]) for side in SIDES}
+        forces = {side: f if math.isfinite(f) else 0.0 for side, f in forces.items()}
         # the body's yaw from the gyro: it swings a few degrees a step at 2.8 km/h, which would
         # turn the sole-to-sole vector as much as a slip does
         slip = self.slip.update(sensors.joint_pos, self.kalman.angle, self.kalman.yaw, forces)

@@ -25,7 +25,9 @@ FAULTS: dict[str, tuple[str, float | None, str | None]] = {
     "imu_nan": ("NaN in the IMU's gyro and accelerometer", 0.1, "sensor"),
     "imu_inf": ("+Inf in the IMU's accelerometer", 0.1, "sensor"),
     "joint_nan": ("NaN in one joint's encoder reading (RLEG_KNEE)", 0.1, "sensor"),
-    "wrench_nan": ("NaN in the right foot's F/T sensor", 0.1, "sensor"),
+    "joint_inf": ("+Inf in one joint's encoder velocity (RLEG_KNEE)", 0.1, "sensor"),
+    "wrench_nan": ("NaN in the right foot's F/T force", 0.1, "sensor"),
+    "wrench_inf": ("+Inf in the right foot's vertical F/T force", 0.1, "sensor"),
     "ft_dead": ("the right foot's F/T sensor reads exactly zero", None, "sensor"),
     "ref_drop": ("the pattern generator's references are lost", 0.05, "reference"),
     "ref_delay": ("the pattern generator's references arrive --fault-delay s late", None,
@@ -35,8 +37,8 @@ FAULTS: dict[str, tuple[str, float | None, str | None]] = {
     "kill_stabilizer": ("SIGKILL of stabilizer", None, None),
     "kill_joint_servo": ("SIGKILL of joint_servo", None, "servo"),
 }
-SENSOR_FAULTS = ("imu_freeze", "imu_dropout", "imu_nan", "imu_inf", "joint_nan", "wrench_nan",
-                 "ft_dead")
+SENSOR_FAULTS = ("imu_freeze", "imu_dropout", "imu_nan", "imu_inf", "joint_nan", "joint_inf",
+                 "wrench_nan", "wrench_inf", "ft_dead")
 REFERENCE_FAULTS = ("ref_drop", "ref_delay")
 KILL_FAULTS = tuple(k for k in FAULTS if k.startswith("kill_"))
 FAULTY_JOINT = 3  # RLEG_KNEE in JOINT_NAMES
@@ -96,16 +98,18 @@ class SensorFaults:
         self._last_imu: tuple[np.ndarray, np.ndarray, float] | None = None
         self.dropped: set[str] = set()
         self.injected = 0  # readings altered
+        self.clean: SensorReading | None = None  # the last reading as the sensors measured it
 
     def apply(self, reading: SensorReading) -> SensorReading:
         f = self.fault
         self.dropped = set()
+        self.clean = reading
         if f is None or not f.active(reading.t):
             self._last_imu = (reading.gyro.copy(), reading.accel.copy(), reading.t)
             return reading
         self.injected += 1
         gyro, accel = reading.gyro.copy(), reading.accel.copy()
-        pos = reading.joint_pos.copy()
+        pos, vel = reading.joint_pos.copy(), reading.joint_vel.copy()
         wrenches = dict(reading.wrenches)
         kind = f.kind
         if kind in ("imu_freeze", "imu_dropout") and self._last_imu is not None:
@@ -118,12 +122,18 @@ class SensorFaults:
             accel[2] = np.inf
         elif kind == "joint_nan":
             pos[FAULTY_JOINT] = np.nan
+        elif kind == "joint_inf":
+            vel[FAULTY_JOINT] = np.inf
         elif kind == "wrench_nan":
             w = wrenches["right"]
             wrenches["right"] = FootWrench(np.full(3, np.nan), w.torque.copy())
+        elif kind == "wrench_inf":
+            w = wrenches["right"]
+            wrenches["right"] = FootWrench(np.array([w.force[0], w.force[1], np.inf]),
+                                           w.torque.copy())
         elif kind == "ft_dead":
             wrenches["right"] = FootWrench(np.zeros(3), np.zeros(3))
         if kind not in ("imu_freeze", "imu_dropout"):
             self._last_imu = (gyro.copy(), accel.copy(), reading.t)
-        return SensorReading(t=reading.t, joint_pos=pos, joint_vel=reading.joint_vel.copy(),
+        return SensorReading(t=reading.t, joint_pos=pos, joint_vel=vel,
                              gyro=gyro, accel=accel, wrenches=wrenches)

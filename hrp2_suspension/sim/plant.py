@@ -321,9 +321,12 @@ class Plant:
         )
 
     def record(self, sensors: SensorReading) -> GroundTruth:
-        """Score this control tick; returns the ground truth it used."""
+        """Score this control tick; returns the ground truth it used. The measured ZMP is
+        scored from what the F/T sensors really measured, before an injected fault."""
         truth = self.ground_truth()
-        self.recorder.add(truth, sensors)
+        clean = self.sensor_faults.clean
+        self.recorder.add(truth, clean if clean is not None and clean.t == sensors.t
+                          else sensors)
         return truth
 
     @property

@@ -4,6 +4,8 @@ the robot did, checked against what must be true:
 * it did not fall, and no step applied zero torque to every joint while it stood;
 * a fault the judge can see was suspended by the expected source, at most one step after the
   judgement;
+* a killed stabilizer or motion_suspension left the servo holding its last command, a killed
+  servo switched the bridge to its damped hold;
 * after a killed node every surviving node exited 0 (:func:`~hrp2_suspension.graph.run_graph`
   raises otherwise; the row then records the error and fails).
 """
@@ -44,7 +46,24 @@ def check_row(row: dict) -> list[str]:
             problems.append(f"suspended by {row['trigger']}, expected {want}")
         if row["steps_after_judge"] is not None and row["steps_after_judge"] > 1:
             problems.append(f"{row['steps_after_judge']} steps after the judgement")
+    kind = row["fault"]
+    if kind in ("kill_motion_suspension", "kill_stabilizer") and not row.get("servo_held"):
+        problems.append("joint_servo did not hold its last command")
+    if kind == "kill_joint_servo" and row.get("watchdog") != "damped_hold":
+        problems.append("the bridge did not switch to its damped hold")
     return problems
+
+
+def servo_held(result: dict) -> bool | None:
+    """Whether the graph's joint_servo logged holding its last command (None: no graph)."""
+    log_dir = result.get("graph_log_dir")
+    if not log_dir:
+        return None
+    try:
+        text = (Path(log_dir) / "joint_servo.log").read_text(errors="replace")
+    except OSError:
+        return None
+    return "holding the last command" in text
 
 
 def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: float,
@@ -61,7 +80,8 @@ def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: flo
         "state": r.get("state"), "killed": r.get("killed"),
         "watchdog": (r.get("watchdog") or {}).get("action"),
         "zero_torque_steps": r.get("zero_torque_steps", 0),
-        "exit_codes": r.get("exit_codes"), "wall_s": round(wall, 1), "error": error,
+        "exit_codes": r.get("exit_codes"), "servo_held": servo_held(r),
+        "wall_s": round(wall, 1), "error": error,
     }
     if row["t_judge"] is not None and row["fault_at_s"] is not None:
         row["judge_delay_s"] = round(row["t_judge"] - row["fault_at_s"], 4)
@@ -126,10 +146,11 @@ def _cell(value: object) -> str:
 def markdown(rows: list[dict]) -> str:
     """The matrix as a Markdown table (the README's)."""
     head = ("fault", "km/h", "wiring", "expected", "suspended", "source", "judged after fault, s",
-            "steps after judge", "fell", "watchdog / killed", "holds")
+            "steps after judge", "fell", "killed / watchdogs", "holds")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        extra = " / ".join(v for v in (r["watchdog"], r["killed"] and f"killed {r['killed']}")
+        extra = " / ".join(v for v in (r["killed"] and f"killed {r['killed']}", r["watchdog"],
+                                       r.get("servo_held") and "servo held last command")
                            if v) or "-"
         lines.append("| " + " | ".join(_cell(v) for v in (
             r["fault"], r["speed_kmh"], r["wiring"], r["expected_source"], r["suspended"],

@@ -581,7 +581,8 @@ def plot_fault_matrix(rows: list[dict], path: Path) -> None:
                                             else "") + f", {r['steps_after_judge']} steps")
             else:
                 text = "not suspended"
-            extra = [x for x in (r.get("watchdog"), r.get("killed") and "killed") if x]
+            extra = [x for x in (r.get("watchdog"), r.get("servo_held") and "servo held",
+                                 r.get("killed") and "killed") if x]
             if extra:
                 text += " | " + ", ".join(extra)
             if not r["ok"] and not r.get("error"):

@@ -246,7 +246,7 @@ def test_one_process_faults_stop_within_one_step_without_falling(kind, speed, so
 
 
 # ---------------------------------------------------------------------------- the matrix
-def test_fault_matrix_rows_are_checked() -> None:
+def test_fault_matrix_rows_are_checked(tmp_path) -> None:
     good = {"suspended": True, "trigger": "sensor", "t_judge": 5.31, "t_start": 5.52,
             "steps_after_judge": 0, "fell": False, "state": "stopped", "killed": None,
             "watchdog": None, "zero_torque_steps": 0, "exit_codes": None, "fault_at_s": 5.3}
@@ -262,7 +262,16 @@ def test_fault_matrix_rows_are_checked() -> None:
     # a fault the judge cannot see only has to keep the robot up
     blind = outcome("kill_motion_suspension", 1.35, "graph",
                     {**good, "suspended": False, "trigger": None}, 20.0)
-    assert blind["ok"]
+    assert not blind["ok"] and blind["problems"] == ["joint_servo did not hold its last command"]
+    log_dir = tmp_path / "graph"
+    log_dir.mkdir()
+    (log_dir / "joint_servo.log").write_text("[ERROR] ...: holding the last command\n")
+    held = outcome("kill_motion_suspension", 1.35, "graph",
+                   {**good, "suspended": False, "trigger": None,
+                    "graph_log_dir": str(log_dir)}, 20.0)
+    assert held["ok"] and held["servo_held"] is True
+    no_hold = outcome("kill_joint_servo", 2.8, "graph", {**good, "trigger": "impact"}, 20.0)
+    assert no_hold["problems"] == ["the bridge did not switch to its damped hold"]
     failed = outcome("kill_stabilizer", 2.8, "graph", None, 3.0, "GraphError: node x died\nlog")
     assert check_row(failed) == ["run failed: GraphError: node x died"]
     table = markdown([row, failed])

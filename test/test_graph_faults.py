@@ -60,8 +60,9 @@ def test_killed_joint_servo_bridge_switches_to_a_damped_hold_and_reports_it() ->
     watchdog = result["watchdog"]
     assert watchdog["action"] == "damped_hold"
     assert FAULT_AT <= watchdog["t"] <= FAULT_AT + 0.1
-    # the judge sees the silent servo (no servo/error) and suspends
-    assert result["suspended"] is True and result["trigger"] == "servo"
+    # the judge sees the silent servo (no servo/error: a servo error) and suspends, although
+    # nothing carries its stop out (at 2.8 km/h the hold's landing impact can come first)
+    assert result["suspended"] is True and result["trigger"] in ("servo", "impact")
     assert result["sim_time_s"] == pytest.approx(7.5, abs=0.01)  # ran to the end
 
 

@@ -33,9 +33,11 @@ FAULTS: dict[str, tuple[str, float | None, str | None]] = {
     "ref_delay": ("the pattern generator's references arrive --fault-delay s late", None,
                   "reference"),
     "kill_pattern_generator": ("SIGKILL of pattern_generator", None, "reference"),
+    # no judge can stop the robot without its stabilizer or servo: the watchdogs downstream
+    # must act (the servo holds its last command; the bridge's damped hold)
     "kill_motion_suspension": ("SIGKILL of motion_suspension", None, None),
     "kill_stabilizer": ("SIGKILL of stabilizer", None, None),
-    "kill_joint_servo": ("SIGKILL of joint_servo", None, "servo"),
+    "kill_joint_servo": ("SIGKILL of joint_servo", None, None),
 }
 SENSOR_FAULTS = ("imu_freeze", "imu_dropout", "imu_nan", "imu_inf", "joint_nan", "joint_inf",
                  "wrench_nan", "wrench_inf", "ft_dead")

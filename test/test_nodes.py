@@ -832,3 +832,38 @@ def test_sros2_policy_is_the_graph_contract(fuzz_nodes) -> None:
         assert served - own == absolute(io.reply), name
     assert NODE_IO[OPERATOR].request == (topics.SUSPEND_SERVICE,)
     assert NODE_IO[OPERATOR].publish == NODE_IO[OPERATOR].subscribe == ()
+
+
+def test_a_missing_stream_does_not_make_the_others_look_stale(ros) -> None:
+    """Lockstep, IMU gone: the tick's reading carries the IMU's last sample (stale to the
+    monitors) but the time of the tick, so the foot sensors that did send are not stale."""
+    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+
+    node = ros.add(StabilizerNode(context=ros.ctx))
+    cache = node.sensors
+    rng = np.random.default_rng(0)
+    for k in range(8):
+        t = k * 0.005
+        cache._joints(convert.joint_state_msg(t, rng.normal(size=12), rng.normal(size=12)))
+        if k < 2:  # the IMU stops after 5 ms
+            cache._imu(convert.imu_msg(t, rng.normal(size=3), rng.normal(size=3) + 9.8))
+        for side in SIDES:
+            cache._wrench(side, convert.wrench_msg(t, side, FootWrench(
+                rng.normal(size=3) + [0, 0, 280], rng.normal(size=3))))
+    ns = 2 * 5_000_000
+    assert cache.reached(ns) and not cache.complete_at(ns)
+    assert cache.missing_at(ns) == ["imu"]
+    assert cache.give_up_at(ns) == ["imu"] and cache.complete_at(7 * 5_000_000)
+    from hrp2_suspension.core.units import sensor_streams
+
+    monitor = node.unit.monitor
+    for k in range(1, 8):  # the stabilizer's monitor, tick by tick
+        reading = cache.reading_at(k * 5_000_000)
+        assert reading.t == pytest.approx(k * 0.005)
+        streams = sensor_streams(reading)
+        monitor.check({name: v for name, v in streams.items() if name != "joint_states"})
+        assert not any(name.startswith("foot/") for name in monitor.faults), (k, monitor.faults)
+    np.testing.assert_array_equal(reading.gyro, cache.history["imu"][5_000_000][0])
+    assert "imu" in monitor.faults  # the IMU, and only it, is stale
+    ns = 7 * 5_000_000
+    assert not cache.reached(ns + 5_000_000)  # nothing is there yet: nothing to give up on

@@ -218,15 +218,20 @@ class SensorCache:
         return all(v >= 0 for v in self.latest_ns.values())
 
     def reading_at(self, ns: int | None = None) -> SensorReading:
-        """The samples stamped ``ns`` (default: the latest of each stream)."""
+        """The samples stamped ``ns`` (default: the latest of each stream), timed ``ns`` (the
+        latest joint states'). A stream without a sample at ns gives its latest one before:
+        the same values again, which the monitors see as stale, while the streams that did
+        send are not made to look old."""
         h = self.history
         if ns is None:
             pick = dict(self.latest_ns)
-        else:  # a stream without a sample at ns gives its latest one before
+            t_ns = pick["joints"]
+        else:
             pick = {k: ns if ns in v else max(s for s in v if s <= ns) for k, v in h.items()}
+            t_ns = ns
         pos, vel = h["joints"][pick["joints"]]
         gyro, accel = h["imu"][pick["imu"]]
-        return SensorReading(t=pick["imu"] / 1e9, joint_pos=pos, joint_vel=vel, gyro=gyro,
+        return SensorReading(t=t_ns / 1e9, joint_pos=pos, joint_vel=vel, gyro=gyro,
                              accel=accel,
                              wrenches={s: h[s][pick[s]] for s in SIDES})
 

@@ -165,40 +165,69 @@ def test_stabilizer_command_stays_finite_whatever_the_sensors(robot, walking_ref
         assert "foot/right/wrench" in unit.monitor.faults
 
 
-def test_missing_references_raise_the_reference_source_and_stop_at_once(robot,
-                                                                        walking_refs) -> None:
-    """A lost pattern generator in single support: the judge's reference source latches after
-    reference_count_max ticks and the stop starts at once (no Aflag will come); the lifted foot
-    lands during T_e, and the body comes to rest."""
+def _lose_pattern_in_single_support(robot, refs, history: int):
+    """Feed ``history`` ticks of the pattern up to the middle of a single support, then 1 s of
+    ticks without references; returns (unit, last reference, outputs, state)."""
     unit = suspension_unit(robot)
     rng = np.random.default_rng(3)
-    refs = walking_refs
-    # the middle of a single support (swing foot highest)
     start = next(i for i in range(1000, len(refs)) if refs[i].support is not None
                  and abs(refs[i].soles["left"][2] - refs[i].soles["right"][2]) > 0.03)
-    for ref in refs[start - 200:start]:
+    for ref in refs[start - history:start]:
         out, state = unit.tick(ref, reading(ref, rng), 0.0, False)
     assert state.trigger is None and not state.jflag
     last = refs[start - 1]
+    outs = []
+    for k in range(1, 200):
+        out, state = unit.tick(None, reading(last, rng), 0.0, False, t=last.t + k * DT)
+        outs.append(out)
+    return unit, last, outs, state
+
+
+def test_a_lost_pattern_in_single_support_finishes_the_step_then_stops(robot,
+                                                                      walking_refs) -> None:
+    """The judge's reference source latches after reference_count_max ticks and the stop starts
+    at once (no Aflag will come); the step in progress is finished (the swing foot lands ahead,
+    as far as it lifted behind), then the body decelerates in double support (eqs 10-11)."""
+    unit, last, outs, state = _lose_pattern_in_single_support(robot, walking_refs, 400)
     support = last.support
     lifted = "left" if support == "right" else "right"
-    outs = []
-    for k in range(1, 200):  # 1 s without references
-        t = last.t + k * DT
-        fake = refs[start - 1]  # the sensors see the robot where it was
-        out, state = unit.tick(None, reading(fake, rng), 0.0, False, t=t)
-        outs.append(out)
     assert state.trigger == Source.REFERENCE
     cmax = JudgeConfig().reference_count_max
     assert state.t_judge == pytest.approx(last.t + cmax * DT)
     assert state.t_s == state.t_judge  # no waiting for Aflag
     assert unit.references_missed == 199
     assert unit.system.state == SuspensionState.STOPPED
-    # the lifted foot comes down to the support foot's height and stays where it was in x-y
+    m = unit.system.memorised
+    c = m.completion
+    assert c is not None and 0.05 <= c.duration <= 0.4
+    stance = last.soles[support]
+    assert c.target[0] > stance[0] + 0.1  # ahead of the support foot
+    assert c.target[2] == pytest.approx(stance[2])
+    # the ZMP brakes: ahead of the pattern's, inside the support sole
+    assert last.zmp[0] < c.zmp[0] < stance[0] + robot.geometry.sole_half_length
+    landing = next(o for o in outs if o.support is None)
+    np.testing.assert_allclose(landing.soles[lifted], c.target, atol=1e-9)
+    np.testing.assert_allclose(outs[-1].soles[lifted], c.target, atol=1e-9)
+    z = np.array([o.soles[lifted][2] for o in outs])
+    assert z.max() > last.soles[lifted][2]  # lifted clear on the way
+    assert outs[-1].phase == Phase.DOUBLE and np.allclose(outs[-1].body_vel, 0.0)
+    eq13 = unit.system.eq13
+    assert eq13 is not None and eq13.lhs <= eq13.rhs  # evaluated for the landing's support
+
+
+def test_a_lost_pattern_before_any_step_lands_the_foot_where_it_is(robot,
+                                                                   walking_refs) -> None:
+    """With no complete single support seen (nothing to finish the step from), the lifted
+    foot comes straight down over T_e while the body decelerates."""
+    unit, last, outs, state = _lose_pattern_in_single_support(robot, walking_refs, 20)
+    support = last.support
+    lifted = "left" if support == "right" else "right"
+    assert state.trigger == Source.REFERENCE and unit.system.memorised.completion is None
     z = np.array([o.soles[lifted][2] for o in outs])
     assert z[0] > last.soles[support][2] + 0.03
     assert z[-1] == pytest.approx(last.soles[support][2], abs=1e-9)
     assert np.all(np.diff(z) <= 1e-12)
+    cmax = JudgeConfig().reference_count_max
     xy = np.array([o.soles[lifted][:2] for o in outs[cmax:]])
     np.testing.assert_allclose(xy, np.tile(xy[0], (len(xy), 1)), atol=1e-12)
     assert outs[cmax + 5].support == support and outs[-1].phase == Phase.DOUBLE

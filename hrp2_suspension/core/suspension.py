@@ -10,8 +10,11 @@ The stop is one :class:`StopStrategy`; another (e.g. capture-point based) can be
 same interface.
 
 Beyond the paper: when the Pattern Generator is lost (judge source ``reference``) the stop may
-start in single support. The lifted foot is then lowered, at its memorised x-y, to the support
-foot's height over T_e with a smooth (zero end-speed) profile while the body decelerates.
+start in single support. With a :class:`StepCompletion` the step in progress is finished first:
+the CoM follows the linear inverted pendulum about the support foot's ZMP while the swing foot
+lands where the step was going, and the linear deceleration (eqs 10-11) then starts in the
+double support that follows. Without one (no step seen yet) the lifted foot is lowered where it
+is over T_e with a smooth (zero end-speed) profile while the body decelerates.
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ from .types import References
 
 STRATEGIES = ("linear_deceleration",)
 LIFTED = 1e-3  # m: a memorised sole this much above the other is in the air and must land
+SWING_CLEARANCE = 0.03  # m, extra height of a foot finishing a step (0 at both ends)
+STEP_REACH = 0.2  # m, how far ahead of (or behind) the body a finishing step may land
 
 
 @dataclass(frozen=True)
@@ -72,6 +77,17 @@ class Eq13:
 
 
 @dataclass(frozen=True)
+class StepCompletion:
+    """Finish the step in progress: the swing foot reaches ``target`` (sole position, m)
+    ``duration`` s after t_s; until then the CoM is a linear inverted pendulum about ``zmp``
+    (x, y, m), the support foot's ZMP reference."""
+
+    duration: float
+    target: np.ndarray
+    zmp: np.ndarray
+
+
+@dataclass(frozen=True)
 class Memorised:
     """The references memorised at t_s (§4.3): p_Rfs, p_Lfs, p_bs, dp_bs/dt, phi_s."""
 
@@ -82,6 +98,7 @@ class Memorised:
     body_vel: np.ndarray
     body_rpy: np.ndarray
     com_offset: np.ndarray  # CoM - body at t_s (the CoM moves with the body)
+    completion: StepCompletion | None = None  # single support at t_s: finish the step first
 
     @property
     def support(self) -> str | None:
@@ -131,30 +148,63 @@ class LinearDecelerationStop:
         self.z_c = z_c
         self.alpha = alpha
         self.memorised: Memorised | None = None
+        self.t_c = math.sqrt(z_c / GRAVITY)  # time constant of the inverted pendulum, s
+        # where the deceleration of eqs 10-11 starts: (t, body position, body velocity)
+        self._decel: tuple[float, np.ndarray, np.ndarray] | None = None
 
     def start(self, memorised: Memorised) -> Eq13:
-        self.memorised = memorised
-        return eq13(memorised, self.t_e, self.z_c, self.alpha)
+        self.memorised = m = memorised
+        c = m.completion
+        if c is None:
+            self._decel = (m.t_s, m.body_pos.copy(), m.body_vel.copy())
+            return eq13(m, self.t_e, self.z_c, self.alpha)
+        # the deceleration starts at the landing, from the pendulum's state there; eq 13 is
+        # evaluated for that double support. The foot lands within reach of the body there.
+        pos, vel, _ = self._pendulum(c.duration)
+        target = c.target.copy()
+        target[0] = float(np.clip(target[0], pos[0] - STEP_REACH, pos[0] + STEP_REACH))
+        self.memorised = m = replace(m, completion=replace(c, target=target))
+        self._decel = (m.t_s + c.duration, pos, vel)
+        soles, _ = self.soles(m.t_s + c.duration)
+        return eq13(replace(m, soles=soles, body_vel=vel), self.t_e, self.z_c, self.alpha)
+
+    def _pendulum(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Body (position, velocity, acceleration) tau s after t_s while the CoM swings about
+        the completion's ZMP: c = p + (c0 - p) cosh(tau/T_c) + T_c v0 sinh(tau/T_c)."""
+        m = self.memorised
+        c = m.completion
+        p = np.array([c.zmp[0], c.zmp[1], 0.0])
+        com0 = m.body_pos + m.com_offset
+        ch, sh = math.cosh(tau / self.t_c), math.sinh(tau / self.t_c)
+        d = com0 - p
+        com = p + d * ch + self.t_c * m.body_vel * sh
+        vel = d / self.t_c * sh + m.body_vel * ch
+        acc = (com - p) / self.t_c**2
+        com[2], vel[2], acc[2] = com0[2], 0.0, 0.0  # the body height is held
+        return com - m.com_offset, vel, acc
 
     def body(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(p_b^mod, dp_b^mod/dt, d2p_b^mod/dt2) at time t >= t_s (eqs 10-11)."""
+        """(p_b^mod, dp_b^mod/dt, d2p_b^mod/dt2) at time t >= t_s (eqs 10-11; before them the
+        step's completion, when there is one)."""
         m = self.memorised
-        assert m is not None, "start() first"
-        tau = t - m.t_s
-        v_s = m.body_vel
+        assert m is not None and self._decel is not None, "start() first"
+        t_d, p_d, v_s = self._decel
+        if t < t_d:
+            return self._pendulum(t - m.t_s)
+        tau = t - t_d
         if tau < self.t_e:
             vel = (self.t_e - tau) / self.t_e * v_s  # eq 10
-            pos = (tau - tau * tau / 2.0 / self.t_e) * v_s + m.body_pos  # eq 11
+            pos = (tau - tau * tau / 2.0 / self.t_e) * v_s + p_d  # eq 11
             acc = -v_s / self.t_e
         else:
             vel = np.zeros(3)
-            pos = self.t_e / 2.0 * v_s + m.body_pos
+            pos = self.t_e / 2.0 * v_s + p_d
             acc = np.zeros(3)
         return pos, vel, acc
 
     def soles(self, t: float) -> tuple[dict[str, np.ndarray], str | None]:
-        """Sole positions at t (held; a lifted one lands over T_e) and the support foot while
-        one is still in the air."""
+        """Sole positions at t (held; a lifted one lands: at the completion's target over its
+        duration, else where it is over T_e) and the support foot while one is in the air."""
         m = self.memorised
         assert m is not None, "start() first"
         soles = {s: m.soles[s].copy() for s in SIDES}
@@ -162,9 +212,17 @@ class LinearDecelerationStop:
         if support is None:
             return soles, None
         lifted = "left" if support == "right" else "right"
-        u = min(max((t - m.t_s) / self.t_e, 0.0), 1.0)
-        drop = float(m.soles[lifted][2] - m.soles[support][2])
-        soles[lifted][2] -= drop * u * u * (3.0 - 2.0 * u)  # smoothstep: lands at rest
+        c = m.completion
+        span = c.duration if c is not None else self.t_e
+        target = c.target if c is not None else np.array(
+            [m.soles[lifted][0], m.soles[lifted][1], m.soles[support][2]])
+        u = min(max((t - m.t_s) / span, 0.0), 1.0)
+        k = u * u * (3.0 - 2.0 * u)  # smoothstep: leaves and lands at rest
+        travel = target - m.soles[lifted]
+        soles[lifted] = m.soles[lifted] + k * travel
+        # a foot that still has a way to go is lifted clear of the floor on the way
+        reach = float(np.hypot(travel[0], travel[1]))
+        soles[lifted][2] += SWING_CLEARANCE * min(1.0, reach / 0.1) * 4.0 * u * (1.0 - u)
         return soles, (support if u < 1.0 else None)
 
     def references(self, t: float, template: References) -> References:
@@ -173,7 +231,9 @@ class LinearDecelerationStop:
         pos, vel, acc = self.body(t)
         sole_pos, support = self.soles(t)
         soles = {s: (sole_pos[s], rpy_to_matrix(m.sole_rpy[s])) for s in SIDES}
-        joints = self.robot.legs_ik(pos, rpy_to_matrix(m.body_rpy), soles)  # eq 12
+        # eq 12; a pose just out of reach is clamped to the stretched leg, never an exception
+        # in the middle of a stop
+        joints = self.robot.legs_ik(pos, rpy_to_matrix(m.body_rpy), soles, strict=False)
         com = pos + m.com_offset
         zmp = com[:2] - self.z_c / GRAVITY * acc[:2]  # cart-table ZMP of the modified motion
         return replace(
@@ -195,8 +255,7 @@ class LinearDecelerationStop:
         )
 
     def finished(self, t: float) -> bool:
-        m = self.memorised
-        return m is not None and t >= m.t_s + self.t_e
+        return self._decel is not None and t >= self._decel[0] + self.t_e
 
 
 class MotionSuspensionSystem:
@@ -209,6 +268,8 @@ class MotionSuspensionSystem:
         self.eq13: Eq13 | None = None
         self.memorised: Memorised | None = None
         self.last_output: References | None = None
+        # set by the caller while the pattern is lost in single support: how to finish the step
+        self.completion: StepCompletion | None = None
 
     @property
     def state(self) -> SuspensionState:
@@ -244,7 +305,11 @@ class MotionSuspensionSystem:
                     body_rpy=ref.body_rpy.copy(),
                     com_offset=np.array([ref.com[0], ref.com[1], 0.0]) - ref.body_pos * [1, 1, 0],
                 )
+                if self.completion is not None and self.memorised.support is not None:
+                    self.memorised = replace(self.memorised, completion=self.completion)
                 self.eq13 = self.strategy.start(self.memorised)
+                # the strategy may settle details (where a finishing step lands)
+                self.memorised = getattr(self.strategy, "memorised", None) or self.memorised
         else:
             # after t_s the judge keeps its latched flags; the pattern is not used any more
             state = self.judge.step(self.judged_reference(ref), inputs)

@@ -17,7 +17,12 @@ from .estimation import AttitudeKalmanFilter, KalmanConfig, SensorMonitor, SlipO
 from .judge import JudgeConfig, JudgeInputs, JudgeOfSuspension, JudgeState
 from .robot import SIDES, RobotModel
 from .stabilizer import Stabilizer, StabilizerConfig
-from .suspension import LinearDecelerationStop, MotionSuspensionSystem, SuspensionConfig
+from .suspension import (
+    LinearDecelerationStop,
+    MotionSuspensionSystem,
+    StepCompletion,
+    SuspensionConfig,
+)
 from .types import FootWrench, References, SensorReading
 
 
@@ -58,6 +63,13 @@ class MotionSuspensionUnit:
         self._body_acc = np.zeros(3)
         self.last_reference: References | None = None  # the pattern's latest
         self.references_missed = 0  # ticks run on a reused reference
+        # the pattern's steps as seen so far (to finish one if the pattern is lost)
+        self._support: str | None = None
+        self._ss_start: float | None = None  # when the current single support began, s
+        self._ss_duration: float | None = None  # how long the last one lasted, s
+        self._lift: np.ndarray | None = None  # where the swing foot lifted from
+        self._brake = 0.5 * robot.geometry.sole_half_length  # m ahead of the ZMP reference
+        self._t_c = math.sqrt(z_c / 9.81)  # s, the inverted pendulum's time constant
 
     def on_imu(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
         """One IMU sample; invalid ones are the monitor's business, not the filter's."""
@@ -67,6 +79,37 @@ class MotionSuspensionUnit:
     def request_stop(self) -> bool:
         """The operator terminal's request; True if it was new."""
         return self.system.request_stop()
+
+    def _follow_steps(self, ref: References) -> None:
+        """Remember when single supports begin and end and where the swing foot lifted."""
+        if ref.support == self._support:
+            return
+        if self._support is not None and self._ss_start is not None:
+            self._ss_duration = ref.t - self._ss_start
+        if ref.support is not None:
+            self._ss_start = ref.t
+            lifted = "left" if ref.support == "right" else "right"
+            self._lift = ref.soles[lifted].copy()
+        self._support = ref.support
+
+    def step_completion(self, ref: References) -> StepCompletion | None:
+        """How to finish the step of ``ref`` (a stand-in in single support) without a pattern:
+        the swing foot lands as far ahead of the support foot as it lifted behind it (a
+        straight walk), after what is left of a single support as long as the last one."""
+        support = ref.support
+        if (support is None or self._ss_duration is None or self._ss_start is None
+                or self._lift is None):
+            return None
+        left = self._ss_duration - (ref.t - self._ss_start)
+        stance = ref.soles[support]
+        target = np.array([2.0 * stance[0] - self._lift[0], self._lift[1], stance[2]])
+        # the ZMP moved towards the toe brakes the pendulum during the rest of the step (about
+        # the centre, it would land the foot with the body faster than eq 13 can stop it), but
+        # not beyond the capture point, or the body would swing back
+        capture = ref.com[0] + self._t_c * ref.com_vel[0]
+        zmp = ref.zmp.copy()
+        zmp[0] = max(zmp[0], min(zmp[0] + self._brake, capture - 0.01))
+        return StepCompletion(duration=max(left, 0.05), target=target, zmp=zmp)
 
     def standin_reference(self, t: float) -> References:
         """The pattern's last reference carried to ``t`` (s) at its body velocity: what a tick
@@ -101,8 +144,11 @@ class MotionSuspensionUnit:
                 raise ValueError("a tick without a reference needs its time t")
             ref = self.standin_reference(t)
             self.references_missed += 1
+            self.system.completion = self.step_completion(ref)
         else:
             self.last_reference = ref
+            self._follow_steps(ref)
+            self.system.completion = None
         fault = self.monitor.check(sensor_streams(sensors))
         if rejected_inputs > 0:
             fault = True

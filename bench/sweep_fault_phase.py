@@ -1,0 +1,68 @@
+"""Every sensor and reference fault at instants spread over one gait cycle (one process,
+2 workers): what the fault matrix's single fault time cannot show.
+
+Run: ``.venv/bin/python bench/sweep_fault_phase.py [--speeds 1.35 2.8] [--json PATH]``. Prints,
+per fault and speed, how many of the runs held (no fall, suspended by the expected source, at
+most one step after the judgement) and the fault times that did not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+from pathlib import Path
+
+from hrp2_suspension.core.gait import default_gait
+from hrp2_suspension.fault_matrix import outcome
+from hrp2_suspension.loop import ClosedLoop, RunSpec
+from hrp2_suspension.sim.faults import REFERENCE_FAULTS, SENSOR_FAULTS
+from hrp2_suspension.sim.scenarios import ScenarioOptions
+
+INSTANTS = 8  # fault times per gait cycle (two steps)
+
+
+def run_one(job: tuple[str, float, float]) -> dict:
+    kind, speed, t = job
+    spec = RunSpec(speed_kmh=speed, duration=t + 3.0,
+                   options=ScenarioOptions(fault=kind, fault_at=t))
+    try:
+        result = ClosedLoop(spec).run()
+    except Exception as exc:  # a crash is a failed row, reported, not the end of the sweep
+        row = outcome(kind, speed, "in-process", None, 0.0, f"{type(exc).__name__}: {exc}")
+        row["fault_at_s"] = t
+        return row
+    result.update(killed=None, watchdog=None, exit_codes=None, fault_at_s=t)
+    row = outcome(kind, speed, "in-process", result, 0.0)
+    row["fault_at_s"] = t
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--speeds", type=float, nargs="+", default=[1.35, 2.8])
+    parser.add_argument("--json", default="out/fault_phase.json")
+    args = parser.parse_args()
+    jobs = []
+    for speed in args.speeds:
+        period, _ = default_gait(speed)
+        cycle = 2.0 * period
+        times = [round(5.3 + cycle * k / INSTANTS, 3) for k in range(INSTANTS)]
+        jobs += [(kind, speed, t) for kind in SENSOR_FAULTS + REFERENCE_FAULTS for t in times]
+    with mp.Pool(2) as pool:
+        rows = pool.map(run_one, jobs)
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+    print("| fault | km/h | runs held | fault times that failed (why) |")
+    print("|---|---|---|---|")
+    for speed in args.speeds:
+        for kind in SENSOR_FAULTS + REFERENCE_FAULTS:
+            mine = [r for r in rows if r["fault"] == kind and r["speed_kmh"] == speed]
+            bad = [f"{r['fault_at_s']:.3f} ({'; '.join(r['problems'])})" for r in mine
+                   if not r["ok"]]
+            print(f"| {kind} | {speed:g} | {len(mine) - len(bad)} / {len(mine)} | "
+                  f"{', '.join(bad) or '-'} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -15,7 +15,7 @@ import numpy as np
 
 from .estimation import AttitudeKalmanFilter, KalmanConfig, SensorMonitor, SlipObserver
 from .judge import JudgeConfig, JudgeInputs, JudgeOfSuspension, JudgeState
-from .robot import SIDES, RobotModel
+from .robot import GRAVITY, SIDES, RobotModel
 from .stabilizer import Stabilizer, StabilizerConfig
 from .suspension import (
     LinearDecelerationStop,
@@ -69,7 +69,7 @@ class MotionSuspensionUnit:
         self._ss_duration: float | None = None  # how long the last one lasted, s
         self._lift: np.ndarray | None = None  # where the swing foot lifted from
         self._brake = 0.5 * robot.geometry.sole_half_length  # m ahead of the ZMP reference
-        self._t_c = math.sqrt(z_c / 9.81)  # s, the inverted pendulum's time constant
+        self._t_c = math.sqrt(z_c / GRAVITY)  # s, the inverted pendulum's time constant
 
     def on_imu(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
         """One IMU sample; invalid ones are the monitor's business, not the filter's."""
@@ -191,7 +191,7 @@ class StabilizerUnit:
         self.stabilizer = Stabilizer(robot, config)
         self._body_acc = np.zeros(3)
         self._last_joints: np.ndarray | None = None
-        self._weight = robot.mass * 9.81  # N, what the feet carry together when standing
+        self._weight = robot.mass * GRAVITY  # N, what the feet carry together when standing
 
     def on_imu(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
         if _finite_imu(gyro, accel):

@@ -89,6 +89,9 @@ def test_realtime_mode_walks_and_counts_deadlines() -> None:
     assert result["mode"] == "realtime"
     assert 0.0 <= result["deadline_miss_ratio"] <= 1.0
     assert 0 <= result["deadline_misses"] <= 2000
+    # a missed deadline runs on the last torque (the settled stance's before the first): never
+    # zero torque on every joint
+    assert result["zero_torque_steps"] == 0
     if not result["fell"]:
         assert result["sim_time_s"] == pytest.approx(2.0, abs=0.01)
 

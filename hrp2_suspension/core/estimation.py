@@ -218,8 +218,8 @@ class SlipObserver:
     ) -> float | None:
         """Relative sole speed this tick, or None when a foot is not loaded or a reading is
         not finite (the sensor monitor reports that; the observer starts over)."""
-        finite = (np.all(np.isfinite(joints)) and np.all(np.isfinite(attitude))
-                  and math.isfinite(yaw) and all(math.isfinite(f) for f in normal_forces.values()))
+        finite = math.isfinite(float(np.sum(joints)) + float(np.sum(attitude)) + yaw
+                               + sum(normal_forces.values()))
         if not finite or min(normal_forces.values()) < self.min_force:
             self._last = None
             self._loaded_ticks = 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,7 +91,8 @@ class JointServo:
         motors as NaN nor drops their torque."""
         q = np.asarray(q, dtype=float)
         dq = np.asarray(dq, dtype=float)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+        # one sum is finite exactly when every term is (NaN and Inf propagate): cheap at 1 kHz
+        if not math.isfinite(float(q.sum()) + float(dq.sum())):
             self.invalid_samples += 1
             dq = np.where(np.isfinite(dq), dq, self._last_dq)
             q = np.where(np.isfinite(q), q, self._last_q + dq * self.config.dt)

@@ -14,6 +14,7 @@ counts such steps (``zero_torque_steps``).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -122,11 +123,10 @@ class MujocoBridgeNode(Node):
         self.result_path = values["result_path"]
         self.patience = float(values["watchdog.lockstep_patience"])
         self.servo_timeout_ns = to_ns(float(values["watchdog.servo_timeout"]))
-        self.hold_kp = np.asarray(settings.servo.kp, dtype=float)
-        self.hold_kd = np.asarray(settings.servo.kd, dtype=float) * float(
-            values["watchdog.hold_damping"])
-        self.hold_limit = np.asarray(settings.servo.torque_limit, dtype=float)
-        self.hold_q: np.ndarray | None = None  # the damped hold's target once it is on
+        # the damped hold is the servo's own PD law on a fixed command, with more damping
+        self.hold_config = dataclasses.replace(settings.servo, kd=tuple(
+            float(v) * float(values["watchdog.hold_damping"]) for v in settings.servo.kd))
+        self.hold: JointServo | None = None  # the damped hold, once it is on
         self.watchdog: dict | None = None  # what the watchdog did (result record)
         self.zero_torque_steps = 0
         self.last_effort_ns = 0
@@ -249,7 +249,7 @@ class MujocoBridgeNode(Node):
             self.get_logger().warning(f"rejected effort command: {exc}")
             return
         t_ns = stamp_ns(msg.header.stamp)
-        if self.hold_q is not None:
+        if self.hold is not None:
             return  # the hold, once on, stays on: a servo that comes back is not trusted
         self.last_effort_wall = time.monotonic()
         self.last_effort_ns = max(self.last_effort_ns, t_ns)
@@ -266,10 +266,10 @@ class MujocoBridgeNode(Node):
         if self.finished:
             return
         t_ns = self.step_index * self.dt_ns
-        if self.hold_q is None and t_ns - self.last_effort_ns > self.servo_timeout_ns:
+        if self.hold is None and t_ns - self.last_effort_ns > self.servo_timeout_ns:
             self._start_hold(f"no servo/effort_command for {self.servo_timeout_ns / 1e6:.0f} ms "
                              "of sim time")
-        if self.hold_q is not None:
+        if self.hold is not None:
             self._advance(self._hold_torque())
             return
         torque = self.efforts.pop(t_ns, None)
@@ -280,7 +280,7 @@ class MujocoBridgeNode(Node):
         self._advance(torque)
 
     def _watchdog(self) -> None:
-        if self.finished or self.hold_q is not None:
+        if self.finished or self.hold is not None:
             return
         if time.monotonic() - self.last_effort_wall > self.patience:
             self._start_hold(f"no servo/effort_command for step "
@@ -290,16 +290,14 @@ class MujocoBridgeNode(Node):
     # ------------------------------------------------------------------ the damped hold
     def _start_hold(self, reason: str) -> None:
         q, _ = self.hw.joint_state()
-        self.hold_q = q
+        self.hold = JointServo(self.hold_config, q)
         t = self.step_index * self.dt_ns * 1e-9
         self.watchdog = {"action": "damped_hold", "t": t, "reason": reason}
         self.get_logger().error(f"servo watchdog at {t:.3f} s: {reason}; damped hold of every "
                                 "joint about its present angle")
 
     def _hold_torque(self) -> np.ndarray:
-        q, dq = self.hw.joint_state()
-        raw = self.hold_kp * (self.hold_q - q) - self.hold_kd * dq
-        return np.clip(raw, -self.hold_limit, self.hold_limit)
+        return self.hold.step(*self.hw.joint_state())
 
     def _hold_steps(self) -> None:
         """Lockstep after the watchdog: the bridge steps on its own, a few steps per call."""

@@ -13,29 +13,16 @@ import json
 import multiprocessing as mp
 from pathlib import Path
 
+from hrp2_suspension import fault_matrix
 from hrp2_suspension.core.gait import default_gait
-from hrp2_suspension.fault_matrix import outcome
-from hrp2_suspension.loop import ClosedLoop, RunSpec
 from hrp2_suspension.sim.faults import REFERENCE_FAULTS, SENSOR_FAULTS
-from hrp2_suspension.sim.scenarios import ScenarioOptions
 
 INSTANTS = 8  # fault times per gait cycle (two steps)
 
 
 def run_one(job: tuple[str, float, float]) -> dict:
     kind, speed, t = job
-    spec = RunSpec(speed_kmh=speed, duration=t + 3.0,
-                   options=ScenarioOptions(fault=kind, fault_at=t))
-    try:
-        result = ClosedLoop(spec).run()
-    except Exception as exc:  # a crash is a failed row, reported, not the end of the sweep
-        row = outcome(kind, speed, "in-process", None, 0.0, f"{type(exc).__name__}: {exc}")
-        row["fault_at_s"] = t
-        return row
-    result.update(killed=None, watchdog=None, exit_codes=None, fault_at_s=t)
-    row = outcome(kind, speed, "in-process", result, 0.0)
-    row["fault_at_s"] = t
-    return row
+    return fault_matrix.run_one(kind, speed, "in-process", duration=t + 3.0, fault_at=t)
 
 
 def main() -> None:

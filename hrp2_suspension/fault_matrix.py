@@ -93,14 +93,13 @@ def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: flo
 
 
 def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
-            seed: int = 0) -> dict:
-    """Run the walk with fault ``kind`` at ``speed`` km/h: ``graph`` (the five nodes, lockstep)
-    or ``in-process`` (not for kill_* faults)."""
+            seed: int = 0, fault_at: float | None = None) -> dict:
+    """Run the walk with fault ``kind`` at ``speed`` km/h (at ``fault_at`` s, default the
+    scenario's): ``graph`` (the five nodes, lockstep) or ``in-process`` (not for kill_*)."""
     from .sim.scenarios import ScenarioOptions
 
     spec = RunSpec(scenario="walk", speed_kmh=speed, duration=duration, seed=seed,
-                   options=ScenarioOptions(fault=kind))
-    fault_at = spec.stand_time + 2.3
+                   options=ScenarioOptions(fault=kind, fault_at=fault_at))
     wall0 = time.monotonic()
     try:
         if wiring == "graph" or kind in KILL_FAULTS:
@@ -114,9 +113,10 @@ def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
             result = ClosedLoop(spec).run()
             result.update(killed=None, watchdog=None, exit_codes=None)
     except Exception as exc:  # a failed row is recorded, not hidden; the command fails
-        return outcome(kind, speed, wiring, None, time.monotonic() - wall0,
-                       f"{type(exc).__name__}: {exc}")
-    result["fault_at_s"] = fault_at
+        row = outcome(kind, speed, wiring, None, time.monotonic() - wall0,
+                      f"{type(exc).__name__}: {exc}")
+        row["fault_at_s"] = fault_at
+        return row
     return outcome(kind, speed, wiring, result, time.monotonic() - wall0)
 
 

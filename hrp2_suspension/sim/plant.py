@@ -338,7 +338,10 @@ class Plant:
         return self.recorder.fell
 
     def result(self, judge: dict, wall: float, mode: str) -> dict:
-        return self.recorder.result(judge, wall, mode)
+        """The recorder's result record, with the injected fault's time (``fault_at_s``)."""
+        record = self.recorder.result(judge, wall, mode)
+        record["fault_at_s"] = self.fault.t if self.fault is not None else None
+        return record
 
     def _touching_disturbance(self) -> bool:
         d = self.hw.data

@@ -280,25 +280,28 @@ def test_bad_files_name_file_and_problem(tmp_path: Path) -> None:
         assert problems[name] in str(err.value), (name, str(err.value))
 
 
-def test_wrong_profile_and_encoding(tmp_path: Path) -> None:
+def _raw_mcap(path: Path, profile: str, schema: tuple[str, str, bytes], topic: str,
+              encoding: str, message: bytes | None) -> Path:
+    """An MCAP file written by hand (not by BagWriter): one schema (name, encoding, data), one
+    channel, and one message unless ``message`` is None."""
     from mcap.writer import Writer
 
-    path = tmp_path / 'json.mcap'
     with open(path, 'wb') as f:
         w = Writer(f)
-        w.start(profile='', library='test')
-        sid = w.register_schema('x', 'jsonschema', b'{}')
-        w.register_channel('/x', 'json', sid)
+        w.start(profile=profile, library='test')
+        sid = w.register_schema(*schema)
+        cid = w.register_channel(topic, encoding, sid)
+        if message is not None:
+            w.add_message(cid, 0, message, 0)
         w.finish()
+    return path
+
+
+def test_wrong_profile_and_encoding(tmp_path: Path) -> None:
+    path = _raw_mcap(tmp_path / 'json.mcap', '', ('x', 'jsonschema', b'{}'), '/x', 'json', None)
     with pytest.raises(BagError, match='profile'):
         BagReader(path)
-    with open(path, 'wb') as f:
-        w = Writer(f)
-        w.start(profile='ros2', library='test')
-        sid = w.register_schema('x', 'jsonschema', b'{}')
-        cid = w.register_channel('/x', 'json', sid)
-        w.add_message(cid, 0, b'{}', 0)
-        w.finish()
+    _raw_mcap(path, 'ros2', ('x', 'jsonschema', b'{}'), '/x', 'json', b'{}')
     with pytest.raises(BagError, match="message encoding 'json'"):
         BagReader(path)
 
@@ -316,16 +319,9 @@ def test_missing_topics_and_unknown_types(tmp_path: Path) -> None:
     with pytest.raises(BagError, match='unknown message type nosuch_msgs/msg/Thing'):
         BagWriter(tmp_path / 'x.mcap').add_topic('a', 'nosuch_msgs/msg/Thing')
     # a bag whose schema names a type this machine cannot import
-    from mcap.writer import Writer
-
-    path = tmp_path / 'alien.mcap'
-    with open(path, 'wb') as f:
-        w = Writer(f)
-        w.start(profile='ros2', library='test')
-        sid = w.register_schema('alien_msgs/msg/Thing', 'ros2msg', b'int32 a\n')
-        cid = w.register_channel('/thing', 'cdr', sid)
-        w.add_message(cid, 0, b'\x00\x01\x00\x00\x01\x00\x00\x00', 0)
-        w.finish()
+    path = _raw_mcap(tmp_path / 'alien.mcap', 'ros2',
+                     ('alien_msgs/msg/Thing', 'ros2msg', b'int32 a\n'), '/thing', 'cdr',
+                     b'\x00\x01\x00\x00\x01\x00\x00\x00')
     with BagReader(path) as bag, pytest.raises(BagError) as err:
         require_topics(bag, ['thing'])
     assert str(path) in str(err.value) and 'alien_msgs/msg/Thing' in str(err.value)

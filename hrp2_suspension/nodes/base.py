@@ -267,7 +267,6 @@ class ControllerNode(Node):
         self.patience = Patience(float(values.get("watchdog.lockstep_patience", 1.0)))
         self.last_t_ns: int | None = None  # reference time of the last tick run
         self.reference_lost = False
-        self.late_references = 0
 
     def listen(self, stage: str) -> None:
         """Subscribe the sensors and the ``stage``'s references (the 5 ms nodes)."""
@@ -293,7 +292,7 @@ class ControllerNode(Node):
         from .convert import to_ns
 
         if self.last_t_ns is not None and to_ns(ref.t) <= self.last_t_ns:
-            self.late_references += 1  # its tick has run without it
+            # its tick has run without it (counted with the rejects, published in the status)
             self._reject("late reference", ValueError(f"reference {ref.t:.3f} s came late"))
             return
         self.pending.append(ref)

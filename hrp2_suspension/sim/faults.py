@@ -104,9 +104,11 @@ class SensorFaults:
 
     def apply(self, reading: SensorReading) -> SensorReading:
         f = self.fault
-        self.dropped = set()
         self.clean = reading
-        if f is None or not f.active(reading.t):
+        if f is None:  # every 1 ms of every run: nothing to keep
+            return reading
+        self.dropped = set()
+        if not f.active(reading.t):
             self._last_imu = (reading.gyro.copy(), reading.accel.copy(), reading.t)
             return reading
         self.injected += 1

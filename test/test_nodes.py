@@ -771,8 +771,9 @@ def test_fuzz_every_node_callback_rejects_and_never_raises(fuzz_nodes, inputs) -
 
 
 def test_joint_servo_holds_its_last_command_when_commands_stop(ros) -> None:
-    """Lockstep: no command for the tick within the patience -> the servo goes on holding the
-    last command (not zero torque), and waits for commands again once one comes in time."""
+    """Lockstep: commands stop, none for the tick within the patience -> the servo goes on
+    holding the last command (not zero torque), and waits for commands again once one comes in
+    time."""
     from hrp2_suspension.nodes.joint_servo import JointServoNode
 
     node = ros.add(JointServoNode(context=ros.ctx, parameter_overrides=[
@@ -788,24 +789,39 @@ def test_joint_servo_holds_its_last_command_when_commands_stop(ros) -> None:
                           and node.count_publishers(topics.EFFORT_COMMAND) > 0)
     q_cmd = node.servo.command.copy()
     q = q_cmd - 0.01  # 10 mrad off the command: a holding servo pushes back
+
+    def command(t: float) -> None:
+        commands.publish(JointState(header=convert.header(t, "base"), name=list(JOINT_NAMES),
+                                    position=[float(v) for v in q_cmd]))
+
+    # before the first command the graph is starting: waited for beyond the patience
     joints.publish(convert.joint_state_msg(0.0, q, np.zeros(12)))
-    t0 = time.monotonic()
-    ros.spin_until(lambda: False, timeout=0.15)
-    assert efforts == []  # lockstep: waiting for the command of the tick
-    assert ros.spin_until(lambda: bool(efforts), timeout=3.0)
-    assert time.monotonic() - t0 >= 0.3
-    assert node.holding and node.holds == 1
-    torque = np.asarray(efforts[0].effort)
-    np.testing.assert_allclose(torque, np.asarray(node.config.kp) * 0.01, rtol=1e-9)
-    # the rest of the tick runs on without waiting; a command in time ends the hold
+    ros.spin_until(lambda: False, timeout=0.45)
+    assert efforts == [] and not node.holding
+    command(0.005)
+    assert ros.spin_until(lambda: len(efforts) == 1)
     for k in range(1, 5):
         joints.publish(convert.joint_state_msg(k * 0.001, q, np.zeros(12)))
-    commands.publish(JointState(header=convert.header(0.010, "base"), name=list(JOINT_NAMES),
-                                position=[float(v) for v in q_cmd + 0.02]))
-    assert ros.spin_until(lambda: 10_000_000 in node.commands and len(efforts) >= 5)
+    assert ros.spin_until(lambda: len(efforts) == 5)
+    assert not node.holding
+    # then they stop: the tick at 5 ms waits for its command
     joints.publish(convert.joint_state_msg(0.005, q, np.zeros(12)))
-    assert ros.spin_until(lambda: len(efforts) >= 6)
-    assert not node.holding and node.last_command_ns == 10_000_000
+    t0 = time.monotonic()
+    ros.spin_until(lambda: False, timeout=0.15)
+    assert len(efforts) == 5  # lockstep: waiting for the command of the tick
+    assert ros.spin_until(lambda: len(efforts) == 6, timeout=3.0)
+    assert time.monotonic() - t0 >= 0.3
+    assert node.holding and node.holds == 1
+    torque = np.asarray(efforts[5].effort)
+    np.testing.assert_allclose(torque, np.asarray(node.config.kp) * 0.01, rtol=1e-9)
+    # the rest of the tick runs on without waiting; a command in time ends the hold
+    for k in range(6, 10):
+        joints.publish(convert.joint_state_msg(k * 0.001, q, np.zeros(12)))
+    command(0.015)
+    assert ros.spin_until(lambda: 15_000_000 in node.commands and len(efforts) >= 10)
+    joints.publish(convert.joint_state_msg(0.010, q, np.zeros(12)))
+    assert ros.spin_until(lambda: len(efforts) >= 11)
+    assert not node.holding and node.last_command_ns == 15_000_000
 
 
 

@@ -98,7 +98,10 @@ class JointServoNode(ControllerNode):
         if key in self.commands:
             self._use(key)
             return True
-        if self.lockstep and not self.holding and not self.patience.expired(key):
+        # lockstep waits; patience only once commands have flowed (the first tick of a graph
+        # that is still warming up can take longer than any patience)
+        if self.lockstep and not self.holding and (self.last_command_ns == 0
+                                                   or not self.patience.expired(key)):
             return False
         newest = max((k for k in self.commands if k <= key), default=None)
         if newest is not None:  # realtime (or lockstep without patience): the newest there is

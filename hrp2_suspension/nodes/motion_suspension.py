@@ -54,6 +54,7 @@ class MotionSuspensionNode(ControllerNode):
         self.ticks = 0
         self._sensor_rejects_seen = 0
         self.servo_absent = False  # no servo/error in time (lockstep): not waited for
+        self.servo_seen = False  # a servo that never spoke is starting, not failed
 
     def on_servo(self, msg: JointState) -> None:
         try:
@@ -64,6 +65,7 @@ class MotionSuspensionNode(ControllerNode):
         self.servo_error = (err, sat)
         self.servo_errors[stamp_ns(msg.header.stamp)] = (err, sat)
         self.servo_absent = False
+        self.servo_seen = True
         self._try_tick()
 
     def on_suspend(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -87,7 +89,7 @@ class MotionSuspensionNode(ControllerNode):
         if (not self.lockstep or ns == 0 or self.servo_absent
                 or (ns - self.physics_ns) in self.servo_errors):
             return True
-        if not self.patience.expired(("servo", ns)):
+        if not self.servo_seen or not self.patience.expired(("servo", ns)):
             return False
         self.servo_absent = True
         self.get_logger().error(f"no servo/error for {ns / 1e9:.3f} s within "

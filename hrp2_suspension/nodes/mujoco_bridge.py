@@ -130,6 +130,7 @@ class MujocoBridgeNode(Node):
         self.watchdog: dict | None = None  # what the watchdog did (result record)
         self.zero_torque_steps = 0
         self.last_effort_ns = 0
+        self.effort_seen = False  # the watchdog guards a servo that has started, not a slow start
         self.dt_ns = to_ns(settings.physics_dt)
         self.tick_ns = to_ns(settings.pattern.dt)
         self.n_steps = int(round(spec.duration / settings.physics_dt))
@@ -253,6 +254,7 @@ class MujocoBridgeNode(Node):
             return  # the hold, once on, stays on: a servo that comes back is not trusted
         self.last_effort_wall = time.monotonic()
         self.last_effort_ns = max(self.last_effort_ns, t_ns)
+        self.effort_seen = True
         if self.mode == "realtime":
             self.efforts[t_ns] = torque
             return
@@ -266,7 +268,8 @@ class MujocoBridgeNode(Node):
         if self.finished:
             return
         t_ns = self.step_index * self.dt_ns
-        if self.hold is None and t_ns - self.last_effort_ns > self.servo_timeout_ns:
+        if (self.hold is None and self.effort_seen
+                and t_ns - self.last_effort_ns > self.servo_timeout_ns):
             self._start_hold(f"no servo/effort_command for {self.servo_timeout_ns / 1e6:.0f} ms "
                              "of sim time")
         if self.hold is not None:
@@ -282,7 +285,7 @@ class MujocoBridgeNode(Node):
     def _watchdog(self) -> None:
         if self.finished or self.hold is not None:
             return
-        if time.monotonic() - self.last_effort_wall > self.patience:
+        if self.effort_seen and time.monotonic() - self.last_effort_wall > self.patience:
             self._start_hold(f"no servo/effort_command for step "
                              f"{self.step_index * self.dt_ns * 1e-9:.3f} s in {self.patience} s")
             self.hold_timer = self.create_timer(0.001, self._hold_steps)

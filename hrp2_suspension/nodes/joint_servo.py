@@ -3,9 +3,9 @@
 
 Watchdog on the command's age: when the stabilizer (or what feeds it) is gone the servo holds
 its last command instead of passing zero torque. Lockstep notices after
-``watchdog.lockstep_patience`` wall seconds without the tick's command and then stops waiting
-for commands until one comes in time again; realtime reports holding once the newest command is
-``watchdog.command_timeout`` sim seconds old.
+``watchdog.lockstep_patience`` wall seconds without the tick's command (once commands have
+flowed) and then stops waiting for commands until one comes again; realtime reports holding once
+the newest command is ``watchdog.command_timeout`` sim seconds old.
 """
 
 from __future__ import annotations
@@ -104,11 +104,12 @@ class JointServoNode(ControllerNode):
                                                    or not self.patience.expired(key)):
             return False
         newest = max((k for k in self.commands if k <= key), default=None)
-        if newest is not None:  # realtime (or lockstep without patience): the newest there is
-            # lockstep: a late command is used, but only one in time ends the hold
-            self._use(newest, resume=not self.lockstep)
-            if not self.lockstep:
-                return True
+        if newest is not None:
+            # the newest there is; a late one still shows the stabilizer is alive, so it ends
+            # a hold and lockstep waits for the next tick's command again (a hold that stopped
+            # waiting for good would leave a merely slow graph running out of step)
+            self._use(newest)
+            return True
         if not self.holding and (self.lockstep or key - self.last_command_ns
                                  > self.command_timeout_ns):
             self.holding = True
@@ -118,10 +119,10 @@ class JointServoNode(ControllerNode):
                 " s): holding the last command")
         return True
 
-    def _use(self, key: int, resume: bool = True) -> None:
+    def _use(self, key: int) -> None:
         self.servo.set_command(self.commands.pop(key))
         self.last_command_ns = key
-        if self.holding and resume:
+        if self.holding:
             self.holding = False
             self.get_logger().info(f"joint commands again at {key / 1e9:.3f} s")
         for old in [k for k in self.commands if k < key]:

@@ -23,7 +23,7 @@ setup(
     maintainer_email='dev@example.com',
     description='HRP-2 suspension simulation, control loop and ROS 2 interface.',
     license='BSD-3-Clause',
-    python_requires='>=3.10',
+    python_requires='>=3.11',
     entry_points={
         'console_scripts': [
             'hrp2-suspension = hrp2_suspension.cli:main',

@@ -1,4 +1,4 @@
-# Stabilizer: posture/ZMP feedback (StabilizerConfig) and its attitude Kalman filter.
+# Stabilizer: ZMP feedback (StabilizerConfig) and its attitude Kalman filter.
 # Every parameter at its code default; hrp2_suspension.params checks names, types and ranges.
 stabilizer:
   ros__parameters:
@@ -28,10 +28,6 @@ stabilizer:
     force_diff_time: 1.0
     # limit of the foot height offset, m; [0.0, 0.1]
     force_diff_limit: 0.03
-    # body-posture error fed back to the body command, rad/rad; [0.0, 1.0]
-    posture_gain: 0.0
-    # posture feedback time constant, s; (0.0, 100.0]
-    posture_time: 1.0
     kalman:
       # Kalman: white-noise std of the gyro, rad/s; >= 0.0
       gyro_noise: 0.01

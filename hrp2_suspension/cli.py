@@ -12,13 +12,12 @@ from pathlib import Path
 # offscreen rendering for --frames: MuJoCo reads this when it is first imported (just below)
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from .core.errors import GraphError, Hrp2Error, ParameterError  # noqa: E402
 from .sim.faults import FAULTS  # noqa: E402
 from .sim.scenarios import DEFAULT_SPEED_KMH, SCENARIOS  # noqa: E402
 
-MAX_SPEED_KMH = 5.0
 
-
-class UsageError(ValueError):
+class UsageError(Hrp2Error, ValueError):
     """A command-line value that cannot be run; reported without a traceback."""
 
 
@@ -28,30 +27,41 @@ def _positive(name: str, value: float) -> float:
     return value
 
 
+def _param(option: str, node: str, name: str, value: object) -> None:
+    """Check a command-line value by the node parameter it sets (the one range there is)."""
+    from .params import validate
+
+    try:
+        validate(node, {name: value})
+    except ParameterError as exc:
+        raise UsageError(f"--{option}: {exc}") from exc
+
+
+def _speed(option: str, value: float) -> None:
+    _param(option, "pattern_generator", "speed_kmh", value)
+
+
+def _scenario(name: str) -> None:
+    if name not in SCENARIOS:
+        raise UsageError(f"unknown scenario '{name}'; choose one of: {', '.join(SCENARIOS)}")
+
+
 def _check_run_args(args: argparse.Namespace) -> None:
     if args.speed_kmh is None:
         args.speed_kmh = DEFAULT_SPEED_KMH.get(args.scenario, 1.35)
-    if args.scenario not in SCENARIOS:
-        raise UsageError(
-            f"unknown scenario '{args.scenario}'; choose one of: {', '.join(SCENARIOS)}"
-        )
-    if not math.isfinite(args.speed_kmh) or not 0.0 < args.speed_kmh <= MAX_SPEED_KMH:
-        raise UsageError(
-            f"--speed-kmh must be in (0, {MAX_SPEED_KMH}] km/h, got {args.speed_kmh}"
-        )
+    _scenario(args.scenario)
+    _speed("speed-kmh", args.speed_kmh)
     _positive("duration", args.duration)
     if args.duration > 3600:
         raise UsageError(f"--duration must be at most 3600 s, got {args.duration}")
-    if args.step_period is not None and not (
-        math.isfinite(args.step_period) and 0.2 <= args.step_period <= 3.0
-    ):
-        raise UsageError(f"--step-period must be in [0.2, 3.0] s, got {args.step_period}")
+    if args.step_period is not None:
+        _param("step-period", "pattern_generator", "step_period", args.step_period)
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
-    if args.ds_ratio is not None and not 0.05 <= args.ds_ratio <= 0.6:
-        raise UsageError(f"--ds-ratio must be in [0.05, 0.6], got {args.ds_ratio}")
-    if args.t_e is not None and not (math.isfinite(args.t_e) and 0.05 <= args.t_e <= 2.0):
-        raise UsageError(f"--t-e must be in [0.05, 2.0] s, got {args.t_e}")
+    if args.ds_ratio is not None:
+        _param("ds-ratio", "pattern_generator", "ds_ratio", args.ds_ratio)
+    if args.t_e is not None:
+        _param("t-e", "motion_suspension", "suspension.t_e", args.t_e)
     if not math.isfinite(args.frame_dt) or args.frame_dt <= 0:
         raise UsageError(f"--frame-dt must be a positive number, got {args.frame_dt}")
 
@@ -101,9 +111,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_run_args(args)
     from dataclasses import replace
 
-    from .loop import ClosedLoop, ConfigurationError, RunSpec
-    from .params import ParameterError, settings_from_config
-    from .sim.scenarios import ScenarioError, ScenarioOptions
+    from .loop import ClosedLoop, RunSpec
+    from .params import settings_from_config
+    from .run_setup import RunSetup
+    from .sim.scenarios import ScenarioOptions
 
     options = ScenarioOptions(
         obstacle_x=args.obstacle_x,
@@ -131,23 +142,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         ds_ratio=args.ds_ratio,
         options=options,
     )
-    try:
-        settings = settings_from_config(Path(args.config) if args.config else None)
-        if args.t_e is not None:
-            settings.suspension = replace(settings.suspension, t_e=args.t_e)
-        if args.graph:
-            from .core.gait import GaitPlan
-            from .sim.plant import gait_parameters
-            from .sim.scenarios import build_scenario
-
-            # the same checks as the one-process run, before any process starts
-            build_scenario(spec.scenario, spec.options, GaitPlan(gait_parameters(spec)),
-                           spec.duration)
-        else:
-            loop = ClosedLoop(spec, settings, Path(args.bag) if args.bag else None)
-    except (ScenarioError, ParameterError, ConfigurationError, ValueError) as exc:
-        # every configuration check raises a ValueError subclass naming the bad value
-        raise UsageError(str(exc)) from exc
+    settings = settings_from_config(Path(args.config) if args.config else None)
+    if args.t_e is not None:
+        settings.suspension = replace(settings.suspension, t_e=args.t_e)
+    if args.graph:
+        RunSetup.from_spec(spec, settings)  # the one-process run's checks, before any process
+    else:
+        loop = ClosedLoop(spec, settings, Path(args.bag) if args.bag else None)
     if args.graph:
         return _run_graph(args, spec, settings)
     result = loop.run()
@@ -182,10 +183,10 @@ def _write_outputs(args: argparse.Namespace, result: dict, log: object, model: o
 def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
     import pickle
 
-    from .core.pattern import PatternGenerator
     from .core.robot import RobotModel
-    from .graph import GraphError, run_graph
-    from .sim.plant import Plant, gait_parameters
+    from .graph import run_graph
+    from .run_setup import RunSetup
+    from .sim.plant import Plant
 
     params: dict[str, dict[str, str]] = {}
     if args.t_e is not None:
@@ -203,8 +204,7 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
     model = None
     if args.frames:  # the world of the run, for rendering only
         robot = RobotModel()
-        pattern = PatternGenerator(robot, gait_parameters(spec), settings.pattern)
-        model = Plant(spec, settings, robot, pattern.plan, pattern.initial).hw.model
+        model = Plant(RunSetup.from_spec(spec, settings, robot), robot).hw.model
     return _write_outputs(args, result, log, model, settings)
 
 
@@ -213,8 +213,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
 
     kinds = tuple(args.fault) if args.fault else tuple(FAULTS)
     for speed in args.speeds:
-        if not math.isfinite(speed) or not 0.0 < speed <= MAX_SPEED_KMH:
-            raise UsageError(f"--speeds must be in (0, {MAX_SPEED_KMH}] km/h, got {speed}")
+        _speed("speeds", speed)
     _positive("duration", args.duration)
     if args.duration < 6.0:
         raise UsageError(f"--duration must be >= 6 s (the faults come at 5.3 s), got "
@@ -225,27 +224,19 @@ def cmd_faults(args: argparse.Namespace) -> int:
 
 
 def cmd_bringup(args: argparse.Namespace) -> int:
-    from .core.gait import GaitPlan
     from .graph import bringup
-    from .sim.plant import gait_parameters
-    from .sim.scenarios import ScenarioError, ScenarioOptions, build_scenario
+    from .run_setup import RunSetup
+    from .sim.scenarios import ScenarioOptions
     from .spec import RunSpec
 
-    if args.scenario not in SCENARIOS:
-        raise UsageError(f"unknown scenario '{args.scenario}'; choose one of: "
-                         f"{', '.join(SCENARIOS)}")
+    _scenario(args.scenario)
     speed = args.speed_kmh if args.speed_kmh is not None else DEFAULT_SPEED_KMH.get(
         args.scenario, 1.35)
-    if not (math.isfinite(speed) and 0.0 < speed <= MAX_SPEED_KMH):
-        raise UsageError(f"--speed-kmh must be in (0, {MAX_SPEED_KMH}] km/h, got {speed}")
+    _speed("speed-kmh", speed)
     _positive("duration", args.duration)
     spec = RunSpec(scenario=args.scenario, speed_kmh=speed, duration=args.duration,
                    seed=args.seed, options=ScenarioOptions())
-    try:
-        build_scenario(spec.scenario, spec.options, GaitPlan(gait_parameters(spec)),
-                       spec.duration)
-    except (ScenarioError, ValueError) as exc:
-        raise UsageError(str(exc)) from exc
+    RunSetup.from_spec(spec)
     return bringup(spec, args.mode, Path(args.config) if args.config else None)
 
 
@@ -259,15 +250,10 @@ def cmd_suspend(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from .bag import BagError
-    from .report import write_report
+    from .bags.report import write_report
 
-    try:
-        result = write_report(Path(args.bag), Path(args.json) if args.json else None,
-                              Path(args.plot) if args.plot else None)
-    except BagError as exc:
-        print(f"hrp2-suspension: error: {exc}", file=sys.stderr)
-        return 2
+    result = write_report(Path(args.bag), Path(args.json) if args.json else None,
+                          Path(args.plot) if args.plot else None)
     print(summary(result))
     return 0
 
@@ -279,18 +265,13 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from .bag import BagError
     from .graph import replay
 
     if not (math.isfinite(args.rate) and args.rate > 0) and args.rate != math.inf:
         raise UsageError(f"--rate must be > 0, got {args.rate}")
     if not math.isfinite(args.start) or args.start < 0:
         raise UsageError(f"--start must be >= 0 s, got {args.start}")
-    try:
-        return replay(Path(args.bag), args.rate, args.topics or None, args.start, args.loop)
-    except BagError as exc:
-        print(f"hrp2-suspension: error: {exc}", file=sys.stderr)
-        return 2
+    return replay(Path(args.bag), args.rate, args.topics or None, args.start, args.loop)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -309,7 +290,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=float, default=20.0, help="simulated time, s")
     run.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     run.add_argument("--no-noise", action="store_true", help="turn sensor noise off")
-    run.add_argument("--step-period", type=float, default=None, help="step period, s")
+    run.add_argument("--step-period", type=float, default=None,
+                     help="step period, s (0 or none: from the speed)")
     run.add_argument("--ds-ratio", type=float, default=None, help="double-support ratio")
     run.add_argument("--json", metavar="PATH", help="write the result record here")
     run.add_argument("--plot", metavar="PATH",
@@ -403,7 +385,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except UsageError as exc:
+    except GraphError as exc:  # a run that failed, not a request that cannot run
+        print(f"hrp2-suspension: the node graph failed: {exc}", file=sys.stderr)
+        return 1
+    except Hrp2Error as exc:  # a value, scenario, parameter file or bag that cannot be used
         print(f"hrp2-suspension: error: {exc}", file=sys.stderr)
         return 2
 

@@ -17,16 +17,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .nodes.common import run_spec_to_json
+from .core.errors import GraphError
 from .ros_env import default_ros_env, find_share_file
-from .spec import RunSpec
+from .spec import RunSpec, run_spec_to_json
 
 NODES = ("mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer", "joint_servo")
 DEFAULT_DOMAIN_ID = 42  # bringup and suspend must meet: a fixed default, overridable
-
-
-class GraphError(RuntimeError):
-    """A child died, the graph never connected, or the run did not finish."""
 
 
 def config_dir(path: Path | None = None) -> Path:
@@ -140,9 +136,9 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     from rosgraph_msgs.msg import Clock
     from std_srvs.srv import Trigger
 
-    from .nodes import topics
-    from .nodes.common import CLOCK_QOS
-    from .nodes.convert import stamp_ns
+    from .wire import topics
+    from .wire.convert import stamp_ns
+    from .wire.qos import subscription
 
     work = Path(tempfile.mkdtemp(prefix="hrp2_run_"))
     result_path = work / "result.json"
@@ -153,17 +149,12 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
         bridge["extra_subscribers"] = "1"
     graph = Graph(spec, mode, configs, env, work, bridge, node_params or {})
     timeout = timeout if timeout is not None else 120.0 + 30.0 * spec.duration
-    from .core.gait import GaitPlan
+    from .run_setup import RunSetup
     from .sim.faults import KILL_FAULTS
-    from .sim.plant import gait_parameters
-    from .sim.scenarios import build_scenario, fault_spec
 
-    plan = GaitPlan(gait_parameters(spec))
-    stop_at = spec.options.stop_at if spec.scenario == "operator" else None
-    if spec.scenario == "operator" and stop_at is None:
-        stop_at = build_scenario(spec.scenario, spec.options, plan, spec.duration).events[0].t
-    fault = fault_spec(spec.options, plan, spec.duration)
-    kill = fault if fault is not None and fault.kind in KILL_FAULTS else None
+    setup = RunSetup.from_spec(spec)
+    stop_at = setup.operator_stop_at
+    kill = setup.fault_of(KILL_FAULTS)
     victim = kill.kind.removeprefix("kill_") if kill is not None else None
     killed = False
     os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",
@@ -174,13 +165,13 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     sim = {"t": 0.0}
-    node.create_subscription(Clock, topics.CLOCK,
-                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9), CLOCK_QOS)
+    subscription(node, Clock, topics.CLOCK,
+                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9))
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     future = None
     recorder = None
     if bag is not None:  # every topic of the graph, raw, with sim time as log time
-        from .nodes.recorder import BagRecorder
+        from .bags.recorder import BagRecorder
 
         recorder = BagRecorder(bag, use_sim_time=True, progress=progress, context=context)
         executor.add_node(recorder)
@@ -269,9 +260,9 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
     from diagnostic_msgs.msg import DiagnosticArray
     from rosgraph_msgs.msg import Clock
 
-    from .nodes import topics
-    from .nodes.common import CLOCK_QOS, STATUS_QOS
-    from .nodes.convert import stamp_ns, status_values
+    from .wire import topics
+    from .wire.convert import stamp_ns, status_values
+    from .wire.qos import subscription
 
     env = default_ros_env(domain_id=domain_id())
     work = Path(tempfile.mkdtemp(prefix="hrp2_bringup_"))
@@ -288,9 +279,9 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
             print(f"[bringup] t = {stamp_ns(msg.header.stamp) * 1e-9:.3f} s: state {state[0]}"
                   f"{', trigger ' + state[1] if state[1] else ''}", flush=True)
 
-    node.create_subscription(Clock, topics.CLOCK,
-                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9), CLOCK_QOS)
-    node.create_subscription(DiagnosticArray, topics.STATUS, on_status, STATUS_QOS)
+    subscription(node, Clock, topics.CLOCK,
+                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9))
+    subscription(node, DiagnosticArray, topics.STATUS, on_status)
     print(f"[bringup] starting {', '.join(NODES)} ({mode}, ROS_DOMAIN_ID "
           f"{env['ROS_DOMAIN_ID']}, logs in {work})", flush=True)
     graph.start()
@@ -341,7 +332,7 @@ def suspend(timeout: float = 10.0) -> tuple[bool, str]:
     """Call ``motion_suspension/suspend`` (the operator terminal). Returns (success, message)."""
     from std_srvs.srv import Trigger
 
-    from .nodes import topics
+    from .wire import topics
 
     env = default_ros_env(domain_id=domain_id())
     rclpy, context, node, executor = _ros_session(env, "hrp2_operator_terminal")
@@ -368,7 +359,7 @@ def suspend(timeout: float = 10.0) -> tuple[bool, str]:
 
 def record(output: Path, topic_names: list[str] | None = None) -> int:
     """Record the running graph (ROS_DOMAIN_ID default 42) until Ctrl-C."""
-    from .nodes.recorder import DEFAULT_TOPICS, BagRecorder
+    from .bags.recorder import DEFAULT_TOPICS, BagRecorder
 
     env = default_ros_env(domain_id=domain_id())
     rclpy, context, node, executor = _ros_session(env, "hrp2_record")
@@ -403,7 +394,7 @@ def record(output: Path, topic_names: list[str] | None = None) -> int:
 def replay(bag: Path, rate: float, topic_names: list[str] | None, start: float,
            loop: bool) -> int:
     """Publish a bag's messages with their timing and /clock (ROS_DOMAIN_ID default 42)."""
-    from .nodes.replay import BagPlayer
+    from .bags.replay import BagPlayer
 
     env = default_ros_env(domain_id=domain_id())
     rclpy, context, node, executor = _ros_session(env, "hrp2_replay")
@@ -438,11 +429,11 @@ def rejudge(bag: Path, rate: float = 1.0, configs: Path | None = None,
     recorded data. Raises BagError for an unusable bag, GraphError when the node fails."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from .bag import BagReader, require_topics
-    from .nodes import topics
-    from .nodes.common import STATUS_QOS
-    from .nodes.convert import judge_summary_from_status, stamp_ns, status_values
-    from .nodes.replay import BagPlayer
+    from .bags.mcap_io import BagReader, require_topics
+    from .bags.replay import BagPlayer
+    from .wire import topics
+    from .wire.convert import judge_summary_from_status, stamp_ns, status_values
+    from .wire.qos import subscription
 
     with BagReader(bag) as reader:
         require_topics(reader, JUDGE_INPUTS)
@@ -461,15 +452,15 @@ def rejudge(bag: Path, rate: float = 1.0, configs: Path | None = None,
         latest.update(status_values(m))
         seen["stamp"] = stamp_ns(m.header.stamp)
 
-    node.create_subscription(DiagnosticArray, topics.STATUS, on_status, STATUS_QOS)
+    subscription(node, DiagnosticArray, topics.STATUS, on_status)
     from rosgraph_msgs.msg import Clock
     from std_srvs.srv import Trigger
 
-    from .nodes.common import CLOCK_QOS
+    from .wire.qos import subscription
 
     sim = {"t": -1.0}
-    node.create_subscription(Clock, topics.CLOCK,
-                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) / 1e9), CLOCK_QOS)
+    subscription(node, Clock, topics.CLOCK,
+                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) / 1e9))
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     work = Path(tempfile.mkdtemp(prefix="hrp2_rejudge_"))
     cmd = node_command("motion_suspension", RunSpec(), "lockstep", config_dir(configs))

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .core.errors import ScenarioError
 from .core.judge import JudgeState
 from .core.pattern import PatternGenerator
 from .core.robot import RobotModel
@@ -19,12 +20,14 @@ from .core.servo import JointServo
 from .core.suspension import MotionSuspensionSystem
 from .core.types import References, SensorReading
 from .core.units import MotionSuspensionUnit, StabilizerUnit
+from .params import check_periods
+from .run_setup import RunSetup
 from .sim.faults import KILL_FAULTS, REFERENCE_FAULTS
-from .sim.plant import Plant, check_periods, gait_parameters
+from .sim.plant import Plant
 from .sim.scenarios import Event
-from .spec import ConfigurationError, Log, RunSpec, Settings
+from .spec import Log, RunSpec, Settings
 
-__all__ = ["ClosedLoop", "ConfigurationError", "Log", "RunSpec", "Settings", "judge_summary"]
+__all__ = ["ClosedLoop", "Log", "RunSpec", "Settings", "judge_summary"]
 
 
 def judge_summary(system: MotionSuspensionSystem) -> dict:
@@ -69,20 +72,24 @@ class ClosedLoop:
         self.spec = spec
         self.settings = settings or Settings()
         s = self.settings
-        self.substeps = check_periods(s)
+        self.substeps = check_periods(s.periods())
         self.robot = RobotModel()
-        self.gait = gait_parameters(spec)
+        self.setup = setup = RunSetup.from_spec(spec, s, self.robot)
+        if setup.fault_of(KILL_FAULTS) is not None:
+            raise ScenarioError(f"fault {setup.fault.kind} kills a node process: run it with "
+                                "--graph")
+        self.gait = setup.gait
         self.pattern = PatternGenerator(self.robot, self.gait, s.pattern)
-        self.plant = Plant(spec, s, self.robot, self.pattern.plan, self.pattern.initial)
+        self.plant = Plant(setup, self.robot)
         self.hw = self.plant.hw
         self.scenario = self.plant.scenario
-        self.servo = JointServo(s.servo, self.plant.initial_joints)
+        self.servo = JointServo(s.servo, setup.initial_joints)
         self.plant.settle(self.servo)
         self.stabilizer_unit = StabilizerUnit(
             self.robot, s.stabilizer, s.kalman, s.judge.stale_ticks
         )
         self.suspension_unit = MotionSuspensionUnit(
-            self.robot, s.judge, s.judge_kalman, s.suspension, self.pattern.z_c, s.pattern.dt
+            self.robot, s.judge, s.judge_kalman, s.suspension, setup.z_c, s.pattern.dt
         )
         # short names for the blocks inside the units (benchmarks, tests, plots)
         self.stabilizer = self.stabilizer_unit.stabilizer
@@ -95,16 +102,11 @@ class ClosedLoop:
         self.reference: References | None = None
         self._operator_request = False
         self.zero_torque_steps = 0
-        fault = self.plant.fault
-        if fault is not None and fault.kind in KILL_FAULTS:
-            raise ConfigurationError(f"fault {fault.kind} kills a node process: run it with "
-                                     "--graph")
         # references lost between the pattern generator and the suspension system
-        self._reference_fault = fault if fault is not None and (
-            fault.kind in REFERENCE_FAULTS) else None
+        self._reference_fault = setup.fault_of(REFERENCE_FAULTS)
         self.bag = None
         if bag is not None:
-            from .recording import RunBag
+            from .bags.run_bag import RunBag
 
             self.bag = RunBag(bag, spec)
 

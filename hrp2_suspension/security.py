@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from xml.sax.saxutils import escape
 
-from .nodes import topics
+from .wire import topics
 
 ENCLAVE_ROOT = "/hrp2"
 OPERATOR = "operator_terminal"

@@ -5,21 +5,19 @@ Shared by the one-process loop, the node graph and the benchmarks.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import json
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-from .core.estimation import KalmanConfig
+from .core.errors import ParameterError
+from .core.estimation import JUDGE_KALMAN, KalmanConfig
 from .core.judge import JudgeConfig, Source
 from .core.pattern import PatternConfig
 from .core.servo import ServoConfig
 from .core.stabilizer import StabilizerConfig
 from .core.suspension import SuspensionConfig
 from .sim.scenarios import ScenarioOptions
-
-
-class ConfigurationError(ValueError):
-    """Settings that cannot run (bad values, periods that do not divide)."""
 
 
 @dataclass
@@ -31,12 +29,17 @@ class Settings:
     servo: ServoConfig = field(default_factory=ServoConfig.nominal)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
     judge: JudgeConfig = field(default_factory=JudgeConfig)
-    # the judge's own filter trusts the gyro longer: walking accelerations must not look like
-    # a posture error (the stabilizer's filter is tuned for feedback instead)
-    judge_kalman: KalmanConfig = field(default_factory=lambda: KalmanConfig(accel_angle_noise=0.3))
+    judge_kalman: KalmanConfig = JUDGE_KALMAN  # frozen: shared safely
     suspension: SuspensionConfig = field(default_factory=SuspensionConfig)
     physics_dt: float = 0.001
     settle_time: float = 0.5  # s the robot stands on its servos before t = 0
+
+    def periods(self) -> dict[str, dict[str, float]]:
+        """Every period of the run under the parameter that sets it (``params.check_periods``)."""
+        return {"mujoco_bridge": {"timestep": self.physics_dt},
+                "joint_servo": {"dt": self.servo.dt, "command_period": self.servo.command_period},
+                "pattern_generator": {"dt": self.pattern.dt},
+                "stabilizer": {"dt": self.stabilizer.dt}}
 
 
 @dataclass
@@ -55,6 +58,29 @@ class RunSpec:
     swing_margin: float = 0.1
     zmp_offset_x: float = -0.015
     options: ScenarioOptions = field(default_factory=ScenarioOptions)
+
+
+def run_spec_from_json(text: str) -> RunSpec:
+    """A RunSpec from its JSON (the nodes' ``run_spec`` parameter, a bag's ``sim/run_spec``);
+    unknown keys are an error."""
+    try:
+        data = json.loads(text or "{}")
+    except json.JSONDecodeError as exc:
+        raise ParameterError(f"run_spec: not JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ParameterError("run_spec: expected a JSON object")
+    options = data.pop("options", {}) or {}
+    unknown = set(data) - ({f.name for f in fields(RunSpec)} - {"options"})
+    if unknown:
+        raise ParameterError(f"run_spec: unknown keys {sorted(unknown)}")
+    unknown = set(options) - {f.name for f in fields(ScenarioOptions)}
+    if unknown:
+        raise ParameterError(f"run_spec.options: unknown keys {sorted(unknown)}")
+    return RunSpec(**data, options=ScenarioOptions(**options))
+
+
+def run_spec_to_json(spec: RunSpec) -> str:
+    return json.dumps(asdict(spec))
 
 
 @dataclass

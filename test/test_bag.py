@@ -21,7 +21,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
-from hrp2_suspension.bag import (
+from hrp2_suspension.bags.mcap_io import (
     DELIMITER,
     BagError,
     BagReader,
@@ -31,7 +31,7 @@ from hrp2_suspension.bag import (
     require_topics,
     share_directory,
 )
-from hrp2_suspension.nodes import topics as T
+from hrp2_suspension.wire import topics as T
 
 N_PER_TOPIC = 4
 
@@ -328,7 +328,7 @@ def test_missing_topics_and_unknown_types(tmp_path: Path) -> None:
 
 
 def test_player_validates_before_publishing(tmp_path: Path, ros: RosContext) -> None:
-    from hrp2_suspension.nodes.replay import BagPlayer
+    from hrp2_suspension.bags.replay import BagPlayer
 
     good = _good_bag(tmp_path / 'good.mcap')
     bad = tmp_path / 'bad.mcap'
@@ -347,15 +347,17 @@ def test_record_and_replay_round_trip(
     from geometry_msgs.msg import PointStamped
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
 
-    from hrp2_suspension.nodes.recorder import SUSPEND_EVENTS, BagRecorder, qos_for_topic
-    from hrp2_suspension.nodes.replay import BagPlayer
+    from hrp2_suspension.bags.recorder import BagRecorder, qos_for_topic
+    from hrp2_suspension.bags.replay import BagPlayer
+    from hrp2_suspension.wire.topics import SUSPEND_EVENTS
 
     n = 20
     path = tmp_path / 'rec.mcap'
     recorder = BagRecorder(
         path, {T.CLOCK: 'rosgraph_msgs/msg/Clock', T.JOINT_STATES: 'sensor_msgs/msg/JointState',
-               T.ZMP: 'geometry_msgs/msg/PointStamped'},
+               T.ZMP: 'geometry_msgs/msg/PointStamped', SUSPEND_EVENTS: 'std_msgs/msg/String'},
         use_sim_time=True, progress=True, context=ros.context,
     )
     ros.executor.add_node(recorder)
@@ -367,6 +369,8 @@ def test_record_and_replay_round_trip(
         T.ZMP: src.create_publisher(PointStamped, T.ZMP, qos_for_topic(T.ZMP)),
     }
     assert wait_for(lambda: all(p.get_subscription_count() for p in pubs.values()))
+    events = src.create_publisher(String, SUSPEND_EVENTS, qos_for_topic(SUSPEND_EVENTS))
+    assert wait_for(lambda: events.get_subscription_count() == 1)
     for i in range(1, n + 1):
         clock = Clock()
         clock.clock.nanosec = i * 1_000_000
@@ -379,7 +383,8 @@ def test_record_and_replay_round_trip(
             pubs[topic].publish(msg)
         time.sleep(0.002)
     assert wait_for(lambda: recorder.message_count == 3 * n)
-    recorder.record_event(SUSPEND_EVENTS, 'std_msgs/msg/String', sample('std_msgs/msg/String', 1))
+    events.publish(sample('std_msgs/msg/String', 1))
+    assert wait_for(lambda: recorder.message_count == 3 * n + 1)
     recorder.close()
     with BagReader(path) as bag:
         counts = {t: c for t, (_, c) in bag.topics().items()}
@@ -431,7 +436,7 @@ def test_replay_synthesises_clock(tmp_path: Path, ros: RosContext) -> None:
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Header
 
-    from hrp2_suspension.nodes.replay import BagPlayer
+    from hrp2_suspension.bags.replay import BagPlayer
 
     path = tmp_path / 'noclock.mcap'
     with BagWriter(path) as bag:

@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 from rosbags.highlevel import AnyReader
 
-from hrp2_suspension.bag import BagReader
+from hrp2_suspension.bags.mcap_io import BagReader
+from hrp2_suspension.bags.report import report
 from hrp2_suspension.cli import main
 from hrp2_suspension.graph import rejudge, run_graph
-from hrp2_suspension.report import report
 from hrp2_suspension.spec import RunSpec
 
 BAGS = Path(__file__).resolve().parent.parent / "bags"
@@ -106,7 +106,7 @@ def test_bad_bags_are_refused_with_the_file_named(tmp_path: Path, capsys) -> Non
 
 
 def test_bag_without_the_needed_topics(tmp_path: Path, capsys) -> None:
-    from hrp2_suspension.bag import BagWriter
+    from hrp2_suspension.bags.mcap_io import BagWriter
 
     bag = tmp_path / "clock_only.mcap"
     with BagWriter(bag) as w:

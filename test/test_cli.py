@@ -26,7 +26,7 @@ VENV_BIN = Path(sys.executable).parent
         (["run", "walk", "--duration", "-1"], "--duration"),
         (["run", "walk", "--duration", "nan"], "--duration"),
         (["run", "walk", "--duration", "4000"], "--duration"),
-        (["run", "walk", "--step-period", "0"], "--step-period"),
+        (["run", "walk", "--step-period", "-1"], "--step-period"),
         (["run", "walk", "--ds-ratio", "0.9"], "--ds-ratio"),
         (["run", "walk", "--duration", "7", "--fault", "kill_stabilizer"], "--graph"),
         (["run", "walk", "--duration", "5", "--fault", "imu_nan"], "--fault-at"),

@@ -31,12 +31,6 @@ def _dither(k: int) -> np.ndarray:
     return np.array([1e-12 if k % 2 else -1e-12, 0.0, 0.0])
 
 
-def test_accel_tilt_inverts_gravity_direction() -> None:
-    for roll, pitch in [(0.0, 0.0), (0.2, 0.0), (0.0, -0.3), (-0.15, 0.25)]:
-        tilt = AttitudeKalmanFilter.accel_tilt(_specific_force(roll, pitch))
-        np.testing.assert_allclose(tilt, [roll, pitch], atol=1e-12)
-
-
 def test_first_sample_initialises_from_accelerometer() -> None:
     kf = AttitudeKalmanFilter()
     assert not kf.initialised
@@ -190,11 +184,12 @@ def test_zmp_from_feet_weighted_mean() -> None:
     cops = {"right": np.array([0.1, -0.06, 0.0]), "left": np.array([0.3, 0.06, 0.0])}
     zmp = zmp_from_feet(cops, {"right": 300.0, "left": 100.0})
     np.testing.assert_allclose(zmp, [0.15, -0.03], atol=1e-12)
-    # one foot unloaded (or without a CoP): the other foot's CoP
-    np.testing.assert_allclose(zmp_from_feet(cops, {"right": 0.5, "left": 200.0}), [0.3, 0.06])
+    # a foot pulling off the floor (or without a CoP): the other foot's CoP
+    np.testing.assert_allclose(zmp_from_feet(cops, {"right": -5.0, "left": 200.0}), [0.3, 0.06])
     np.testing.assert_allclose(
         zmp_from_feet({"right": None, "left": cops["left"]}, {"right": 300.0, "left": 200.0}),
         [0.3, 0.06],
     )
-    assert zmp_from_feet(cops, {"right": 0.0, "left": 1.0}) is None
+    assert zmp_from_feet(cops, {"right": 0.0, "left": 1.0}) is None  # MIN_ZMP_LOAD
+    assert zmp_from_feet(cops, {"right": 30.0, "left": 10.0}, min_load=50.0) is None
     assert zmp_from_feet({"right": None, "left": None}, {"right": 300.0, "left": 300.0}) is None

@@ -18,10 +18,10 @@ from hrp2_suspension.core.types import FootWrench, References, SensorReading
 from hrp2_suspension.core.units import MotionSuspensionUnit, StabilizerUnit
 from hrp2_suspension.fault_matrix import check_row, markdown, outcome
 from hrp2_suspension.loop import ClosedLoop
+from hrp2_suspension.run_setup import gait_parameters
 from hrp2_suspension.sim.faults import FAULTS, FaultError, FaultSpec, SensorFaults
-from hrp2_suspension.sim.plant import gait_parameters
 from hrp2_suspension.sim.scenarios import ScenarioError, ScenarioOptions
-from hrp2_suspension.spec import ConfigurationError, RunSpec
+from hrp2_suspension.spec import RunSpec
 
 DT = 0.005
 
@@ -110,7 +110,7 @@ def test_bad_fault_options_are_scenario_errors() -> None:
     with pytest.raises(ScenarioError, match="--fault-duration"):
         ClosedLoop(spec)
     spec = RunSpec(duration=6.0, options=ScenarioOptions(fault="kill_stabilizer"))
-    with pytest.raises(ConfigurationError, match="run it with --graph"):
+    with pytest.raises(ScenarioError, match="run it with --graph"):
         ClosedLoop(spec)
 
 
@@ -331,7 +331,7 @@ def test_fault_matrix_picture(tmp_path) -> None:
 
 
 def test_a_dropped_imu_is_missing_from_the_bag_too(tmp_path) -> None:
-    from hrp2_suspension.bag import BagReader
+    from hrp2_suspension.bags.mcap_io import BagReader
 
     spec = RunSpec(duration=6.0, options=ScenarioOptions(fault="imu_dropout", fault_at=5.0))
     ClosedLoop(spec, bag=tmp_path / "d.mcap").run()

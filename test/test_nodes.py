@@ -47,14 +47,14 @@ from hrp2_suspension.core.suspension import Eq13
 from hrp2_suspension.core.types import FootWrench, References
 from hrp2_suspension.nodes import convert, topics
 from hrp2_suspension.nodes.base import part_types as _part_types
-from hrp2_suspension.nodes.common import COMMAND_QOS, SENSOR_QOS, STATUS_QOS
-from hrp2_suspension.nodes.convert import MessageError
 from hrp2_suspension.nodes.motion_suspension import MotionSuspensionNode
 from hrp2_suspension.nodes.mujoco_bridge import _check_status
 from hrp2_suspension.params import ParameterError
 from hrp2_suspension.ros_env import default_ros_env
-from hrp2_suspension.sim.plant import gait_parameters
+from hrp2_suspension.run_setup import gait_parameters
 from hrp2_suspension.spec import RunSpec
+from hrp2_suspension.wire.convert import MessageError
+from hrp2_suspension.wire.qos import publisher, qos_for, subscription
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / "config"
@@ -346,24 +346,24 @@ def test_motion_suspension_stop_service_and_latched_status(ros, first_reference)
     ref = first_reference
     t_sensors = ref.t - 0.005
     sensors = {
-        topics.IMU: (Imu, SENSOR_QOS,
+        topics.IMU: (Imu, qos_for(topics.IMU),
                      convert.imu_msg(t_sensors, np.zeros(3), np.array([0.0, 0.0, 9.81]))),
-        topics.JOINT_STATES: (JointState, SENSOR_QOS,
+        topics.JOINT_STATES: (JointState, qos_for(topics.JOINT_STATES),
                               convert.joint_state_msg(t_sensors, ref.joints, np.zeros(12))),
-        topics.SERVO_ERROR: (JointState, COMMAND_QOS, convert.servo_error_msg(
+        topics.SERVO_ERROR: (JointState, qos_for(topics.SERVO_ERROR), convert.servo_error_msg(
             t_sensors, np.zeros(12), np.zeros(12), np.zeros(12, dtype=bool))),
     }
     for side in SIDES:
         wrench = FootWrench(np.array([0.0, 0.0, 285.0]), np.zeros(3))
-        sensors[topics.WRENCH[side]] = (WrenchStamped, SENSOR_QOS,
+        sensors[topics.WRENCH[side]] = (WrenchStamped, qos_for(topics.WRENCH[side]),
                                         convert.wrench_msg(t_sensors, side, wrench))
     pubs = {topic: (client_node.create_publisher(t, topic, qos), msg)
             for topic, (t, qos, msg) in sensors.items()}
-    parts = {part: client_node.create_publisher(t, f"{topics.PATTERN}/{part}", COMMAND_QOS)
+    parts = {part: publisher(client_node, t, f"{topics.PATTERN}/{part}")
              for part, t in _part_types().items()}
     forwarded: list[JointState] = []
-    client_node.create_subscription(JointState, f"{topics.SUSPENSION}/joint_reference",
-                                    forwarded.append, COMMAND_QOS)
+    subscription(client_node, JointState, f"{topics.SUSPENSION}/joint_reference",
+                                    forwarded.append)
     everything = [p for p, _ in pubs.values()] + list(parts.values())
     assert ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in everything))
     for pub, msg in pubs.values():
@@ -379,7 +379,7 @@ def test_motion_suspension_stop_service_and_latched_status(ros, first_reference)
 
     # a subscriber that joins after the status was published still gets it (transient local)
     statuses: list[DiagnosticArray] = []
-    client_node.create_subscription(DiagnosticArray, topics.STATUS, statuses.append, STATUS_QOS)
+    subscription(client_node, DiagnosticArray, topics.STATUS, statuses.append)
     assert ros.spin_until(lambda: bool(statuses))
     status = statuses[0]
     assert convert.stamp_ns(status.header.stamp) == convert.to_ns(ref.t)
@@ -779,10 +779,10 @@ def test_joint_servo_holds_its_last_command_when_commands_stop(ros) -> None:
     node = ros.add(JointServoNode(context=ros.ctx, parameter_overrides=[
         Parameter("watchdog.lockstep_patience", value=0.3)]))
     peer = ros.add(rclpy.create_node("test_servo_peer", context=ros.ctx))
-    joints = peer.create_publisher(JointState, topics.JOINT_STATES, SENSOR_QOS)
-    commands = peer.create_publisher(JointState, topics.JOINT_COMMAND, COMMAND_QOS)
+    joints = publisher(peer, JointState, topics.JOINT_STATES)
+    commands = publisher(peer, JointState, topics.JOINT_COMMAND)
     efforts: list[JointState] = []
-    peer.create_subscription(JointState, topics.EFFORT_COMMAND, efforts.append, COMMAND_QOS)
+    subscription(peer, JointState, topics.EFFORT_COMMAND, efforts.append)
     assert ros.spin_until(lambda: joints.get_subscription_count() > 0
                           and commands.get_subscription_count() > 0
                           and peer.count_subscribers(topics.EFFORT_COMMAND) > 0

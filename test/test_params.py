@@ -35,7 +35,7 @@ def _write(tmp_path: Path, node: str, values: dict[str, Any]) -> Path:
 def _shipped(node: str) -> dict[str, Any]:
     """The raw ros__parameters of a shipped file, flattened to dotted names."""
     data = yaml.safe_load((CONFIG / f"{node}.yaml").read_text())
-    return P._flatten(data[node]["ros__parameters"])
+    return P.flatten(data[node]["ros__parameters"])
 
 
 # ------------------------------------------------------------------------------ the table
@@ -153,8 +153,8 @@ def test_exponent_without_dot_reads_as_float(tmp_path: Path) -> None:
 
 def test_namespaced_node_key(tmp_path: Path) -> None:
     path = tmp_path / "x.yaml"
-    path.write_text("/robot/stabilizer:\n  ros__parameters:\n    posture_gain: 0.5\n")
-    assert P.load_yaml(path)["stabilizer"]["posture_gain"] == 0.5
+    path.write_text("/robot/stabilizer:\n  ros__parameters:\n    damping_time: 0.5\n")
+    assert P.load_yaml(path)["stabilizer"]["damping_time"] == 0.5
 
 
 # ------------------------------------------------------------------------------ bad values
@@ -173,8 +173,8 @@ BAD_VALUES = [
     ("mujoco_bridge", {"realtime": 1}, "mujoco_bridge.realtime", "true or false"),
     ("mujoco_bridge", {"seed": True}, "mujoco_bridge.seed", "integer"),
     ("mujoco_bridge", {"seed": 1.5}, "mujoco_bridge.seed", "integer"),
-    ("stabilizer", {"posture_gain": True}, "stabilizer.posture_gain", "expected a float"),
-    ("stabilizer", {"posture_gain": "0.5"}, "stabilizer.posture_gain", "expected a float"),
+    ("stabilizer", {"damping_time": True}, "stabilizer.damping_time", "expected a float"),
+    ("stabilizer", {"damping_time": "0.5"}, "stabilizer.damping_time", "expected a float"),
     ("stabilizer", {"damping_gain": 50}, "stabilizer.damping_gain", "ROS 2 refuses"),
     ("joint_servo", {"kp": 5000.0}, "joint_servo.kp", "expected a list"),
     ("joint_servo", {"joint_names": list(reversed(JOINT_NAMES))}, "joint_servo.joint_names",
@@ -218,7 +218,7 @@ def test_validator_messages_match_the_brief() -> None:
     ("overrides", "where"),
     [
         ({"joint_servo": {"dt": 0.0015}}, "joint_servo.dt"),
-        ({"joint_servo": {"dt": 0.002}}, "joint_servo.command_period"),
+        ({"joint_servo": {"dt": 0.002}}, "joint_servo.dt"),  # != the physics step
         ({"joint_servo": {"command_period": 0.01}}, "joint_servo.command_period"),
         ({"stabilizer": {"dt": 0.01}}, "stabilizer.dt"),
         ({"motion_suspension": {"dt": 0.004}}, "motion_suspension.dt"),
@@ -231,10 +231,19 @@ def test_periods_that_do_not_divide(overrides: dict[str, dict[str, Any]], where:
 
 
 def test_periods_that_divide() -> None:
-    P.check_periods({"joint_servo": {"dt": 0.001, "command_period": 0.004},
-                     "pattern_generator": {"dt": 0.004}, "stabilizer": {"dt": 0.004},
-                     "motion_suspension": {"dt": 0.004}})
-    P.check_periods({"joint_servo": {"dt": 0.005}})
+    assert P.check_periods({"joint_servo": {"dt": 0.001, "command_period": 0.004},
+                            "pattern_generator": {"dt": 0.004}, "stabilizer": {"dt": 0.004},
+                            "motion_suspension": {"dt": 0.004}}) == 4
+    assert P.check_periods({}) == 5
+
+
+def test_the_servo_steps_on_every_physics_step() -> None:
+    # the node steps on every joint_states sample and the one-process loop every physics
+    # step: a servo period of several physics steps is refused by both
+    with pytest.raises(ParameterError, match="^joint_servo.dt: .*mujoco_bridge.timestep"):
+        P.check_periods({"joint_servo": {"dt": 0.005}})
+    with pytest.raises(ParameterError, match="^joint_servo.dt"):
+        P.settings_from_config(overrides={"joint_servo": {"dt": 0.002}})
 
 
 def test_period_mismatch_in_yaml(tmp_path: Path) -> None:

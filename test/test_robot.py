@@ -8,18 +8,16 @@ import pinocchio as pin
 import pytest
 
 from hrp2_suspension.core.robot import (
-    HALF_SITTING_LEG,
     JOINT_NAMES,
     N_JOINTS,
     SIDES,
     KinematicsError,
     RobotModel,
     model_path,
-    rot_x,
-    rot_y,
-    rot_z,
     rpy_to_matrix,
 )
+
+HALF_SITTING_LEG = np.deg2rad([0.0, 0.0, -26.0, 50.0, -24.0, 0.0])  # HRP-2's (jrl-walkgen), rad
 
 # joints well inside the MJCF ranges (hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll)
 SAFE_LOW = np.array([-0.5, -0.4, -1.5, 0.0, -1.0, -0.4])
@@ -82,7 +80,7 @@ def test_mujoco_and_pinocchio_agree(robot: RobotModel, mj) -> None:
 
 
 def test_configuration_layout(robot: RobotModel) -> None:
-    rot = rot_z(0.3) @ rot_y(-0.2) @ rot_x(0.1)
+    rot = rpy_to_matrix(np.array([0.1, -0.2, 0.3]))
     joints = np.arange(N_JOINTS) * 0.01
     q = robot.configuration(np.array([1.0, 2.0, 3.0]), rot, joints)
     assert q.shape == (robot.model.nq,)
@@ -166,8 +164,9 @@ def test_model_facts(robot: RobotModel, mj) -> None:
     assert robot.geometry.sole_half_width == pytest.approx(0.07)
 
     # half sitting, soles on the floor
-    height = robot.half_sitting_height()
     joints = np.concatenate([HALF_SITTING_LEG, HALF_SITTING_LEG])
+    robot.forward(robot.configuration(np.zeros(3), np.eye(3), joints))
+    height = -robot.sole_pose("right")[0][2]
     body = np.array([0.0, 0.0, height])
     q = robot.configuration(body, np.eye(3), joints)
     robot.forward(q)

@@ -14,10 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robot import GRAVITY, RobotModel, rpy_to_matrix
+from .errors import ModelError
+from .robot import RobotModel, rpy_to_matrix
 
 
-class EstimationError(ValueError):
+class EstimationError(ModelError):
     """Input that no estimate can be made from (non-finite, wrong shape)."""
 
 
@@ -28,6 +29,11 @@ class KalmanConfig:
     gyro_noise: float = 0.01  # rad/s, white noise on the gyro
     bias_walk: float = 1e-5  # rad/s per sqrt(s), gyro bias random walk
     accel_angle_noise: float = 0.03  # rad, accelerometer tilt after removing the commanded accel
+
+
+# the judge's own filter trusts the gyro longer: walking accelerations must not look like a
+# posture error (the stabilizer's filter is tuned for feedback instead)
+JUDGE_KALMAN = KalmanConfig(accel_angle_noise=0.3)
 
 
 class AttitudeKalmanFilter:
@@ -49,12 +55,6 @@ class AttitudeKalmanFilter:
         self.angle = np.asarray(roll_pitch, dtype=float).copy()
         self._p = [(variance, 0.0, 1e-8), (variance, 0.0, 1e-8)]
         self.initialised = True
-
-    @staticmethod
-    def accel_tilt(accel: np.ndarray) -> np.ndarray:
-        """Roll and pitch of the gravity direction seen in a specific-force measurement."""
-        ax, ay, az = accel
-        return np.array([np.arctan2(ay, az), np.arctan2(-ax, np.hypot(ay, az))])
 
     def update(
         self,
@@ -130,24 +130,22 @@ def foot_cop(force: np.ndarray, torque: np.ndarray, sensor_height: float) -> np.
     )
 
 
+MIN_ZMP_LOAD = 1.0
+"""N: below this total normal force no foot is loaded (airborne, or a dead sensor): no ZMP."""
+
+
 def zmp_from_feet(
-    cops_world: dict[str, np.ndarray | None], normal_forces: dict[str, float]
+    cops_world: dict[str, np.ndarray | None],
+    normal_forces: dict[str, float],
+    min_load: float = MIN_ZMP_LOAD,
 ) -> np.ndarray | None:
-    """Whole-robot ZMP: the normal-force-weighted mean of the feet's CoPs (world frame)."""
-    total = 0.0
-    acc = np.zeros(2)
-    for side, cop in cops_world.items():
-        fz = normal_forces[side]
-        if cop is None or fz <= 1.0:
-            continue
-        acc += fz * cop[:2]
-        total += fz
-    if total <= 0.0:
+    """Whole-robot ZMP (x, y): the normal-force-weighted mean of the CoPs of the feet that have
+    one and push on the floor (normal force > 0); None when their total is <= ``min_load`` N."""
+    loaded = [s for s, cop in cops_world.items() if cop is not None and normal_forces[s] > 0.0]
+    total = sum(normal_forces[s] for s in loaded)
+    if total <= min_load:
         return None
-    return acc / total
-
-
-GRAVITY_VECTOR = np.array([0.0, 0.0, GRAVITY])
+    return sum(normal_forces[s] * cops_world[s][:2] for s in loaded) / total
 
 
 class SensorMonitor:

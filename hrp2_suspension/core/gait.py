@@ -10,10 +10,14 @@ other foot swings). The right foot swings first. The plan is open-ended: it keep
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field
 from enum import StrEnum
 
 import numpy as np
+
+from .bounds import bounded, check_fields
+
+MAX_SPEED_KMH = 5.0  # the fastest walk a run may ask for, km/h
 
 
 class Phase(StrEnum):
@@ -29,25 +33,18 @@ class Phase(StrEnum):
 class GaitParameters:
     """Walk parameters; speed in m/s (the CLI converts km/h), times in s, lengths in m."""
 
-    speed: float
-    step_period: float
-    ds_ratio: float
-    foot_spacing: float = 0.12  # lateral distance between the sole centres
-    step_height: float = 0.04
-    swing_margin: float = 0.1  # share of the swing at each end with no horizontal motion
-    zmp_offset_x: float = -0.015  # ZMP reference ahead of the sole centre on one foot, m
-    stand_time: float = 3.0  # >= both preview horizons of the default PatternConfig
+    speed: float = bounded(MISSING, 0.0, MAX_SPEED_KMH / 3.6 + 1e-9)
+    step_period: float = bounded(MISSING, 0.2, 3.0)
+    ds_ratio: float = bounded(MISSING, 0.05, 0.6)  # double-support share of the step period
+    foot_spacing: float = bounded(0.12, 0.05, 0.4)  # lateral distance between the sole centres
+    step_height: float = bounded(0.04, 0.0, 0.2)
+    swing_margin: float = bounded(0.1, 0.0, 0.45)  # share of the swing at each end, no x motion
+    zmp_offset_x: float = bounded(-0.015, -0.1, 0.1)  # ZMP ahead of the sole centre, m
+    stand_time: float = bounded(3.0, 0.0, 60.0)  # >= both preview horizons of PatternConfig
     walk_until: float = math.inf
 
     def __post_init__(self) -> None:
-        if not (0.0 <= self.speed <= 5.0 / 3.6 + 1e-9):
-            raise ValueError(f"speed {self.speed} m/s outside [0, 5 km/h]")
-        if not (0.2 <= self.step_period <= 3.0):
-            raise ValueError(f"step_period {self.step_period} s outside [0.2, 3.0]")
-        if not (0.05 <= self.ds_ratio <= 0.6):
-            raise ValueError(f"ds_ratio {self.ds_ratio} outside [0.05, 0.6]")
-        if self.stand_time < 0.0:
-            raise ValueError("stand_time must be >= 0")
+        check_fields(self, "gait")
 
     @property
     def step_length(self) -> float:

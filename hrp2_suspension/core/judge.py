@@ -21,6 +21,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from .bounds import bounded, check_fields
 from .types import References
 
 
@@ -36,31 +37,35 @@ class Source(StrEnum):
     REFERENCE = "reference"  # the pattern generator's references missing (dead or late)
 
 
+def _positive(default: float) -> float:
+    return bounded(default, 0.0, exclusive_minimum=True)
+
+
+def _count(default: int) -> int:
+    return bounded(default, 1, 100000)
+
+
 @dataclass(frozen=True)
 class JudgeConfig:
     """Thresholds and count_max per source (count_max in 5 ms ticks)."""
 
-    posture_threshold: float = 0.035  # phi_threshold, rad (eq 2)
-    posture_count_max: int = 4  # count_phi_max (eq 3-2): 20 ms held
-    impact_threshold: float = 800.0  # N, vertical force on either foot (weight: 569 N)
-    impact_count_max: int = 1
-    slip_threshold: float = 0.1  # m/s, relative speed of the two loaded soles (slip observer)
-    slip_count_max: int = 4
-    slip_min_force: float = 100.0  # N, both feet must carry this for the slip observer
-    servo_error_threshold: float = 0.15  # rad, tracking error of any joint
-    servo_count_max: int = 4  # ticks of saturation or excessive tracking error
-    stale_ticks: int = 4  # no new (or bit-identical) IMU/F-T sample for this many ticks
-    sensor_count_max: int = 2
-    reference_count_max: int = 2  # ticks without a new pattern reference before Jflag
-    aflag_margin: float = 0.01  # epsilon of eq 8, m
-    foot_height_tolerance: float = 1e-4  # m, "equal" foot heights of eq 8
+    posture_threshold: float = _positive(0.035)  # phi_threshold, rad (eq 2)
+    posture_count_max: int = _count(4)  # count_phi_max (eq 3-2): 20 ms held
+    impact_threshold: float = _positive(800.0)  # N, vertical force on a foot (weight: 569 N)
+    impact_count_max: int = _count(1)
+    slip_threshold: float = _positive(0.1)  # m/s, relative speed of the two loaded soles
+    slip_count_max: int = _count(4)
+    slip_min_force: float = _positive(100.0)  # N, both feet must carry this for the observer
+    servo_error_threshold: float = _positive(0.15)  # rad, tracking error of any joint
+    servo_count_max: int = _count(4)  # ticks of saturation or excessive tracking error
+    stale_ticks: int = _count(4)  # no new (or bit-identical) IMU/F-T sample for this many ticks
+    sensor_count_max: int = _count(2)
+    reference_count_max: int = _count(2)  # ticks without a new pattern reference before Jflag
+    aflag_margin: float = _positive(0.01)  # epsilon of eq 8, m
+    foot_height_tolerance: float = _positive(1e-4)  # m, "equal" foot heights of eq 8
 
     def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if isinstance(value, float) and not (math.isfinite(value) and value > 0):
-                raise ValueError(f"judge {name} must be a positive finite number, got {value}")
-            if isinstance(value, int) and value < 1:
-                raise ValueError(f"judge {name} must be >= 1, got {value}")
+        check_fields(self, "judge")
 
     def count_max(self, source: Source) -> int:
         return {

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .bounds import bounded, check_fields
+from .errors import ParameterError
 from .gait import GaitParameters, GaitPlan
 from .preview import PreviewController, SlidingWindow, preview_gains
 from .robot import SIDES, RobotModel
@@ -26,22 +28,21 @@ from .types import References
 class PatternConfig:
     """Pattern generator settings."""
 
-    dt: float = 0.005  # T, s
-    preview_time: float = 1.6  # stage-1 preview horizon, s (HRP-2: 1.6 s)
-    second_stage_time: float = 0.8  # stage-2 preview horizon, s; 0 disables stage 2
-    body_height: float = 0.70  # waist height above the floor, m (knee bent at 2.8 km/h)
-    q_e: float = 1.0
-    r: float = 1e-6
-    second_stage_gain: float = 1.0  # share of the stage-2 correction applied
-    com_iterations: int = 1  # fixed-point steps placing the body under the planned CoM
+    dt: float = bounded(0.005, 0.0, 0.1, exclusive_minimum=True)  # T, s
+    # stage-1 preview horizon, s (HRP-2: 1.6 s)
+    preview_time: float = bounded(1.6, 0.0, 5.0, exclusive_minimum=True)
+    second_stage_time: float = bounded(0.8, 0.0, 5.0)  # stage-2 horizon, s; 0 disables it
+    body_height: float = bounded(0.70, 0.5, 0.76)  # waist height, m (knee bent at 2.8 km/h)
+    q_e: float = bounded(1.0, 0.0, exclusive_minimum=True)
+    r: float = bounded(1e-6, 0.0, exclusive_minimum=True)
+    second_stage_gain: float = bounded(1.0, 0.0, 2.0)  # share of the stage-2 correction
+    com_iterations: int = bounded(1, 0, 20)  # fixed-point steps placing the body under the CoM
 
     def __post_init__(self) -> None:
-        if self.dt <= 0 or self.preview_time < self.dt:
-            raise ValueError("pattern dt must be > 0 and preview_time >= dt")
-        if self.second_stage_time < 0:
-            raise ValueError("second_stage_time must be >= 0")
-        if not 0.5 <= self.body_height <= 0.76:
-            raise ValueError(f"body_height {self.body_height} m outside [0.5, 0.76]")
+        check_fields(self, "pattern")
+        if self.preview_time < self.dt:
+            raise ParameterError(f"pattern.preview_time: {self.preview_time} s is shorter than "
+                                 f"pattern.dt {self.dt} s")
 
 
 PatternSample = References
@@ -63,6 +64,34 @@ def multibody_zmp(robot: RobotModel, q: np.ndarray, v: np.ndarray, a: np.ndarray
     return np.array(
         [com[0] - (com[2] * f[0] + dl[1]) / f[2], com[1] + (dl[0] - com[2] * f[1]) / f[2]]
     )
+
+
+def _standing_offset(robot: RobotModel, plan: GaitPlan, config: PatternConfig) -> np.ndarray:
+    """Body minus CoM (horizontal) standing at the plan's initial feet, converged once so that
+    every later guess of the body starts close, m."""
+    mid = 0.5 * (plan.initial["right"] + plan.initial["left"])
+    rot = np.eye(3)
+    soles = {s: (plan.state_at(0.0).soles[s], rot) for s in SIDES}
+    body0, _ = robot.body_for_com(np.array([mid[0], mid[1], 0.0]),
+                                  np.array([mid[0], mid[1], config.body_height]), rot, soles, 10)
+    return body0[:2] - mid[:2]
+
+
+def initial_configuration(robot: RobotModel, plan: GaitPlan, config: PatternConfig) -> np.ndarray:
+    """The Pattern Generator's first configuration (Pinocchio q): CoM over the middle of the
+    feet, standing. The same numbers as :attr:`PatternGenerator.initial`, without the preview
+    gains, so the plant and the servo can start from it without building a generator."""
+    offset0 = _standing_offset(robot, plan, config)
+    mid = 0.5 * (plan.initial["right"] + plan.initial["left"])
+    com = mid[:2].copy()
+    offset = 2.0 * offset0 - offset0  # as the generator extrapolates its first guess
+    rot = np.eye(3)
+    soles = {s: (plan.state_at(0.0).soles[s], rot) for s in SIDES}
+    body, joints = robot.body_for_com(
+        np.array([com[0], com[1], 0.0]),
+        np.array([com[0] + offset[0], com[1] + offset[1], config.body_height]), rot, soles,
+        config.com_iterations)
+    return robot.configuration(body, rot, joints)
 
 
 class PatternGenerator:
@@ -98,13 +127,8 @@ class PatternGenerator:
         # stage-1 history for indices k .. j1: (cart state, q)
         self._s1: deque[tuple[np.ndarray, np.ndarray]] = deque()
         self._zmp_err = SlidingWindow(self.n2 + 2)  # e(j) = p_ref(j) - p_mb(j), j = k ..
-        # body - CoM (horizontal) of the last two solves, per user, to extrapolate each guess;
-        # converged once here so that every later guess starts close
-        body0, _ = robot.body_for_com(
-            np.array([mid[0], mid[1], 0.0]), np.array([mid[0], mid[1], config.body_height]),
-            self._rot, self._soles(0.0), 10,
-        )
-        offset0 = body0[:2] - mid[:2]
+        # body - CoM (horizontal) of the last two solves, per user, to extrapolate each guess
+        offset0 = _standing_offset(robot, self.plan, config)
         self._body_offset = {u: (offset0.copy(), offset0.copy()) for u in ("stage1", "output")}
         q0 = self._solve(self.stage1.state[0], 0.0, "stage1")
         self._s1.append((self.stage1.state.copy(), q0))

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .errors import ModelError
+
 LEG_JOINTS: tuple[str, ...] = ("HIP_Y", "HIP_R", "HIP_P", "KNEE", "ANKLE_P", "ANKLE_R")
 """Leg joint order of HRP-2: hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll."""
 
@@ -31,13 +33,10 @@ JOINT_NAMES: tuple[str, ...] = tuple(f"RLEG_{j}" for j in LEG_JOINTS) + tuple(
 N_JOINTS = len(JOINT_NAMES)
 SIDES: tuple[str, str] = ("right", "left")
 
-HALF_SITTING_LEG = np.deg2rad([0.0, 0.0, -26.0, 50.0, -24.0, 0.0])
-"""HRP-2 half-sitting leg angles (jrl-walkgen), rad."""
-
 GRAVITY = 9.81
 
 
-class KinematicsError(ValueError):
+class KinematicsError(ModelError):
     """A pose that the leg cannot reach or a configuration that is not finite."""
 
 
@@ -72,11 +71,6 @@ def rot_x(a: float) -> np.ndarray:
 def rot_y(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -251,12 +245,6 @@ class RobotModel:
             body[:2] += com_target[:2] - com[:2]
             joints = self.legs_ik(body, body_rot, soles)
         return body, joints
-
-    def half_sitting_height(self) -> float:
-        """Body height above the soles with HRP-2's half-sitting leg angles, m."""
-        joints = np.concatenate([HALF_SITTING_LEG, HALF_SITTING_LEG])
-        self.forward(self.configuration(np.zeros(3), np.eye(3), joints))
-        return float(-self.sole_pose("right")[0][2])
 
     def stance(self, body_height: float) -> dict[str, np.ndarray]:
         """Standing pose: soles flat on z = 0 straight under the hips, body at ``body_height``.

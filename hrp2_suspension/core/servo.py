@@ -7,10 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import ModelError
 from .robot import N_JOINTS
 
 
-class ServoError(ValueError):
+class ServoError(ModelError):
     """Servo configuration or input that cannot be used."""
 
 

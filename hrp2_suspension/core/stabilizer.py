@@ -1,4 +1,4 @@
-"""Stabilizer: posture and ZMP feedback on the references -> joint commands (every 5 ms).
+"""Stabilizer: ZMP feedback on the references -> joint commands (every 5 ms).
 
 A Kajita-style law in the frame of the supporting foot (as hrpsys-base's Stabilizer):
 
@@ -7,8 +7,7 @@ A Kajita-style law in the frame of the supporting foot (as hrpsys-base's Stabili
 with the actual CoM from the encoders and the estimated body attitude, the actual ZMP from the two
 foot F/T sensors. p_d is realised at the feet, not by moving the body: it is split into foot loads
 and local foot ZMPs, tracked by ankle damping control (foot-orientation offsets in the leg IK) and
-by foot-force-difference control (foot height offsets). A posture term tilts the body command
-against the measured body-posture error.
+by foot-force-difference control (foot height offsets). The body keeps its reference attitude.
 """
 
 from __future__ import annotations
@@ -17,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .estimation import foot_cop
+from .estimation import foot_cop, zmp_from_feet
 from .geometry import clip_to_polygon, convex_hull, inside_rectangle, sole_corners
 from .robot import SIDES, RobotModel, matrix_to_rpy, rot_x, rot_y, rpy_to_matrix
 from .types import FootWrench, References
@@ -40,19 +39,16 @@ class StabilizerConfig:
     force_diff_gain: float = 8000.0  # N s/m
     force_diff_time: float = 1.0  # s
     force_diff_limit: float = 0.03  # m
-    posture_gain: float = 0.0  # rad/rad of body-posture error fed to the body command
-    posture_time: float = 1.0  # s
 
 
 class Stabilizer:
-    """Posture/ZMP feedback; :meth:`step` once per 5 ms with the latest sensor data."""
+    """ZMP feedback; :meth:`step` once per 5 ms with the latest sensor data."""
 
     def __init__(self, robot: RobotModel, config: StabilizerConfig) -> None:
         self.robot = robot
         self.config = config
         self.ankle = {s: np.zeros(2) for s in SIDES}  # (pitch, roll) offsets, rad
         self.height = 0.0  # foot-force-difference offset z, m
-        self.posture = np.zeros(2)  # body roll/pitch command offsets, rad
         self._com_prev: np.ndarray | None = None
         self._com_vel = np.zeros(2)
         self.act_com = np.zeros(3)
@@ -138,12 +134,7 @@ class Stabilizer:
             f_world = rot @ w.force
             fz[s] = float(f_world[2])
             cops[s] = None if cop is None else (pos + shift + rot @ np.array([cop[0], cop[1], 0]))
-        loaded = [s for s in SIDES if cops[s] is not None and fz[s] > 0.0]
-        total = sum(fz[s] for s in loaded)
-        act_zmp = None
-        if total > 1.0:  # no foot loaded (airborne, or a dead sensor): no measured ZMP
-            act_zmp = sum(fz[s] * cops[s][:2] for s in loaded) / total
-        self.act_zmp = act_zmp
+        act_zmp = self.act_zmp = zmp_from_feet(cops, fz)
         # --- the ZMP law -------------------------------------------------------------------
         p_d = (
             ref.zmp
@@ -188,11 +179,8 @@ class Stabilizer:
         dz = ((f_l - f_r) - (alpha_f["left"] - alpha_f["right"]) * (f_l + f_r))
         self.height += dt * (dz / c.force_diff_gain - self.height / c.force_diff_time)
         self.height = float(np.clip(self.height, -c.force_diff_limit, c.force_diff_limit))
-        # --- body posture ------------------------------------------------------------------
-        err = ref.body_rpy[:2] - np.asarray(attitude[:2])
-        self.posture += dt * (c.posture_gain * err / c.posture_time - self.posture / c.posture_time)
         # --- leg IK on the modified references ----------------------------------------------
-        body_cmd = rpy_to_matrix(ref.body_rpy + np.array([self.posture[0], self.posture[1], 0.0]))
+        body_cmd = rpy_to_matrix(ref.body_rpy)
         soles = {}
         for side in SIDES:
             pos = ref.soles[side].copy()

@@ -26,6 +26,8 @@ from typing import Protocol
 
 import numpy as np
 
+from .bounds import bounded, check_fields
+from .errors import ParameterError
 from .gait import Phase
 from .judge import JudgeInputs, JudgeOfSuspension, JudgeState
 from .robot import GRAVITY, SIDES, RobotModel, rpy_to_matrix
@@ -41,17 +43,15 @@ STEP_REACH = 0.2  # m, how far ahead of (or behind) the body a finishing step ma
 class SuspensionConfig:
     """Suspension Motion Generator settings (eqs 10-13)."""
 
-    t_e: float = 0.3  # T_e, s: time to bring the body to rest
-    alpha: float = 0.12  # alpha of eq 13, m: about half the foot length
+    t_e: float = bounded(0.3, 0.05, 2.0)  # T_e, s: time to bring the body to rest
+    alpha: float = bounded(0.12, 0.0, 0.5)  # alpha of eq 13, m: about half the foot length
     strategy: str = "linear_deceleration"
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.t_e) and 0.0 < self.t_e <= 5.0):
-            raise ValueError(f"t_e must be in (0, 5] s, got {self.t_e}")
-        if not (math.isfinite(self.alpha) and self.alpha >= 0.0):
-            raise ValueError(f"alpha must be >= 0 m, got {self.alpha}")
+        check_fields(self, "suspension")
         if self.strategy not in STRATEGIES:
-            raise ValueError(f"unknown stop strategy '{self.strategy}' ({', '.join(STRATEGIES)})")
+            raise ParameterError(f"suspension.strategy: unknown stop strategy "
+                                 f"'{self.strategy}' ({', '.join(STRATEGIES)})")
 
 
 class SuspensionState(StrEnum):

@@ -17,9 +17,8 @@ from rclpy.node import Node
 
 from ..core.robot import SIDES
 from ..core.types import References, SensorReading
-from . import topics
-from .common import COMMAND_QOS, SENSOR_QOS
-from .convert import (
+from ..wire import topics
+from ..wire.convert import (
     MessageError,
     imu_from_msg,
     joints_from_msg,
@@ -27,6 +26,7 @@ from .convert import (
     stamp_ns,
     wrench_from_msg,
 )
+from ..wire.qos import subscription
 
 
 class Patience:
@@ -74,9 +74,8 @@ class ReferenceAssembler:
         self._on_reject = on_reject
         self.subscriptions = []
         for part, msg_type in part_types().items():
-            self.subscriptions.append(node.create_subscription(
-                msg_type, f"{stage}/{part}",
-                lambda msg, part=part: self._add(part, msg), COMMAND_QOS))
+            self.subscriptions.append(subscription(node, msg_type, f"{stage}/{part}",
+                lambda msg, part=part: self._add(part, msg)))
 
     MAX_PENDING = 64  # stamps with parts waiting for the rest (bounded: garbage stamps)
 
@@ -128,13 +127,12 @@ class SensorCache:
         self._on_any = on_any
         self._on_reject = on_reject
         self.subscriptions = [
-            node.create_subscription(Imu, topics.IMU, self._imu, SENSOR_QOS),
-            node.create_subscription(JointState, topics.JOINT_STATES, self._joints, SENSOR_QOS),
+            subscription(node, Imu, topics.IMU, self._imu),
+            subscription(node, JointState, topics.JOINT_STATES, self._joints),
         ]
         for side in SIDES:
-            self.subscriptions.append(node.create_subscription(
-                WrenchStamped, topics.WRENCH[side],
-                lambda msg, side=side: self._wrench(side, msg), SENSOR_QOS))
+            self.subscriptions.append(subscription(node, WrenchStamped, topics.WRENCH[side],
+                lambda msg, side=side: self._wrench(side, msg)))
 
     def _store(self, stream: str, ns: int, sample: object) -> None:
         h = self.history[stream]
@@ -253,7 +251,8 @@ class ControllerNode(Node):
     def __init__(self, name: str, **kwargs: object) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         from ..params import settings_from_config
-        from .common import MODE, RUN_SPEC, declare_node_parameters, run_spec_from_json
+        from ..spec import run_spec_from_json
+        from .common import MODE, RUN_SPEC, declare_node_parameters
 
         super().__init__(name, **kwargs)
         values = declare_node_parameters(self, name, (RUN_SPEC, MODE))
@@ -270,7 +269,7 @@ class ControllerNode(Node):
 
     def listen(self, stage: str) -> None:
         """Subscribe the sensors and the ``stage``'s references (the 5 ms nodes)."""
-        from .convert import to_ns
+        from ..wire.convert import to_ns
 
         self.dt_ns = to_ns(self.settings.pattern.dt)
         self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject,
@@ -289,7 +288,7 @@ class ControllerNode(Node):
         self.unit.on_imu(gyro, accel, dt)
 
     def on_reference(self, ref: References) -> None:
-        from .convert import to_ns
+        from ..wire.convert import to_ns
 
         if self.last_t_ns is not None and to_ns(ref.t) <= self.last_t_ns:
             # its tick has run without it (counted with the rejects, published in the status)
@@ -300,7 +299,7 @@ class ControllerNode(Node):
 
     def tick_ns(self, ref: References) -> int:
         """Stamp of the samples the tick of ``ref`` uses (one period before it)."""
-        from .convert import to_ns
+        from ..wire.convert import to_ns
 
         return to_ns(ref.t) - self.dt_ns
 

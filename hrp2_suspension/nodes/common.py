@@ -1,14 +1,12 @@
-"""What every node shares: parameter declaration from :mod:`hrp2_suspension.params`, QoS per
-stream, the run specification parameter, and a ``main`` that turns errors into exit codes."""
+"""What every node shares: parameter declaration from :mod:`hrp2_suspension.params`, the run
+specification and mode parameters, and a ``main`` that turns errors into exit codes."""
 
 from __future__ import annotations
 
-import json
 import signal
 import sys
 import traceback
 from collections.abc import Callable
-from dataclasses import asdict, fields
 from typing import Any
 
 import rclpy
@@ -18,37 +16,12 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     ParameterType,
 )
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
 from rclpy.signals import SignalHandlerOptions
 
-from ..params import NODE_PARAMS, ParameterError, ParamSpec, validate
-from ..sim.scenarios import ScenarioOptions
-from ..spec import RunSpec
-
-
-def _stream_qos(depth: int) -> QoSProfile:
-    """Reliable, transient-local, keep-last ``depth``: the QoS of every stream of the graph."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-# Sensor streams are reliable too: lockstep computes each tick from the samples of its own
-# instant, so a lost sample would stall the graph or change the run; on loopback reliability
-# costs little. Deep (5 s at 1 kHz) so a slow listener such as a recorder loses nothing.
-SENSOR_QOS = _stream_qos(5000)
-# commands and references: losing one would desynchronise the lockstep
-COMMAND_QOS = _stream_qos(5000)
-CLOCK_QOS = _stream_qos(5000)
-# the judge's status: a subscriber joining late still gets the latest state (transient-local);
-# deep enough that a recorder misses none of the 200 Hz updates
-STATUS_QOS = _stream_qos(200)
+from ..core.errors import ParameterError, ScenarioError
+from ..params import NODE_PARAMS, ParamSpec, validate
 
 _TYPES = {
     "float": ParameterType.PARAMETER_DOUBLE,
@@ -100,7 +73,7 @@ def declare_node_parameters(node: Node, name: str,
     for spec in NODE_PARAMS[name] + extra:
         try:
             param = node.declare_parameter(spec.name, _default(spec), descriptor(spec))
-        except Exception as exc:  # rclpy raises several types for a value outside the range
+        except ParameterException as exc:  # wrong type, outside the range, ...
             raise ParameterError(f"{name}.{spec.name}: {exc}") from exc
         values[spec.name] = param.value
     if "mode" in values and values["mode"] not in MODES:  # else anything but lockstep = realtime
@@ -109,30 +82,6 @@ def declare_node_parameters(node: Node, name: str,
     checked = validate(name, own)
     checked.update({s.name: values[s.name] for s in extra})
     return checked
-
-
-def run_spec_from_json(text: str) -> RunSpec:
-    """A RunSpec from the ``run_spec`` parameter; unknown keys are an error."""
-    try:
-        data = json.loads(text or "{}")
-    except json.JSONDecodeError as exc:
-        raise ParameterError(f"run_spec: not JSON ({exc})") from exc
-    if not isinstance(data, dict):
-        raise ParameterError("run_spec: expected a JSON object")
-    options = data.pop("options", {}) or {}
-    known = {f.name for f in fields(RunSpec)} - {"options"}
-    unknown = set(data) - known
-    if unknown:
-        raise ParameterError(f"run_spec: unknown keys {sorted(unknown)}")
-    opt_known = {f.name for f in fields(ScenarioOptions)}
-    if set(options) - opt_known:
-        raise ParameterError(f"run_spec.options: unknown keys {sorted(set(options) - opt_known)}")
-    return RunSpec(**data, options=ScenarioOptions(**options))
-
-
-def run_spec_to_json(spec: RunSpec) -> str:
-    data = asdict(spec)
-    return json.dumps(data)
 
 
 def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
@@ -167,7 +116,7 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
         while not stop_signal and rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=0.1)
         code = int(getattr(node, "exit_code", 0))
-    except ParameterError as exc:
+    except (ParameterError, ScenarioError) as exc:  # a configuration that cannot run
         print(f"{exc}", file=sys.stderr)
         code = 2
     except KeyboardInterrupt:
@@ -186,11 +135,3 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return code
-
-
-# Every stream is transient-local on both sides: a pair of nodes that matches a moment after the
-# graph started (discovery is pairwise) still receives the first samples from the writer's
-# history instead of stalling the lockstep, and a late recorder records everything.
-PUB_SENSOR_QOS = SENSOR_QOS
-PUB_COMMAND_QOS = COMMAND_QOS
-PUB_CLOCK_QOS = CLOCK_QOS

@@ -16,15 +16,11 @@ from typing import Any
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from ..core.gait import GaitPlan
 from ..core.robot import JOINT_NAMES
 from ..core.servo import JointServo, ServoConfig
-from ..sim.plant import gait_parameters
-from ..sim.scenarios import build_scenario
-from . import topics
-from .base import ControllerNode, Patience, steady_timer
-from .common import COMMAND_QOS, PUB_COMMAND_QOS, SENSOR_QOS, run_node
-from .convert import (
+from ..run_setup import RunSetup
+from ..wire import topics
+from ..wire.convert import (
     MessageError,
     joint_state_msg,
     joints_from_msg,
@@ -32,6 +28,9 @@ from .convert import (
     stamp_ns,
     to_ns,
 )
+from ..wire.qos import publisher, subscription
+from .base import ControllerNode, Patience, steady_timer
+from .common import run_node
 
 
 class JointServoNode(ControllerNode):
@@ -40,15 +39,10 @@ class JointServoNode(ControllerNode):
         super().__init__("joint_servo", **kwargs)
         settings, spec = self.settings, self.spec
         self.config: ServoConfig = settings.servo
-        from ..core.pattern import PatternGenerator
-        from ..core.robot import RobotModel
-
         # the initial command is the pattern's first pose, as the bridge sets the robot
-        pattern = PatternGenerator(RobotModel(), gait_parameters(spec), settings.pattern)
-        self.servo = JointServo(self.config, pattern.initial[7:])
-        plan: GaitPlan = pattern.plan
-        self.events = [e for e in build_scenario(spec.scenario, spec.options, plan,
-                                                 spec.duration).events if e.kind == "servo_weak"]
+        setup = RunSetup.from_spec(spec, settings)
+        self.servo = JointServo(self.config, setup.initial_joints)
+        self.events = setup.events("servo_weak")
         self.tick_ns = to_ns(settings.pattern.dt)
         self.step_ns = to_ns(settings.servo.dt)
         self.commands: dict[int, np.ndarray] = {}
@@ -60,10 +54,10 @@ class JointServoNode(ControllerNode):
         self.holding = False  # the watchdog holds the last command
         self.holds = 0  # times it started holding
         self.patience_timer = steady_timer(self, 0.05, self._drain)
-        self.create_subscription(JointState, topics.JOINT_STATES, self.on_joints, SENSOR_QOS)
-        self.create_subscription(JointState, topics.JOINT_COMMAND, self.on_command, COMMAND_QOS)
-        self.effort_pub = self.create_publisher(JointState, topics.EFFORT_COMMAND, PUB_COMMAND_QOS)
-        self.error_pub = self.create_publisher(JointState, topics.SERVO_ERROR, PUB_COMMAND_QOS)
+        subscription(self, JointState, topics.JOINT_STATES, self.on_joints)
+        subscription(self, JointState, topics.JOINT_COMMAND, self.on_command)
+        self.effort_pub = publisher(self, JointState, topics.EFFORT_COMMAND)
+        self.error_pub = publisher(self, JointState, topics.SERVO_ERROR)
 
     def on_command(self, msg: JointState) -> None:
         try:

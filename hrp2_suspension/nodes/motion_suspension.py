@@ -15,10 +15,9 @@ from std_srvs.srv import Trigger
 from ..core.robot import RobotModel
 from ..core.types import References
 from ..core.units import MotionSuspensionUnit
-from . import topics
-from .base import ControllerNode, part_types
-from .common import COMMAND_QOS, PUB_COMMAND_QOS, STATUS_QOS, run_node
-from .convert import (
+from ..run_setup import RunSetup
+from ..wire import topics
+from ..wire.convert import (
     MessageError,
     references_to_msgs,
     servo_error_from_msg,
@@ -26,8 +25,9 @@ from .convert import (
     status_msg,
     to_ns,
 )
-
-SUSPEND_EVENTS = "motion_suspension/suspend_events"
+from ..wire.qos import publisher, subscription
+from .base import ControllerNode, part_types
+from .common import run_node
 
 
 class MotionSuspensionNode(ControllerNode):
@@ -38,18 +38,18 @@ class MotionSuspensionNode(ControllerNode):
         super().__init__("motion_suspension", **kwargs)
         settings = self.settings
         robot = RobotModel()
-        z_c = float(robot.stance(settings.pattern.body_height)["com"][2])
+        z_c = RunSetup.from_spec(self.spec, settings, robot).z_c
         self.unit = MotionSuspensionUnit(robot, settings.judge, settings.judge_kalman,
                                          settings.suspension, z_c, settings.pattern.dt)
         self.physics_ns = to_ns(settings.physics_dt)
         self.servo_error = (0.0, False)  # the latest (realtime mode)
         self.servo_errors: dict[int, tuple[float, bool]] = {}  # by stamp (lockstep)
         self.listen(topics.PATTERN)
-        self.create_subscription(JointState, topics.SERVO_ERROR, self.on_servo, COMMAND_QOS)
-        self.pubs = {part: self.create_publisher(t, f"{topics.SUSPENSION}/{part}", PUB_COMMAND_QOS)
+        subscription(self, JointState, topics.SERVO_ERROR, self.on_servo)
+        self.pubs = {part: publisher(self, t, f"{topics.SUSPENSION}/{part}")
                      for part, t in part_types().items()}
-        self.status_pub = self.create_publisher(DiagnosticArray, topics.STATUS, STATUS_QOS)
-        self.events_pub = self.create_publisher(String, SUSPEND_EVENTS, PUB_COMMAND_QOS)
+        self.status_pub = publisher(self, DiagnosticArray, topics.STATUS)
+        self.events_pub = publisher(self, String, topics.SUSPEND_EVENTS)
         self.create_service(Trigger, topics.SUSPEND_SERVICE, self.on_suspend)
         self.ticks = 0
         self._sensor_rejects_seen = 0

@@ -29,26 +29,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header, String
 
-from ..core.pattern import PatternGenerator
 from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
 from ..params import ParamSpec, noise_from_config, settings_from_config
-from ..sim.plant import Plant, gait_parameters
-from . import topics
-from .common import (
-    COMMAND_QOS,
-    MODE,
-    PUB_CLOCK_QOS,
-    PUB_COMMAND_QOS,
-    PUB_SENSOR_QOS,
-    RUN_SPEC,
-    STATUS_QOS,
-    declare_node_parameters,
-    run_node,
-    run_spec_from_json,
-    run_spec_to_json,
-)
-from .convert import (
+from ..run_setup import RunSetup
+from ..sim.plant import Plant
+from ..spec import run_spec_from_json, run_spec_to_json
+from ..wire import topics
+from ..wire.convert import (
     MessageError,
     effort_from_msg,
     ground_truth_msg,
@@ -61,6 +49,8 @@ from .convert import (
     to_ns,
     wrench_msg,
 )
+from ..wire.qos import publisher, subscription
+from .common import MODE, RUN_SPEC, declare_node_parameters, run_node
 
 RESULT_PATH = ParamSpec("result_path", "str", "",
                         "write the result record (JSON) here when the run ends", read_only=True)
@@ -102,10 +92,6 @@ class MujocoBridgeNode(Node):
         values = declare_node_parameters(self, "mujoco_bridge",
                                          (RUN_SPEC, MODE, RESULT_PATH, EXTRA_SUBSCRIBERS))
         self.mode = values["mode"]
-        if self.mode not in ("lockstep", "realtime"):
-            from ..params import ParameterError
-
-            raise ParameterError(f"mujoco_bridge.mode: '{self.mode}' is not lockstep/realtime")
         spec = run_spec_from_json(values["run_spec"])
         self.spec = spec
         own = {k: v for k, v in values.items()
@@ -115,9 +101,9 @@ class MujocoBridgeNode(Node):
         noise = noise_from_config(overrides={"mujoco_bridge": own})
         self.settings = settings
         robot = RobotModel()
-        pattern = PatternGenerator(robot, gait_parameters(spec), settings.pattern)
-        self.plant = Plant(spec, settings, robot, pattern.plan, pattern.initial, noise=noise)
-        settle_servo = JointServo(settings.servo, self.plant.initial_joints)
+        setup = RunSetup.from_spec(spec, settings, robot)
+        self.plant = Plant(setup, robot, noise=noise)
+        settle_servo = JointServo(settings.servo, setup.initial_joints)
         self.plant.settle(settle_servo)
         self.hw = self.plant.hw
         self.result_path = values["result_path"]
@@ -149,25 +135,24 @@ class MujocoBridgeNode(Node):
         self.started = False
         self.wall0 = 0.0
         self.last_progress = time.monotonic()
-        self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, PUB_SENSOR_QOS)
-        self.pub_imu = self.create_publisher(Imu, topics.IMU, PUB_SENSOR_QOS)
-        self.pub_wrench = {s: self.create_publisher(WrenchStamped, topics.WRENCH[s], PUB_SENSOR_QOS)
+        self.pub_joints = publisher(self, JointState, topics.JOINT_STATES)
+        self.pub_imu = publisher(self, Imu, topics.IMU)
+        self.pub_wrench = {s: publisher(self, WrenchStamped, topics.WRENCH[s])
                            for s in SIDES}
-        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, PUB_CLOCK_QOS)
-        self.pub_truth = self.create_publisher(JointState, topics.GROUND_TRUTH, PUB_COMMAND_QOS)
-        self.pub_spec = self.create_publisher(String, topics.RUN_SPEC, STATUS_QOS)
+        self.pub_clock = publisher(self, Clock, topics.CLOCK)
+        self.pub_truth = publisher(self, JointState, topics.GROUND_TRUTH)
+        self.pub_spec = publisher(self, String, topics.RUN_SPEC)
         self.pub_spec.publish(String(data=run_spec_to_json(spec)))
-        self.create_subscription(JointState, topics.EFFORT_COMMAND, self.on_effort, COMMAND_QOS)
-        self.create_subscription(DiagnosticArray, topics.STATUS, self.on_status, STATUS_QOS)
+        subscription(self, JointState, topics.EFFORT_COMMAND, self.on_effort)
+        subscription(self, DiagnosticArray, topics.STATUS, self.on_status)
         # what the controllers did, kept by stamp to complete the run's log (plots, report)
         self.by_stamp: dict[str, dict[int, object]] = {"status": {}, "zmp": {}, "body": {},
                                                         "phase": {}}
         for part, msg_type, key in (("zmp_reference", PointStamped, "zmp"),
                                     ("body", PoseArray, "body"), ("phase", Header, "phase")):
-            self.create_subscription(
-                msg_type, f"{topics.SUSPENSION}/{part}",
+            subscription(self, msg_type, f"{topics.SUSPENSION}/{part}",
                 lambda m, key=key: self.by_stamp[key].__setitem__(
-                    stamp_ns(m.stamp if key == "phase" else m.header.stamp), m), COMMAND_QOS)
+                    stamp_ns(m.stamp if key == "phase" else m.header.stamp), m))
         self.sensors = self.plant.read_sensors()
         self._ready_since: float | None = None
         self.wait_timer = self.create_timer(0.05, self._wait_for_graph)
@@ -320,7 +305,7 @@ class MujocoBridgeNode(Node):
         self.by_stamp["status"][stamp_ns(msg.header.stamp)] = values
 
     def _complete_log(self) -> None:
-        from ..report import complete_log
+        from ..bags.report import complete_log
 
         b = self.by_stamp
         complete_log(self.plant.log, b["status"], b["zmp"], b["body"], b["phase"], self.tick_ns)

@@ -11,13 +11,13 @@ from rosgraph_msgs.msg import Clock
 
 from ..core.pattern import PatternGenerator
 from ..core.robot import RobotModel
+from ..run_setup import RunSetup
 from ..sim.faults import REFERENCE_FAULTS
-from ..sim.plant import gait_parameters
-from ..sim.scenarios import fault_spec
-from . import topics
+from ..wire import topics
+from ..wire.convert import references_to_msgs, stamp_ns, to_ns
+from ..wire.qos import publisher, subscription
 from .base import ControllerNode, part_types
-from .common import CLOCK_QOS, PUB_COMMAND_QOS, run_node
-from .convert import references_to_msgs, stamp_ns, to_ns
+from .common import run_node
 
 MAX_CLOCK_JUMP_NS = 1_000_000_000
 
@@ -26,18 +26,17 @@ class PatternGeneratorNode(ControllerNode):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("pattern_generator", **kwargs)
-        self.pattern = PatternGenerator(RobotModel(), gait_parameters(self.spec),
-                                        self.settings.pattern)
+        setup = RunSetup.from_spec(self.spec, self.settings)
+        self.pattern = PatternGenerator(RobotModel(), setup.gait, self.settings.pattern)
         self.dt_ns = to_ns(self.settings.pattern.dt)
         self.next_ns = 0
-        self.pubs = {part: self.create_publisher(t, f"{topics.PATTERN}/{part}", PUB_COMMAND_QOS)
+        self.pubs = {part: publisher(self, t, f"{topics.PATTERN}/{part}")
                      for part, t in part_types().items()}
-        fault = fault_spec(self.spec.options, self.pattern.plan, self.spec.duration)
-        self.fault = fault if fault is not None and fault.kind in REFERENCE_FAULTS else None
+        self.fault = setup.fault_of(REFERENCE_FAULTS)
         self.delayed: list[tuple[int, dict[str, object]]] = []  # (publish at ns, messages)
         self.dropped = 0
         self.clock_rejected = 0
-        self.create_subscription(Clock, topics.CLOCK, self.on_clock, CLOCK_QOS)
+        subscription(self, Clock, topics.CLOCK, self.on_clock)
 
     def on_clock(self, msg: Clock) -> None:
         """One tick per 5 ms of sim time reached (several if /clock jumped a little; a jump of

@@ -11,10 +11,11 @@ from sensor_msgs.msg import JointState
 from ..core.robot import JOINT_NAMES, RobotModel
 from ..core.types import References
 from ..core.units import StabilizerUnit
-from . import topics
+from ..wire import topics
+from ..wire.convert import header
+from ..wire.qos import publisher
 from .base import ControllerNode
-from .common import PUB_COMMAND_QOS, PUB_SENSOR_QOS, run_node
-from .convert import header
+from .common import run_node
 
 
 class StabilizerNode(ControllerNode):
@@ -24,8 +25,8 @@ class StabilizerNode(ControllerNode):
         s = self.settings
         self.unit = StabilizerUnit(RobotModel(), s.stabilizer, s.kalman, s.judge.stale_ticks)
         self.listen(topics.SUSPENSION)
-        self.command_pub = self.create_publisher(JointState, topics.JOINT_COMMAND, PUB_COMMAND_QOS)
-        self.zmp_pub = self.create_publisher(PointStamped, topics.ZMP, PUB_SENSOR_QOS)
+        self.command_pub = publisher(self, JointState, topics.JOINT_COMMAND)
+        self.zmp_pub = publisher(self, PointStamped, topics.ZMP)
 
     def process(self, ref: References | None, t_ns: int) -> None:  # noqa: ARG002
         assert ref is not None  # the stabilizer always has its reference (no stand-in)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.errors import ScenarioError
 from ..core.types import FootWrench, SensorReading
 
 # kind -> (what it does, default duration in s (None: until the end), judge source expected)
@@ -46,7 +47,7 @@ KILL_FAULTS = tuple(k for k in FAULTS if k.startswith("kill_"))
 FAULTY_JOINT = 3  # RLEG_KNEE in JOINT_NAMES
 
 
-class FaultError(ValueError):
+class FaultError(ScenarioError):
     """A fault that cannot be injected as asked (reported to the user, exit 2)."""
 
 

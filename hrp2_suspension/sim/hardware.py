@@ -12,12 +12,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ..core.errors import PhysicsError
 from ..core.robot import JOINT_NAMES, SIDES, model_path
 from ..core.types import FootWrench, SensorReading
-
-
-class PhysicsError(RuntimeError):
-    """The simulation diverged (non-finite state or MuJoCo warning): a fault, never ignored."""
 
 
 @dataclass(frozen=True)
@@ -196,10 +193,6 @@ class MujocoRobot:
     # ------------------------------------------------------------------ ground truth
     def com(self) -> np.ndarray:
         return self.data.subtree_com[self._waist].copy()
-
-    def com_velocity(self) -> np.ndarray:
-        # subtree linear velocity: cvel-based quantity is not exposed directly; use momentum
-        return self.data.subtree_linvel[self._waist].copy()
 
     def waist_pose(self) -> tuple[np.ndarray, np.ndarray]:
         return self.data.xpos[self._waist].copy(), self.data.xmat[self._waist].reshape(3, 3).copy()

@@ -9,52 +9,29 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..core.estimation import foot_cop
+from ..core.errors import ParameterError
+from ..core.estimation import foot_cop, zmp_from_feet
 from ..core.fall import FallState, fall_reason, tilt_of
-from ..core.gait import GaitParameters, GaitPlan, default_gait
+from ..core.gait import GaitParameters
 from ..core.geometry import convex_hull, signed_distance, sole_corners
 from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
 from ..core.types import SensorReading
-from ..spec import ConfigurationError, Log, RunSpec, Settings
+from ..spec import Log, RunSpec, Settings
 from .faults import SensorFaults
 from .hardware import MujocoRobot, SensorNoise
-from .scenarios import Event, build_scenario, fault_spec
+from .scenarios import Event
 
+if TYPE_CHECKING:
+    from ..run_setup import RunSetup
 
-def gait_parameters(spec: RunSpec) -> GaitParameters:
-    """The walk of a run (the pattern generator and the scenario's terrain use the same)."""
-    period, ds_ratio = default_gait(spec.speed_kmh)
-    return GaitParameters(
-        speed=spec.speed_kmh / 3.6,
-        step_period=spec.step_period or period,
-        ds_ratio=spec.ds_ratio or ds_ratio,
-        stand_time=spec.stand_time,
-        walk_until=spec.duration + 5.0,
-        step_height=spec.step_height,
-        swing_margin=spec.swing_margin,
-        zmp_offset_x=spec.zmp_offset_x,
-    )
-
-
-def check_periods(settings: Settings) -> int:
-    """Physics substeps per control period; raises ConfigurationError when periods don't fit."""
-    s = settings
-    ratio = s.pattern.dt / s.physics_dt
-    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise ConfigurationError(
-            f"pattern dt {s.pattern.dt} s is not a whole multiple of physics dt {s.physics_dt} s"
-        )
-    if abs(s.servo.dt - s.physics_dt) > 1e-12:
-        raise ConfigurationError("the joint servo must run at the physics timestep")
-    if abs(s.servo.command_period - s.pattern.dt) > 1e-12:
-        raise ConfigurationError("servo command_period must equal the pattern dt")
-    if abs(s.stabilizer.dt - s.pattern.dt) > 1e-12:
-        raise ConfigurationError("stabilizer dt must equal the pattern dt")
-    return int(round(ratio))
+RECORD_MIN_LOAD = 50.0
+"""N: the scored (true-sole) ZMP needs this much load; a lighter touch (a swing foot grazing
+the floor) gives no ZMP and no margin for that tick rather than one from noise."""
 
 
 @dataclass
@@ -118,19 +95,18 @@ class RunRecorder:
             cop = foot_cop(w.force, w.torque, self.ankle_height)
             fz[side] = float((rot @ w.force)[2])
             cops[side] = None if cop is None else pos + rot @ np.array([cop[0], cop[1], 0.0])
-        total = sum(max(fz[s], 0.0) for s in SIDES if cops[s] is not None)
-        zmp = np.full(2, np.nan)
+        zmp = zmp_from_feet(cops, fz, RECORD_MIN_LOAD)
         margin = np.nan
-        if total > 50.0:
-            zmp = sum(max(fz[s], 0.0) * cops[s][:2] for s in SIDES if cops[s] is not None) / total
-            if soles_in_contact:
-                corners = []
-                for side in soles_in_contact:
-                    pos, rot = poses[side]
-                    yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
-                    corners.append(sole_corners(pos, yaw, hl, hw))
-                polygon = corners[0] if len(corners) == 1 else convex_hull(np.vstack(corners))
-                margin = signed_distance(zmp, polygon)
+        if zmp is None:
+            zmp = np.full(2, np.nan)
+        elif soles_in_contact:
+            corners = []
+            for side in soles_in_contact:
+                pos, rot = poses[side]
+                yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
+                corners.append(sole_corners(pos, yaw, hl, hw))
+            polygon = corners[0] if len(corners) == 1 else convex_hull(np.vstack(corners))
+            margin = signed_distance(zmp, polygon)
         # steps from ground-truth contact: a sole off the floor >= 50 ms that lands >= 5 cm
         # from where it lifted (a rear foot that only rocks up and down in place is no step)
         for side in SIDES:
@@ -161,8 +137,8 @@ class RunRecorder:
 
     # ------------------------------------------------------------------ the result record
     def result(self, judge: dict, wall: float, mode: str) -> dict:
-        """The result record (../shared/DESIGN.md) from the ground truth and the judge's summary
-        (``suspended``, ``trigger``, ``t_judge``, ``t_start``, ``state``, ``eq13_*``...)."""
+        """The result record (docs/contracts.md, "The result record") from the ground truth
+        and the judge's summary (``suspended``, ``trigger``, ``t_judge``, ``t_start``...)."""
         log = self.log
         t = np.asarray(log.t)
         com = np.asarray(log.com)
@@ -231,31 +207,25 @@ class RunRecorder:
 class Plant:
     """The simulated robot and world of one run."""
 
-    def __init__(
-        self,
-        spec: RunSpec,
-        settings: Settings,
-        robot: RobotModel,
-        plan: GaitPlan,
-        initial: np.ndarray,
-        noise: SensorNoise | None = None,
-    ) -> None:
-        """``initial`` is the Pattern Generator's first configuration (Pinocchio q); ``noise``
-        the sensor noise when ``spec.noise`` is on (default: :class:`SensorNoise`)."""
+    def __init__(self, setup: RunSetup, robot: RobotModel,
+                 noise: SensorNoise | None = None) -> None:
+        """The robot starts at ``setup.initial``; ``noise`` is the sensor noise when
+        ``setup.spec.noise`` is on (default: :class:`SensorNoise`)."""
+        spec, settings = setup.spec, setup.settings
         self.spec = spec
         self.settings = settings
         self.robot = robot
-        self.plan = plan
-        self.scenario = build_scenario(spec.scenario, spec.options, plan, spec.duration)
-        self.fault = fault_spec(spec.options, plan, spec.duration)
+        self.plan = setup.plan
+        self.scenario = setup.scenario
+        self.fault = setup.fault
         self.sensor_faults = SensorFaults(self.fault)
         noise = (noise or SensorNoise()) if spec.noise else SensorNoise.off()
         self.hw = MujocoRobot(spec.seed, noise, self.scenario.terrain, self.scenario.floor_height)
         if abs(self.hw.dt - settings.physics_dt) > 1e-12:
-            raise ConfigurationError(f"model timestep {self.hw.dt} s != physics_dt")
-        q0 = initial
+            raise ParameterError(f"mujoco_bridge.timestep: {settings.physics_dt} s differs from "
+                                 f"the model's timestep {self.hw.dt} s")
+        q0 = setup.initial
         self.hw.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[7:])
-        self.initial_joints = q0[7:].copy()
         self.nominal_waist = float(q0[2])
         self._make_recorder()
         self._events = sorted(self.scenario.events, key=lambda e: e.t)

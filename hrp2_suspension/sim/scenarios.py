@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from ..core.errors import ScenarioError
 from ..core.gait import GaitPlan
 from ..core.robot import JOINT_NAMES
 from .hardware import TerrainBox
@@ -25,10 +26,6 @@ SCENARIOS: dict[str, str] = {
 }
 
 DEFAULT_SPEED_KMH: dict[str, float] = {"impact": 2.8}
-
-
-class ScenarioError(ValueError):
-    """Scenario options that cannot be set up (reported to the user without a traceback)."""
 
 
 @dataclass(frozen=True)
@@ -92,17 +89,15 @@ def _check_time(name: str, value: float, duration: float, earliest: float) -> No
 
 
 def fault_spec(options: ScenarioOptions, plan: GaitPlan, duration: float):
-    """The run's injected fault (``options.fault``) or None; ScenarioError for bad options."""
-    from .faults import FaultError, FaultSpec
+    """The run's injected fault (``options.fault``) or None; ScenarioError (FaultError is one)
+    for bad options."""
+    from .faults import FaultSpec
 
     if options.fault is None:
         return None
     t = options.fault_at if options.fault_at is not None else plan.params.stand_time + 2.3
     _check_time("fault-at", t, duration, 0.0)
-    try:
-        return FaultSpec.make(options.fault, t, options.fault_duration, options.fault_delay)
-    except FaultError as exc:
-        raise ScenarioError(str(exc)) from exc
+    return FaultSpec.make(options.fault, t, options.fault_duration, options.fault_delay)
 
 
 def build_scenario(

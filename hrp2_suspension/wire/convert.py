@@ -12,16 +12,13 @@ from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, WrenchStampe
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 
+from ..core.errors import MessageError
 from ..core.gait import Phase
 from ..core.judge import JudgeState
 from ..core.robot import JOINT_NAMES, SIDES, matrix_to_rpy, rpy_to_matrix
 from ..core.types import FootWrench, References
 
 NS_PER_S = 1_000_000_000
-
-
-class MessageError(ValueError):
-    """A message that cannot be converted (wrong names or lengths, non-finite values...)."""
 
 
 # ---------------------------------------------------------------------------------- time

@@ -31,6 +31,9 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Schema
 from mcap.writer import CompressionType, Writer
 
+from ..core.errors import BagError
+from ..wire.topics import normalize_topic
+
 PROFILE = 'ros2'
 SCHEMA_ENCODING = 'ros2msg'
 ACCEPTED_SCHEMA_ENCODINGS = ('ros2msg', 'ros2idl')
@@ -53,15 +56,6 @@ _COMPRESSION = {
     '': CompressionType.NONE,
 }
 _TYPE_RE = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)/(?:(msg)/)?([A-Za-z][A-Za-z0-9_]*)$')
-
-
-class BagError(RuntimeError):
-    """A bag cannot be written, opened or used; the message names the file and the problem."""
-
-
-def normalize_topic(topic: str) -> str:
-    """Return the fully qualified form of a root-namespace topic name (``zmp`` -> ``/zmp``)."""
-    return topic if topic.startswith('/') else '/' + topic
 
 
 def split_msgtype(msgtype: str) -> tuple[str, str]:
@@ -238,7 +232,7 @@ class BagWriter(_ClosingContext):
         except OSError as exc:
             raise BagError(f'{self.path}: cannot create bag: {exc}') from None
         self._writer = Writer(self._stream, compression=_COMPRESSION[compression])
-        self._writer.start(profile=PROFILE, library='hrp2_suspension.bag')
+        self._writer.start(profile=PROFILE, library='hrp2_suspension.bags.mcap_io')
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}
         self._sequence: dict[str, int] = {}

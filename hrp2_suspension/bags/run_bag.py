@@ -9,13 +9,12 @@ import numpy as np
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from .bag import BagWriter, MessageEncoder
-from .core.judge import JudgeState
-from .core.robot import SIDES
-from .core.types import References, SensorReading
-from .nodes import topics
-from .nodes.common import run_spec_to_json
-from .nodes.convert import (
+from ..core.judge import JudgeState
+from ..core.robot import SIDES
+from ..core.types import References, SensorReading
+from ..spec import RunSpec, run_spec_to_json
+from ..wire import topics
+from ..wire.convert import (
     ground_truth_msg,
     header,
     imu_msg,
@@ -28,7 +27,7 @@ from .nodes.convert import (
     to_ns,
     wrench_msg,
 )
-from .spec import RunSpec
+from .mcap_io import BagWriter, MessageEncoder
 
 
 class RunBag:
@@ -84,7 +83,7 @@ class RunBag:
         self.write(topics.STATUS, t, status_msg(out.t, state, system_state, eq13))
         from sensor_msgs.msg import JointState
 
-        from .core.robot import JOINT_NAMES
+        from ..core.robot import JOINT_NAMES
 
         self.write(topics.JOINT_COMMAND, t, JointState(
             header=header(out.t, "base"), name=list(JOINT_NAMES),

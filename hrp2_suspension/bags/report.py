@@ -12,12 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .bag import BagError, BagReader, require_topics
-from .core.robot import SIDES, RobotModel
-from .core.types import SensorReading
-from .nodes import topics
-from .nodes.common import run_spec_from_json
-from .nodes.convert import (
+from ..core.robot import SIDES, RobotModel
+from ..core.types import SensorReading
+from ..spec import Log, RunSpec, run_spec_from_json
+from ..wire import topics
+from ..wire.convert import (
     MessageError,
     ground_truth_from_msg,
     judge_summary_from_status,
@@ -26,7 +25,7 @@ from .nodes.convert import (
     to_ns,
     wrench_from_msg,
 )
-from .spec import Log, RunSpec
+from .mcap_io import BagError, BagReader, require_topics
 
 NEEDED = (topics.RUN_SPEC, topics.GROUND_TRUTH, topics.WRENCH["right"], topics.WRENCH["left"],
           topics.STATUS, f"{topics.SUSPENSION}/zmp_reference", f"{topics.SUSPENSION}/body",
@@ -58,10 +57,9 @@ def complete_log(log: Log, status: dict[int, dict[str, str]], zmp: dict[int, obj
 
 def report(path: Path) -> tuple[dict, Log, RunSpec]:
     """(result record, log, run spec) of the run recorded in ``path``. Raises BagError."""
-    from .core.pattern import PatternGenerator
-    from .params import settings_from_config
-    from .sim.plant import RunRecorder, gait_parameters
-    from .sim.scenarios import build_scenario
+    from ..params import settings_from_config
+    from ..run_setup import RunSetup
+    from ..sim.plant import RunRecorder
 
     with BagReader(path) as reader:
         require_topics(reader, NEEDED)
@@ -104,12 +102,11 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
         raise BagError(f"{path}: no run specification or no ground truth in the bag")
     settings = settings_from_config()
     robot = RobotModel()
-    gait = gait_parameters(spec)
-    pattern = PatternGenerator(robot, gait, settings.pattern)
-    scenario = build_scenario(spec.scenario, spec.options, pattern.plan, spec.duration)
+    setup = RunSetup.from_spec(spec, settings, robot)
+    scenario = setup.scenario
     first = ground_truth_from_msg(truths[0][1])
     g = robot.geometry
-    recorder = RunRecorder(spec, settings, gait, float(pattern.initial[2]),
+    recorder = RunRecorder(spec, settings, setup.gait, float(setup.initial[2]),
                            scenario.ground_height, {s: first.soles[s][0] for s in SIDES},
                            (g.sole_half_length, g.sole_half_width), g.ankle_height)
     for t_ns, msg in truths:
@@ -134,8 +131,8 @@ def write_report(path: Path, json_path: Path | None, plot_path: Path | None) -> 
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(result, indent=2) + "\n")
     if plot_path is not None:
-        from .params import settings_from_config
-        from .plots import plot_run
+        from ..params import settings_from_config
+        from ..plots import plot_run
 
         plot_run(log, result, settings_from_config().judge, plot_path)
     return result

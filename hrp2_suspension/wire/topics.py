@@ -79,3 +79,8 @@ _PART_TYPES = {
 for _stage in (PATTERN, SUSPENSION):
     for _part, _type in _PART_TYPES.items():
         TOPIC_TYPES[f"{_stage}/{_part}"] = _type
+
+
+def normalize_topic(topic: str) -> str:
+    """The fully qualified form of a root-namespace topic name (``zmp`` -> ``/zmp``)."""
+    return topic if topic.startswith("/") else "/" + topic

@@ -21,27 +21,22 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from hrp2_suspension.bag import (
+from hrp2_suspension.bags.mcap_io import (
     BagError,
     BagWriter,
     decode_clock_ns,
     full_msgtype,
     get_message_class,
-    normalize_topic,
     qos_yaml,
 )
-from hrp2_suspension.nodes import topics as T
+from hrp2_suspension.wire import topics as T
+from hrp2_suspension.wire.qos import STREAM_DEPTH, qos_for
+from hrp2_suspension.wire.topics import normalize_topic
 
-# operator stop requests, published by the graph when the stop service is called
-SUSPEND_EVENTS = T.SUSPEND_EVENTS
-SUSPEND_EVENTS_TYPE = 'std_msgs/msg/String'
 DEFAULT_TOPICS: dict[str, str] = dict(T.TOPIC_TYPES)
-SENSOR_TOPICS = frozenset(
-    normalize_topic(t) for t in (T.JOINT_STATES, T.IMU, *T.WRENCH.values())
-)
-DEPTH = 5000  # 5 s of a 1 kHz stream: a recorder that lags behind loses nothing
+DEPTH = STREAM_DEPTH  # for every topic, the status too
 PROGRESS_PERIOD_S = 2.0
 
 
@@ -66,24 +61,10 @@ def _leading_stamp_ns(data: bytes) -> int | None:
 
 
 def qos_for_topic(topic: str) -> QoSProfile:
-    """Subscription QoS of a graph topic (the contract in ``topics.py``).
-
-    Every stream reliable keep-last 5000 (a bag that misses a sample cannot be replayed into a
-    lockstep node); status and the run spec also transient-local.
-    """
-    name = normalize_topic(topic)
-    if name in (normalize_topic(T.STATUS), normalize_topic(T.RUN_SPEC)):
-        # transient-local to get the latest one on joining, deep to miss none after that
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
-    # transient-local: what the graph published before this recorder matched is delivered from
-    # the writers' history (the nodes' writers are transient-local too)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
+    """Subscription QoS of a graph topic: the stream's own (``wire.qos``), deep enough that a
+    recorder lagging behind loses nothing; transient-local, so what the graph published before
+    this recorder matched is delivered from the writers' history."""
+    return qos_for(topic, DEPTH)
 
 
 def qos_metadata(qos: QoSProfile) -> str:
@@ -198,24 +179,6 @@ class BagRecorder(Node):
         if self._sim:
             return self._last_clock_ns
         return self.get_clock().now().nanoseconds
-
-    def record_event(self, topic: str, msgtype: str, data: bytes | Any) -> None:
-        """Record one message on ``topic`` at the current log time (e.g. a service request).
-
-        Args:
-            topic: topic to log it on (added to the bag if new).
-            msgtype: its message type.
-            data: raw CDR bytes, or a message instance (serialized with rclpy; such bytes may carry
-                trailing padding, prefer raw bytes for strict readers).
-        """
-        if not isinstance(data, bytes | bytearray | memoryview):
-            from rclpy.serialization import serialize_message
-
-            data = serialize_message(data)
-        with self._lock:
-            if not self._writer.has_topic(topic):
-                self._writer.add_topic(topic, msgtype, qos_metadata(qos_for_topic(topic)))
-            self._write(normalize_topic(topic), self.log_time_ns(), bytes(data))
 
     @property
     def counts(self) -> dict[str, int]:

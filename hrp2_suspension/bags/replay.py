@@ -21,22 +21,14 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from hrp2_suspension.bag import BagError, BagReader, get_message_class, normalize_topic
-from hrp2_suspension.nodes import topics as T
+from hrp2_suspension.bags.mcap_io import BagError, BagReader, get_message_class
+from hrp2_suspension.wire import topics as T
+from hrp2_suspension.wire.qos import qos_for
+from hrp2_suspension.wire.topics import normalize_topic
 
 PROGRESS_PERIOD_S = 2.0
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
-
-
-def publisher_qos(topic: str) -> QoSProfile:  # noqa: ARG001 (one profile for every topic)
-    """Reliable transient-local keep-last 5000, like the graph's own publishers: every
-    subscriber accepts it (volatile controllers and transient-local recorders alike)."""
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
 
 
 class BagPlayer(Node):
@@ -130,7 +122,7 @@ class BagPlayer(Node):
         for topic in selected:
             cls = get_message_class(have[topic][0])
             self._publishers_by_topic[topic] = self.create_publisher(
-                cls, topic, publisher_qos(topic)
+                cls, topic, qos_for(topic)
             )
         self._synth_clock = None
         if clock and not self.bag_has_clock:
@@ -138,7 +130,7 @@ class BagPlayer(Node):
 
             self._clock_cls = Clock
             self._synth_clock = self.create_publisher(
-                Clock, self._clock_topic, publisher_qos(self._clock_topic)
+                Clock, self._clock_topic, qos_for(self._clock_topic)
             )
 
     def wait_for_subscribers(self, timeout_s: float, topics: Iterable[str] | None = None) -> bool:

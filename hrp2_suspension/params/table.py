@@ -1,0 +1,303 @@
+"""Every node's parameters in one declarative table (ROS-free).
+
+:data:`NODE_PARAMS` lists, per node of the graph, each parameter's name, kind, default,
+description (with units), range and read-only flag: what an rclpy node needs to declare it with a
+``ParameterDescriptor`` (``FloatingPointRange`` / ``IntegerRange``), and what the one-process loop
+needs to build its :class:`~hrp2_suspension.spec.Settings`. Defaults and ranges of the core's
+values are read from the core dataclasses (``PatternConfig``, ``SuspensionConfig``,
+``GaitParameters``, ...), never written again here; the shipped ``config/<node>.yaml`` files list
+every parameter at its default.
+
+Names follow ROS 2 conventions: groups are dotted (``kalman.gyro_noise``, ``noise.gyro``) and may be
+written nested in the YAML, as ``rcl``'s parameter parser flattens them the same way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from ..core.bounds import bounds_of
+from ..core.estimation import JUDGE_KALMAN, KalmanConfig
+from ..core.gait import MAX_SPEED_KMH, GaitParameters
+from ..core.judge import JudgeConfig
+from ..core.pattern import PatternConfig
+from ..core.robot import JOINT_NAMES, N_JOINTS
+from ..core.servo import ServoConfig
+from ..core.stabilizer import StabilizerConfig
+from ..core.suspension import STRATEGIES, SuspensionConfig
+from ..sim.hardware import SensorNoise
+from .declaration import ParamSpec
+
+NODES: tuple[str, ...] = (
+    "mujoco_bridge",
+    "pattern_generator",
+    "motion_suspension",
+    "stabilizer",
+    "joint_servo",
+)
+"""The node names of the graph (contracts, see DESIGN.md), in data-flow order."""
+
+
+_PATTERN = PatternConfig()
+_STAB = StabilizerConfig()
+_KALMAN = KalmanConfig()
+_SERVO = ServoConfig.nominal()
+_NOISE = SensorNoise()
+
+
+def _floats(values: tuple[Any, ...]) -> tuple[float, ...]:
+    return tuple(float(v) for v in values)
+
+
+def _kalman_params(k: KalmanConfig = _KALMAN) -> tuple[ParamSpec, ...]:
+    """An attitude filter's noise model (the stabilizer's and the judge's own)."""
+    return (
+        ParamSpec(
+            "kalman.gyro_noise",
+            "float",
+            k.gyro_noise,
+            "Kalman: white-noise std of the gyro, rad/s",
+            minimum=0.0,
+        ),
+        ParamSpec(
+            "kalman.bias_walk",
+            "float",
+            k.bias_walk,
+            "Kalman: gyro-bias random walk, rad/s per sqrt(s)",
+            minimum=0.0,
+        ),
+        ParamSpec(
+            "kalman.accel_angle_noise",
+            "float",
+            k.accel_angle_noise,
+            "Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad",
+            minimum=0.0,
+            exclusive_minimum=True,
+        ),
+    )
+
+
+def _control_dt(default: float, description: str) -> ParamSpec:
+    return ParamSpec(
+        "dt",
+        "float",
+        default,
+        description,
+        minimum=0.0,
+        maximum=0.1,
+        read_only=True,
+        exclusive_minimum=True,
+    )
+
+
+def _patience(default: float, waits_for: str) -> ParamSpec:
+    """Lockstep mode's wall-clock patience for an input (a dead producer is noticed after it)."""
+    return ParamSpec("watchdog.lockstep_patience", "float", default,
+                     f"lockstep: wall seconds to wait for {waits_for} before going on without "
+                     "it", minimum=0.01, maximum=60.0)
+
+
+_BRIDGE: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "timestep",
+        "float",
+        0.001,
+        "physics timestep, s (fixed by the MJCF model's <option timestep>)",
+        minimum=0.0,
+        maximum=0.01,
+        read_only=True,
+        exclusive_minimum=True,
+    ),
+    ParamSpec("seed", "int", 0, "seed of the sensor-noise generator", minimum=0,
+              maximum=2**31 - 1, read_only=True),
+    ParamSpec("realtime", "bool", False,
+              "step on the wall clock with the latest command (false: lockstep)", read_only=True),
+    ParamSpec("floor_height", "float", 0.0, "height of the floor plane, m", minimum=-1.0,
+              maximum=1.0, read_only=True),
+    ParamSpec("floor_friction", "float", 1.0, "sliding friction coefficient of the floor",
+              minimum=0.0, maximum=5.0, read_only=True),
+    ParamSpec("noise.gyro", "float", _NOISE.gyro, "gyro white-noise std, rad/s (0 disables)",
+              minimum=0.0, maximum=1.0),
+    ParamSpec("noise.accel", "float", _NOISE.accel,
+              "accelerometer white-noise std, m/s^2 (0 disables)", minimum=0.0, maximum=10.0),
+    ParamSpec("noise.force", "float", _NOISE.force,
+              "foot F/T force white-noise std, N (0 disables)", minimum=0.0, maximum=100.0),
+    ParamSpec("noise.torque", "float", _NOISE.torque,
+              "foot F/T torque white-noise std, Nm (0 disables)", minimum=0.0, maximum=10.0),
+    ParamSpec("noise.encoder", "float", _NOISE.encoder,
+              "encoder angle white-noise std, rad (0 disables)", minimum=0.0, maximum=0.1),
+    ParamSpec("noise.encoder_velocity", "float", _NOISE.encoder_velocity,
+              "joint velocity white-noise std, rad/s (0 disables)", minimum=0.0, maximum=1.0),
+    _patience(3.0, "the servo's torque command; then the damped hold takes over"),
+    ParamSpec("watchdog.servo_timeout", "float", 0.05,
+              "realtime: sim seconds without a servo torque command before the damped hold",
+              minimum=0.002, maximum=10.0),
+    ParamSpec("watchdog.hold_damping", "float", 2.0,
+              "damped hold: the servo's kd times this, the servo's kp, about the joint angles "
+              "when the hold began", minimum=0.0, maximum=100.0),
+)
+
+def _mirror(name: str, cls: type, description: str, read_only: bool = True,
+            prefix: str = "") -> ParamSpec:
+    """The parameter ``prefix + name`` mirroring field ``name`` of core dataclass ``cls``: its
+    default (when it has one) and its range are the field's."""
+    field = next(f for f in dataclasses.fields(cls) if f.name == name)
+    default = field.default
+    kind = "int" if isinstance(default, int) and not isinstance(default, bool) else "float"
+    return ParamSpec(prefix + name, kind, default, description, read_only=read_only,
+                     **bounds_of(cls, name).as_kwargs())
+
+
+def _automatic(name: str, description: str) -> ParamSpec:
+    """A gait value that is 0 for "automatic from the speed", else in the core's range (the
+    rule is checked by ``loading``)."""
+    return ParamSpec(name, "float", 0.0, description, minimum=0.0,
+                     maximum=bounds_of(GaitParameters, name).maximum, read_only=True)
+
+
+_PATTERN_PARAMS: tuple[ParamSpec, ...] = (
+    _mirror("dt", PatternConfig, "sample period T of the references, s"),
+    _mirror("preview_time", PatternConfig, "stage-1 preview horizon, s (>= dt; HRP-2: 1.6 s)"),
+    _mirror("second_stage_time", PatternConfig, "stage-2 preview horizon, s (0 disables it)"),
+    _mirror("body_height", PatternConfig, "waist height above the floor, m"),
+    _mirror("q_e", PatternConfig, "preview-control weight on the ZMP tracking error, 1/m^2"),
+    _mirror("r", PatternConfig, "preview-control weight on the CoM jerk, s^6/m^2"),
+    _mirror("second_stage_gain", PatternConfig, "share of the stage-2 CoM correction applied"),
+    _mirror("com_iterations", PatternConfig,
+            "fixed-point steps placing the body under the planned CoM"),
+    # gait: per-run
+    ParamSpec("speed_kmh", "float", 1.35, "walking speed, km/h", minimum=0.0,
+              maximum=MAX_SPEED_KMH, read_only=True, exclusive_minimum=True),
+    _automatic("step_period", "step period, s (0: automatic from the speed)"),
+    _automatic("ds_ratio", "double-support share of the step period (0: automatic)"),
+    # gait: fixed
+    _mirror("foot_spacing", GaitParameters, "lateral distance between the sole centres, m"),
+    _mirror("step_height", GaitParameters, "swing-foot lift height, m"),
+    _mirror("swing_margin", GaitParameters,
+            "share of the swing at each end with no horizontal foot motion, 1"),
+    _mirror("zmp_offset_x", GaitParameters,
+            "single-support ZMP reference ahead of the sole centre, m (< 0: behind)"),
+    _mirror("stand_time", GaitParameters,
+            "standing time before the first step, s (covers the preview horizons)"),
+)
+
+_STABILIZER_PARAMS: tuple[ParamSpec, ...] = (
+    _control_dt(_STAB.dt, "control period, s (= pattern_generator.dt)"),
+    ParamSpec("k_cog", "float", _STAB.k_cog, "k1: ZMP feedback on the CoM position error, m/m",
+              maximum=0.0),
+    ParamSpec("k_cog_vel", "float", _STAB.k_cog_vel,
+              "k2: ZMP feedback on the CoM velocity error, s", maximum=0.0),
+    ParamSpec("k_zmp", "float", _STAB.k_zmp, "k3: ZMP feedback on the ZMP error, m/m",
+              maximum=0.0),
+    ParamSpec("com_vel_cutoff", "float", _STAB.com_vel_cutoff,
+              "cutoff of the low-pass on the actual CoM velocity, Hz", minimum=0.0,
+              maximum=100.0, exclusive_minimum=True),
+    ParamSpec("sole_inset", "float", _STAB.sole_inset,
+              "desired ZMP kept this far inside the sole in single support, m", minimum=0.0,
+              maximum=0.05),
+    ParamSpec("damping_gain", "float", _STAB.damping_gain,
+              "ankle damping control gain D, Nm s/rad", minimum=1.0, maximum=1e5),
+    ParamSpec("damping_time", "float", _STAB.damping_time,
+              "ankle damping return-to-zero time constant, s", minimum=0.0, maximum=100.0,
+              exclusive_minimum=True),
+    ParamSpec("ankle_limit", "float", _STAB.ankle_limit,
+              "limit of the ankle orientation offsets, rad", minimum=0.0, maximum=0.5),
+    ParamSpec("contact_force", "float", _STAB.contact_force,
+              "vertical load below which a foot is not under damping control, N", minimum=0.0,
+              maximum=2000.0),
+    ParamSpec("force_diff_gain", "float", _STAB.force_diff_gain,
+              "foot-force-difference control gain, N s/m", minimum=1.0, maximum=1e7),
+    ParamSpec("force_diff_time", "float", _STAB.force_diff_time,
+              "foot-force-difference return-to-zero time constant, s", minimum=0.0,
+              maximum=100.0, exclusive_minimum=True),
+    ParamSpec("force_diff_limit", "float", _STAB.force_diff_limit,
+              "limit of the foot height offset, m", minimum=0.0, maximum=0.1),
+    *_kalman_params(),
+    _patience(0.5, "a sensor sample of a tick; then the tick runs on the latest"),
+)
+
+_SERVO_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("joint_names", "str_list", JOINT_NAMES,
+              "joint order of every joint vector (right leg then left leg)", read_only=True,
+              length=N_JOINTS),
+    ParamSpec("kp", "float_list", _floats(_SERVO.kp), "PD stiffness per joint, Nm/rad",
+              minimum=0.0, length=N_JOINTS),
+    ParamSpec("kd", "float_list", _floats(_SERVO.kd), "PD damping per joint, Nm s/rad",
+              minimum=0.0, length=N_JOINTS),
+    ParamSpec("torque_limit", "float_list", _floats(_SERVO.torque_limit),
+              "torque limit per joint, Nm", minimum=0.0, length=N_JOINTS),
+    ParamSpec("dt", "float", _SERVO.dt,
+              "servo period, s (a whole multiple of mujoco_bridge.timestep)", minimum=0.0,
+              maximum=0.01, read_only=True, exclusive_minimum=True),
+    ParamSpec("command_period", "float", _SERVO.command_period,
+              "period of the joint commands it interpolates, s (= pattern_generator.dt)",
+              minimum=0.0, maximum=0.1, read_only=True, exclusive_minimum=True),
+    _patience(1.5, "the stabilizer's joint command; then it holds the last one"),
+    ParamSpec("watchdog.command_timeout", "float", 0.02,
+              "realtime: sim seconds without a new joint command before it reports holding "
+              "the last one", minimum=0.005, maximum=10.0),
+)
+
+_JUDGE_TEXT = {
+    "posture_threshold": "phi_threshold of eq 2: body-posture error that sets Eflag_phi, rad",
+    "posture_count_max": "count_phi_max of eq 3: 5 ms ticks of posture error to latch Jflag",
+    "impact_threshold": "vertical force on either foot that counts as an impact, N",
+    "impact_count_max": "count_max of the impact source, ticks",
+    "slip_threshold": "slip observer: relative speed of the two loaded soles, m/s",
+    "slip_count_max": "count_max of the slip source, ticks",
+    "slip_min_force": "slip observer: both feet must carry at least this, N",
+    "servo_error_threshold": "servo tracking error of any joint that counts as an error, rad",
+    "servo_count_max": "count_max of the servo source (saturation or tracking error), ticks",
+    "stale_ticks": "no new or bit-identical IMU/F-T/encoder sample for this many ticks = stale",
+    "sensor_count_max": "count_max of the invalid/stale sensor source, ticks",
+    "reference_count_max": "count_max of the reference source: ticks without a new pattern "
+                           "reference (dead or late pattern generator)",
+    "aflag_margin": "epsilon of eq 8: margin on |distance to right foot - to left foot|, m",
+    "foot_height_tolerance": "equal foot heights of eq 8 within this, m",
+}
+
+
+def _judge_params() -> tuple[ParamSpec, ...]:
+    return tuple(_mirror(f.name, JudgeConfig, _JUDGE_TEXT[f.name], read_only=False,
+                         prefix="judge.") for f in dataclasses.fields(JudgeConfig))
+
+
+_SUSP = SuspensionConfig()
+_SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
+    _control_dt(_PATTERN.dt, "control period, s (= pattern_generator.dt)"),
+    *_kalman_params(JUDGE_KALMAN),
+    *_judge_params(),
+    _mirror("t_e", SuspensionConfig, "T_e of eqs 10-11: time to bring the body to rest, s",
+            read_only=False, prefix="suspension."),
+    _mirror("alpha", SuspensionConfig, "alpha of eq 13: about half the foot length, m",
+            read_only=False, prefix="suspension."),
+    ParamSpec("suspension.strategy", "str", _SUSP.strategy,
+              f"stop strategy: {', '.join(STRATEGIES)}", read_only=True),
+    _patience(0.5, "a sensor sample or the pattern's reference of a tick; then the tick runs "
+              "on the latest (a missing reference raises the judge's reference source)"),
+    ParamSpec("watchdog.reference_timeout", "float", 0.01,
+              "realtime: sim seconds a pattern reference may lag the sensors before the tick "
+              "runs without it", minimum=0.001, maximum=10.0),
+)
+
+NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
+    "mujoco_bridge": _BRIDGE,
+    "pattern_generator": _PATTERN_PARAMS,
+    "motion_suspension": _SUSPENSION_PARAMS,
+    "stabilizer": _STABILIZER_PARAMS,
+    "joint_servo": _SERVO_PARAMS,
+}
+"""Every node's declared parameters."""
+
+GAIT_FIELDS: tuple[str, ...] = (
+    "speed_kmh",
+    "step_period",
+    "ds_ratio",
+    "foot_spacing",
+    "step_height",
+    "swing_margin",
+    "zmp_offset_x",
+    "stand_time",
+)
+"""The pattern_generator parameters that describe the walk rather than the generator."""

@@ -3,13 +3,15 @@ stream, the run specification parameter, and a ``main`` that turns errors into e
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import signal
 import sys
 import traceback
 from collections.abc import Callable
 from dataclasses import asdict, fields
-from typing import Any
+from typing import Any, NoReturn
 
 import rclpy
 from rcl_interfaces.msg import (
@@ -27,6 +29,7 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
+from ..lifecycle import STOP_SIGNALS, StopSignals
 from ..params import NODE_PARAMS, ParameterError, ParamSpec, validate
 from ..sim.scenarios import ScenarioOptions
 from ..spec import RunSpec
@@ -139,21 +142,20 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
     """Spin the node made by ``factory`` until SIGINT/SIGTERM (exit 0) or an error (exit 1;
     a bad parameter: exit 2 with the parameter named).
 
-    SIGINT and SIGTERM only set a flag that the spin loop checks (every 0.1 s at most): an
-    exception raised by a signal handler lands inside whatever callback is running, where the
-    executor logs it as a FATAL callback error with its stack, or cuts a lockstep step or the
-    bridge's result file in half.
+    Both signals are handled here whatever this process inherited (an ignored SIGINT included).
+    While rclpy starts and the node is being built (a PatternGenerator takes seconds) a signal
+    raises StopRequested at once, so a node still in its constructor exits promptly, with 0.
+    Once the node spins, a signal only sets a flag that the spin loop checks (every 0.1 s at
+    most): an exception raised by a signal handler would land inside whatever callback is
+    running, where the executor logs it as a FATAL callback error with its stack, or cuts a
+    lockstep step or the bridge's result file in half.
     """
-    stop_signal: list[int] = []
-
-    def request_stop(signum: int, frame: object) -> None:  # noqa: ARG001
-        stop_signal.append(signum)
-
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopSignals(raising=True)
+    previous = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
     node = None
     code = 0
     try:
+        rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
         if executor_name == "events":
             from rclpy.experimental import EventsExecutor
@@ -164,18 +166,20 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
 
             executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop_signal and rclpy.ok() and not getattr(node, "finished", False):
+        stop.hold()  # from here on a flag (see above)
+        while not stop.requested and rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=0.1)
         code = int(getattr(node, "exit_code", 0))
     except ParameterError as exc:
         print(f"{exc}", file=sys.stderr)
         code = 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # StopRequested while starting
         code = 0
     except Exception:  # a crash is a non-zero exit, with its traceback
         traceback.print_exc()
         code = 1
     finally:
+        stop.hold()  # the clean-up runs to its end, whatever arrives now
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:
@@ -184,8 +188,19 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
         if rclpy.ok():
             rclpy.shutdown()
         for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
     return code
+
+
+def exit_process(code: int) -> NoReturn:
+    """End a node process with ``code`` once run_node has cleaned up, skipping the
+    interpreter's own teardown: after a long run that takes seconds (measured: 5 s after 90 s
+    of lockstep on a loaded 2-core machine, 17 s after 150 s; 0.1 s without it), which made a
+    stopped node outlive the grace its parent gives it before SIGKILL."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
 
 
 # Every stream is transient-local on both sides: a pair of nodes that matches a moment after the

@@ -10,7 +10,6 @@ the newest command is ``watchdog.command_timeout`` sim seconds old.
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 import numpy as np
@@ -23,7 +22,7 @@ from ..sim.plant import gait_parameters
 from ..sim.scenarios import build_scenario
 from . import topics
 from .base import ControllerNode, Patience, steady_timer
-from .common import COMMAND_QOS, PUB_COMMAND_QOS, SENSOR_QOS, run_node
+from .common import COMMAND_QOS, PUB_COMMAND_QOS, SENSOR_QOS, exit_process, run_node
 from .convert import (
     MessageError,
     joint_state_msg,
@@ -151,7 +150,7 @@ class JointServoNode(ControllerNode):
 
 
 def main() -> None:
-    sys.exit(run_node(JointServoNode))
+    exit_process(run_node(JointServoNode))
 
 
 if __name__ == "__main__":

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import math
-import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -17,7 +16,7 @@ from ..core.types import References
 from ..core.units import MotionSuspensionUnit
 from . import topics
 from .base import ControllerNode, part_types
-from .common import COMMAND_QOS, PUB_COMMAND_QOS, STATUS_QOS, run_node
+from .common import COMMAND_QOS, PUB_COMMAND_QOS, STATUS_QOS, exit_process, run_node
 from .convert import (
     MessageError,
     references_to_msgs,
@@ -125,7 +124,7 @@ class MotionSuspensionNode(ControllerNode):
 
 
 def main() -> None:
-    sys.exit(run_node(MotionSuspensionNode))
+    exit_process(run_node(MotionSuspensionNode))
 
 
 if __name__ == "__main__":

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -44,6 +43,7 @@ from .common import (
     RUN_SPEC,
     STATUS_QOS,
     declare_node_parameters,
+    exit_process,
     run_node,
     run_spec_from_json,
     run_spec_to_json,
@@ -360,7 +360,7 @@ class MujocoBridgeNode(Node):
 
 
 def main() -> None:
-    sys.exit(run_node(MujocoBridgeNode))
+    exit_process(run_node(MujocoBridgeNode))
 
 
 if __name__ == "__main__":

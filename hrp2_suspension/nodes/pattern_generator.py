@@ -4,7 +4,6 @@ Reference faults (``ref_drop``, ``ref_delay``) are injected here, on the way out
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 from rosgraph_msgs.msg import Clock
@@ -16,7 +15,7 @@ from ..sim.plant import gait_parameters
 from ..sim.scenarios import fault_spec
 from . import topics
 from .base import ControllerNode, part_types
-from .common import CLOCK_QOS, PUB_COMMAND_QOS, run_node
+from .common import CLOCK_QOS, PUB_COMMAND_QOS, exit_process, run_node
 from .convert import references_to_msgs, stamp_ns, to_ns
 
 MAX_CLOCK_JUMP_NS = 1_000_000_000
@@ -70,7 +69,7 @@ class PatternGeneratorNode(ControllerNode):
 
 
 def main() -> None:
-    sys.exit(run_node(PatternGeneratorNode))
+    exit_process(run_node(PatternGeneratorNode))
 
 
 if __name__ == "__main__":

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 from geometry_msgs.msg import Point, PointStamped
@@ -13,7 +12,7 @@ from ..core.types import References
 from ..core.units import StabilizerUnit
 from . import topics
 from .base import ControllerNode
-from .common import PUB_COMMAND_QOS, PUB_SENSOR_QOS, run_node
+from .common import PUB_COMMAND_QOS, PUB_SENSOR_QOS, exit_process, run_node
 from .convert import header
 
 
@@ -39,7 +38,7 @@ class StabilizerNode(ControllerNode):
 
 
 def main() -> None:
-    sys.exit(run_node(StabilizerNode))
+    exit_process(run_node(StabilizerNode))
 
 
 if __name__ == "__main__":

@@ -9,13 +9,26 @@ import os
 import sys
 from pathlib import Path
 
-# offscreen rendering for --frames: MuJoCo reads this when it is first imported (just below)
+from .lifecycle import StopRequested, stop_signals
+
+# offscreen rendering for --frames: MuJoCo reads this when it is first imported (below, lazily:
+# main() installs its SIGINT/SIGTERM handlers before the second of imports)
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from .sim.faults import FAULTS  # noqa: E402
-from .sim.scenarios import DEFAULT_SPEED_KMH, SCENARIOS  # noqa: E402
-
 MAX_SPEED_KMH = 5.0
+
+
+def _scenarios() -> tuple[dict[str, str], dict[str, float]]:
+    """SCENARIOS, DEFAULT_SPEED_KMH (imported when needed: numpy, the gait, ...)."""
+    from .sim.scenarios import DEFAULT_SPEED_KMH, SCENARIOS
+
+    return SCENARIOS, DEFAULT_SPEED_KMH
+
+
+def _faults() -> dict[str, tuple[str, ...]]:
+    from .sim.faults import FAULTS
+
+    return FAULTS
 
 
 class UsageError(ValueError):
@@ -29,6 +42,7 @@ def _positive(name: str, value: float) -> float:
 
 
 def _check_run_args(args: argparse.Namespace) -> None:
+    SCENARIOS, DEFAULT_SPEED_KMH = _scenarios()  # noqa: N806
     if args.speed_kmh is None:
         args.speed_kmh = DEFAULT_SPEED_KMH.get(args.scenario, 1.35)
     if args.scenario not in SCENARIOS:
@@ -180,8 +194,6 @@ def _write_outputs(args: argparse.Namespace, result: dict, log: object, model: o
 
 
 def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
-    import pickle
-
     from .core.pattern import PatternGenerator
     from .core.robot import RobotModel
     from .graph import GraphError, run_graph
@@ -191,15 +203,17 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
     if args.t_e is not None:
         params["motion_suspension"] = {"suspension.t_e": repr(float(args.t_e))}
     configs = Path(args.config) if args.config else None
+    keep = Path(args.keep_logs) if args.keep_logs else None
     try:
         result = run_graph(spec, args.mode, configs, progress=sys.stderr.isatty(),
-                           node_params=params, bag=Path(args.bag) if args.bag else None)
+                           node_params=params, bag=Path(args.bag) if args.bag else None,
+                           keep_logs=keep)
     except GraphError as exc:
         print(f"hrp2-suspension: the node graph failed: {exc}", file=sys.stderr)
+        if keep is not None:
+            print(f"hrp2-suspension: the nodes' logs are in {keep}", file=sys.stderr)
         return 1
-    log_path = Path(result["graph_log_dir"]) / "result.log.pkl"
-    with open(log_path, "rb") as f:
-        log = pickle.load(f)
+    log = result.log
     model = None
     if args.frames:  # the world of the run, for rendering only
         robot = RobotModel()
@@ -211,7 +225,7 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
 def cmd_faults(args: argparse.Namespace) -> int:
     from .fault_matrix import main_rows
 
-    kinds = tuple(args.fault) if args.fault else tuple(FAULTS)
+    kinds = tuple(args.fault) if args.fault else tuple(_faults())
     for speed in args.speeds:
         if not math.isfinite(speed) or not 0.0 < speed <= MAX_SPEED_KMH:
             raise UsageError(f"--speeds must be in (0, {MAX_SPEED_KMH}] km/h, got {speed}")
@@ -231,6 +245,7 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     from .sim.scenarios import ScenarioError, ScenarioOptions, build_scenario
     from .spec import RunSpec
 
+    SCENARIOS, DEFAULT_SPEED_KMH = _scenarios()  # noqa: N806
     if args.scenario not in SCENARIOS:
         raise UsageError(f"unknown scenario '{args.scenario}'; choose one of: "
                          f"{', '.join(SCENARIOS)}")
@@ -246,7 +261,8 @@ def cmd_bringup(args: argparse.Namespace) -> int:
                        spec.duration)
     except (ScenarioError, ValueError) as exc:
         raise UsageError(str(exc)) from exc
-    return bringup(spec, args.mode, Path(args.config) if args.config else None)
+    return bringup(spec, args.mode, Path(args.config) if args.config else None,
+                   keep_logs=Path(args.keep_logs) if args.keep_logs else None)
 
 
 def cmd_suspend(args: argparse.Namespace) -> int:
@@ -294,6 +310,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    SCENARIOS, _ = _scenarios()  # noqa: N806
+    FAULTS = _faults()  # noqa: N806
     parser = argparse.ArgumentParser(
         prog="hrp2-suspension",
         description="HRP-2-class humanoid with AIST's motion suspension system, in MuJoCo.",
@@ -323,6 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                      help="graph mode (with --graph)")
     run.add_argument("--bag", metavar="PATH", help="record every topic into this MCAP file")
+    run.add_argument("--keep-logs", metavar="DIR",
+                     help="with --graph: keep the nodes' logs (and the bridge's files) in DIR "
+                          "(default: a temp folder, removed at the end)")
     sc = run.add_argument_group("scenario options")
     sc.add_argument("--obstacle-x", type=float, help="obstacle: centre of the object, m")
     sc.add_argument("--obstacle-height", type=float, default=0.01, help="obstacle: height, m")
@@ -361,13 +382,16 @@ def build_parser() -> argparse.ArgumentParser:
     fm.set_defaults(func=cmd_faults)
 
     up = sub.add_parser("bringup", help="start the five nodes (ROS_DOMAIN_ID default 42) and "
-                        "stop them on Ctrl-C or when the run ends")
+                        "stop them all on SIGINT (Ctrl-C), SIGTERM or when the run ends")
     up.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     up.add_argument("--scenario", default="walk", help="scenario the bridge simulates")
     up.add_argument("--speed-kmh", type=float, default=None, help="walking speed, km/h")
     up.add_argument("--duration", type=float, default=120.0, help="simulated time, s")
     up.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     up.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
+    up.add_argument("--keep-logs", metavar="DIR",
+                    help="keep the nodes' logs in DIR (default: a temp folder, removed at the "
+                         "end)")
     up.set_defaults(func=cmd_bringup)
 
     stop = sub.add_parser("suspend", help="the operator terminal: ask the running graph to stop "
@@ -399,13 +423,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args))
-    except UsageError as exc:
-        print(f"hrp2-suspension: error: {exc}", file=sys.stderr)
-        return 2
+    # SIGINT and SIGTERM handled from the start, whatever was inherited (a background job of a
+    # non-interactive shell ignores SIGINT): the commands that own processes (bringup,
+    # run --graph, record, replay) stop them all in their finally; the previous handlers come
+    # back on return (main() also runs inside other programs, the tests)
+    with stop_signals():
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            return int(args.func(args))
+        except UsageError as exc:
+            print(f"hrp2-suspension: error: {exc}", file=sys.stderr)
+            return 2
+        except StopRequested as exc:  # a run cut short (bringup, record, replay: their end)
+            print(f"hrp2-suspension: stopped by {exc.name}", file=sys.stderr)
+            return 128 + exc.signum
 
 
 if __name__ == "__main__":

@@ -56,7 +56,10 @@ def check_row(row: dict) -> list[str]:
 
 def servo_held(result: dict) -> bool | None:
     """Whether the graph's joint_servo logged holding its last command (None: no graph)."""
-    log_dir = result.get("graph_log_dir")
+    node_logs = getattr(result, "node_logs", None)  # a GraphResult: the logs it read
+    if node_logs:
+        return "holding the last command" in node_logs.get("joint_servo", "")
+    log_dir = result.get("graph_log_dir")  # logs kept in a folder
     if not log_dir:
         return None
     try:

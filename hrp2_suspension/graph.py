@@ -1,28 +1,39 @@
 """Start, watch and stop the five node processes (the bringup), and run a scenario on them.
 
 Children are started with their YAML, ``use_sim_time`` (all but the bridge, which is the
-clock) and the loopback Fast DDS profile unless the user chose one, and stopped by signalling
-their own pid: SIGINT, then SIGTERM after a grace period, then SIGKILL.
+clock) and the loopback Fast DDS profile unless the user chose one, each in a process group of
+its own and set to die with this process (see :mod:`hrp2_suspension.lifecycle`), and stopped by
+signalling their own pid: SIGTERM (which a node handles as it does SIGINT), then SIGKILL after a
+grace period. Every function here that owns children stops them all in a ``finally``, on
+SIGINT and SIGTERM too (:func:`~hrp2_suspension.lifecycle.stop_signals`), and removes its work
+folder in the temp directory unless the caller asked to keep the logs.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import pickle
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import lifecycle
+from .lifecycle import StopRequested, stop_signals
 from .nodes.common import run_spec_to_json
 from .ros_env import default_ros_env, find_share_file
 from .spec import RunSpec
 
 NODES = ("mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer", "joint_servo")
 DEFAULT_DOMAIN_ID = 42  # bringup and suspend must meet: a fixed default, overridable
+STOP_GRACE_S = 3.0  # a stop asked for by a signal: SIGKILL after this (every child gone in 5 s)
+END_GRACE_S = 7.0  # the end of a run: a loaded machine may need longer for a clean exit
 
 
 class GraphError(RuntimeError):
@@ -61,6 +72,31 @@ class Child:
     process: subprocess.Popen
     log_path: Path
 
+    @classmethod
+    def spawn(cls, name: str, cmd: list[str], env: dict[str, str], log_path: Path | None,
+              inherit_output: bool = False) -> Child:
+        """Start one node process: in a process group of its own (a terminal's Ctrl-C reaches
+        only its parent, which stops it), dying with this process when started from the main
+        thread (PR_SET_PDEATHSIG fires when the *thread* that forked the child ends), output
+        to ``log_path``. Callers record the child inside ``lifecycle.deferred()``, so that a
+        signal arriving meanwhile is raised only once the child is on their list."""
+        env = dict(env)
+        if threading.current_thread() is threading.main_thread():
+            env[lifecycle.PARENT_ENV] = str(os.getpid())
+        out = None if inherit_output or log_path is None else open(log_path, "wb")  # noqa: SIM115
+        try:
+            proc = subprocess.Popen(cmd, env=env, stdout=out,
+                                    stderr=subprocess.STDOUT if out else None,
+                                    stdin=subprocess.DEVNULL, process_group=0)
+        finally:
+            if out is not None:
+                out.close()
+        return cls(name, proc, log_path or Path(os.devnull))
+
+    def stop(self, grace: float = STOP_GRACE_S) -> int:
+        """SIGTERM, SIGKILL after ``grace`` seconds; returns the exit code."""
+        return stop_children([self], grace)[self.name]
+
     def tail(self, lines: int = 15) -> str:
         try:
             text = self.log_path.read_text(errors="replace").splitlines()
@@ -82,51 +118,84 @@ class Graph:
     node_params: dict[str, dict[str, str]] = field(default_factory=dict)
     inherit_output: bool = False
     children: list[Child] = field(default_factory=list)
+    _own_log_dir: Path | None = None  # made by start() (no log_dir given): removed by stop()
 
     def start(self) -> None:
         configs = config_dir(self.configs)
         env = self.env or default_ros_env(domain_id=domain_id())
-        log_dir = self.log_dir or Path(tempfile.mkdtemp(prefix="hrp2_graph_"))
-        log_dir.mkdir(parents=True, exist_ok=True)
+        if self.log_dir is None:
+            self.log_dir = self._own_log_dir = Path(tempfile.mkdtemp(prefix="hrp2_graph_"))
+        self.log_dir.mkdir(parents=True, exist_ok=True)
         for name in NODES:
             extra = dict(self.node_params.get(name, {}))
             if name == "mujoco_bridge":
                 extra.update(self.bridge_params)
-            log_path = log_dir / f"{name}.log"
-            out = None if self.inherit_output else open(log_path, "wb")  # noqa: SIM115
-            proc = subprocess.Popen(node_command(name, self.spec, self.mode, configs, extra),
-                                    env=env, stdout=out, stderr=subprocess.STDOUT if out else None,
-                                    stdin=subprocess.DEVNULL)
-            if out is not None:
-                out.close()
-            self.children.append(Child(name, proc, log_path))
+            cmd = node_command(name, self.spec, self.mode, configs, extra)
+            with lifecycle.deferred():  # no child unrecorded, whenever a signal comes
+                self.children.append(Child.spawn(name, cmd, env, self.log_dir / f"{name}.log",
+                                                 self.inherit_output))
 
     def dead(self) -> list[Child]:
         return [c for c in self.children if c.process.poll() is not None]
 
-    def stop(self, grace: float = 5.0) -> dict[str, int]:
-        """Stop every child by its pid; returns the exit codes."""
-        for c in self.children:
-            if c.process.poll() is None:
-                c.process.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + grace
-        for sig in (signal.SIGTERM, signal.SIGKILL):
-            for c in self.children:
-                remaining = max(0.0, deadline - time.monotonic())
-                try:
-                    c.process.wait(timeout=remaining)
-                except subprocess.TimeoutExpired:
-                    c.process.send_signal(sig)
-            deadline = time.monotonic() + 2.0
-        for c in self.children:
-            c.process.wait()
-        return {c.name: c.process.returncode for c in self.children}
+    def stop(self, grace: float = STOP_GRACE_S) -> dict[str, int]:
+        """Stop every child by its pid (SIGTERM, SIGKILL after ``grace`` s); returns the exit
+        codes. A log folder start() made itself is removed (read the tails before)."""
+        codes = stop_children(self.children, grace)
+        if self._own_log_dir is not None:
+            shutil.rmtree(self._own_log_dir, ignore_errors=True)
+            self._own_log_dir = None
+        return codes
+
+
+def stop_children(children: list[Child], grace: float = STOP_GRACE_S) -> dict[str, int]:
+    """SIGTERM to every child still running (a node handles it as SIGINT, and it is never
+    inherited as ignored), SIGKILL to any still running ``grace`` seconds later; returns the
+    exit codes once all are gone."""
+    for c in children:
+        if c.process.poll() is None:
+            c.process.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + grace
+    for c in children:
+        try:
+            c.process.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            c.process.kill()
+    for c in children:
+        c.process.wait()
+    return {c.name: c.process.returncode for c in children}
+
+
+class GraphResult(dict):
+    """run_graph's result record: a plain dict of JSON values (``json.dumps`` takes it as it
+    is), plus what the run's work folder held, read before the folder was removed: ``log``, the
+    bridge's RunLog (for the pictures), and ``node_logs``, each node's output."""
+
+    def __init__(self, record: dict, log: object | None = None,
+                 node_logs: dict[str, str] | None = None) -> None:
+        super().__init__(record)
+        self.log = log
+        self.node_logs = node_logs or {}
+
+
+def _work_dir(prefix: str, keep: Path | None) -> Path:
+    """``keep`` (created if need be) when the user keeps the logs, else a fresh temp folder
+    that the caller removes (:func:`_remove_work`)."""
+    if keep is not None:
+        keep.mkdir(parents=True, exist_ok=True)
+        return keep
+    return Path(tempfile.mkdtemp(prefix=prefix))
+
+
+def _remove_work(work: Path, keep: Path | None) -> None:
+    if keep is None:
+        shutil.rmtree(work, ignore_errors=True)
 
 
 def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
               timeout: float | None = None, progress: bool = False,
               node_params: dict[str, dict[str, str]] | None = None,
-              bag: Path | None = None) -> dict:
+              bag: Path | None = None, keep_logs: Path | None = None) -> GraphResult:
     """Run ``spec`` on the node graph and return the result record (``mode`` set).
 
     The operator scenario's stop request is sent through the ``motion_suspension/suspend``
@@ -134,9 +203,33 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     when sim time reaches ``fault_at`` (``killed`` and ``exit_codes`` in the result). Raises
     :class:`GraphError` when a node dies (other than the killed one), a survivor exits non-zero,
     the graph does not finish in ``timeout`` wall seconds, or the bridge writes no result.
+
+    The nodes' output and the bridge's files go to a temp folder that is removed at the end,
+    whatever the end: the bridge's log and each node's output come back in the result
+    (:class:`GraphResult`). With ``keep_logs`` they are written to that folder instead and kept
+    (``graph_log_dir`` in the result). SIGINT and SIGTERM stop every child and then raise
+    :class:`~hrp2_suspension.lifecycle.StopRequested` (a KeyboardInterrupt).
     """
+    with stop_signals() as stop:
+        work = None
+        try:
+            work = _work_dir("hrp2_run_", keep_logs)
+            return _run_graph_in(work, keep_logs is not None, stop, spec, mode, configs,
+                                 timeout, progress, node_params, bag)
+        finally:
+            stop.hold()
+            if work is not None:
+                _remove_work(work, keep_logs)
+
+
+def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSpec,
+                  mode: str, configs: Path | None, timeout: float | None, progress: bool,
+                  node_params: dict[str, dict[str, str]] | None,
+                  bag: Path | None) -> GraphResult:
+    """run_graph, its work folder given."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
     from std_srvs.srv import Trigger
 
@@ -144,7 +237,6 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     from .nodes.common import CLOCK_QOS
     from .nodes.convert import stamp_ns
 
-    work = Path(tempfile.mkdtemp(prefix="hrp2_run_"))
     result_path = work / "result.json"
     dom = 100 + os.getpid() % 100 if "ROS_DOMAIN_ID" not in os.environ else domain_id()
     env = default_ros_env(domain_id=dom)
@@ -169,7 +261,8 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",
                                             "RMW_IMPLEMENTATION", "ROS_DOMAIN_ID") if k in env})
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=dom)
+    # our handlers only (stop_signals): rclpy's own would shut the context down under the stop
+    rclpy.init(context=context, domain_id=dom, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("hrp2_run", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -184,10 +277,10 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
 
         recorder = BagRecorder(bag, use_sim_time=True, progress=progress, context=context)
         executor.add_node(recorder)
-    graph.start()
     wall0 = time.monotonic()
     last_print = wall0
     codes: dict[str, int] = {}
+    ended = False  # the bridge ended the run (else: a failure, or a stop by signal)
     def drain(budget: int = 500) -> None:
         # spin_once runs one callback: a recorder on 20 topics needs many per loop
         for _ in range(budget):
@@ -195,10 +288,14 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
         executor.spin_once(timeout_sec=0.005)
 
     try:
+        graph.start()
+        stop.hold()  # a flag while spinning, checked on each turn (see StopSignals.hold)
         while True:
+            stop.check()
             drain()
             bridge = graph.children[0]
             if bridge.process.poll() is not None:
+                ended = True
                 break
             if victim is not None and not killed and sim["t"] >= kill.t:
                 next(c for c in graph.children if c.name == victim).process.kill()  # SIGKILL
@@ -220,13 +317,17 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
                 last_print = time.monotonic()
                 print(f"  graph: sim time {sim['t']:.2f} s", file=sys.stderr)
     finally:
+        stop.hold()  # the children are stopped whatever arrives now
+        if not ended:  # stopped or failed: the children first (a drain would never go idle)
+            codes = graph.stop(STOP_GRACE_S)
         if recorder is not None:  # the messages still queued, until none arrives for 0.5 s
             idle_since, last = time.monotonic(), -1
             while time.monotonic() - idle_since < 0.5:
                 drain()
                 if recorder.message_count != last:
                     last, idle_since = recorder.message_count, time.monotonic()
-        codes = graph.stop()
+        if ended:
+            codes = graph.stop(END_GRACE_S)
         if recorder is not None:
             recorder.close()
             recorder.destroy_node()
@@ -238,24 +339,36 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
                          f"result:\n{graph.children[0].tail()}")
     bad = {n: c for n, c in codes.items() if c != 0 and not (killed and n == victim)}
     if bad:
-        raise GraphError(f"nodes exited non-zero after the run: {bad}")
+        tails = "\n".join(f"--- {c.name}:\n{c.tail(5)}" for c in graph.children if c.name in bad)
+        raise GraphError(f"nodes exited non-zero after the run: {bad}\n{tails}")
     result = json.loads(result_path.read_text())
     result["mode"] = mode
     result["killed"] = victim if killed else None
     result["exit_codes"] = codes
-    result["graph_log_dir"] = str(work)
-    return result
+    if keep:
+        result["graph_log_dir"] = str(work)
+    try:  # read now: the folder goes when the run returns
+        with open(result_path.with_suffix(".log.pkl"), "rb") as f:
+            log = pickle.load(f)
+    except OSError as exc:
+        raise GraphError(f"mujoco_bridge wrote no log: {exc}") from exc
+    node_logs = {c.name: c.log_path.read_text(errors="replace") for c in graph.children
+                 if c.log_path.is_file()}
+    return GraphResult(result, log, node_logs)
 
 
 def _ros_session(env: dict[str, str], name: str):
     """rclpy context + node + executor in this process, on ``env``'s DDS setup."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",
                                             "RMW_IMPLEMENTATION", "ROS_DOMAIN_ID") if k in env})
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(env.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID)))
+    # our handlers only (stop_signals): rclpy's own would shut the context down under the stop
+    rclpy.init(context=context, domain_id=int(env.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID)),
+               signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(name, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -263,9 +376,29 @@ def _ros_session(env: dict[str, str], name: str):
 
 
 def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
-            connect_timeout: float = 60.0) -> int:
-    """Start the five nodes, report the judge's state changes, stop them all on Ctrl-C or when
-    the run ends. Returns the exit code (0, or 1 when a node died)."""
+            connect_timeout: float = 60.0, keep_logs: Path | None = None) -> int:
+    """Start the five nodes, report the judge's state changes, stop them all on SIGINT (Ctrl-C)
+    or SIGTERM or when the run ends. Returns the exit code (0, or 1 when a node died or exited
+    non-zero). The nodes' output goes to ``keep_logs`` if given, else to a temp folder removed
+    at the end (a dead node's last lines are printed either way)."""
+    with stop_signals() as stop:
+        work = None
+        try:
+            work = _work_dir("hrp2_bringup_", keep_logs)
+            return _bringup_in(work, keep_logs is not None, stop, spec, mode, configs,
+                               connect_timeout)
+        except StopRequested as exc:  # before anything started: nothing to stop
+            print(f"[bringup] {exc.name}: stopped", flush=True)
+            return 0
+        finally:
+            stop.hold()
+            if work is not None:
+                _remove_work(work, keep_logs)
+
+
+def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSpec, mode: str,
+                configs: Path | None, connect_timeout: float) -> int:
+    """bringup, its work folder given."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rosgraph_msgs.msg import Clock
 
@@ -274,9 +407,7 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
     from .nodes.convert import stamp_ns, status_values
 
     env = default_ros_env(domain_id=domain_id())
-    work = Path(tempfile.mkdtemp(prefix="hrp2_bringup_"))
     graph = Graph(spec, mode, configs, env, work)
-    rclpy, context, node, executor = _ros_session(env, "hrp2_bringup")
     sim = {"t": -1.0}
     last = {"state": None}
 
@@ -288,18 +419,28 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
             print(f"[bringup] t = {stamp_ns(msg.header.stamp) * 1e-9:.3f} s: state {state[0]}"
                   f"{', trigger ' + state[1] if state[1] else ''}", flush=True)
 
-    node.create_subscription(Clock, topics.CLOCK,
-                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9), CLOCK_QOS)
-    node.create_subscription(DiagnosticArray, topics.STATUS, on_status, STATUS_QOS)
-    print(f"[bringup] starting {', '.join(NODES)} ({mode}, ROS_DOMAIN_ID "
-          f"{env['ROS_DOMAIN_ID']}, logs in {work})", flush=True)
-    graph.start()
     code = 0
-    wall0 = time.monotonic()
-    last_print = wall0
-    connected = False
+    stopped = False
+    session = None
     try:
+        session = _ros_session(env, "hrp2_bringup")
+        rclpy, context, node, executor = session
+        node.create_subscription(Clock, topics.CLOCK,
+                                 lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9),
+                                 CLOCK_QOS)
+        node.create_subscription(DiagnosticArray, topics.STATUS, on_status, STATUS_QOS)
+        print(f"[bringup] starting {', '.join(NODES)} ({mode}, ROS_DOMAIN_ID "
+              f"{env['ROS_DOMAIN_ID']}, " + (f"logs in {work})" if keep else
+                                             "logs kept only with --keep-logs)"), flush=True)
+        graph.start()
+        print("[bringup] pids " + ", ".join(f"{c.name} {c.process.pid}" for c in graph.children),
+              flush=True)
+        wall0 = time.monotonic()
+        last_print = wall0
+        connected = False
+        stop.hold()  # a flag while spinning, checked on each turn (see StopSignals.hold)
         while True:
+            stop.check()
             executor.spin_once(timeout_sec=0.05)
             if not connected and sim["t"] >= 0.0:
                 connected = True
@@ -323,14 +464,21 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
                           f"{c.tail()}", file=sys.stderr)
                     code = 1
                 break
-    except KeyboardInterrupt:
-        print("[bringup] Ctrl-C: stopping the nodes", flush=True)
+    except StopRequested as exc:
+        stopped = True
+        print(f"[bringup] {exc.name}: stopping the nodes", flush=True)
     finally:
-        codes = graph.stop()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
-    bad = {n: c for n, c in codes.items() if c != 0}
+        stop.hold()  # every child is stopped, whatever arrives now
+        codes = graph.stop(STOP_GRACE_S if stopped or code else END_GRACE_S)
+        if session is not None:
+            rclpy, context, node, executor = session
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.shutdown(context=context)
+    # after a stop by signal, a child that got SIGTERM before its interpreter had installed the
+    # nodes' handler (its first split second) was stopped all the same
+    bad = {n: c for n, c in codes.items()
+           if c != 0 and not (stopped and c == -signal.SIGTERM)}
     if bad and code == 0:
         print(f"[bringup] nodes exited non-zero: {bad}", file=sys.stderr)
         code = 1
@@ -367,7 +515,16 @@ def suspend(timeout: float = 10.0) -> tuple[bool, str]:
 
 
 def record(output: Path, topic_names: list[str] | None = None) -> int:
-    """Record the running graph (ROS_DOMAIN_ID default 42) until Ctrl-C."""
+    """Record the running graph (ROS_DOMAIN_ID default 42) until SIGINT (Ctrl-C) or SIGTERM,
+    then close the bag."""
+    with stop_signals():
+        try:
+            return _record_in(output, topic_names)
+        except StopRequested:  # before the bag was open: nothing to close
+            return 0
+
+
+def _record_in(output: Path, topic_names: list[str] | None) -> int:
     from .nodes.recorder import DEFAULT_TOPICS, BagRecorder
 
     env = default_ros_env(domain_id=domain_id())
@@ -386,11 +543,14 @@ def record(output: Path, topic_names: list[str] | None = None) -> int:
     print(f"[record] writing {output} (ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}); Ctrl-C to stop",
           flush=True)
     try:
+        lifecycle.hold()  # a flag while spinning, checked on each turn (see StopSignals.hold)
         while True:
+            lifecycle.check()
             executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # StopRequested: SIGINT or SIGTERM
         pass
     finally:
+        lifecycle.hold()  # the bag is closed whatever arrives now
         recorder.close()
         print(f"[record] {recorder.message_count} messages in {output}", flush=True)
         recorder.destroy_node()
@@ -402,7 +562,17 @@ def record(output: Path, topic_names: list[str] | None = None) -> int:
 
 def replay(bag: Path, rate: float, topic_names: list[str] | None, start: float,
            loop: bool) -> int:
-    """Publish a bag's messages with their timing and /clock (ROS_DOMAIN_ID default 42)."""
+    """Publish a bag's messages with their timing and /clock (ROS_DOMAIN_ID default 42), until
+    the end (or SIGINT/SIGTERM)."""
+    with stop_signals():
+        try:
+            return _replay_in(bag, rate, topic_names, start, loop)
+        except StopRequested:
+            return 0
+
+
+def _replay_in(bag: Path, rate: float, topic_names: list[str] | None, start: float,
+               loop: bool) -> int:
     from .nodes.replay import BagPlayer
 
     env = default_ros_env(domain_id=domain_id())
@@ -415,9 +585,10 @@ def replay(bag: Path, rate: float, topic_names: list[str] | None, start: float,
         player.wait_for_subscribers(2.0)
         count = player.play()
         print(f"[replay] published {count} messages from {bag}", flush=True)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # StopRequested: SIGINT or SIGTERM
         pass
     finally:
+        lifecycle.hold()
         if player is not None:
             player.destroy_node()
         executor.shutdown()
@@ -435,7 +606,22 @@ def rejudge(bag: Path, rate: float = 1.0, configs: Path | None = None,
             timeout: float = 120.0) -> dict:
     """Feed a bag's sensor and pattern topics to a fresh ``motion_suspension`` process and return
     its decisions (the judge's part of the result record) — regression testing of the judge on
-    recorded data. Raises BagError for an unusable bag, GraphError when the node fails."""
+    recorded data. Raises BagError for an unusable bag, GraphError when the node fails. The
+    node's output goes to a temp folder, removed at the end; SIGINT/SIGTERM stop the node and
+    raise StopRequested."""
+    with stop_signals() as stop:
+        work = None
+        try:
+            work = _work_dir("hrp2_rejudge_", None)
+            return _rejudge_in(work, stop, bag, rate, configs, timeout)
+        finally:
+            stop.hold()
+            if work is not None:
+                _remove_work(work, None)
+
+
+def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
+                configs: Path | None, timeout: float) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
 
     from .bag import BagReader, require_topics
@@ -471,15 +657,14 @@ def rejudge(bag: Path, rate: float = 1.0, configs: Path | None = None,
     node.create_subscription(Clock, topics.CLOCK,
                              lambda m: sim.__setitem__("t", stamp_ns(m.clock) / 1e9), CLOCK_QOS)
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
-    work = Path(tempfile.mkdtemp(prefix="hrp2_rejudge_"))
     cmd = node_command("motion_suspension", RunSpec(), "lockstep", config_dir(configs))
-    log = open(work / "motion_suspension.log", "wb")  # noqa: SIM115
-    proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL)
-    log.close()
-    child = Child("motion_suspension", proc, work / "motion_suspension.log")
+    child = None
     player = None
     try:
+        with lifecycle.deferred():  # recorded before any signal is raised
+            child = Child.spawn("motion_suspension", cmd, env, work / "motion_suspension.log")
+        proc = child.process
+        stop.hold()  # a flag while spinning, checked on each turn (see StopSignals.hold)
         player = BagPlayer(bag, rate=rate, topics=list(JUDGE_INPUTS), context=context)
         executor.add_node(player)
         deadline = time.monotonic() + timeout
@@ -490,6 +675,7 @@ def rejudge(bag: Path, rate: float = 1.0, configs: Path | None = None,
                 player.count_subscribers(t) >= 1 for t in JUDGE_INPUTS if t != "/clock")
 
         while not matched():
+            stop.check()
             executor.spin_once(timeout_sec=0.05)
             if proc.poll() is not None:
                 raise GraphError(f"motion_suspension exited with {proc.returncode}:\n"
@@ -498,12 +684,14 @@ def rejudge(bag: Path, rate: float = 1.0, configs: Path | None = None,
                 raise GraphError("motion_suspension did not subscribe in time")
         end = time.monotonic() + 1.0
         while time.monotonic() < end:
+            stop.check()
             executor.spin_once(timeout_sec=0.05)
         import threading
 
         thread = threading.Thread(target=player.play, daemon=True)
         thread.start()
         while thread.is_alive():
+            stop.check()
             executor.spin_once(timeout_sec=0.002)
             if requests and sim["t"] >= requests[0]:
                 requests.pop(0)
@@ -514,18 +702,16 @@ def rejudge(bag: Path, rate: float = 1.0, configs: Path | None = None,
         # the node works through what is still queued: wait for its last tick's status
         idle_since, last = time.monotonic(), seen["stamp"]
         while seen["stamp"] < last_ref_ns and time.monotonic() - idle_since < 3.0:
+            stop.check()
             executor.spin_once(timeout_sec=0.02)
             if seen["stamp"] != last:
                 last, idle_since = seen["stamp"], time.monotonic()
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        lifecycle.hold()
+        if child is not None:
+            child.stop(STOP_GRACE_S)  # its exit code does not matter: its status did
         if player is not None:
+            player.stop()  # a playing thread (stopped by a signal) publishes no more
             player.destroy_node()
         executor.shutdown()
         node.destroy_node()

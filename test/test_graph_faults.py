@@ -6,8 +6,6 @@ Each run walks at 1.35 km/h and gets its fault 2.3 s into the walk (5.3 s); the 
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 from hrp2_suspension.graph import run_graph
@@ -23,7 +21,7 @@ def run(kind: str) -> dict:
 
 
 def log_text(result: dict, node: str) -> str:
-    return (Path(result["graph_log_dir"]) / f"{node}.log").read_text(errors="replace")
+    return result.node_logs[node]  # read by run_graph before it removed its temp folder
 
 
 def assert_survived(result: dict, victim: str | None) -> None:

@@ -427,7 +427,8 @@ def main(argv: list[str] | None = None) -> int:
     # non-interactive shell ignores SIGINT): the commands that own processes (bringup,
     # run --graph, record, replay) stop them all in their finally; the previous handlers come
     # back on return (main() also runs inside other programs, the tests)
-    with stop_signals():
+    words = sys.argv[1:] if argv is None else argv
+    with stop_signals() as stop:
         try:
             parser = build_parser()
             args = parser.parse_args(argv)
@@ -435,9 +436,23 @@ def main(argv: list[str] | None = None) -> int:
         except UsageError as exc:
             print(f"hrp2-suspension: error: {exc}", file=sys.stderr)
             return 2
-        except StopRequested as exc:  # a run cut short (bringup, record, replay: their end)
-            print(f"hrp2-suspension: stopped by {exc.name}", file=sys.stderr)
-            return 128 + exc.signum
+        except Exception as exc:
+            # the signal's exception, raised in the middle of an import or of a C extension's
+            # call into Python, can come out as another one (an ImportError from MuJoCo's
+            # initialisation, a RuntimeError from rclpy): after a signal, it is the stop
+            if stop.signum is None:
+                raise
+            return _stopped(words, StopRequested(stop.signum), exc)
+        except StopRequested as exc:
+            return _stopped(words, exc)
+
+
+def _stopped(words: list[str], stop: StopRequested, exc: Exception | None = None) -> int:
+    """The exit code of a command stopped by a signal: 0 for the commands that run until one
+    (bringup, record, replay), 128 + the signal's number for the others (a run cut short)."""
+    print(f"hrp2-suspension: stopped by {stop.name}" + (f" ({type(exc).__name__})" if exc
+                                                         else ""), file=sys.stderr)
+    return 0 if words[:1] and words[0] in ("bringup", "record", "replay") else 128 + stop.signum
 
 
 if __name__ == "__main__":

@@ -118,7 +118,8 @@ class Graph:
     node_params: dict[str, dict[str, str]] = field(default_factory=dict)
     inherit_output: bool = False
     children: list[Child] = field(default_factory=list)
-    _own_log_dir: Path | None = None  # made by start() (no log_dir given): removed by stop()
+    # made by start() (no log_dir given): removed by stop()
+    _own_log_dir: Path | None = field(default=None, init=False, repr=False)
 
     def start(self) -> None:
         configs = config_dir(self.configs)

@@ -107,8 +107,14 @@ class StopSignals:
 @contextlib.contextmanager
 def stop_signals(raising: bool = True) -> Iterator[StopSignals]:
     """Install a :class:`StopSignals` for SIGINT and SIGTERM for the block; the previous
-    handlers (whatever they were, SIG_IGN included) come back after it. Outside the main thread
-    (where Python cannot set handlers) the handler is returned uninstalled."""
+    handlers (whatever they were, SIG_IGN included) come back after it. Inside another such
+    block the installed handler is shared (one per process: the outermost block, e.g. the
+    CLI's main(), sees the signal that stopped an inner one). Outside the main thread (where
+    Python cannot set handlers) the handler is returned uninstalled."""
+    installed = signal.getsignal(signal.SIGTERM)
+    if isinstance(installed, StopSignals):
+        yield installed
+        return
     handler = StopSignals(raising)
     if threading.current_thread() is not threading.main_thread():
         yield handler

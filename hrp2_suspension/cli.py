@@ -9,12 +9,26 @@ import os
 import sys
 from pathlib import Path
 
-# offscreen rendering for --frames: MuJoCo reads this when it is first imported (just below)
+from .lifecycle import StopRequested, stop_signals
+
+# offscreen rendering for --frames: MuJoCo reads this when it is first imported (below, lazily:
+# main() installs its SIGINT/SIGTERM handlers before the second of imports)
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from .core.errors import GraphError, Hrp2Error, ParameterError  # noqa: E402
-from .sim.faults import FAULTS  # noqa: E402
-from .sim.scenarios import DEFAULT_SPEED_KMH, SCENARIOS  # noqa: E402
+
+
+def _scenarios() -> tuple[dict[str, str], dict[str, float]]:
+    """SCENARIOS, DEFAULT_SPEED_KMH (imported when needed: numpy, the gait, ...)."""
+    from .sim.scenarios import DEFAULT_SPEED_KMH, SCENARIOS
+
+    return SCENARIOS, DEFAULT_SPEED_KMH
+
+
+def _faults() -> dict[str, tuple[str, ...]]:
+    from .sim.faults import FAULTS
+
+    return FAULTS
 
 
 class UsageError(Hrp2Error, ValueError):
@@ -42,11 +56,13 @@ def _speed(option: str, value: float) -> None:
 
 
 def _scenario(name: str) -> None:
+    SCENARIOS, _ = _scenarios()  # noqa: N806
     if name not in SCENARIOS:
         raise UsageError(f"unknown scenario '{name}'; choose one of: {', '.join(SCENARIOS)}")
 
 
 def _check_run_args(args: argparse.Namespace) -> None:
+    SCENARIOS, DEFAULT_SPEED_KMH = _scenarios()  # noqa: N806
     if args.speed_kmh is None:
         args.speed_kmh = DEFAULT_SPEED_KMH.get(args.scenario, 1.35)
     _scenario(args.scenario)
@@ -181,8 +197,6 @@ def _write_outputs(args: argparse.Namespace, result: dict, log: object, model: o
 
 
 def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
-    import pickle
-
     from .core.robot import RobotModel
     from .graph import run_graph
     from .run_setup import RunSetup
@@ -192,15 +206,17 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
     if args.t_e is not None:
         params["motion_suspension"] = {"suspension.t_e": repr(float(args.t_e))}
     configs = Path(args.config) if args.config else None
+    keep = Path(args.keep_logs) if args.keep_logs else None
     try:
         result = run_graph(spec, args.mode, configs, progress=sys.stderr.isatty(),
-                           node_params=params, bag=Path(args.bag) if args.bag else None)
+                           node_params=params, bag=Path(args.bag) if args.bag else None,
+                           keep_logs=keep)
     except GraphError as exc:
         print(f"hrp2-suspension: the node graph failed: {exc}", file=sys.stderr)
+        if keep is not None:
+            print(f"hrp2-suspension: the nodes' logs are in {keep}", file=sys.stderr)
         return 1
-    log_path = Path(result["graph_log_dir"]) / "result.log.pkl"
-    with open(log_path, "rb") as f:
-        log = pickle.load(f)
+    log = result.log
     model = None
     if args.frames:  # the world of the run, for rendering only
         robot = RobotModel()
@@ -211,7 +227,7 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
 def cmd_faults(args: argparse.Namespace) -> int:
     from .fault_matrix import main_rows
 
-    kinds = tuple(args.fault) if args.fault else tuple(FAULTS)
+    kinds = tuple(args.fault) if args.fault else tuple(_faults())
     for speed in args.speeds:
         _speed("speeds", speed)
     _positive("duration", args.duration)
@@ -229,6 +245,7 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     from .sim.scenarios import ScenarioOptions
     from .spec import RunSpec
 
+    SCENARIOS, DEFAULT_SPEED_KMH = _scenarios()  # noqa: N806
     _scenario(args.scenario)
     speed = args.speed_kmh if args.speed_kmh is not None else DEFAULT_SPEED_KMH.get(
         args.scenario, 1.35)
@@ -237,7 +254,8 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     spec = RunSpec(scenario=args.scenario, speed_kmh=speed, duration=args.duration,
                    seed=args.seed, options=ScenarioOptions())
     RunSetup.from_spec(spec)
-    return bringup(spec, args.mode, Path(args.config) if args.config else None)
+    return bringup(spec, args.mode, Path(args.config) if args.config else None,
+                   keep_logs=Path(args.keep_logs) if args.keep_logs else None)
 
 
 def cmd_suspend(args: argparse.Namespace) -> int:
@@ -275,6 +293,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    SCENARIOS, _ = _scenarios()  # noqa: N806
+    FAULTS = _faults()  # noqa: N806
     parser = argparse.ArgumentParser(
         prog="hrp2-suspension",
         description="HRP-2-class humanoid with AIST's motion suspension system, in MuJoCo.",
@@ -305,6 +325,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                      help="graph mode (with --graph)")
     run.add_argument("--bag", metavar="PATH", help="record every topic into this MCAP file")
+    run.add_argument("--keep-logs", metavar="DIR",
+                     help="with --graph: keep the nodes' logs (and the bridge's files) in DIR "
+                          "(default: a temp folder, removed at the end)")
     sc = run.add_argument_group("scenario options")
     sc.add_argument("--obstacle-x", type=float, help="obstacle: centre of the object, m")
     sc.add_argument("--obstacle-height", type=float, default=0.01, help="obstacle: height, m")
@@ -343,13 +366,16 @@ def build_parser() -> argparse.ArgumentParser:
     fm.set_defaults(func=cmd_faults)
 
     up = sub.add_parser("bringup", help="start the five nodes (ROS_DOMAIN_ID default 42) and "
-                        "stop them on Ctrl-C or when the run ends")
+                        "stop them all on SIGINT (Ctrl-C), SIGTERM or when the run ends")
     up.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     up.add_argument("--scenario", default="walk", help="scenario the bridge simulates")
     up.add_argument("--speed-kmh", type=float, default=None, help="walking speed, km/h")
     up.add_argument("--duration", type=float, default=120.0, help="simulated time, s")
     up.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     up.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
+    up.add_argument("--keep-logs", metavar="DIR",
+                    help="keep the nodes' logs in DIR (default: a temp folder, removed at the "
+                         "end)")
     up.set_defaults(func=cmd_bringup)
 
     stop = sub.add_parser("suspend", help="the operator terminal: ask the running graph to stop "
@@ -381,16 +407,39 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args))
-    except GraphError as exc:  # a run that failed, not a request that cannot run
-        print(f"hrp2-suspension: the node graph failed: {exc}", file=sys.stderr)
-        return 1
-    except Hrp2Error as exc:  # a value, scenario, parameter file or bag that cannot be used
-        print(f"hrp2-suspension: error: {exc}", file=sys.stderr)
-        return 2
+    # SIGINT and SIGTERM handled from the start, whatever was inherited (a background job of a
+    # non-interactive shell ignores SIGINT): the commands that own processes (bringup,
+    # run --graph, record, replay) stop them all in their finally; the previous handlers come
+    # back on return (main() also runs inside other programs, the tests)
+    words = sys.argv[1:] if argv is None else argv
+    with stop_signals() as stop:
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            return int(args.func(args))
+        except GraphError as exc:  # a run that failed, not a request that cannot run
+            print(f"hrp2-suspension: the node graph failed: {exc}", file=sys.stderr)
+            return 1
+        except Hrp2Error as exc:  # a value, scenario, parameter file or bag that cannot be used
+            print(f"hrp2-suspension: error: {exc}", file=sys.stderr)
+            return 2
+        except StopRequested as exc:
+            return _stopped(words, exc)
+        except Exception as exc:
+            # the signal's exception, raised in the middle of an import or of a C extension's
+            # call into Python, can come out as another one (an ImportError from MuJoCo's
+            # initialisation, a RuntimeError from rclpy): after a signal, it is the stop
+            if stop.signum is None:
+                raise
+            return _stopped(words, StopRequested(stop.signum), exc)
+
+
+def _stopped(words: list[str], stop: StopRequested, exc: Exception | None = None) -> int:
+    """The exit code of a command stopped by a signal: 0 for the commands that run until one
+    (bringup, record, replay), 128 + the signal's number for the others (a run cut short)."""
+    print(f"hrp2-suspension: stopped by {stop.name}" + (f" ({type(exc).__name__})" if exc
+                                                         else ""), file=sys.stderr)
+    return 0 if words[:1] and words[0] in ("bringup", "record", "replay") else 128 + stop.signum
 
 
 if __name__ == "__main__":

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -33,18 +32,13 @@ def node_processes(domain: str) -> list[int]:
     return pids
 
 
-def graph_log(result: dict):
-    with open(Path(result["graph_log_dir"]) / "result.log.pkl", "rb") as f:
-        return pickle.load(f)
-
-
 @pytest.fixture(scope="module")
 def obstacle_pair() -> tuple[dict, dict, object, object]:
     spec = RunSpec(scenario="obstacle", speed_kmh=1.35, duration=7.5)
     loop = ClosedLoop(spec)
     in_process = loop.run()
     graph = run_graph(spec, "lockstep")
-    return in_process, graph, loop.log, graph_log(graph)
+    return in_process, graph, loop.log, graph.log
 
 
 def test_lockstep_obstacle_matches_the_one_process_run(obstacle_pair) -> None:

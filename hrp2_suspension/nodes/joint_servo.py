@@ -10,7 +10,6 @@ the newest command is ``watchdog.command_timeout`` sim seconds old.
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 import numpy as np
@@ -30,7 +29,7 @@ from ..wire.convert import (
 )
 from ..wire.qos import publisher, subscription
 from .base import ControllerNode, Patience, steady_timer
-from .common import run_node
+from .common import exit_process, run_node
 
 
 class JointServoNode(ControllerNode):
@@ -145,7 +144,7 @@ class JointServoNode(ControllerNode):
 
 
 def main() -> None:
-    sys.exit(run_node(JointServoNode))
+    exit_process(run_node(JointServoNode))
 
 
 if __name__ == "__main__":

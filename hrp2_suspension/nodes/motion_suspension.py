@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import math
-import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -27,7 +26,7 @@ from ..wire.convert import (
 )
 from ..wire.qos import publisher, subscription
 from .base import ControllerNode, part_types
-from .common import run_node
+from .common import exit_process, run_node
 
 
 class MotionSuspensionNode(ControllerNode):
@@ -125,7 +124,7 @@ class MotionSuspensionNode(ControllerNode):
 
 
 def main() -> None:
-    sys.exit(run_node(MotionSuspensionNode))
+    exit_process(run_node(MotionSuspensionNode))
 
 
 if __name__ == "__main__":

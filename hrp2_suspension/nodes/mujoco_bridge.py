@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -50,7 +49,7 @@ from ..wire.convert import (
     wrench_msg,
 )
 from ..wire.qos import publisher, subscription
-from .common import MODE, RUN_SPEC, declare_node_parameters, run_node
+from .common import MODE, RUN_SPEC, declare_node_parameters, exit_process, run_node
 
 RESULT_PATH = ParamSpec("result_path", "str", "",
                         "write the result record (JSON) here when the run ends", read_only=True)
@@ -345,7 +344,7 @@ class MujocoBridgeNode(Node):
 
 
 def main() -> None:
-    sys.exit(run_node(MujocoBridgeNode))
+    exit_process(run_node(MujocoBridgeNode))
 
 
 if __name__ == "__main__":

@@ -4,7 +4,6 @@ Reference faults (``ref_drop``, ``ref_delay``) are injected here, on the way out
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 from rosgraph_msgs.msg import Clock
@@ -17,7 +16,7 @@ from ..wire import topics
 from ..wire.convert import references_to_msgs, stamp_ns, to_ns
 from ..wire.qos import publisher, subscription
 from .base import ControllerNode, part_types
-from .common import run_node
+from .common import exit_process, run_node
 
 MAX_CLOCK_JUMP_NS = 1_000_000_000
 
@@ -69,7 +68,7 @@ class PatternGeneratorNode(ControllerNode):
 
 
 def main() -> None:
-    sys.exit(run_node(PatternGeneratorNode))
+    exit_process(run_node(PatternGeneratorNode))
 
 
 if __name__ == "__main__":

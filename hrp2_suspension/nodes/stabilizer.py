@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 from geometry_msgs.msg import Point, PointStamped
@@ -15,7 +14,7 @@ from ..wire import topics
 from ..wire.convert import header
 from ..wire.qos import publisher
 from .base import ControllerNode
-from .common import run_node
+from .common import exit_process, run_node
 
 
 class StabilizerNode(ControllerNode):
@@ -40,7 +39,7 @@ class StabilizerNode(ControllerNode):
 
 
 def main() -> None:
-    sys.exit(run_node(StabilizerNode))
+    exit_process(run_node(StabilizerNode))
 
 
 if __name__ == "__main__":

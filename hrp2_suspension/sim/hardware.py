@@ -47,6 +47,14 @@ class TerrainBox:
     rgba: tuple[float, float, float, float] = (0.8, 0.5, 0.2, 1.0)
 
 
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as the equivalent slice when it is consecutive, else unchanged."""
+    index = np.asarray(index, dtype=int)
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + int(index.size))
+    return index
+
+
 class MujocoRobot:
     """The robot and its world in MuJoCo; one :meth:`step` = one physics timestep (1 ms)."""
 
@@ -78,9 +86,13 @@ class MujocoRobot:
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
         w = mujoco.mjtWarning
-        self._divergence_warnings = [
-            self.data.warning[k] for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)
-        ]
+        kinds = sorted(int(k) for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC))
+        self._divergence_warnings = [self.data.warning[k] for k in kinds]
+        # the counters as one live numpy view (consecutive in mjtWarning): one call per step
+        self._divergence_counts = (
+            self.data.warning.number[kinds[0]:kinds[-1] + 1]
+            if kinds == list(range(kinds[0], kinds[-1] + 1)) else None
+        )
         self.noise = noise if noise is not None else SensorNoise()
         self.rng = np.random.default_rng(seed)
         n = self.noise
@@ -95,6 +107,11 @@ class MujocoRobot:
         self._dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in JOINT_NAMES])
         self._act = np.array([m.actuator(n).id for n in JOINT_NAMES])
         self.torque_limit = np.array([m.actuator_ctrlrange[a, 1] for a in self._act])
+        # slices where the addresses are consecutive (they are in the shipped model): a slice
+        # copy costs a fraction of a fancy-index gather at 1 kHz
+        self._qsel = _as_slice(self._qadr)
+        self._dsel = _as_slice(self._dadr)
+        self._asel = _as_slice(self._act)
 
         def sensor_slice(name: str) -> slice:
             s = m.sensor(name)
@@ -105,6 +122,10 @@ class MujocoRobot:
             for n in ("imu_gyro", "imu_accel", "r_ft_force", "r_ft_torque", "l_ft_force",
                       "l_ft_torque")
         }
+        # sensordata indices of raw[24:42] (gyro, accel, r force, r torque, l force, l torque)
+        self._sidx = np.concatenate([np.arange(sl.start, sl.stop) for sl in self._s.values()])
+        self._ssel = _as_slice(self._sidx)
+        self._raw_size = 24 + self._sidx.shape[0]
         self.floor_geoms = {m.geom("floor").id} | {m.geom(b.name).id for b in terrain}
         self.sole_geoms = {m.geom("r_sole").id, m.geom("l_sole").id}
         self._waist = m.body("waist").id
@@ -142,31 +163,26 @@ class MujocoRobot:
     def step(self, torques: np.ndarray) -> None:
         """Apply motor torques (Nm, clipped by the motors' limits) for one timestep."""
         d = self.data
-        d.ctrl[self._act] = torques
+        d.ctrl[self._asel] = torques
         mujoco.mj_step(self.model, d)
         # MuJoCo resets a diverged state and only counts a warning: make it a fault
-        if any(w.number > 0 for w in self._divergence_warnings):
+        counts = self._divergence_counts
+        if (counts.any() if counts is not None
+                else any(w.number > 0 for w in self._divergence_warnings)):
             raise PhysicsError(f"simulation diverged at t = {d.time:.3f} s")
 
     # ------------------------------------------------------------------ sensors
     def read_sensors(self) -> SensorReading:
         """What the robot's sensors report now (with noise)."""
         d = self.data
-        sd = d.sensordata
-        # one vector of every reading: joints (12 + 12), gyro, accel, 2 x (force, torque)
-        raw = np.concatenate(
-            [
-                d.qpos[self._qadr],
-                d.qvel[self._dadr],
-                sd[self._s["imu_gyro"]],
-                sd[self._s["imu_accel"]],
-                # the site sensors report the foot's wrench on its parent: flip to ground-on-foot
-                -sd[self._s["r_ft_force"]],
-                -sd[self._s["r_ft_torque"]],
-                -sd[self._s["l_ft_force"]],
-                -sd[self._s["l_ft_torque"]],
-            ]
-        )
+        # one vector of every reading: joints (12 + 12), gyro, accel, 2 x (force, torque),
+        # filled in place (no temporaries at 1 kHz)
+        raw = np.empty(self._raw_size)
+        raw[0:12] = d.qpos[self._qsel]
+        raw[12:24] = d.qvel[self._dsel]
+        raw[24:] = d.sensordata[self._ssel]
+        # the site sensors report the foot's wrench on its parent: flip to ground-on-foot
+        np.negative(raw[30:], out=raw[30:])
         if self._sigma_any:
             raw += self.rng.standard_normal(raw.shape[0]) * self._sigma
         if self._imu_frozen is not None:

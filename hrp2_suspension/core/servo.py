@@ -69,6 +69,10 @@ class JointServo:
         self._last_q = q0.copy()  # last finite encoder reading per joint
         self._last_dq = np.zeros(N_JOINTS)
         self.invalid_samples = 0  # steps with a non-finite q or dq
+        self._neg_limit = -self.limit
+        self._delta = np.zeros(N_JOINTS)  # _to - _from of the command being interpolated
+        self._dq_cmd = np.zeros(N_JOINTS)  # its rate over the command period, rad/s
+        self._zero = np.zeros(N_JOINTS)
 
     def set_command(self, q_cmd: np.ndarray) -> None:
         """New joint command (rad); it is reached linearly over one command period."""
@@ -78,10 +82,14 @@ class JointServo:
         self._from = self.command.copy()
         self._to = q_cmd.copy()
         self._phase = 0
+        # constant over the period: computed once here rather than every servo step
+        self._delta = self._to - self._from
+        self._dq_cmd = self._delta / self.config.command_period
 
     def set_torque_limit(self, index: int, limit: float) -> None:
         """Change one joint's torque limit (fault injection: a weakened motor)."""
         self.limit[index] = limit
+        self._neg_limit = -self.limit
 
     def step(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Torques for measured positions ``q`` (rad) and velocities ``dq`` (rad/s).
@@ -102,10 +110,14 @@ class JointServo:
         if moving:
             self._phase += 1
         s = self._phase / self.substeps
-        self.command = self._from + s * (self._to - self._from)
-        dq_cmd = (self._to - self._from) / self.config.command_period if moving else 0.0
-        self.error = self.command - q
-        raw = self.kp * self.error + self.kd * (dq_cmd - dq)
-        self.torque = np.clip(raw, -self.limit, self.limit)
-        self.saturated = np.abs(raw) > self.limit
+        self.command = self._from + s * self._delta
+        # the same elementwise operations as before, with in-place temporaries
+        error = np.subtract(self.command, q)
+        self.error = error
+        raw = np.subtract(self._dq_cmd if moving else self._zero, dq)
+        raw *= self.kd
+        raw += self.kp * error
+        self.torque = np.minimum(np.maximum(raw, self._neg_limit), self.limit)
+        np.abs(raw, out=raw)
+        self.saturated = raw > self.limit
         return self.torque

@@ -43,6 +43,8 @@ class AttitudeKalmanFilter:
         self.initialised = False
         self._last_sample: tuple[float, ...] | None = None
         self.repeated = 0  # samples ignored because they repeated the previous one
+        self._noise_dt: float | None = None  # dt of the cached (Q_angle, Q_bias, R)
+        self._noise: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def reset(self, roll_pitch: np.ndarray, variance: float = 1e-8) -> None:
         """Start from a known attitude (rad) with the given angle variance (rad^2)."""
@@ -64,9 +66,14 @@ class AttitudeKalmanFilter:
         body_acc_world: np.ndarray | None = None,
     ) -> np.ndarray:
         """Fuse one IMU sample taken ``dt`` s after the previous one; returns (roll, pitch)."""
-        gx, gy, gz = (float(v) for v in gyro)
-        ax, ay, az = (float(v) for v in accel)
-        if not all(math.isfinite(v) for v in (gx, gy, gz, ax, ay, az)):
+        # tolist: plain floats at once (this runs twice per 1 ms step)
+        gx, gy, gz = gyro.tolist() if isinstance(gyro, np.ndarray) else (float(v) for v in gyro)
+        ax, ay, az = (accel.tolist() if isinstance(accel, np.ndarray)
+                      else (float(v) for v in accel))
+        # a finite sum means finite terms; a non-finite one (or an overflow) is looked at closely
+        if not math.isfinite(gx + gy + gz + ax + ay + az) and not all(
+            math.isfinite(v) for v in (gx, gy, gz, ax, ay, az)
+        ):
             raise EstimationError("IMU sample is not finite")
         if not dt > 0.0:
             raise EstimationError(f"IMU dt must be > 0, got {dt}")
@@ -77,12 +84,13 @@ class AttitudeKalmanFilter:
             self.repeated += 1
             return self.angle.copy()
         self._last_sample = sample
-        roll, pitch = float(self.angle[0]), float(self.angle[1])
+        roll, pitch = self.angle.tolist()
         cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
         if body_acc_world is not None:
             # remove the commanded acceleration rotated into the body frame: R^T a, with
             # R = Ry(pitch) Rx(roll) (yaw does not change the tilt)
-            bx, by, bz = (float(v) for v in body_acc_world)
+            bx, by, bz = (body_acc_world.tolist() if isinstance(body_acc_world, np.ndarray)
+                          else (float(v) for v in body_acc_world))
             ax -= cp * bx - sp * bz
             ay -= sp * sr * bx + cr * by + cp * sr * bz
             az -= sp * cr * bx - sr * by + cp * cr * bz
@@ -95,14 +103,17 @@ class AttitudeKalmanFilter:
         tp = sp / cp
         rates = (gx + sr * tp * gy + cr * tp * gz, cr * gy - sr * gz)
         self.yaw += (sr * gy + cr * gz) / cp * dt
-        c = self.config
-        q_angle = (c.gyro_noise * dt) ** 2
-        q_bias = c.bias_walk**2 * dt
-        r = c.accel_angle_noise**2
+        if dt != self._noise_dt:  # the noise terms depend on dt only: computed once
+            c = self.config
+            self._noise = ((c.gyro_noise * dt) ** 2, c.bias_walk**2 * dt, c.accel_angle_noise**2)
+            self._noise_dt = dt
+        q_angle, q_bias, r = self._noise
+        angles = self.angle.tolist()
+        biases = self.bias.tolist()
         for i in range(2):
             # predict: angle += (rate - bias) dt ; P = F P F^T + Q with F = [[1, -dt], [0, 1]]
             p00, p01, p11 = self._p[i]
-            angle = float(self.angle[i]) + (rates[i] - float(self.bias[i])) * dt
+            angle = angles[i] + (rates[i] - biases[i]) * dt
             p00 = p00 - dt * (2.0 * p01) + dt * dt * p11 + q_angle
             p01 = p01 - dt * p11
             p11 = p11 + q_bias
@@ -110,9 +121,12 @@ class AttitudeKalmanFilter:
             s = p00 + r
             k0, k1 = p00 / s, p01 / s
             innovation = measured[i] - angle
-            self.angle[i] = angle + k0 * innovation
-            self.bias[i] += k1 * innovation
+            angles[i] = angle + k0 * innovation
+            biases[i] += k1 * innovation
             self._p[i] = (p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01)
+        # written in place: holders of ``angle`` (the units, the judge) see the new estimate
+        self.angle[0], self.angle[1] = angles
+        self.bias[0], self.bias[1] = biases
         return self.angle.copy()
 
 

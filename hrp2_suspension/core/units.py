@@ -13,7 +13,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from .estimation import AttitudeKalmanFilter, KalmanConfig, SensorMonitor, SlipObserver
+from .estimation import (
+    AttitudeKalmanFilter,
+    EstimationError,
+    KalmanConfig,
+    SensorMonitor,
+    SlipObserver,
+)
 from .judge import JudgeConfig, JudgeInputs, JudgeOfSuspension, JudgeState
 from .robot import GRAVITY, SIDES, RobotModel
 from .stabilizer import Stabilizer, StabilizerConfig
@@ -39,6 +45,17 @@ def sensor_streams(sensors: SensorReading) -> dict[str, tuple[float, np.ndarray]
 
 def _finite_imu(gyro: np.ndarray, accel: np.ndarray) -> bool:
     return bool(np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel)))
+
+
+def _update_if_finite(kalman: AttitudeKalmanFilter, gyro: np.ndarray, accel: np.ndarray,
+                      dt: float, body_acc: np.ndarray) -> None:
+    """``kalman.update`` unless the sample is not finite. The filter rejects such a sample
+    before it changes anything, so its own check is the common path's only one (1 kHz)."""
+    try:
+        kalman.update(gyro, accel, dt, body_acc)
+    except EstimationError:
+        if _finite_imu(gyro, accel):
+            raise
 
 
 class MotionSuspensionUnit:
@@ -73,8 +90,7 @@ class MotionSuspensionUnit:
 
     def on_imu(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
         """One IMU sample; invalid ones are the monitor's business, not the filter's."""
-        if _finite_imu(gyro, accel):
-            self.kalman.update(gyro, accel, dt, self._body_acc)
+        _update_if_finite(self.kalman, gyro, accel, dt, self._body_acc)
 
     def request_stop(self) -> bool:
         """The operator terminal's request; True if it was new."""
@@ -194,8 +210,7 @@ class StabilizerUnit:
         self._weight = robot.mass * GRAVITY  # N, what the feet carry together when standing
 
     def on_imu(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
-        if _finite_imu(gyro, accel):
-            self.kalman.update(gyro, accel, dt, self._body_acc)
+        _update_if_finite(self.kalman, gyro, accel, dt, self._body_acc)
 
     def tick(self, ref: References, sensors: SensorReading) -> np.ndarray:
         """Joint command (rad) for the servo."""

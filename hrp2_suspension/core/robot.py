@@ -36,6 +36,16 @@ HALF_SITTING_LEG = np.deg2rad([0.0, 0.0, -26.0, 50.0, -24.0, 0.0])
 
 GRAVITY = 9.81
 
+_EYE_BYTES = np.eye(3).tobytes()
+# the last rotation turned into a quaternion and its coefficients: the pattern generator asks
+# for the same (identity) body rotation several times per tick
+_quat_cache: list[bytes | np.ndarray | None] = [None, None]
+
+
+def _is_identity(rot: np.ndarray) -> bool:
+    """``rot`` is exactly the 3x3 identity (float64): products with it are exact copies."""
+    return rot.dtype == np.float64 and rot.shape == (3, 3) and rot.tobytes() == _EYE_BYTES
+
 
 class KinematicsError(ValueError):
     """A pose that the leg cannot reach or a configuration that is not finite."""
@@ -151,12 +161,20 @@ class RobotModel:
     @staticmethod
     def configuration(body_pos: np.ndarray, body_rot: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """Pinocchio q (x y z qx qy qz qw, joints) from a body pose and joint angles."""
-        quat = pin.Quaternion(body_rot)
-        quat.normalize()
-        return np.concatenate([body_pos, quat.coeffs(), joints])
+        body_rot = np.asarray(body_rot)
+        key = body_rot.tobytes() if body_rot.dtype == np.float64 else None
+        if key is not None and key == _quat_cache[0]:
+            coeffs = _quat_cache[1]
+        else:
+            quat = pin.Quaternion(body_rot)
+            quat.normalize()
+            coeffs = quat.coeffs().copy()
+            _quat_cache[0], _quat_cache[1] = key, coeffs
+        return np.concatenate([body_pos, coeffs, joints])
 
     def forward(self, q: np.ndarray) -> None:
-        if not np.all(np.isfinite(q)):
+        # a finite sum means finite terms; otherwise (or on an overflow) every term is looked at
+        if not math.isfinite(float(np.sum(q))) and not np.all(np.isfinite(q)):
             raise KinematicsError("non-finite configuration")
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
@@ -186,11 +204,29 @@ class RobotModel:
         :class:`KinematicsError` when ``strict``; otherwise (feedback offsets on a nearly straight
         leg) the knee is clamped straight and the foot points at the target.
         """
+        return np.array(self._leg_ik(side, body_pos, body_rot, sole_pos, sole_rot, strict))
+
+    def _leg_ik(
+        self,
+        side: str,
+        body_pos: np.ndarray,
+        body_rot: np.ndarray,
+        sole_pos: np.ndarray,
+        sole_rot: np.ndarray,
+        strict: bool,
+    ) -> list[float]:
+        """:meth:`leg_ik` as a list. An identity rotation (the pattern's feet and body, the
+        stabilizer's body) is skipped: a product with it is an exact copy, not worth a BLAS
+        call."""
         g = self.geometry
-        hip = body_pos + body_rot @ (self._hip_right if side == "right" else self._hip_left)
+        body_eye = _is_identity(body_rot)
+        sole_eye = _is_identity(sole_rot)
+        offset = self._hip_right if side == "right" else self._hip_left
+        hip = body_pos + (offset if body_eye else body_rot @ offset)
         ankle = sole_pos + sole_rot[:, 2] * g.ankle_height
-        r = sole_rot.T @ (hip - ankle)  # hip seen from the ankle, in the foot frame
-        rx, ry, rz = float(r[0]), float(r[1]), float(r[2])
+        # hip seen from the ankle, in the foot frame
+        r = hip - ankle if sole_eye else sole_rot.T @ (hip - ankle)
+        rx, ry, rz = r.tolist()
         c = math.sqrt(rx * rx + ry * ry + rz * rz)
         a, b = g.thigh, g.shank
         if not math.isfinite(c):
@@ -204,7 +240,12 @@ class RobotModel:
         ankle_p = -math.atan2(rx, math.copysign(math.hypot(ry, rz), rz)) - alpha
         # hip rotation Rz Rx Ry = R_body^T R_sole Rx(-ankle_r) Ry(-(knee + ankle_p)); only five
         # entries are needed, so the last two factors are multiplied out by hand
-        m = (body_rot.T @ sole_rot).tolist()
+        if body_eye:
+            m = sole_rot.tolist()
+        elif sole_eye:
+            m = body_rot.T.tolist()
+        else:
+            m = (body_rot.T @ sole_rot).tolist()
         ca, sa = math.cos(-ankle_r), math.sin(-ankle_r)
         cb, sb = math.cos(-(knee + ankle_p)), math.sin(-(knee + ankle_p))
         # Rx(a) Ry(b) = [[cb, 0, sb], [sa sb, ca, -sa cb], [-ca sb, sa, ca cb]]
@@ -217,7 +258,7 @@ class RobotModel:
         cz, sz = math.cos(hip_y), math.sin(hip_y)
         hip_r = math.atan2(r21, -r01 * sz + r11 * cz)
         hip_p = math.atan2(-r20, r22)
-        return np.array([hip_y, hip_r, hip_p, knee, ankle_p, ankle_r])
+        return [hip_y, hip_r, hip_p, knee, ankle_p, ankle_r]
 
     def legs_ik(
         self,
@@ -227,8 +268,10 @@ class RobotModel:
         strict: bool = True,
     ) -> np.ndarray:
         """Both legs, right first: the 12-joint vector."""
-        return np.concatenate(
-            [self.leg_ik(s, body_pos, body_rot, soles[s][0], soles[s][1], strict) for s in SIDES]
+        right, left = soles["right"], soles["left"]
+        return np.array(
+            self._leg_ik("right", body_pos, body_rot, right[0], right[1], strict)
+            + self._leg_ik("left", body_pos, body_rot, left[0], left[1], strict)
         )
 
     def body_for_com(

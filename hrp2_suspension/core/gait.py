@@ -209,6 +209,25 @@ class GaitPlan:
         phase = Phase.LEFT if support == "left" else Phase.RIGHT
         return GaitState(phase, zmp, feet, vel, i + 1, support)
 
+    def soles_at(self, t: float) -> dict[str, np.ndarray]:
+        """The sole positions of :meth:`state_at` alone (the pattern generator's IK needs
+        nothing else, twice per tick)."""
+        i = self._step_at(t)
+        if i < 0:
+            return self._feet_before(0)
+        if i >= len(self.steps):
+            return self._feet_before(len(self.steps))
+        step = self.steps[i]
+        feet = self._feet_before(i)
+        if t < step.t_lift:
+            return feet
+        s = (t - step.t_lift) / (step.t_land - step.t_lift)
+        feet[step.side], _ = swing_trajectory(
+            step.start, step.position, self.params.step_height, s, step.t_land - step.t_lift,
+            self.params.swing_margin,
+        )
+        return feet
+
     def touchdown_times(self) -> list[float]:
         return [s.t_land for s in self.steps]
 

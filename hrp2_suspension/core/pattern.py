@@ -117,8 +117,8 @@ class PatternGenerator:
 
     # ------------------------------------------------------------------ internals
     def _soles(self, t: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        state = self.plan.state_at(t)
-        return {s: (state.soles[s], self._rot) for s in SIDES}
+        soles = self.plan.soles_at(t)
+        return {s: (soles[s], self._rot) for s in SIDES}
 
     def _solve(self, com_xy: np.ndarray, t: float, user: str) -> np.ndarray:
         """Configuration q whose CoM is at com_xy with the plan's feet at time t."""

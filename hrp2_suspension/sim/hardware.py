@@ -93,6 +93,9 @@ class MujocoRobot:
             self.data.warning.number[kinds[0]:kinds[-1] + 1]
             if kinds == list(range(kinds[0], kinds[-1] + 1)) else None
         )
+        self._no_divergence = (
+            bytes(self._divergence_counts.nbytes) if self._divergence_counts is not None else b""
+        )
         self.noise = noise if noise is not None else SensorNoise()
         self.rng = np.random.default_rng(seed)
         n = self.noise
@@ -167,7 +170,8 @@ class MujocoRobot:
         mujoco.mj_step(self.model, d)
         # MuJoCo resets a diverged state and only counts a warning: make it a fault
         counts = self._divergence_counts
-        if (counts.any() if counts is not None
+        # (the counters' bytes against zeros: cheaper than a numpy reduction)
+        if (counts.tobytes() != self._no_divergence if counts is not None
                 else any(w.number > 0 for w in self._divergence_warnings)):
             raise PhysicsError(f"simulation diverged at t = {d.time:.3f} s")
 
@@ -229,9 +233,8 @@ class MujocoRobot:
         d = self.data
         soles: set[str] = set()
         other = False
-        for i in range(d.ncon):
-            con = d.contact[i]
-            g1, g2 = int(con.geom1), int(con.geom2)
+        contact = d.contact  # the active contacts' geoms as two lists, not a struct per contact
+        for g1, g2 in zip(contact.geom1.tolist(), contact.geom2.tolist(), strict=True):
             if g1 in self.floor_geoms:
                 g = g2
             elif g2 in self.floor_geoms:

@@ -167,7 +167,8 @@ class ClosedLoop:
                 if plant.fell:
                     break
             tau = self.servo.step(sensors.joint_pos, sensors.joint_vel)
-            if not np.any(tau) and plant.fell is None:
+            # any() of plain floats: np.any costs several us per 1 ms step
+            if not any(tau.tolist()) and plant.fell is None:
                 self.zero_torque_steps += 1  # the robot would go limp: must stay 0
             if bag is not None:
                 bag.servo(self.hw.time, tau, self.servo.error, self.servo.saturated,

@@ -100,7 +100,8 @@ class JointServo:
         q = np.asarray(q, dtype=float)
         dq = np.asarray(dq, dtype=float)
         # one sum is finite exactly when every term is (NaN and Inf propagate): cheap at 1 kHz
-        if not math.isfinite(float(q.sum()) + float(dq.sum())):
+        # (Python's sum of the lists: a numpy reduction costs more than the whole test)
+        if not math.isfinite(sum(q.tolist()) + sum(dq.tolist())):
             self.invalid_samples += 1
             dq = np.where(np.isfinite(dq), dq, self._last_dq)
             q = np.where(np.isfinite(q), q, self._last_q + dq * self.config.dt)

@@ -187,7 +187,9 @@ class SensorMonitor:
         faults: dict[str, str] = {}
         for name, (stamp, values) in samples.items():
             values = np.asarray(values, dtype=float)
-            if not (math.isfinite(stamp) and np.all(np.isfinite(values))):
+            # a finite sum means finite values (the full test only when not: NaN, Inf, overflow)
+            if not (math.isfinite(stamp) and (math.isfinite(sum(values.ravel().tolist()))
+                                              or bool(np.all(np.isfinite(values))))):
                 faults[name] = "non-finite data"
                 continue
             key = values.tobytes()

@@ -20,7 +20,7 @@ def sole_corners(
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull of 2-D points (Andrew's monotone chain)."""
-    pts = sorted({(float(x), float(y)) for x, y in np.asarray(points)})
+    pts = sorted({(x, y) for x, y in np.asarray(points, dtype=float).tolist()})
     if len(pts) <= 2:
         return np.array(pts)
 

@@ -145,6 +145,7 @@ class JudgeOfSuspension:
     def __init__(self, config: JudgeConfig | None = None) -> None:
         self.config = config or JudgeConfig()
         self.state = JudgeState()
+        self._count_max: tuple[JudgeConfig, dict[Source, int]] | None = None
 
     def _eflags(self, ref: References, inputs: JudgeInputs) -> dict[Source, tuple[bool, float]]:
         c = self.config
@@ -183,12 +184,16 @@ class JudgeOfSuspension:
         """Update every flag for this tick (the reference is the Pattern Generator's)."""
         st = self.state
         st.t = inputs.t
+        if self._count_max is None or self._count_max[0] is not self.config:
+            # count_max per source, built once per config rather than once per source and tick
+            self._count_max = (self.config, {s: self.config.count_max(s) for s in Source})
+        count_max = self._count_max[1]
         for source, (eflag, value) in self._eflags(ref, inputs).items():
             s = st.sources[source]
             s.eflag, s.value = bool(eflag), float(value)
             if s.jflag:
                 continue  # latched: eq 4 never resets
-            cmax = self.config.count_max(source)
+            cmax = count_max[source]
             s.count = min(s.count + 1, cmax) if eflag else max(s.count - 1, 0)  # eq 3
             if s.count >= cmax:  # eq 4
                 s.jflag = True

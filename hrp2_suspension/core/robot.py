@@ -42,6 +42,11 @@ _EYE_BYTES = np.eye(3).tobytes()
 _quat_cache: list[bytes | np.ndarray | None] = [None, None]
 
 
+def _floats(v: np.ndarray) -> list[float]:
+    """A small vector as plain floats."""
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+
+
 def _is_identity(rot: np.ndarray) -> bool:
     """``rot`` is exactly the 3x3 identity (float64): products with it are exact copies."""
     return rot.dtype == np.float64 and rot.shape == (3, 3) and rot.tobytes() == _EYE_BYTES
@@ -91,16 +96,18 @@ def rot_z(a: float) -> np.ndarray:
 
 def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr = math.cos(rpy[0]), math.sin(rpy[0])
-    cp, sp = math.cos(rpy[1]), math.sin(rpy[1])
-    cy, sy = math.cos(rpy[2]), math.sin(rpy[2])
+    roll, pitch, yaw = (rpy.tolist() if isinstance(rpy, np.ndarray) else list(rpy))[:3]
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    # one flat list reshaped: cheaper than numpy parsing nested lists (several times per tick)
     return np.array(
         [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
+            cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr,
         ]
-    )
+    ).reshape(3, 3)
 
 
 def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
@@ -217,16 +224,25 @@ class RobotModel:
     ) -> list[float]:
         """:meth:`leg_ik` as a list. An identity rotation (the pattern's feet and body, the
         stabilizer's body) is skipped: a product with it is an exact copy, not worth a BLAS
-        call."""
+        call. The elementwise vector steps run on plain floats: the same IEEE operations as
+        numpy's, without an array per step."""
         g = self.geometry
         body_eye = _is_identity(body_rot)
         sole_eye = _is_identity(sole_rot)
         offset = self._hip_right if side == "right" else self._hip_left
-        hip = body_pos + (offset if body_eye else body_rot @ offset)
-        ankle = sole_pos + sole_rot[:, 2] * g.ankle_height
+        if body_eye:
+            bx, by, bz = _floats(body_pos)
+            ox, oy, oz = offset.tolist()
+            hx, hy, hz = bx + ox, by + oy, bz + oz
+        else:
+            hx, hy, hz = _floats(body_pos + body_rot @ offset)
+        m_s = np.asarray(sole_rot, dtype=float).tolist()
+        h = g.ankle_height
+        sx, sy, sz = _floats(sole_pos)
+        # hip - ankle, the ankle being sole + (sole z axis) * ankle height
+        dx, dy, dz = hx - (sx + m_s[0][2] * h), hy - (sy + m_s[1][2] * h), hz - (sz + m_s[2][2] * h)
         # hip seen from the ankle, in the foot frame
-        r = hip - ankle if sole_eye else sole_rot.T @ (hip - ankle)
-        rx, ry, rz = r.tolist()
+        rx, ry, rz = (dx, dy, dz) if sole_eye else (sole_rot.T @ np.array([dx, dy, dz])).tolist()
         c = math.sqrt(rx * rx + ry * ry + rz * rz)
         a, b = g.thigh, g.shank
         if not math.isfinite(c):
@@ -241,7 +257,7 @@ class RobotModel:
         # hip rotation Rz Rx Ry = R_body^T R_sole Rx(-ankle_r) Ry(-(knee + ankle_p)); only five
         # entries are needed, so the last two factors are multiplied out by hand
         if body_eye:
-            m = sole_rot.tolist()
+            m = m_s
         elif sole_eye:
             m = body_rot.T.tolist()
         else:

@@ -13,13 +13,14 @@ against the measured body-posture error.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .estimation import foot_cop
 from .geometry import clip_to_polygon, convex_hull, inside_rectangle, sole_corners
-from .robot import SIDES, RobotModel, matrix_to_rpy, rot_x, rot_y, rpy_to_matrix
+from .robot import SIDES, RobotModel, _is_identity, matrix_to_rpy, rot_x, rot_y, rpy_to_matrix
 from .types import FootWrench, References
 
 
@@ -42,6 +43,14 @@ class StabilizerConfig:
     force_diff_limit: float = 0.03  # m
     posture_gain: float = 0.0  # rad/rad of body-posture error fed to the body command
     posture_time: float = 1.0  # s
+
+
+def _rot_y_x(pitch: float, roll: float) -> np.ndarray:
+    """rot_y(pitch) @ rot_x(roll) written out: each entry is a single product (the others
+    are structural zeros), so this equals the matrix product exactly, without two BLAS calls."""
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cr, sr = math.cos(roll), math.sin(roll)
+    return np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
 
 
 class Stabilizer:
@@ -164,30 +173,35 @@ class Stabilizer:
         else:
             pr, pl = ref.soles["right"][:2], ref.soles["left"][:2]
             seg = pl - pr
-            s_ = float(np.clip(np.dot(p_d - pr, seg) / np.dot(seg, seg), 0.0, 1.0))
+            s_ = min(max(float(np.dot(p_d - pr, seg) / np.dot(seg, seg)), 0.0), 1.0)
             alpha_f["left"], alpha_f["right"] = s_, 1.0 - s_
             foot_point = pr + s_ * seg
             for side in SIDES:
                 local_d[side] = p_d - foot_point
         limit = np.array([g.sole_half_length - c.sole_inset, g.sole_half_width - c.sole_inset])
+        neg_limit = -limit
+        # (min/max rather than np.clip: the same values, at a fraction of the cost on 2-vectors)
+        lim = c.ankle_limit
         # --- ankle damping control ----------------------------------------------------------
         for side in SIDES:
             theta = self.ankle[side]
             cop = local_cop[side]
             f = wrenches[side].force[2]
             if side in local_d and cop is not None and f > c.contact_force:
-                ld = np.clip(local_d[side], -limit, limit)
+                ld = np.minimum(np.maximum(local_d[side], neg_limit), limit)
                 d_pitch = -(cop[0] - ld[0]) * f / c.damping_gain
                 d_roll = (cop[1] - ld[1]) * f / c.damping_gain
                 theta += dt * (np.array([d_pitch, d_roll]) - theta / c.damping_time)
             else:
                 theta += dt * (-theta / c.damping_time)
-            np.clip(theta, -c.ankle_limit, c.ankle_limit, out=theta)
+            t_pitch, t_roll = theta.tolist()
+            theta[0] = min(max(t_pitch, -lim), lim)
+            theta[1] = min(max(t_roll, -lim), lim)
         # --- foot-force-difference control ------------------------------------------------
         f_l, f_r = max(fz["left"], 0.0), max(fz["right"], 0.0)
         dz = ((f_l - f_r) - (alpha_f["left"] - alpha_f["right"]) * (f_l + f_r))
         self.height += dt * (dz / c.force_diff_gain - self.height / c.force_diff_time)
-        self.height = float(np.clip(self.height, -c.force_diff_limit, c.force_diff_limit))
+        self.height = min(max(float(self.height), -c.force_diff_limit), c.force_diff_limit)
         # --- body posture ------------------------------------------------------------------
         err = ref.body_rpy[:2] - np.asarray(attitude[:2])
         self.posture += dt * (c.posture_gain * err / c.posture_time - self.posture / c.posture_time)
@@ -198,6 +212,9 @@ class Stabilizer:
             pos = ref.soles[side].copy()
             pos[2] += 0.5 * self.height if side == "left" else -0.5 * self.height
             pitch, roll = self.ankle[side]
-            rot = rpy_to_matrix(ref.sole_rpy[side]) @ rot_y(pitch) @ rot_x(roll)
+            base = rpy_to_matrix(ref.sole_rpy[side])
+            # a flat reference sole (the pattern's): I @ (Ry Rx) is an exact copy
+            rot = (_rot_y_x(pitch, roll) if _is_identity(base)
+                   else base @ rot_y(pitch) @ rot_x(roll))
             soles[side] = (pos, rot)
         return robot.legs_ik(ref.body_pos, body_cmd, soles, strict=False)

@@ -234,7 +234,9 @@ class SlipObserver:
     ) -> float | None:
         """Relative sole speed this tick, or None when a foot is not loaded or a reading is
         not finite (the sensor monitor reports that; the observer starts over)."""
-        finite = math.isfinite(float(np.sum(joints)) + float(np.sum(attitude)) + yaw
+        # (Python sums of plain floats: two numpy reductions cost more than this whole test)
+        finite = math.isfinite(sum(np.asarray(joints, dtype=float).tolist())
+                               + sum(np.asarray(attitude, dtype=float).tolist()) + yaw
                                + sum(normal_forces.values()))
         if not finite or min(normal_forces.values()) < self.min_force:
             self._last = None

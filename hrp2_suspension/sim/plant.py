@@ -344,10 +344,10 @@ class Plant:
         return record
 
     def _touching_disturbance(self) -> bool:
-        d = self.hw.data
+        contact = self.hw.data.contact
         soles = self.hw.sole_geoms
-        for i in range(d.ncon):
-            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
+        # the active contacts' geoms as two lists, not a struct per contact
+        for g1, g2 in zip(contact.geom1.tolist(), contact.geom2.tolist(), strict=True):
             if (g1 in self._disturbance_ids and g2 in soles) or (
                 g2 in self._disturbance_ids and g1 in soles
             ):

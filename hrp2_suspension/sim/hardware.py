@@ -129,6 +129,20 @@ class MujocoRobot:
         self._sidx = np.concatenate([np.arange(sl.start, sl.stop) for sl in self._s.values()])
         self._ssel = _as_slice(self._sidx)
         self._raw_size = 24 + self._sidx.shape[0]
+        # (raw slice, sensordata slice, negated) runs of consecutive addresses
+        parts: list[tuple[slice, slice, bool]] = []
+        dst = 24
+        for name, sl in self._s.items():
+            n_dim = sl.stop - sl.start
+            negative = "_ft_" in name
+            if parts and parts[-1][1].stop == sl.start and parts[-1][2] == negative:
+                last = parts.pop()
+                parts.append((slice(last[0].start, dst + n_dim), slice(last[1].start, sl.stop),
+                              negative))
+            else:
+                parts.append((slice(dst, dst + n_dim), sl, negative))
+            dst += n_dim
+        self._sensor_parts = tuple(parts)
         self.floor_geoms = {m.geom("floor").id} | {m.geom(b.name).id for b in terrain}
         self.sole_geoms = {m.geom("r_sole").id, m.geom("l_sole").id}
         self._waist = m.body("waist").id
@@ -180,15 +194,26 @@ class MujocoRobot:
         """What the robot's sensors report now (with noise)."""
         d = self.data
         # one vector of every reading: joints (12 + 12), gyro, accel, 2 x (force, torque),
-        # filled in place (no temporaries at 1 kHz)
-        raw = np.empty(self._raw_size)
-        raw[0:12] = d.qpos[self._qsel]
-        raw[12:24] = d.qvel[self._dsel]
-        raw[24:] = d.sensordata[self._ssel]
-        # the site sensors report the foot's wrench on its parent: flip to ground-on-foot
-        np.negative(raw[30:], out=raw[30:])
+        # filled in place (no temporaries at 1 kHz). With noise, the noise vector is the buffer
+        # and the readings are added to it (x + n is n + x exactly); the site sensors report the
+        # foot's wrench on its parent, so those are subtracted: ground-on-foot
         if self._sigma_any:
-            raw += self.rng.standard_normal(raw.shape[0]) * self._sigma
+            raw = self.rng.standard_normal(self._raw_size)
+            raw *= self._sigma
+            raw[0:12] += d.qpos[self._qsel]
+            raw[12:24] += d.qvel[self._dsel]
+            sd = d.sensordata
+            for dst, src, negative in self._sensor_parts:
+                if negative:
+                    raw[dst] -= sd[src]
+                else:
+                    raw[dst] += sd[src]
+        else:
+            raw = np.empty(self._raw_size)
+            raw[0:12] = d.qpos[self._qsel]
+            raw[12:24] = d.qvel[self._dsel]
+            raw[24:] = d.sensordata[self._ssel]
+            np.negative(raw[30:], out=raw[30:])
         if self._imu_frozen is not None:
             raw[24:30] = self._imu_frozen
         return SensorReading(

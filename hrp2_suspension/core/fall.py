@@ -34,4 +34,5 @@ def fall_reason(state: FallState) -> str | None:
 
 def tilt_of(rotation: np.ndarray) -> float:
     """Angle between a frame's z axis and the world vertical, rad."""
-    return float(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))
+    # min/max on the float: np.clip costs more than the rest of this per-tick check
+    return float(np.arccos(min(max(float(rotation[2, 2]), -1.0), 1.0)))

@@ -194,6 +194,11 @@ class RobotModel:
     def com(self, q: np.ndarray) -> np.ndarray:
         return pin.centerOfMass(self.model, self.data, q).copy()
 
+    def com_after_forward(self) -> np.ndarray:
+        """:meth:`com` of the configuration of the last :meth:`forward`, from its kinematics
+        (the same values, without running the forward kinematics a second time)."""
+        return pin.centerOfMass(self.model, self.data, pin.KinematicLevel.POSITION, True).copy()
+
     # ------------------------------------------------------------------ leg IK (eq 12's IK[...])
     def leg_ik(
         self,
@@ -236,7 +241,8 @@ class RobotModel:
             hx, hy, hz = bx + ox, by + oy, bz + oz
         else:
             hx, hy, hz = _floats(body_pos + body_rot @ offset)
-        m_s = np.asarray(sole_rot, dtype=float).tolist()
+        m_s = (sole_rot.tolist() if isinstance(sole_rot, np.ndarray)
+               else np.asarray(sole_rot, dtype=float).tolist())
         h = g.ankle_height
         sx, sy, sz = _floats(sole_pos)
         # hip - ankle, the ankle being sole + (sole z axis) * ankle height

@@ -121,7 +121,7 @@ class Stabilizer:
         q = robot.configuration(np.zeros(3), body_rot, joints)
         robot.forward(q)
         soles_b = {s: robot.sole_pose(s) for s in SIDES}
-        com_b = robot.com(q)
+        com_b = robot.com_after_forward()
         anchors = [ref.support] if ref.support is not None else list(SIDES)
         anchor_ref = sum(ref.soles[s] for s in anchors) / len(anchors)
         anchor_act = sum(soles_b[s][0] for s in anchors) / len(anchors)

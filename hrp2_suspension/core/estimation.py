@@ -136,12 +136,13 @@ def foot_cop(force: np.ndarray, torque: np.ndarray, sensor_height: float) -> np.
 
     p_x = (-tau_y - f_x d) / f_z,  p_y = (tau_x - f_y d) / f_z.  None when unloaded.
     """
-    if force[2] <= 1.0:
+    # plain floats: the same arithmetic without numpy scalars (4 calls per tick)
+    fx, fy, fz = force.tolist() if isinstance(force, np.ndarray) else force[:3]
+    if fz <= 1.0:
         return None
+    tx, ty = (torque.tolist() if isinstance(torque, np.ndarray) else torque)[:2]
     d = sensor_height
-    return np.array(
-        [(-torque[1] - force[0] * d) / force[2], (torque[0] - force[1] * d) / force[2]]
-    )
+    return np.array([(-ty - fx * d) / fz, (tx - fy * d) / fz])
 
 
 def zmp_from_feet(

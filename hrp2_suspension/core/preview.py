@@ -113,7 +113,8 @@ class PreviewController:
             raise ValueError(f"zmp window must be ({g.horizon + 1}, 2), got {zmp_window.shape}")
         self.error_sum += self.zmp - zmp_window[0]
         u = -g.G_i * self.error_sum - g.G_x @ self.state - g.G_d @ zmp_window[1:]
-        self.state = g.A @ self.state + np.outer(g.B, u)
+        # B[:, None] * u is what np.outer computes, without its Python-level wrapping
+        self.state = g.A @ self.state + g.B[:, None] * u[None, :]
         return self.state
 
 

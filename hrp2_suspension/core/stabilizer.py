@@ -179,22 +179,27 @@ class Stabilizer:
             for side in SIDES:
                 local_d[side] = p_d - foot_point
         limit = np.array([g.sole_half_length - c.sole_inset, g.sole_half_width - c.sole_inset])
-        neg_limit = -limit
-        # (min/max rather than np.clip: the same values, at a fraction of the cost on 2-vectors)
+        # (min/max rather than np.clip: the same values, at a fraction of the cost)
         lim = c.ankle_limit
         # --- ankle damping control ----------------------------------------------------------
+        # on plain floats (the same IEEE operations as on the 2-vectors), written back in place
+        lim_x, lim_y = limit.tolist()
         for side in SIDES:
             theta = self.ankle[side]
-            cop = local_cop[side]
-            f = wrenches[side].force[2]
-            if side in local_d and cop is not None and f > c.contact_force:
-                ld = np.minimum(np.maximum(local_d[side], neg_limit), limit)
-                d_pitch = -(cop[0] - ld[0]) * f / c.damping_gain
-                d_roll = (cop[1] - ld[1]) * f / c.damping_gain
-                theta += dt * (np.array([d_pitch, d_roll]) - theta / c.damping_time)
-            else:
-                theta += dt * (-theta / c.damping_time)
             t_pitch, t_roll = theta.tolist()
+            cop = local_cop[side]
+            f = float(wrenches[side].force[2])
+            if side in local_d and cop is not None and f > c.contact_force:
+                l_x, l_y = local_d[side].tolist()
+                l_x, l_y = min(max(l_x, -lim_x), lim_x), min(max(l_y, -lim_y), lim_y)
+                cop_x, cop_y = cop.tolist()
+                d_pitch = -(cop_x - l_x) * f / c.damping_gain
+                d_roll = (cop_y - l_y) * f / c.damping_gain
+                t_pitch += dt * (d_pitch - t_pitch / c.damping_time)
+                t_roll += dt * (d_roll - t_roll / c.damping_time)
+            else:
+                t_pitch += dt * (-t_pitch / c.damping_time)
+                t_roll += dt * (-t_roll / c.damping_time)
             theta[0] = min(max(t_pitch, -lim), lim)
             theta[1] = min(max(t_roll, -lim), lim)
         # --- foot-force-difference control ------------------------------------------------
@@ -203,8 +208,13 @@ class Stabilizer:
         self.height += dt * (dz / c.force_diff_gain - self.height / c.force_diff_time)
         self.height = min(max(float(self.height), -c.force_diff_limit), c.force_diff_limit)
         # --- body posture ------------------------------------------------------------------
-        err = ref.body_rpy[:2] - np.asarray(attitude[:2])
-        self.posture += dt * (c.posture_gain * err / c.posture_time - self.posture / c.posture_time)
+        # on plain floats, written back in place (the same operations as on the 2-vectors)
+        ref_roll, ref_pitch = ref.body_rpy[:2].tolist()
+        att_roll, att_pitch = np.asarray(attitude[:2], dtype=float).tolist()
+        p_roll, p_pitch = self.posture.tolist()
+        gain, t_p = c.posture_gain, c.posture_time
+        self.posture[0] = p_roll + dt * (gain * (ref_roll - att_roll) / t_p - p_roll / t_p)
+        self.posture[1] = p_pitch + dt * (gain * (ref_pitch - att_pitch) / t_p - p_pitch / t_p)
         # --- leg IK on the modified references ----------------------------------------------
         body_cmd = rpy_to_matrix(ref.body_rpy + np.array([self.posture[0], self.posture[1], 0.0]))
         soles = {}

@@ -222,9 +222,8 @@ class GaitPlan:
         if t < step.t_lift:
             return feet
         s = (t - step.t_lift) / (step.t_land - step.t_lift)
-        feet[step.side], _ = swing_trajectory(
-            step.start, step.position, self.params.step_height, s, step.t_land - step.t_lift,
-            self.params.swing_margin,
+        feet[step.side] = swing_position(
+            step.start, step.position, self.params.step_height, s, self.params.swing_margin
         )
         return feet
 
@@ -234,6 +233,22 @@ class GaitPlan:
 
 def _zero_vel() -> dict[str, np.ndarray]:
     return {"right": np.zeros(3), "left": np.zeros(3)}
+
+
+def swing_position(
+    start: np.ndarray, end: np.ndarray, height: float, s: float, margin: float = 0.1
+) -> np.ndarray:
+    """The position of :func:`swing_trajectory` alone, on plain floats (the same operations,
+    element by element, without the velocity nor an array per step)."""
+    s = min(max(s, 0.0), 1.0)
+    a, b = margin, 1.0 - margin
+    h = min(max((s - a) / (b - a), 0.0), 1.0)
+    blend = 10 * h**3 - 15 * h**4 + 6 * h**5
+    x0, y0, z0 = start.tolist()
+    x1, y1, z1 = end.tolist()
+    bump = 64.0 * s**3 * (1 - s) ** 3
+    return np.array([x0 + blend * (x1 - x0), y0 + blend * (y1 - y0),
+                     z0 + blend * (z1 - z0) + height * bump])
 
 
 def swing_trajectory(

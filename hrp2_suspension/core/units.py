@@ -229,7 +229,8 @@ class StabilizerUnit:
             for side in bad:
                 wrenches[side] = FootWrench(np.array([0.0, 0.0, load]), np.zeros(3))
         joints = np.asarray(sensors.joint_pos, dtype=float)
-        if not np.all(np.isfinite(joints)):
+        # a finite sum means finite angles (the full test only when not: NaN, Inf, overflow)
+        if not math.isfinite(sum(joints.tolist())) and not np.all(np.isfinite(joints)):
             # a corrupt encoder sample: the last valid angle carried on at the measured speed
             last = self._last_joints if self._last_joints is not None else ref.joints
             vel = np.asarray(sensors.joint_vel, dtype=float)

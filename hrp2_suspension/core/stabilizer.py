@@ -123,15 +123,24 @@ class Stabilizer:
         soles_b = {s: robot.sole_pose(s) for s in SIDES}
         com_b = robot.com_after_forward()
         anchors = [ref.support] if ref.support is not None else list(SIDES)
-        anchor_ref = sum(ref.soles[s] for s in anchors) / len(anchors)
-        anchor_act = sum(soles_b[s][0] for s in anchors) / len(anchors)
-        shift = anchor_ref - anchor_act
-        act_com = com_b + shift
+        # on plain floats: the same sums (from 0, in anchor order), differences and quotients
+        # as on the 3-vectors, without an array per step
+        n_a = len(anchors)
+        ref_pts = [ref.soles[s].tolist() for s in anchors]
+        act_pts = [soles_b[s][0].tolist() for s in anchors]
+        shift_l = [sum(p[i] for p in ref_pts) / n_a - sum(p[i] for p in act_pts) / n_a
+                   for i in range(3)]
+        shift = np.array(shift_l)
+        act_l = [v + d for v, d in zip(com_b.tolist(), shift_l, strict=True)]
+        act_com = np.array(act_l)
         if self._com_prev is None:
             self._com_prev = act_com.copy()
-        raw_vel = (act_com[:2] - self._com_prev[:2]) / dt
+        prev_x, prev_y = self._com_prev[:2].tolist()
         alpha = dt / (dt + 1.0 / (2.0 * np.pi * c.com_vel_cutoff))
-        self._com_vel += alpha * (raw_vel - self._com_vel)
+        vel_x, vel_y = self._com_vel.tolist()
+        vel_x += alpha * ((act_l[0] - prev_x) / dt - vel_x)
+        vel_y += alpha * ((act_l[1] - prev_y) / dt - vel_y)
+        self._com_vel[0], self._com_vel[1] = vel_x, vel_y
         self._com_prev = act_com.copy()
         self.act_com = act_com
         # --- actual ZMP from the foot F/T sensors ------------------------------------------
@@ -151,16 +160,20 @@ class Stabilizer:
         total = sum(fz[s] for s in loaded)
         act_zmp = None
         if total > 1.0:  # no foot loaded (airborne, or a dead sensor): no measured ZMP
-            act_zmp = sum(fz[s] * cops[s][:2] for s in loaded) / total
+            cop_pts = [(fz[s], cops[s][:2].tolist()) for s in loaded]
+            act_zmp = np.array([sum(f * p[i] for f, p in cop_pts) / total for i in range(2)])
         self.act_zmp = act_zmp
-        # --- the ZMP law -------------------------------------------------------------------
-        p_d = (
-            ref.zmp
-            + c.k_cog * (ref.com[:2] - act_com[:2])
-            + c.k_cog_vel * (ref.com_vel[:2] - self._com_vel)
-        )
+        # --- the ZMP law (plain floats, the same operations as on the 2-vectors) ------------
+        zmp_x, zmp_y = ref.zmp[:2].tolist()
+        ref_x, ref_y = ref.com[:2].tolist()
+        ref_vx, ref_vy = ref.com_vel[:2].tolist()
+        p_x = zmp_x + c.k_cog * (ref_x - act_l[0]) + c.k_cog_vel * (ref_vx - vel_x)
+        p_y = zmp_y + c.k_cog * (ref_y - act_l[1]) + c.k_cog_vel * (ref_vy - vel_y)
         if act_zmp is not None:
-            p_d = p_d + c.k_zmp * (ref.zmp - act_zmp)
+            act_x, act_y = act_zmp.tolist()
+            p_x = p_x + c.k_zmp * (zmp_x - act_x)
+            p_y = p_y + c.k_zmp * (zmp_y - act_y)
+        p_d = np.array([p_x, p_y])
         p_d = self._clip_to_support(p_d, ref, c.sole_inset)
         self.zmp_cmd = p_d
         # --- split into foot loads and local foot ZMPs ------------------------------------

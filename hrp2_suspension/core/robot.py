@@ -35,6 +35,21 @@ SIDES: tuple[str, str] = ("right", "left")
 
 GRAVITY = 9.81
 
+_EYE_BYTES = np.eye(3).tobytes()
+# the last rotation turned into a quaternion and its coefficients: the pattern generator asks
+# for the same (identity) body rotation several times per tick
+_quat_cache: list[bytes | np.ndarray | None] = [None, None]
+
+
+def _floats(v: np.ndarray) -> list[float]:
+    """A small vector as plain floats."""
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+
+
+def _is_identity(rot: np.ndarray) -> bool:
+    """``rot`` is exactly the 3x3 identity (float64): products with it are exact copies."""
+    return rot.dtype == np.float64 and rot.shape == (3, 3) and rot.tobytes() == _EYE_BYTES
+
 
 class KinematicsError(ModelError):
     """A pose that the leg cannot reach or a configuration that is not finite."""
@@ -75,16 +90,18 @@ def rot_y(a: float) -> np.ndarray:
 
 def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr = math.cos(rpy[0]), math.sin(rpy[0])
-    cp, sp = math.cos(rpy[1]), math.sin(rpy[1])
-    cy, sy = math.cos(rpy[2]), math.sin(rpy[2])
+    roll, pitch, yaw = (rpy.tolist() if isinstance(rpy, np.ndarray) else list(rpy))[:3]
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    # one flat list reshaped: cheaper than numpy parsing nested lists (several times per tick)
     return np.array(
         [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
+            cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr,
         ]
-    )
+    ).reshape(3, 3)
 
 
 def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
@@ -145,12 +162,20 @@ class RobotModel:
     @staticmethod
     def configuration(body_pos: np.ndarray, body_rot: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """Pinocchio q (x y z qx qy qz qw, joints) from a body pose and joint angles."""
-        quat = pin.Quaternion(body_rot)
-        quat.normalize()
-        return np.concatenate([body_pos, quat.coeffs(), joints])
+        body_rot = np.asarray(body_rot)
+        key = body_rot.tobytes() if body_rot.dtype == np.float64 else None
+        if key is not None and key == _quat_cache[0]:
+            coeffs = _quat_cache[1]
+        else:
+            quat = pin.Quaternion(body_rot)
+            quat.normalize()
+            coeffs = quat.coeffs().copy()
+            _quat_cache[0], _quat_cache[1] = key, coeffs
+        return np.concatenate([body_pos, coeffs, joints])
 
     def forward(self, q: np.ndarray) -> None:
-        if not np.all(np.isfinite(q)):
+        # a finite sum means finite terms; otherwise (or on an overflow) every term is looked at
+        if not math.isfinite(float(np.sum(q))) and not np.all(np.isfinite(q)):
             raise KinematicsError("non-finite configuration")
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
@@ -162,6 +187,11 @@ class RobotModel:
 
     def com(self, q: np.ndarray) -> np.ndarray:
         return pin.centerOfMass(self.model, self.data, q).copy()
+
+    def com_after_forward(self) -> np.ndarray:
+        """:meth:`com` of the configuration of the last :meth:`forward`, from its kinematics
+        (the same values, without running the forward kinematics a second time)."""
+        return pin.centerOfMass(self.model, self.data, pin.KinematicLevel.POSITION, True).copy()
 
     # ------------------------------------------------------------------ leg IK (eq 12's IK[...])
     def leg_ik(
@@ -180,11 +210,39 @@ class RobotModel:
         :class:`KinematicsError` when ``strict``; otherwise (feedback offsets on a nearly straight
         leg) the knee is clamped straight and the foot points at the target.
         """
+        return np.array(self._leg_ik(side, body_pos, body_rot, sole_pos, sole_rot, strict))
+
+    def _leg_ik(
+        self,
+        side: str,
+        body_pos: np.ndarray,
+        body_rot: np.ndarray,
+        sole_pos: np.ndarray,
+        sole_rot: np.ndarray,
+        strict: bool,
+    ) -> list[float]:
+        """:meth:`leg_ik` as a list. An identity rotation (the pattern's feet and body, the
+        stabilizer's body) is skipped: a product with it is an exact copy, not worth a BLAS
+        call. The elementwise vector steps run on plain floats: the same IEEE operations as
+        numpy's, without an array per step."""
         g = self.geometry
-        hip = body_pos + body_rot @ (self._hip_right if side == "right" else self._hip_left)
-        ankle = sole_pos + sole_rot[:, 2] * g.ankle_height
-        r = sole_rot.T @ (hip - ankle)  # hip seen from the ankle, in the foot frame
-        rx, ry, rz = float(r[0]), float(r[1]), float(r[2])
+        body_eye = _is_identity(body_rot)
+        sole_eye = _is_identity(sole_rot)
+        offset = self._hip_right if side == "right" else self._hip_left
+        if body_eye:
+            bx, by, bz = _floats(body_pos)
+            ox, oy, oz = offset.tolist()
+            hx, hy, hz = bx + ox, by + oy, bz + oz
+        else:
+            hx, hy, hz = _floats(body_pos + body_rot @ offset)
+        m_s = (sole_rot.tolist() if isinstance(sole_rot, np.ndarray)
+               else np.asarray(sole_rot, dtype=float).tolist())
+        h = g.ankle_height
+        sx, sy, sz = _floats(sole_pos)
+        # hip - ankle, the ankle being sole + (sole z axis) * ankle height
+        dx, dy, dz = hx - (sx + m_s[0][2] * h), hy - (sy + m_s[1][2] * h), hz - (sz + m_s[2][2] * h)
+        # hip seen from the ankle, in the foot frame
+        rx, ry, rz = (dx, dy, dz) if sole_eye else (sole_rot.T @ np.array([dx, dy, dz])).tolist()
         c = math.sqrt(rx * rx + ry * ry + rz * rz)
         a, b = g.thigh, g.shank
         if not math.isfinite(c):
@@ -198,7 +256,12 @@ class RobotModel:
         ankle_p = -math.atan2(rx, math.copysign(math.hypot(ry, rz), rz)) - alpha
         # hip rotation Rz Rx Ry = R_body^T R_sole Rx(-ankle_r) Ry(-(knee + ankle_p)); only five
         # entries are needed, so the last two factors are multiplied out by hand
-        m = (body_rot.T @ sole_rot).tolist()
+        if body_eye:
+            m = m_s
+        elif sole_eye:
+            m = body_rot.T.tolist()
+        else:
+            m = (body_rot.T @ sole_rot).tolist()
         ca, sa = math.cos(-ankle_r), math.sin(-ankle_r)
         cb, sb = math.cos(-(knee + ankle_p)), math.sin(-(knee + ankle_p))
         # Rx(a) Ry(b) = [[cb, 0, sb], [sa sb, ca, -sa cb], [-ca sb, sa, ca cb]]
@@ -211,7 +274,7 @@ class RobotModel:
         cz, sz = math.cos(hip_y), math.sin(hip_y)
         hip_r = math.atan2(r21, -r01 * sz + r11 * cz)
         hip_p = math.atan2(-r20, r22)
-        return np.array([hip_y, hip_r, hip_p, knee, ankle_p, ankle_r])
+        return [hip_y, hip_r, hip_p, knee, ankle_p, ankle_r]
 
     def legs_ik(
         self,
@@ -221,8 +284,10 @@ class RobotModel:
         strict: bool = True,
     ) -> np.ndarray:
         """Both legs, right first: the 12-joint vector."""
-        return np.concatenate(
-            [self.leg_ik(s, body_pos, body_rot, soles[s][0], soles[s][1], strict) for s in SIDES]
+        right, left = soles["right"], soles["left"]
+        return np.array(
+            self._leg_ik("right", body_pos, body_rot, right[0], right[1], strict)
+            + self._leg_ik("left", body_pos, body_rot, left[0], left[1], strict)
         )
 
     def body_for_com(

@@ -12,13 +12,14 @@ by foot-force-difference control (foot height offsets). The body keeps its refer
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .estimation import foot_cop, zmp_from_feet
 from .geometry import clip_to_polygon, convex_hull, inside_rectangle, sole_corners
-from .robot import SIDES, RobotModel, matrix_to_rpy, rot_x, rot_y, rpy_to_matrix
+from .robot import SIDES, RobotModel, _is_identity, matrix_to_rpy, rot_x, rot_y, rpy_to_matrix
 from .types import FootWrench, References
 
 
@@ -39,6 +40,14 @@ class StabilizerConfig:
     force_diff_gain: float = 8000.0  # N s/m
     force_diff_time: float = 1.0  # s
     force_diff_limit: float = 0.03  # m
+
+
+def _rot_y_x(pitch: float, roll: float) -> np.ndarray:
+    """rot_y(pitch) @ rot_x(roll) written out: each entry is a single product (the others
+    are structural zeros), so this equals the matrix product exactly, without two BLAS calls."""
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cr, sr = math.cos(roll), math.sin(roll)
+    return np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
 
 
 class Stabilizer:
@@ -108,17 +117,26 @@ class Stabilizer:
         q = robot.configuration(np.zeros(3), body_rot, joints)
         robot.forward(q)
         soles_b = {s: robot.sole_pose(s) for s in SIDES}
-        com_b = robot.com(q)
+        com_b = robot.com_after_forward()
         anchors = [ref.support] if ref.support is not None else list(SIDES)
-        anchor_ref = sum(ref.soles[s] for s in anchors) / len(anchors)
-        anchor_act = sum(soles_b[s][0] for s in anchors) / len(anchors)
-        shift = anchor_ref - anchor_act
-        act_com = com_b + shift
+        # on plain floats: the same sums (from 0, in anchor order), differences and quotients
+        # as on the 3-vectors, without an array per step
+        n_a = len(anchors)
+        ref_pts = [ref.soles[s].tolist() for s in anchors]
+        act_pts = [soles_b[s][0].tolist() for s in anchors]
+        shift_l = [sum(p[i] for p in ref_pts) / n_a - sum(p[i] for p in act_pts) / n_a
+                   for i in range(3)]
+        shift = np.array(shift_l)
+        act_l = [v + d for v, d in zip(com_b.tolist(), shift_l, strict=True)]
+        act_com = np.array(act_l)
         if self._com_prev is None:
             self._com_prev = act_com.copy()
-        raw_vel = (act_com[:2] - self._com_prev[:2]) / dt
+        prev_x, prev_y = self._com_prev[:2].tolist()
         alpha = dt / (dt + 1.0 / (2.0 * np.pi * c.com_vel_cutoff))
-        self._com_vel += alpha * (raw_vel - self._com_vel)
+        vel_x, vel_y = self._com_vel.tolist()
+        vel_x += alpha * ((act_l[0] - prev_x) / dt - vel_x)
+        vel_y += alpha * ((act_l[1] - prev_y) / dt - vel_y)
+        self._com_vel[0], self._com_vel[1] = vel_x, vel_y
         self._com_prev = act_com.copy()
         self.act_com = act_com
         # --- actual ZMP from the foot F/T sensors ------------------------------------------
@@ -135,14 +153,17 @@ class Stabilizer:
             fz[s] = float(f_world[2])
             cops[s] = None if cop is None else (pos + shift + rot @ np.array([cop[0], cop[1], 0]))
         act_zmp = self.act_zmp = zmp_from_feet(cops, fz)
-        # --- the ZMP law -------------------------------------------------------------------
-        p_d = (
-            ref.zmp
-            + c.k_cog * (ref.com[:2] - act_com[:2])
-            + c.k_cog_vel * (ref.com_vel[:2] - self._com_vel)
-        )
+        # --- the ZMP law (plain floats, the same operations as on the 2-vectors) ------------
+        zmp_x, zmp_y = ref.zmp[:2].tolist()
+        ref_x, ref_y = ref.com[:2].tolist()
+        ref_vx, ref_vy = ref.com_vel[:2].tolist()
+        p_x = zmp_x + c.k_cog * (ref_x - act_l[0]) + c.k_cog_vel * (ref_vx - vel_x)
+        p_y = zmp_y + c.k_cog * (ref_y - act_l[1]) + c.k_cog_vel * (ref_vy - vel_y)
         if act_zmp is not None:
-            p_d = p_d + c.k_zmp * (ref.zmp - act_zmp)
+            act_x, act_y = act_zmp.tolist()
+            p_x = p_x + c.k_zmp * (zmp_x - act_x)
+            p_y = p_y + c.k_zmp * (zmp_y - act_y)
+        p_d = np.array([p_x, p_y])
         p_d = self._clip_to_support(p_d, ref, c.sole_inset)
         self.zmp_cmd = p_d
         # --- split into foot loads and local foot ZMPs ------------------------------------
@@ -155,30 +176,40 @@ class Stabilizer:
         else:
             pr, pl = ref.soles["right"][:2], ref.soles["left"][:2]
             seg = pl - pr
-            s_ = float(np.clip(np.dot(p_d - pr, seg) / np.dot(seg, seg), 0.0, 1.0))
+            s_ = min(max(float(np.dot(p_d - pr, seg) / np.dot(seg, seg)), 0.0), 1.0)
             alpha_f["left"], alpha_f["right"] = s_, 1.0 - s_
             foot_point = pr + s_ * seg
             for side in SIDES:
                 local_d[side] = p_d - foot_point
         limit = np.array([g.sole_half_length - c.sole_inset, g.sole_half_width - c.sole_inset])
+        # (min/max rather than np.clip: the same values, at a fraction of the cost)
+        lim = c.ankle_limit
         # --- ankle damping control ----------------------------------------------------------
+        # on plain floats (the same IEEE operations as on the 2-vectors), written back in place
+        lim_x, lim_y = limit.tolist()
         for side in SIDES:
             theta = self.ankle[side]
+            t_pitch, t_roll = theta.tolist()
             cop = local_cop[side]
-            f = wrenches[side].force[2]
+            f = float(wrenches[side].force[2])
             if side in local_d and cop is not None and f > c.contact_force:
-                ld = np.clip(local_d[side], -limit, limit)
-                d_pitch = -(cop[0] - ld[0]) * f / c.damping_gain
-                d_roll = (cop[1] - ld[1]) * f / c.damping_gain
-                theta += dt * (np.array([d_pitch, d_roll]) - theta / c.damping_time)
+                l_x, l_y = local_d[side].tolist()
+                l_x, l_y = min(max(l_x, -lim_x), lim_x), min(max(l_y, -lim_y), lim_y)
+                cop_x, cop_y = cop.tolist()
+                d_pitch = -(cop_x - l_x) * f / c.damping_gain
+                d_roll = (cop_y - l_y) * f / c.damping_gain
+                t_pitch += dt * (d_pitch - t_pitch / c.damping_time)
+                t_roll += dt * (d_roll - t_roll / c.damping_time)
             else:
-                theta += dt * (-theta / c.damping_time)
-            np.clip(theta, -c.ankle_limit, c.ankle_limit, out=theta)
+                t_pitch += dt * (-t_pitch / c.damping_time)
+                t_roll += dt * (-t_roll / c.damping_time)
+            theta[0] = min(max(t_pitch, -lim), lim)
+            theta[1] = min(max(t_roll, -lim), lim)
         # --- foot-force-difference control ------------------------------------------------
         f_l, f_r = max(fz["left"], 0.0), max(fz["right"], 0.0)
         dz = ((f_l - f_r) - (alpha_f["left"] - alpha_f["right"]) * (f_l + f_r))
         self.height += dt * (dz / c.force_diff_gain - self.height / c.force_diff_time)
-        self.height = float(np.clip(self.height, -c.force_diff_limit, c.force_diff_limit))
+        self.height = min(max(float(self.height), -c.force_diff_limit), c.force_diff_limit)
         # --- leg IK on the modified references ----------------------------------------------
         body_cmd = rpy_to_matrix(ref.body_rpy)
         soles = {}
@@ -186,6 +217,9 @@ class Stabilizer:
             pos = ref.soles[side].copy()
             pos[2] += 0.5 * self.height if side == "left" else -0.5 * self.height
             pitch, roll = self.ankle[side]
-            rot = rpy_to_matrix(ref.sole_rpy[side]) @ rot_y(pitch) @ rot_x(roll)
+            base = rpy_to_matrix(ref.sole_rpy[side])
+            # a flat reference sole (the pattern's): I @ (Ry Rx) is an exact copy
+            rot = (_rot_y_x(pitch, roll) if _is_identity(base)
+                   else base @ rot_y(pitch) @ rot_x(roll))
             soles[side] = (pos, rot)
         return robot.legs_ik(ref.body_pos, body_cmd, soles, strict=False)

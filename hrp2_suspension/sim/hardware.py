@@ -44,6 +44,14 @@ class TerrainBox:
     rgba: tuple[float, float, float, float] = (0.8, 0.5, 0.2, 1.0)
 
 
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as the equivalent slice when it is consecutive, else unchanged."""
+    index = np.asarray(index, dtype=int)
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + int(index.size))
+    return index
+
+
 class MujocoRobot:
     """The robot and its world in MuJoCo; one :meth:`step` = one physics timestep (1 ms)."""
 
@@ -75,9 +83,16 @@ class MujocoRobot:
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
         w = mujoco.mjtWarning
-        self._divergence_warnings = [
-            self.data.warning[k] for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)
-        ]
+        kinds = sorted(int(k) for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC))
+        self._divergence_warnings = [self.data.warning[k] for k in kinds]
+        # the counters as one live numpy view (consecutive in mjtWarning): one call per step
+        self._divergence_counts = (
+            self.data.warning.number[kinds[0]:kinds[-1] + 1]
+            if kinds == list(range(kinds[0], kinds[-1] + 1)) else None
+        )
+        self._no_divergence = (
+            bytes(self._divergence_counts.nbytes) if self._divergence_counts is not None else b""
+        )
         self.noise = noise if noise is not None else SensorNoise()
         self.rng = np.random.default_rng(seed)
         n = self.noise
@@ -92,6 +107,11 @@ class MujocoRobot:
         self._dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in JOINT_NAMES])
         self._act = np.array([m.actuator(n).id for n in JOINT_NAMES])
         self.torque_limit = np.array([m.actuator_ctrlrange[a, 1] for a in self._act])
+        # slices where the addresses are consecutive (they are in the shipped model): a slice
+        # copy costs a fraction of a fancy-index gather at 1 kHz
+        self._qsel = _as_slice(self._qadr)
+        self._dsel = _as_slice(self._dadr)
+        self._asel = _as_slice(self._act)
 
         def sensor_slice(name: str) -> slice:
             s = m.sensor(name)
@@ -102,6 +122,24 @@ class MujocoRobot:
             for n in ("imu_gyro", "imu_accel", "r_ft_force", "r_ft_torque", "l_ft_force",
                       "l_ft_torque")
         }
+        # sensordata indices of raw[24:42] (gyro, accel, r force, r torque, l force, l torque)
+        self._sidx = np.concatenate([np.arange(sl.start, sl.stop) for sl in self._s.values()])
+        self._ssel = _as_slice(self._sidx)
+        self._raw_size = 24 + self._sidx.shape[0]
+        # (raw slice, sensordata slice, negated) runs of consecutive addresses
+        parts: list[tuple[slice, slice, bool]] = []
+        dst = 24
+        for name, sl in self._s.items():
+            n_dim = sl.stop - sl.start
+            negative = "_ft_" in name
+            if parts and parts[-1][1].stop == sl.start and parts[-1][2] == negative:
+                last = parts.pop()
+                parts.append((slice(last[0].start, dst + n_dim), slice(last[1].start, sl.stop),
+                              negative))
+            else:
+                parts.append((slice(dst, dst + n_dim), sl, negative))
+            dst += n_dim
+        self._sensor_parts = tuple(parts)
         self.floor_geoms = {m.geom("floor").id} | {m.geom(b.name).id for b in terrain}
         self.sole_geoms = {m.geom("r_sole").id, m.geom("l_sole").id}
         self._waist = m.body("waist").id
@@ -139,33 +177,40 @@ class MujocoRobot:
     def step(self, torques: np.ndarray) -> None:
         """Apply motor torques (Nm, clipped by the motors' limits) for one timestep."""
         d = self.data
-        d.ctrl[self._act] = torques
+        d.ctrl[self._asel] = torques
         mujoco.mj_step(self.model, d)
         # MuJoCo resets a diverged state and only counts a warning: make it a fault
-        if any(w.number > 0 for w in self._divergence_warnings):
+        counts = self._divergence_counts
+        # (the counters' bytes against zeros: cheaper than a numpy reduction)
+        if (counts.tobytes() != self._no_divergence if counts is not None
+                else any(w.number > 0 for w in self._divergence_warnings)):
             raise PhysicsError(f"simulation diverged at t = {d.time:.3f} s")
 
     # ------------------------------------------------------------------ sensors
     def read_sensors(self) -> SensorReading:
         """What the robot's sensors report now (with noise)."""
         d = self.data
-        sd = d.sensordata
-        # one vector of every reading: joints (12 + 12), gyro, accel, 2 x (force, torque)
-        raw = np.concatenate(
-            [
-                d.qpos[self._qadr],
-                d.qvel[self._dadr],
-                sd[self._s["imu_gyro"]],
-                sd[self._s["imu_accel"]],
-                # the site sensors report the foot's wrench on its parent: flip to ground-on-foot
-                -sd[self._s["r_ft_force"]],
-                -sd[self._s["r_ft_torque"]],
-                -sd[self._s["l_ft_force"]],
-                -sd[self._s["l_ft_torque"]],
-            ]
-        )
+        # one vector of every reading: joints (12 + 12), gyro, accel, 2 x (force, torque),
+        # filled in place (no temporaries at 1 kHz). With noise, the noise vector is the buffer
+        # and the readings are added to it (x + n is n + x exactly); the site sensors report the
+        # foot's wrench on its parent, so those are subtracted: ground-on-foot
         if self._sigma_any:
-            raw += self.rng.standard_normal(raw.shape[0]) * self._sigma
+            raw = self.rng.standard_normal(self._raw_size)
+            raw *= self._sigma
+            raw[0:12] += d.qpos[self._qsel]
+            raw[12:24] += d.qvel[self._dsel]
+            sd = d.sensordata
+            for dst, src, negative in self._sensor_parts:
+                if negative:
+                    raw[dst] -= sd[src]
+                else:
+                    raw[dst] += sd[src]
+        else:
+            raw = np.empty(self._raw_size)
+            raw[0:12] = d.qpos[self._qsel]
+            raw[12:24] = d.qvel[self._dsel]
+            raw[24:] = d.sensordata[self._ssel]
+            np.negative(raw[30:], out=raw[30:])
         if self._imu_frozen is not None:
             raw[24:30] = self._imu_frozen
         return SensorReading(
@@ -206,9 +251,8 @@ class MujocoRobot:
         d = self.data
         soles: set[str] = set()
         other = False
-        for i in range(d.ncon):
-            con = d.contact[i]
-            g1, g2 = int(con.geom1), int(con.geom2)
+        contact = d.contact  # the active contacts' geoms as two lists, not a struct per contact
+        for g1, g2 in zip(contact.geom1.tolist(), contact.geom2.tolist(), strict=True):
             if g1 in self.floor_geoms:
                 g = g2
             elif g2 in self.floor_geoms:

@@ -5,6 +5,8 @@ README's results table and the checks of the motion-suspension issue:
 - operator stop at >= 10 instants spread over one gait cycle at 1.35 and 2.0 km/h;
 - obstacle heights 0.8-1.5 cm and several positions under a landing foot at 1.35 km/h;
 - impact at 2.8 km/h, slip, IMU fault, servo fault; walk 60 s x 5 seeds (no false suspension).
+The checks: no run falls; every disturbance is suspended by its own source (EXPECTED_TRIGGER)
+with at most one step after the judgement; no walk is suspended.
 Not a test: it asserts nothing; it reports.
 """
 
@@ -20,6 +22,9 @@ from hrp2_suspension.core.gait import GaitParameters, GaitPlan, default_gait
 from hrp2_suspension.loop import ClosedLoop, RunSpec
 from hrp2_suspension.sim.scenarios import ScenarioOptions
 
+# the judge's source each disturbance must be suspended by (its own)
+EXPECTED_TRIGGER = {"operator": "operator", "obstacle": "posture", "impact": "impact",
+                    "slip": "slip", "imu_fault": "sensor", "servo_fault": "servo"}
 KEYS = (
     "scenario", "speed_kmh", "seed", "fell", "suspended", "trigger", "t_disturbance", "t_judge",
     "t_start", "t_stopped", "steps_after_judge", "stop_distance_m", "zmp_margin_min_m",
@@ -111,7 +116,8 @@ def main() -> None:
               f"{r['fell']} | {r['suspended']} |")
     bad = [r["label"] for r in results if r["fell"]]
     bad += [r["label"] for r in results if r["scenario"] != "walk"
-            and (not r["suspended"] or (r["steps_after_judge"] or 0) > 1)]
+            and (not r["suspended"] or (r["steps_after_judge"] or 0) > 1
+                 or r["trigger"] != EXPECTED_TRIGGER[r["scenario"]])]
     bad += [r["label"] for r in results if r["scenario"] == "walk" and r["suspended"]]
     print("all checks hold" if not bad else f"checks failed: {bad}")
 

@@ -13,8 +13,6 @@ from hrp2_suspension.loop import ClosedLoop
 from hrp2_suspension.sim.scenarios import ScenarioOptions
 from hrp2_suspension.spec import RunSpec
 
-TICK = 0.005
-
 
 def node_processes(domain: str) -> list[int]:
     """Pids of node processes on our ROS domain still alive."""
@@ -49,12 +47,12 @@ def test_lockstep_obstacle_matches_the_one_process_run(obstacle_pair) -> None:
     assert graph["trigger"] == one["trigger"]
     assert graph["fell"] == one["fell"]
     assert graph["steps_after_judge"] == one["steps_after_judge"]
-    assert abs(graph["t_judge"] - one["t_judge"]) <= TICK + 1e-9
-    assert abs(graph["t_start"] - one["t_start"]) <= TICK + 1e-9
+    # what README states: the same trigger, t_judge and t_s, the CoM within 10 um at every tick
+    assert graph["t_judge"] == pytest.approx(one["t_judge"], abs=1e-9)
+    assert graph["t_start"] == pytest.approx(one["t_start"], abs=1e-9)
     com1, com2 = np.asarray(log1.com), np.asarray(log2.com)
-    n = min(len(com1), len(com2))
-    assert n >= len(com1) - 1
-    assert float(np.max(np.abs(com1[:n] - com2[:n]))) < 1e-3  # CoM within 1 mm
+    assert com1.shape == com2.shape
+    assert float(np.max(np.abs(com1 - com2))) < 1e-5
 
 
 def test_graph_log_is_complete_for_the_pictures(obstacle_pair) -> None:

@@ -15,7 +15,7 @@ SPEED_KMH = 1.35
 DURATION = 8.0
 SEED = 3
 
-# the result record's contract (DESIGN.md, "Result record"): never renamed or dropped
+# docs/contracts.md, "The result record": never renamed or dropped
 RECORD_FIELDS = (
     "scenario", "speed_kmh", "seed", "sim_time_s", "wall_time_s", "real_time_factor", "fell",
     "distance_m", "steps", "zmp_inside_ratio", "suspended", "trigger", "t_disturbance",

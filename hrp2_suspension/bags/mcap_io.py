@@ -282,10 +282,6 @@ class BagWriter(_ClosingContext):
         self._sequence[topic] = 0
         self.counts[topic] = 0
 
-    def has_topic(self, topic: str) -> bool:
-        """Whether ``topic`` was added."""
-        return normalize_topic(topic) in self._channels
-
     def write(
         self, topic: str, log_time_ns: int, data: bytes, publish_time_ns: int | None = None
     ) -> None:

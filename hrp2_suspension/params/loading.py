@@ -163,11 +163,10 @@ def check_periods(params: Mapping[str, Mapping[str, Any]]) -> int:
 
     physics = get("mujoco_bridge", "timestep")
     pattern = get("pattern_generator", "dt")
-    for node, name in (("joint_servo", "dt"),):
-        if abs(get(node, name) - physics) > _PERIOD_TOLERANCE:
-            raise ParameterError(f"{node}.{name}: {get(node, name)} s differs from "
-                                 f"mujoco_bridge.timestep {physics} s (the servo steps on every "
-                                 "physics step)")
+    if abs(get("joint_servo", "dt") - physics) > _PERIOD_TOLERANCE:
+        raise ParameterError(f"joint_servo.dt: {get('joint_servo', 'dt')} s differs from "
+                             f"mujoco_bridge.timestep {physics} s (the servo steps on every "
+                             "physics step)")
     substeps = _multiple(pattern, physics)
     if substeps is None:
         raise ParameterError(f"pattern_generator.dt: {pattern} s is not a whole multiple of "

@@ -36,7 +36,7 @@ NODES: tuple[str, ...] = (
     "stabilizer",
     "joint_servo",
 )
-"""The node names of the graph (contracts, see DESIGN.md), in data-flow order."""
+"""The node names of the graph (docs/contracts.md, "Topics and QoS"), in data-flow order."""
 
 
 _PATTERN = PatternConfig()

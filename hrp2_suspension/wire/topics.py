@@ -1,4 +1,4 @@
-"""Topic, service and QoS contract of the node graph (names from ../shared/DESIGN.md).
+"""Topic and service names of the node graph (docs/contracts.md, "Topics and QoS").
 
 Every stream is a standard message. References are split into five topics per stage
 (``pattern/*`` from the Pattern Generator, ``suspension/*`` from the Motion Suspension System),
@@ -27,11 +27,7 @@ The simulator also publishes what only it knows, for scoring and bags: ``sim/gro
 poses, contact flags, the MuJoCo qpos; every 5 ms) and ``sim/run_spec`` (String, JSON, once,
 transient-local). ``motion_suspension/suspend_events`` (String) marks each operator request.
 
-QoS (nodes/common.py): every stream reliable, transient-local, keep-last 5000 on both sides --
-lockstep computes each tick from the samples of its own instant, so a lost sample would stall
-the graph or change the run, and a node pair (or a recorder) that matches a moment late still
-gets the first samples from the writer's history; the status keeps 200 (a late subscriber gets
-the latest state; a recorder misses none).
+QoS: :mod:`hrp2_suspension.wire.qos`.
 """
 
 from __future__ import annotations

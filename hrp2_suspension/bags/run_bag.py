@@ -15,9 +15,10 @@ from ..core.types import References, SensorReading
 from ..spec import RunSpec, run_spec_to_json
 from ..wire import topics
 from ..wire.convert import (
+    effort_msg,
     ground_truth_msg,
-    header,
     imu_msg,
+    joint_command_msg,
     joint_state_msg,
     references_to_msgs,
     servo_error_msg,
@@ -26,6 +27,7 @@ from ..wire.convert import (
     status_msg,
     to_ns,
     wrench_msg,
+    zmp_msg,
 )
 from .mcap_io import BagWriter, MessageEncoder
 
@@ -67,8 +69,7 @@ class RunBag:
 
     def servo(self, t: float, torque: np.ndarray, error: np.ndarray, saturated: np.ndarray,
               with_error: bool) -> None:
-        self.write(topics.EFFORT_COMMAND, t,
-                   joint_state_msg(t, np.zeros(len(torque)), None, torque))
+        self.write(topics.EFFORT_COMMAND, t, effort_msg(t, torque))
         if with_error:
             self.write(topics.SERVO_ERROR, t, servo_error_msg(t, error, torque, saturated))
 
@@ -81,18 +82,9 @@ class RunBag:
         for part, msg in references_to_msgs(out).items():
             self.write(f"{topics.SUSPENSION}/{part}", t, msg)
         self.write(topics.STATUS, t, status_msg(out.t, state, system_state, eq13))
-        from sensor_msgs.msg import JointState
-
-        from ..core.robot import JOINT_NAMES
-
-        self.write(topics.JOINT_COMMAND, t, JointState(
-            header=header(out.t, "base"), name=list(JOINT_NAMES),
-            position=[float(v) for v in q_cmd]))
+        self.write(topics.JOINT_COMMAND, t, joint_command_msg(out.t, q_cmd))
         if act_zmp is not None:
-            from geometry_msgs.msg import Point, PointStamped
-
-            self.write(topics.ZMP, t, PointStamped(header=header(out.t, "world"), point=Point(
-                x=float(act_zmp[0]), y=float(act_zmp[1]), z=0.0)))
+            self.write(topics.ZMP, t, zmp_msg(out.t, act_zmp))
         self.write(topics.GROUND_TRUTH, t, ground_truth_msg(truth))
 
     def event(self, t: float, text: str) -> None:

@@ -15,13 +15,12 @@ from typing import Any
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from ..core.robot import JOINT_NAMES
 from ..core.servo import JointServo, ServoConfig
 from ..run_setup import RunSetup
 from ..wire import topics
 from ..wire.convert import (
     MessageError,
-    joint_state_msg,
+    effort_msg,
     joints_from_msg,
     servo_error_msg,
     stamp_ns,
@@ -137,7 +136,7 @@ class JointServoNode(ControllerNode):
             torque = self.servo.torque
         else:
             torque = self.servo.step(q, dq)
-        self.effort_pub.publish(joint_state_msg(t, np.zeros(len(JOINT_NAMES)), None, torque))
+        self.effort_pub.publish(effort_msg(t, torque))
         if (t_ns + self.step_ns) % self.tick_ns == 0:
             self.error_pub.publish(servo_error_msg(t, self.servo.error, self.servo.torque,
                                                    self.servo.saturated))

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from geometry_msgs.msg import Point, PointStamped
+from geometry_msgs.msg import PointStamped
 from sensor_msgs.msg import JointState
 
-from ..core.robot import JOINT_NAMES, RobotModel
+from ..core.robot import RobotModel
 from ..core.types import References
 from ..core.units import StabilizerUnit
 from ..wire import topics
-from ..wire.convert import header
+from ..wire.convert import joint_command_msg, zmp_msg
 from ..wire.qos import publisher
 from .base import ControllerNode
 from .common import exit_process, run_node
@@ -30,12 +30,10 @@ class StabilizerNode(ControllerNode):
     def process(self, ref: References | None, t_ns: int) -> None:  # noqa: ARG002
         assert ref is not None  # the stabilizer always has its reference (no stand-in)
         q_cmd = self.unit.tick(ref, self.tick_reading(ref))
-        self.command_pub.publish(JointState(header=header(ref.t, "base"), name=list(JOINT_NAMES),
-                                            position=[float(v) for v in q_cmd]))
+        self.command_pub.publish(joint_command_msg(ref.t, q_cmd))
         zmp = self.unit.stabilizer.act_zmp
         if zmp is not None:
-            self.zmp_pub.publish(PointStamped(header=header(ref.t, "world"), point=Point(
-                x=float(zmp[0]), y=float(zmp[1]), z=0.0)))
+            self.zmp_pub.publish(zmp_msg(ref.t, zmp))
 
 
 def main() -> None:

@@ -182,6 +182,23 @@ def joint_state_msg(t: float, position: np.ndarray, velocity: np.ndarray | None 
     return msg
 
 
+def effort_msg(t: float, torque: np.ndarray) -> JointState:
+    """``servo/effort_command``: the torque of the step at t (positions 0: not a target)."""
+    return joint_state_msg(t, np.zeros(len(torque)), None, torque)
+
+
+def joint_command_msg(t: float, q_cmd: np.ndarray) -> JointState:
+    """``stabilizer/joint_command``: the joint angles for reference time t, rad."""
+    return JointState(header=header(t, "base"), name=list(JOINT_NAMES),
+                      position=[float(v) for v in q_cmd])
+
+
+def zmp_msg(t: float, zmp: np.ndarray) -> PointStamped:
+    """``zmp``: the measured ZMP (x, y) at reference time t, m."""
+    return PointStamped(header=header(t, "world"),
+                        point=Point(x=float(zmp[0]), y=float(zmp[1]), z=0.0))
+
+
 def joints_from_msg(msg: JointState, what: str = "joint_states",
                     allow_nan: bool = False) -> tuple[float, np.ndarray, np.ndarray]:
     """(t, position, velocity) of a JointState; velocity may be empty (zeros)."""

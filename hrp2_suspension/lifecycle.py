@@ -182,3 +182,22 @@ def node_process_setup() -> None:
         set_parent_death_signal(signal.SIGTERM)
         if os.getppid() != int(parent):
             os._exit(0)
+
+
+def node_pids(domain_id: int | str) -> list[int]:
+    """Pids of the project's node processes running on ROS domain ``domain_id`` (read from
+    /proc: what a stop left behind, if anything)."""
+    from pathlib import Path
+
+    needle = f"ROS_DOMAIN_ID={domain_id}\0".encode()
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            if (b"hrp2_suspension.nodes." in (entry / "cmdline").read_bytes()
+                    and needle in (entry / "environ").read_bytes() + b"\0"):
+                pids.append(int(entry.name))
+        except OSError:  # gone meanwhile, or not ours to read
+            continue
+    return pids

@@ -9,25 +9,10 @@ import numpy as np
 import pytest
 
 from hrp2_suspension.graph import run_graph
+from hrp2_suspension.lifecycle import node_pids
 from hrp2_suspension.loop import ClosedLoop
 from hrp2_suspension.sim.scenarios import ScenarioOptions
 from hrp2_suspension.spec import RunSpec
-
-
-def node_processes(domain: str) -> list[int]:
-    """Pids of node processes on our ROS domain still alive."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmd = (entry / "cmdline").read_bytes()
-            env = (entry / "environ").read_bytes()
-        except OSError:
-            continue
-        if b"hrp2_suspension.nodes." in cmd and f"ROS_DOMAIN_ID={domain}".encode() in env:
-            pids.append(int(entry.name))
-    return pids
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +56,7 @@ def test_operator_stop_through_the_service() -> None:
     assert result["suspended"] is True and result["fell"] is False
     assert result["steps_after_judge"] <= 1
     assert result["t_judge"] >= 4.9 - 1e-9
-    assert node_processes(domain) == []  # nothing left behind
+    assert node_pids(domain) == []  # nothing left behind
 
 
 def test_realtime_mode_walks_and_counts_deadlines() -> None:
@@ -136,4 +121,37 @@ def test_bringup_and_the_operator_terminal(tmp_path: Path) -> None:
         proc.send_signal(signal.SIGINT)
         code = proc.wait(timeout=30)
     assert code == 0, log.read_text()
-    assert node_processes(domain) == []
+    assert node_pids(domain) == []
+
+
+def test_sigterm_stops_bringup_and_every_node(tmp_path: Path) -> None:
+    """SIGTERM (systemd, `docker stop`) while the nodes are still starting: bringup stops every
+    child and exits 0; no node process is left."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from hrp2_suspension.ros_env import default_ros_env
+
+    domain = str(int(os.environ["ROS_DOMAIN_ID"]) % 50 + 50)
+    log = tmp_path / "bringup.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "hrp2_suspension.cli", "bringup", "--duration", "60"],
+            env=default_ros_env(domain_id=int(domain)), stdout=out, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        while "[bringup] pids" not in log.read_text():
+            assert proc.poll() is None, log.read_text()
+            assert time.monotonic() < deadline, log.read_text()
+            time.sleep(0.1)
+        assert len(node_pids(domain)) == 5
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert code == 0, log.read_text()
+    assert node_pids(domain) == []

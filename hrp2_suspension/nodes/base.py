@@ -118,6 +118,9 @@ class SensorCache:
         self.history: dict[str, dict[int, object]] = {
             "joints": {}, "imu": {}, "right": {}, "left": {}}
         self.latest_ns = {k: -1 for k in self.history}
+        # stamps come in order from one writer: the oldest sample is then the first inserted
+        # (constant time); a stream that ever went back is searched with min()
+        self._in_order = {k: True for k in self.history}
         self.filtered_ns = -1  # last IMU stamp given to the filters
         # streams not waited for (lockstep) since the stamp given: they sent nothing in time
         self.absent: dict[str, int] = {}
@@ -136,12 +139,18 @@ class SensorCache:
 
     def _store(self, stream: str, ns: int, sample: object) -> None:
         h = self.history[stream]
+        if ns < self.latest_ns[stream]:
+            self._in_order[stream] = False
         h[ns] = sample
         if len(h) > self.HISTORY:
-            del h[min(h)]
+            del h[self._oldest(stream)]
         self.latest_ns[stream] = max(self.latest_ns[stream], ns)
         if stream in self.absent and ns > self.absent[stream]:
             del self.absent[stream]  # it sends again: wait for it again
+
+    def _oldest(self, stream: str) -> int:
+        h = self.history[stream]
+        return next(iter(h)) if self._in_order[stream] else min(h)
 
     def _joints(self, msg: object) -> None:
         try:
@@ -203,7 +212,7 @@ class SensorCache:
 
     def usable_at(self, ns: int) -> bool:
         """Every stream has some sample stamped <= ``ns``."""
-        return all(h and min(h) <= ns for h in self.history.values())
+        return all(h and self._oldest(k) <= ns for k, h in self.history.items())
 
     def give_up_at(self, ns: int) -> list[str]:
         """Stop waiting for the streams without a sample at ``ns``; returns their names."""

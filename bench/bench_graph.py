@@ -1,45 +1,115 @@
-"""Benchmark of the node graph (five processes on this machine).
+"""Speed of every wiring on this machine, in one run: the table of README's "Speed".
 
-Run: ``.venv/bin/python bench/bench_graph.py [--lockstep-s 10] [--realtime-s 60]``. Reports:
-- lockstep real-time factor (goal >= 1.0);
-- bridge -> servo -> bridge round trip (bridge publishes a step's sensors until that step's
-  effort command arrives), all steps and the 5 ms control ticks (which wait for the whole
-  Pattern Generator -> Motion Suspension -> Stabilizer -> Servo chain);
-- realtime mode: share of the 1 ms servo deadlines missed over the run (goal < 0.1 %).
-Not a test: it asserts nothing.
+Run: ``.venv/bin/python bench/bench_graph.py [--quick] [--json out/bench_graph.json]``.
+- realtime mode (the bridge on the wall clock), walk at 1.35 and 2.8 km/h, ``--seeds`` seeds of
+  ``--realtime-s`` s each: fell, physics steps started > 1 ms late or without the servo's
+  torque, 5 ms ticks whose joint command came more than one tick late, sim time / wall time;
+- lockstep real-time factor of a ``--lockstep-s`` s walk, processes composed (the default) and
+  separate (one per node);
+- the one-process loop's real-time factor and a bare ``mj_step`` loop's, measured here too
+  (the share says how much of the machine the controllers leave to the physics).
+Not a test: it asserts nothing. ``--quick``: 20 s of realtime, one seed.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+import time
+from pathlib import Path
 
 from hrp2_suspension.graph import run_graph
+from hrp2_suspension.loop import ClosedLoop
 from hrp2_suspension.spec import RunSpec
+
+
+def bare_mj_step_rtf(seconds: float) -> float:
+    """Real-time factor of MuJoCo stepping the model with zero control (no Python per step
+    but the loop)."""
+    import mujoco
+
+    from hrp2_suspension.core.robot import model_path
+
+    model = mujoco.MjModel.from_xml_path(str(model_path()))
+    data = mujoco.MjData(model)
+    n = int(seconds / model.opt.timestep)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(model, data)
+    return seconds / (time.perf_counter() - t0)
+
+
+def pct(num: float, den: float) -> str:
+    return f"{100.0 * num / den:.2f} %" if den else "-"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--lockstep-s", type=float, default=10.0)
     parser.add_argument("--realtime-s", type=float, default=60.0)
+    parser.add_argument("--speeds", type=float, nargs="+", default=[1.35, 2.8])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--lockstep-s", type=float, default=10.0)
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--json", metavar="PATH", help="write every run's figures here")
     args = parser.parse_args()
-    lock = run_graph(RunSpec(scenario="walk", speed_kmh=1.35, duration=args.lockstep_s),
-                     "lockstep")
-    rt = lock.get("bridge_servo_bridge_ms", {})
-    print("| graph measure | value |")
-    print("|---|---:|")
-    print(f"| lockstep real-time factor ({args.lockstep_s:.0f} s walk) | "
-          f"{lock['real_time_factor']:.2f} |")
-    print(f"| bridge -> servo -> bridge, every step: median / p99 | "
-          f"{rt.get('median', float('nan')):.2f} / {rt.get('p99', float('nan')):.2f} ms |")
-    print(f"| same on 5 ms ticks (sensors -> pattern -> suspension -> stabilizer -> servo): "
-          f"median / p99 | {rt.get('tick_median', float('nan')):.2f} / "
-          f"{rt.get('tick_p99', float('nan')):.2f} ms |")
-    if args.realtime_s > 0:
-        real = run_graph(RunSpec(scenario="walk", speed_kmh=1.35, duration=args.realtime_s),
-                         "realtime")
-        print(f"| realtime mode, {args.realtime_s:.0f} s: 1 ms deadlines missed | "
-              f"{100 * real['deadline_miss_ratio']:.2f} % ({real['deadline_misses']}) |")
-        print(f"| realtime mode: fell | {real['fell']} (at {real['t_fall']}) |")
+    if args.quick:
+        args.realtime_s, args.seeds = 20.0, 1
+    runs: list[tuple[str, dict]] = []
+    todo = len(args.speeds) * args.seeds + 3
+    done = 0
+
+    def progress(what: str) -> None:
+        nonlocal done
+        done += 1
+        print(f"[{done}/{todo}] {what}", file=sys.stderr, flush=True)
+
+    for speed in args.speeds:
+        for seed in range(args.seeds):
+            r = run_graph(RunSpec(scenario="walk", speed_kmh=speed, duration=args.realtime_s,
+                                  seed=seed), "realtime")
+            runs.append((f"realtime {speed} km/h seed {seed}", r))
+            progress(f"realtime walk {speed} km/h seed {seed}: fell {r['fell']}, "
+                     f"{r['deadline_misses']} of {r['physics_steps']} steps late")
+    lock = {}
+    for layout in ("composed", "separate"):
+        lock[layout] = run_graph(RunSpec(scenario="walk", speed_kmh=1.35,
+                                         duration=args.lockstep_s), "lockstep", layout=layout)
+        progress(f"lockstep {layout}: {lock[layout]['real_time_factor']:.2f}x")
+    one = ClosedLoop(RunSpec(scenario="walk", speed_kmh=1.35, duration=args.lockstep_s)).run()
+    bare = bare_mj_step_rtf(args.lockstep_s)
+    progress(f"one process {one['real_time_factor']:.1f}x, bare mj_step {bare:.0f}x")
+
+    print("| measure | value | goal |")
+    print("|---|---:|---|")
+    for label, r in runs:
+        print(f"| {label}, {args.realtime_s:.0f} s: fell | {r['fell']}"
+              + (f" (at {r['t_fall']:.2f} s)" if r["fell"] else "") + " | no fall |")
+    steps = sum(r["physics_steps"] for _, r in runs)
+    late = sum(r["deadline_misses"] for _, r in runs)
+    ticks = sum(r.get("late_command_ticks", 0) for _, r in runs)
+    n_ticks = steps // 5
+    ratios = [r["real_time_factor"] for _, r in runs]
+    print(f"| realtime: physics steps started > 1 ms late or without the servo's torque | "
+          f"{pct(late, steps)} ({late} of {steps}) | < 0.1 % |")
+    print(f"| realtime: 5 ms ticks whose command came > one tick late | "
+          f"{pct(ticks, n_ticks)} ({ticks} of {n_ticks}) | < 1 % |")
+    print(f"| realtime: sim time / wall time | {min(ratios):.3f} - {max(ratios):.3f} | "
+          "1.00 +- 0.01 |")
+    print(f"| realtime: re-syncs (> 0.1 s behind) | {sum(r['resyncs'] for _, r in runs)} | 0 |")
+    for layout, r in lock.items():
+        print(f"| lockstep real-time factor, {args.lockstep_s:.0f} s walk ({layout}) | "
+              f"{r['real_time_factor']:.2f} | >= 1.0 |")
+    print(f"| one-process real-time factor, {args.lockstep_s:.0f} s walk | "
+          f"{one['real_time_factor']:.1f} | >= 10 |")
+    print(f"| bare mj_step loop real-time factor | {bare:.0f} | |")
+    print(f"| one process / bare mj_step | {pct(one['real_time_factor'], bare)} | >= 15 % |")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(
+            {"realtime": {k: dict(v) for k, v in runs}, "lockstep": {k: dict(v) for k, v in
+             lock.items()}, "one_process": one, "bare_mj_step_rtf": bare}, indent=1,
+            default=str) + "\n")
 
 
 if __name__ == "__main__":

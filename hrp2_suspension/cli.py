@@ -210,7 +210,7 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
     try:
         result = run_graph(spec, args.mode, configs, progress=sys.stderr.isatty(),
                            node_params=params, bag=Path(args.bag) if args.bag else None,
-                           keep_logs=keep)
+                           keep_logs=keep, layout=args.processes)
     except GraphError as exc:
         print(f"hrp2-suspension: the node graph failed: {exc}", file=sys.stderr)
         if keep is not None:
@@ -255,7 +255,8 @@ def cmd_bringup(args: argparse.Namespace) -> int:
                    seed=args.seed, options=ScenarioOptions())
     RunSetup.from_spec(spec)
     return bringup(spec, args.mode, Path(args.config) if args.config else None,
-                   keep_logs=Path(args.keep_logs) if args.keep_logs else None)
+                   keep_logs=Path(args.keep_logs) if args.keep_logs else None,
+                   layout=args.processes)
 
 
 def cmd_suspend(args: argparse.Namespace) -> int:
@@ -324,6 +325,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run on the five-process ROS 2 node graph instead of one process")
     run.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                      help="graph mode (with --graph)")
+    run.add_argument("--processes", choices=("composed", "separate"), default="composed",
+                     help="with --graph: the bridge and the servo in one process (composed, "
+                          "default) or one process per node")
     run.add_argument("--bag", metavar="PATH", help="record every topic into this MCAP file")
     run.add_argument("--keep-logs", metavar="DIR",
                      help="with --graph: keep the nodes' logs (and the bridge's files) in DIR "
@@ -373,6 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--duration", type=float, default=120.0, help="simulated time, s")
     up.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     up.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
+    up.add_argument("--processes", choices=("composed", "separate"), default="composed",
+                    help="the bridge and the servo in one process (default) or one per node")
     up.add_argument("--keep-logs", metavar="DIR",
                     help="keep the nodes' logs in DIR (default: a temp folder, removed at the "
                          "end)")

@@ -62,11 +62,11 @@ def servo_held(result: dict) -> bool | None:
     log_dir = result.get("graph_log_dir")  # logs kept in a folder
     if not log_dir:
         return None
-    try:
-        text = (Path(log_dir) / "joint_servo.log").read_text(errors="replace")
-    except OSError:
+    # joint_servo.log, or the log of the process it shares (mujoco_bridge+joint_servo.log)
+    paths = [p for p in Path(log_dir).glob("*.log") if "joint_servo" in p.stem.split("+")]
+    if not paths:
         return None
-    return "holding the last command" in text
+    return "holding the last command" in paths[0].read_text(errors="replace")
 
 
 def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: float,

@@ -1,8 +1,9 @@
 """Start, watch and stop the five node processes (the bringup), and run a scenario on them.
 
-Children are started with their YAML, ``use_sim_time`` (all but the bridge, which is the
-clock) and the loopback Fast DDS profile unless the user chose one, each in a process group of
-its own and set to die with this process (see :mod:`hrp2_suspension.lifecycle`), and stopped by
+Children are started with their YAML (and no ``use_sim_time``: no node reads its ROS clock,
+every output is stamped from its inputs, and a /clock time source per node would cost a
+delivery per millisecond each) and the loopback Fast DDS profile unless the user chose one,
+each in a process group of its own and set to die with this process (see :mod:`hrp2_suspension.lifecycle`), and stopped by
 signalling their own pid: SIGTERM (which a node handles as it does SIGINT), then SIGKILL after a
 grace period. Every function here that owns children stops them all in a ``finally``, on
 SIGINT and SIGTERM too (:func:`~hrp2_suspension.lifecycle.stop_signals`), and removes its work
@@ -31,6 +32,13 @@ from .ros_env import default_ros_env, find_share_file
 from .spec import RunSpec, run_spec_to_json
 
 NODES = ("mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer", "joint_servo")
+# which nodes share a process (the first holds the bridge): the default runs the servo in the
+# bridge's process (its 1 kHz law by a call, no DDS round trip); "separate": one process each
+LAYOUTS: dict[str, tuple[tuple[str, ...], ...]] = {
+    "composed": (("mujoco_bridge", "joint_servo"), ("pattern_generator",),
+                 ("motion_suspension",), ("stabilizer",)),
+    "separate": tuple((name,) for name in NODES),
+}
 DEFAULT_DOMAIN_ID = 42  # bringup and suspend must meet: a fixed default, overridable
 STOP_GRACE_S = 3.0  # a stop asked for by a signal: SIGKILL after this (every child gone in 5 s)
 END_GRACE_S = 7.0  # the end of a run: a loaded machine may need longer for a clean exit
@@ -50,23 +58,35 @@ def domain_id(env: dict[str, str] | None = None) -> int:
     return int(value) if value.strip().isdigit() else DEFAULT_DOMAIN_ID
 
 
-def node_command(name: str, spec: RunSpec, mode: str, configs: Path,
-                 extra: dict[str, str] | None = None) -> list[str]:
-    """The command line of one node process."""
-    cmd = [sys.executable, "-m", f"hrp2_suspension.nodes.{name}", "--ros-args",
-           "--params-file", str(configs / f"{name}.yaml"),
-           "-p", f"use_sim_time:={'false' if name == 'mujoco_bridge' else 'true'}",
-           "-p", f"run_spec:='{run_spec_to_json(spec)}'", "-p", f"mode:={mode}"]
+def node_args(name: str, spec: RunSpec, mode: str, configs: Path,
+              extra: dict[str, str] | None = None) -> list[str]:
+    """The ROS arguments of one node."""
+    args = ["--ros-args", "--params-file", str(configs / f"{name}.yaml"),
+            "-p", f"run_spec:='{run_spec_to_json(spec)}'", "-p", f"mode:={mode}"]
     for key, value in (extra or {}).items():
-        cmd += ["-p", f"{key}:={value}"]
+        args += ["-p", f"{key}:={value}"]
+    return args
+
+
+def process_command(names: tuple[str, ...], args: dict[str, list[str]]) -> list[str]:
+    """The command line of a process running ``names`` (``args``: each node's ROS arguments)."""
+    if len(names) == 1:
+        return [sys.executable, "-m", f"hrp2_suspension.nodes.{names[0]}", *args[names[0]]]
+    cmd = [sys.executable, "-m", "hrp2_suspension.nodes.compose"]
+    for name in names:
+        cmd += ["--node", name, *args[name]]
     return cmd
 
 
 @dataclass
 class Child:
-    name: str
+    name: str  # its nodes joined by "+"
     process: subprocess.Popen
     log_path: Path
+
+    @property
+    def nodes(self) -> tuple[str, ...]:
+        return tuple(self.name.split("+"))
 
     @classmethod
     def spawn(cls, name: str, cmd: list[str], env: dict[str, str], log_path: Path | None,
@@ -113,6 +133,7 @@ class Graph:
     bridge_params: dict[str, str] = field(default_factory=dict)
     node_params: dict[str, dict[str, str]] = field(default_factory=dict)
     inherit_output: bool = False
+    layout: str = "composed"  # a key of LAYOUTS
     children: list[Child] = field(default_factory=list)
     # made by start() (no log_dir given): removed by stop()
     _own_log_dir: Path | None = field(default=None, init=False, repr=False)
@@ -123,14 +144,21 @@ class Graph:
         if self.log_dir is None:
             self.log_dir = self._own_log_dir = Path(tempfile.mkdtemp(prefix="hrp2_graph_"))
         self.log_dir.mkdir(parents=True, exist_ok=True)
+        if self.layout not in LAYOUTS:
+            raise GraphError(f"unknown process layout '{self.layout}'; choose one of: "
+                             f"{', '.join(LAYOUTS)}")
+        args = {}
         for name in NODES:
             extra = dict(self.node_params.get(name, {}))
             if name == "mujoco_bridge":
                 extra.update(self.bridge_params)
-            cmd = node_command(name, self.spec, self.mode, configs, extra)
+            args[name] = node_args(name, self.spec, self.mode, configs, extra)
+        for names in LAYOUTS[self.layout]:
+            label = "+".join(names)
             with lifecycle.deferred():  # no child unrecorded, whenever a signal comes
-                self.children.append(Child.spawn(name, cmd, env, self.log_dir / f"{name}.log",
-                                                 self.inherit_output))
+                self.children.append(Child.spawn(
+                    label, process_command(names, args), env, self.log_dir / f"{label}.log",
+                    self.inherit_output))
 
     def dead(self) -> list[Child]:
         return [c for c in self.children if c.process.poll() is not None]
@@ -192,8 +220,12 @@ def _remove_work(work: Path, keep: Path | None) -> None:
 def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
               timeout: float | None = None, progress: bool = False,
               node_params: dict[str, dict[str, str]] | None = None,
-              bag: Path | None = None, keep_logs: Path | None = None) -> GraphResult:
+              bag: Path | None = None, keep_logs: Path | None = None,
+              layout: str = "composed") -> GraphResult:
     """Run ``spec`` on the node graph and return the result record (``mode`` set).
+
+    ``layout`` (a key of :data:`LAYOUTS`) says which nodes share a process; a node to be
+    killed runs alone (the ``separate`` layout).
 
     The operator scenario's stop request is sent through the ``motion_suspension/suspend``
     service when sim time reaches ``stop_at``; a ``kill_<node>`` fault sends that node SIGKILL
@@ -212,7 +244,7 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
         try:
             work = _work_dir("hrp2_run_", keep_logs)
             return _run_graph_in(work, keep_logs is not None, stop, spec, mode, configs,
-                                 timeout, progress, node_params, bag)
+                                 timeout, progress, node_params, bag, layout)
         finally:
             stop.hold()
             if work is not None:
@@ -222,7 +254,7 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
 def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSpec,
                   mode: str, configs: Path | None, timeout: float | None, progress: bool,
                   node_params: dict[str, dict[str, str]] | None,
-                  bag: Path | None) -> GraphResult:
+                  bag: Path | None, layout: str) -> GraphResult:
     """run_graph, its work folder given."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -231,7 +263,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     from std_srvs.srv import Trigger
 
     from .wire import topics
-    from .wire.convert import stamp_ns
+    from .wire.convert import clock_ns_from_cdr
     from .wire.qos import subscription
 
     result_path = work / "result.json"
@@ -240,7 +272,6 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     bridge = {"result_path": str(result_path)}
     if bag is not None:  # the recorder must hear the first step too
         bridge["extra_subscribers"] = "1"
-    graph = Graph(spec, mode, configs, env, work, bridge, node_params or {})
     timeout = timeout if timeout is not None else 120.0 + 30.0 * spec.duration
     from .run_setup import RunSetup
     from .sim.faults import KILL_FAULTS
@@ -249,7 +280,10 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     stop_at = setup.operator_stop_at
     kill = setup.fault_of(KILL_FAULTS)
     victim = kill.kind.removeprefix("kill_") if kill is not None else None
+    if victim is not None and (victim,) not in LAYOUTS.get(layout, ()):
+        layout = "separate"  # the victim dies alone
     killed = False
+    graph = Graph(spec, mode, configs, env, work, bridge, node_params or {}, layout=layout)
     os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",
                                             "RMW_IMPLEMENTATION", "ROS_DOMAIN_ID") if k in env})
     context = rclpy.Context()
@@ -260,7 +294,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     executor.add_node(node)
     sim = {"t": 0.0}
     subscription(node, Clock, topics.CLOCK,
-                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9))
+                 lambda data: sim.__setitem__("t", clock_ns_from_cdr(data) * 1e-9), raw=True)
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     future = None
     recorder = None
@@ -274,8 +308,9 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     codes: dict[str, int] = {}
     ended = False  # the bridge ended the run (else: a failure, or a stop by signal)
     def drain(budget: int = 500) -> None:
-        # spin_once runs one callback: a recorder on 20 topics needs many per loop
-        for _ in range(budget):
+        # spin_once runs one callback: a recorder on 20 topics needs many per loop (without
+        # one, a wait: polling would take a core from the graph)
+        for _ in range(budget if recorder is not None else 0):
             executor.spin_once(timeout_sec=0.0)
         executor.spin_once(timeout_sec=0.005)
 
@@ -285,8 +320,8 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
         while True:
             stop.check()
             drain()
-            bridge = graph.children[0]
-            if bridge.process.poll() is not None:
+            bridge_child = graph.children[0]  # the bridge's process
+            if bridge_child.process.poll() is not None:
                 ended = True
                 break
             if victim is not None and not killed and sim["t"] >= kill.t:
@@ -295,7 +330,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
                 if progress:
                     print(f"  graph: SIGKILL to {victim} at sim time {sim['t']:.3f} s",
                           file=sys.stderr)
-            dead = [c for c in graph.dead() if c.name not in ("mujoco_bridge", victim)]
+            dead = [c for c in graph.dead() if c.name not in (bridge_child.name, victim)]
             if dead:
                 c = dead[0]
                 raise GraphError(f"node {c.name} died with exit code {c.process.returncode}:\n"
@@ -326,8 +361,9 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
-    if codes.get("mujoco_bridge") != 0 or not result_path.is_file():
-        raise GraphError(f"mujoco_bridge exited with {codes.get('mujoco_bridge')} and no "
+    bridge_process = graph.children[0].name
+    if codes.get(bridge_process) != 0 or not result_path.is_file():
+        raise GraphError(f"{bridge_process} exited with {codes.get(bridge_process)} and no "
                          f"result:\n{graph.children[0].tail()}")
     bad = {n: c for n, c in codes.items() if c != 0 and not (killed and n == victim)}
     if bad:
@@ -344,8 +380,8 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
             log = pickle.load(f)
     except OSError as exc:
         raise GraphError(f"mujoco_bridge wrote no log: {exc}") from exc
-    node_logs = {c.name: c.log_path.read_text(errors="replace") for c in graph.children
-                 if c.log_path.is_file()}
+    node_logs = {name: c.log_path.read_text(errors="replace") for c in graph.children
+                 if c.log_path.is_file() for name in c.nodes}  # a shared process: its log
     return GraphResult(result, log, node_logs)
 
 
@@ -368,7 +404,8 @@ def _ros_session(env: dict[str, str], name: str):
 
 
 def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
-            connect_timeout: float = 60.0, keep_logs: Path | None = None) -> int:
+            connect_timeout: float = 60.0, keep_logs: Path | None = None,
+            layout: str = "composed") -> int:
     """Start the five nodes, report the judge's state changes, stop them all on SIGINT (Ctrl-C)
     or SIGTERM or when the run ends. Returns the exit code (0, or 1 when a node died or exited
     non-zero). The nodes' output goes to ``keep_logs`` if given, else to a temp folder removed
@@ -378,7 +415,7 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
         try:
             work = _work_dir("hrp2_bringup_", keep_logs)
             return _bringup_in(work, keep_logs is not None, stop, spec, mode, configs,
-                               connect_timeout)
+                               connect_timeout, layout)
         except StopRequested as exc:  # before anything started: nothing to stop
             print(f"[bringup] {exc.name}: stopped", flush=True)
             return 0
@@ -389,17 +426,17 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
 
 
 def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSpec, mode: str,
-                configs: Path | None, connect_timeout: float) -> int:
+                configs: Path | None, connect_timeout: float, layout: str) -> int:
     """bringup, its work folder given."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rosgraph_msgs.msg import Clock
 
     from .wire import topics
-    from .wire.convert import stamp_ns, status_values
+    from .wire.convert import clock_ns_from_cdr, stamp_ns, status_values
     from .wire.qos import subscription
 
     env = default_ros_env(domain_id=domain_id())
-    graph = Graph(spec, mode, configs, env, work)
+    graph = Graph(spec, mode, configs, env, work, layout=layout)
     sim = {"t": -1.0}
     last = {"state": None}
 
@@ -418,11 +455,13 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
         session = _ros_session(env, "hrp2_bringup")
         rclpy, context, node, executor = session
         subscription(node, Clock, topics.CLOCK,
-                     lambda m: sim.__setitem__("t", stamp_ns(m.clock) * 1e-9))
+                     lambda data: sim.__setitem__("t", clock_ns_from_cdr(data) * 1e-9),
+                     raw=True)
         subscription(node, DiagnosticArray, topics.STATUS, on_status)
-        print(f"[bringup] starting {', '.join(NODES)} ({mode}, ROS_DOMAIN_ID "
-              f"{env['ROS_DOMAIN_ID']}, " + (f"logs in {work})" if keep else
-                                             "logs kept only with --keep-logs)"), flush=True)
+        processes = ", ".join("+".join(names) for names in LAYOUTS[graph.layout])
+        logs = f"logs in {work}" if keep else "logs kept only with --keep-logs"
+        print(f"[bringup] starting {processes} ({mode}, ROS_DOMAIN_ID "
+              f"{env['ROS_DOMAIN_ID']}, {logs})", flush=True)
         graph.start()
         print("[bringup] pids " + ", ".join(f"{c.name} {c.process.pid}" for c in graph.children),
               flush=True)
@@ -448,7 +487,7 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
             dead = graph.dead()
             if dead:
                 c = dead[0]
-                if c.name == "mujoco_bridge" and c.process.returncode == 0:
+                if "mujoco_bridge" in c.nodes and c.process.returncode == 0:
                     print(f"[bringup] the run ended at {sim['t']:.3f} s", flush=True)
                 else:
                     print(f"[bringup] {c.name} died with exit code {c.process.returncode}:\n"
@@ -618,7 +657,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
     from .bags.mcap_io import BagReader, require_topics
     from .bags.replay import BagPlayer
     from .wire import topics
-    from .wire.convert import judge_summary_from_status, stamp_ns, status_values
+    from .wire.convert import clock_ns_from_cdr, judge_summary_from_status, stamp_ns, status_values
     from .wire.qos import subscription
 
     with BagReader(bag) as reader:
@@ -646,9 +685,10 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
 
     sim = {"t": -1.0}
     subscription(node, Clock, topics.CLOCK,
-                             lambda m: sim.__setitem__("t", stamp_ns(m.clock) / 1e9))
+                 lambda data: sim.__setitem__("t", clock_ns_from_cdr(data) / 1e9), raw=True)
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
-    cmd = node_command("motion_suspension", RunSpec(), "lockstep", config_dir(configs))
+    cmd = process_command(("motion_suspension",), {"motion_suspension": node_args(
+        "motion_suspension", RunSpec(), "lockstep", config_dir(configs))})
     child = None
     player = None
     try:

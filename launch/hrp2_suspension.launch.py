@@ -23,7 +23,8 @@ from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
 PACKAGE = 'hrp2_suspension'
-# data-flow order; the bridge is the clock, the others run on its sim time
+# data-flow order; the bridge is the clock (no node reads its ROS clock: every output is
+# stamped from its inputs, so none needs a /clock time source)
 NODES = ('mujoco_bridge', 'pattern_generator', 'motion_suspension', 'stabilizer', 'joint_servo')
 
 
@@ -52,7 +53,6 @@ def generate_launch_description():
             parameters=[
                 os.path.join(config, name + '.yaml'),
                 {
-                    'use_sim_time': name != 'mujoco_bridge',
                     'mode': mode,
                     'run_spec': run_spec,
                 },

@@ -20,7 +20,9 @@ def obstacle_pair() -> tuple[dict, dict, object, object]:
     spec = RunSpec(scenario="obstacle", speed_kmh=1.35, duration=7.5)
     loop = ClosedLoop(spec)
     in_process = loop.run()
-    graph = run_graph(spec, "lockstep")
+    graph = run_graph(spec, "lockstep")  # composed: the bridge and the servo in one process
+    assert graph["exit_codes"].keys() == {"mujoco_bridge+joint_servo", "pattern_generator",
+                                          "motion_suspension", "stabilizer"}
     return in_process, graph, loop.log, graph.log
 
 
@@ -36,6 +38,21 @@ def test_lockstep_obstacle_matches_the_one_process_run(obstacle_pair) -> None:
     assert graph["t_judge"] == pytest.approx(one["t_judge"], abs=1e-9)
     assert graph["t_start"] == pytest.approx(one["t_start"], abs=1e-9)
     com1, com2 = np.asarray(log1.com), np.asarray(log2.com)
+    assert com1.shape == com2.shape
+    assert float(np.max(np.abs(com1 - com2))) < 1e-5
+
+
+def test_one_process_per_node_matches_the_one_process_run(obstacle_pair) -> None:
+    """The separate layout (the servo's torque over servo/effort_command) equals the one-process
+    run as the composed default does."""
+    one, _, log1, _ = obstacle_pair
+    graph = run_graph(RunSpec(scenario="obstacle", speed_kmh=1.35, duration=7.5), "lockstep",
+                      layout="separate")
+    assert graph["exit_codes"].keys() == {"mujoco_bridge", "pattern_generator",
+                                          "motion_suspension", "stabilizer", "joint_servo"}
+    for key in ("trigger", "t_judge", "t_start", "steps_after_judge", "fell", "steps"):
+        assert graph[key] == one[key], key
+    com1, com2 = np.asarray(log1.com), np.asarray(graph.log.com)
     assert com1.shape == com2.shape
     assert float(np.max(np.abs(com1 - com2))) < 1e-5
 

@@ -99,7 +99,7 @@ def test_five_nodes_with_their_yaml_and_sim_time(description) -> None:
         yaml_path, overrides = node.kwargs["parameters"]
         assert Path(yaml_path) == REPO / "config" / f"{name}.yaml"
         assert Path(yaml_path).is_file()
-        assert overrides["use_sim_time"] is (name != "mujoco_bridge")
+        assert "use_sim_time" not in overrides  # no node reads its ROS clock
         for key in ("mode", "run_spec"):
             value = overrides[key]
             assert type(value).__name__ == "ParameterValue"

@@ -74,11 +74,9 @@ DOMAIN_IN_PROCESS = _domain(177)
 
 # ---------------------------------------------------------------------------- processes
 def node_command(name: str, params_file: Path) -> list[str]:
-    """As graph.node_command: the module, its YAML, use_sim_time (all but the bridge)."""
+    """As graph.node_args of a process of its own: the module and its YAML."""
     return [sys.executable, "-m", f"hrp2_suspension.nodes.{name}", "--ros-args",
-            "--params-file", str(params_file),
-            "-p", f"use_sim_time:={'false' if name == 'mujoco_bridge' else 'true'}",
-            "-p", f"run_spec:='{RUN_SPEC}'"]
+            "--params-file", str(params_file), "-p", f"run_spec:='{RUN_SPEC}'"]
 
 
 class Proc:

@@ -3,7 +3,7 @@
 import sys
 
 _NODE_MODULES = ("mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer",
-                 "joint_servo")
+                 "joint_servo", "compose")
 
 # `python -m hrp2_suspension.nodes.<node>` imports this package before the node's module and
 # its slow imports (rclpy, MuJoCo, numpy): handle SIGINT/SIGTERM from here on (sys.argv[0] is

@@ -88,8 +88,16 @@ def declare_node_parameters(node: Node, name: str,
 
 
 def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
-    """Spin the node made by ``factory`` until SIGINT/SIGTERM (exit 0) or an error (exit 1;
-    a bad parameter: exit 2 with the parameter named).
+    """:func:`run_nodes` of one node, with this process's ROS arguments."""
+    return run_nodes([factory], executor_name)
+
+
+def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events",
+              link: Callable[[list[Node]], None] | None = None,
+              init_args: list[str] | None = None) -> int:
+    """Spin the nodes made by ``factories`` in one executor (``link`` connects them once
+    built) until SIGINT/SIGTERM (exit 0), one of them finishes (its exit code) or an error
+    (exit 1; a bad parameter: exit 2 with the parameter named).
 
     Both signals are handled here whatever this process inherited (an ignored SIGINT included).
     While rclpy starts and the node is being built (a PatternGenerator takes seconds) a signal
@@ -101,11 +109,15 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
     """
     stop = StopSignals(raising=True)
     previous = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
-    node = None
+    nodes: list[Node] = []
     code = 0
     try:
-        rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-        node = factory()
+        rclpy.init(args=sys.argv if init_args is None else init_args,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        for factory in factories:
+            nodes.append(factory())
+        if link is not None:
+            link(nodes)
         if executor_name == "events":
             from rclpy.experimental import EventsExecutor
 
@@ -114,11 +126,13 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
             from rclpy.executors import SingleThreadedExecutor
 
             executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         stop.hold()  # from here on a flag (see above)
-        while not stop.requested and rclpy.ok() and not getattr(node, "finished", False):
+        while (not stop.requested and rclpy.ok()
+               and not any(getattr(node, "finished", False) for node in nodes)):
             executor.spin_once(timeout_sec=0.1)
-        code = int(getattr(node, "exit_code", 0))
+        code = max(int(getattr(node, "exit_code", 0)) for node in nodes)
     except (ParameterError, ScenarioError) as exc:  # a configuration that cannot run
         print(f"{exc}", file=sys.stderr)
         code = 2
@@ -129,7 +143,7 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
         code = 1
     finally:
         stop.hold()  # the clean-up runs to its end, whatever arrives now
-        if node is not None:
+        for node in nodes:
             close = getattr(node, "close", None)
             if close is not None:
                 close()

@@ -1,6 +1,11 @@
 """``joint_servo`` node: the 1 kHz PD servo on ``stabilizer/joint_command``, stepping on every
 ``joint_states`` sample; publishes ``servo/effort_command`` and ``servo/error``.
 
+In one process with the bridge (:mod:`hrp2_suspension.nodes.compose`, the default of the
+graph) the bridge hands each step's joint sample to :meth:`JointServoNode.push` and gets the
+torque back by a call (:meth:`attach`), as a motor driver shares memory with its servo loop:
+the same law, the same waits, no 1 kHz round trip through DDS.
+
 Watchdog on the command's age: when the stabilizer (or what feeds it) is gone the servo holds
 its last command instead of passing zero torque. Lockstep notices after
 ``watchdog.lockstep_patience`` wall seconds without the tick's command (once commands have
@@ -10,6 +15,7 @@ the newest command is ``watchdog.command_timeout`` sim seconds old.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -44,18 +50,30 @@ class JointServoNode(ControllerNode):
         self.tick_ns = to_ns(settings.pattern.dt)
         self.step_ns = to_ns(settings.servo.dt)
         self.commands: dict[int, np.ndarray] = {}
-        self.pending: list[JointState] = []
+        # joint samples (stamp ns, q, dq; q None: a message that could not be read) to step on
+        self.pending: list[tuple[int, np.ndarray | None, np.ndarray | None]] = []
+        self.deliver: Callable[[int, np.ndarray], None] | None = None  # attach()
         self.rejected = 0
         self.patience = Patience(float(self.params["watchdog.lockstep_patience"]))
         self.command_timeout_ns = to_ns(float(self.params["watchdog.command_timeout"]))
         self.last_command_ns = 0  # stamp of the command in use
         self.holding = False  # the watchdog holds the last command
         self.holds = 0  # times it started holding
+        self.ticks = 0  # 5 ms ticks stepped into
+        self.late_ticks = 0  # realtime: ticks without the previous tick's command
         self.patience_timer = steady_timer(self, 0.05, self._drain)
-        subscription(self, JointState, topics.JOINT_STATES, self.on_joints)
+        self.joints_sub = subscription(self, JointState, topics.JOINT_STATES, self.on_joints)
         subscription(self, JointState, topics.JOINT_COMMAND, self.on_command)
         self.effort_pub = publisher(self, JointState, topics.EFFORT_COMMAND)
         self.error_pub = publisher(self, JointState, topics.SERVO_ERROR)
+
+    def attach(self, deliver: Callable[[int, np.ndarray], None]) -> None:
+        """In the bridge's process: joint samples come by :meth:`push` and each step's torque
+        goes to ``deliver(stamp_ns, torque)`` instead of ``joint_states`` and
+        ``servo/effort_command``."""
+        self.deliver = deliver
+        self.destroy_subscription(self.joints_sub)
+        self.destroy_publisher(self.effort_pub)
 
     def on_command(self, msg: JointState) -> None:
         try:
@@ -70,23 +88,42 @@ class JointServoNode(ControllerNode):
             self.rejected += 1  # late or repeated: its tick has gone
             return
         self.commands[t_ns] = q
+        if not self.lockstep:
+            self._use(t_ns)  # realtime: from the next step on (a late command only lags)
         self._drain()
 
     def on_joints(self, msg: JointState) -> None:
-        self.pending.append(msg)
+        try:
+            # NaN/Inf in a joint is the servo's to handle (it dead-reckons that joint)
+            _, q, dq = joints_from_msg(msg, allow_nan=True)
+        except MessageError as exc:
+            # no usable measurement (wrong names or lengths): the step holds the last torque
+            # rather than guess (the judge sees the rejected joint states itself)
+            self.rejected += 1
+            self.get_logger().warning(f"rejected joint_states: {exc}", throttle_duration_sec=1.0)
+            q = dq = None
+        self.push(stamp_ns(msg.header.stamp), q, dq)
+
+    def push(self, t_ns: int, q: np.ndarray | None, dq: np.ndarray | None) -> None:
+        """The joint sample of the physics step at ``t_ns`` (rad, rad/s)."""
+        self.pending.append((t_ns, q, dq))
         self._drain()
 
     def _drain(self) -> None:
         while self.pending:
-            msg = self.pending[0]
-            t_ns = stamp_ns(msg.header.stamp)
+            t_ns, q, dq = self.pending[0]
             if t_ns % self.tick_ns == 0 and not self._take_command(t_ns + self.tick_ns):
                 return  # lockstep: wait for the stabilizer's command of this tick
             self.pending.pop(0)
-            self._step(msg, t_ns)
+            self._step(t_ns, q, dq)
 
     def _take_command(self, key: int) -> bool:
         """Set the command for the tick ending at ``key`` (ns); False: wait for it."""
+        self.ticks += 1
+        if not self.lockstep:
+            # realtime uses each command as it comes (on_command); the previous tick's should
+            # be in by now, else it is more than one tick late
+            self.late_ticks += self.last_command_ns < key - self.tick_ns
         if key in self.commands:
             self._use(key)
             return True
@@ -120,26 +157,20 @@ class JointServoNode(ControllerNode):
         for old in [k for k in self.commands if k < key]:
             del self.commands[old]
 
-    def _step(self, msg: JointState, t_ns: int) -> None:
+    def _step(self, t_ns: int, q: np.ndarray | None, dq: np.ndarray | None) -> None:
         t = t_ns / 1e9
         while self.events and self.events[0].t <= t + 1e-9:
             e = self.events.pop(0)
             self.servo.set_torque_limit(e.joint, e.fraction * self.config.torque_limit[e.joint])
-        try:
-            # NaN/Inf in a joint is the servo's to handle (it dead-reckons that joint)
-            _, q, dq = joints_from_msg(msg, allow_nan=True)
-        except MessageError as exc:
-            # no usable measurement (wrong names or lengths): hold the last torque rather than
-            # guess (the judge sees the rejected joint states itself)
-            self.rejected += 1
-            self.get_logger().warning(f"rejected joint_states: {exc}", throttle_duration_sec=1.0)
-            torque = self.servo.torque
-        else:
-            torque = self.servo.step(q, dq)
-        self.effort_pub.publish(effort_msg(t, torque))
+        torque = self.servo.torque if q is None else self.servo.step(q, dq)
         if (t_ns + self.step_ns) % self.tick_ns == 0:
             self.error_pub.publish(servo_error_msg(t, self.servo.error, self.servo.torque,
                                                    self.servo.saturated))
+        # last: a bridge in this process may step on at once (and push the next sample)
+        if self.deliver is not None:
+            self.deliver(t_ns, torque)
+        else:
+            self.effort_pub.publish(effort_msg(t, torque))
 
 
 def main() -> None:

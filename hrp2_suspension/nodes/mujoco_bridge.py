@@ -2,8 +2,13 @@
 step, applies ``servo/effort_command``; scores the run (ground truth) and writes the result.
 
 lockstep: a step is taken when the servo's command for it has arrived (deterministic, as the
-one-process loop). realtime: steps on the wall clock with the latest command; a step whose
-command is missing is a missed deadline (counted and reported).
+one-process loop). realtime: steps on the wall clock with the latest command, catching up
+when a step started late (the result counts the steps started more than 1 ms late and those
+whose servo torque was missing: ``deadline_misses``; more than 0.1 s behind, it re-syncs to the
+wall clock and counts it in ``resyncs``).
+
+With the servo in this process (:meth:`MujocoBridgeNode.attach_servo`) each step's joint
+sample goes to the servo and its torque comes back by a call: no 1 kHz DDS round trip.
 
 Watchdog: when the servo's commands stop (lockstep: ``watchdog.lockstep_patience`` wall seconds;
 realtime: ``watchdog.servo_timeout`` sim seconds) the bridge, as a motor driver would, switches
@@ -59,12 +64,14 @@ EXTRA_SUBSCRIBERS = ParamSpec(
     "the first step", minimum=0, maximum=100, read_only=True)
 # who must be connected before the first step (topic: minimum number of peers)
 _SUBSCRIBERS = {topics.JOINT_STATES: 3, topics.IMU: 2, topics.WRENCH["right"]: 2,
-                topics.WRENCH["left"]: 2, topics.CLOCK: 4, topics.EFFORT_COMMAND: 1,
+                topics.WRENCH["left"]: 2, topics.CLOCK: 1, topics.EFFORT_COMMAND: 1,
                 topics.SERVO_ERROR: 1, topics.JOINT_COMMAND: 1, topics.STATUS: 1,
                 topics.GROUND_TRUTH: 0, topics.RUN_SPEC: 0, topics.ZMP: 0}
 for _part in topics.REFERENCE_PARTS:  # pattern/* -> motion_suspension, suspension/* -> stabilizer
     _SUBSCRIBERS[f"{topics.PATTERN}/{_part}"] = 1
     _SUBSCRIBERS[f"{topics.SUSPENSION}/{_part}"] = 1
+LATE_START_S = 0.001  # realtime: a step started later than this after its instant is late
+RESYNC_STEPS = 100  # realtime: this far behind (0.1 s) the bridge re-syncs to the wall clock
 _PUBLISHERS = {topics.EFFORT_COMMAND: 1, topics.JOINT_COMMAND: 1,
                f"{topics.PATTERN}/phase": 1, f"{topics.SUSPENSION}/phase": 1}
 
@@ -153,15 +160,32 @@ class MujocoBridgeNode(Node):
                 lambda m, key=key: self.by_stamp[key].__setitem__(
                     stamp_ns(m.stamp if key == "phase" else m.header.stamp), m))
         self.sensors = self.plant.read_sensors()
+        self.servo_link: Any = None  # the JointServoNode of this process (attach_servo)
+        self._wanted_subscribers = dict(_SUBSCRIBERS)
+        self._wanted_publishers = dict(_PUBLISHERS)
+        self._stepping = False  # inside _run_lockstep
+        self.deadline_missed = 0  # realtime: steps late or without the servo's torque
+        self.late_starts = 0  # realtime: steps started > 1 ms after their wall-clock instant
+        self.resyncs = 0  # realtime: times it fell > 0.1 s behind and re-synced
         self._ready_since: float | None = None
         self.wait_timer = self.create_timer(0.05, self._wait_for_graph)
         self.step_timer = None
 
+    def attach_servo(self, servo: Any) -> None:
+        """The joint servo runs in this process: each step's joint sample goes to
+        ``servo.push`` and its torque comes back through :meth:`_on_torque`."""
+        self.servo_link = servo
+        servo.attach(self._on_torque)
+        self._wanted_subscribers[topics.JOINT_STATES] -= 1
+        del self._wanted_subscribers[topics.EFFORT_COMMAND]
+        del self._wanted_publishers[topics.EFFORT_COMMAND]
+
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:
         # every stream must reach its consumers (and an extra listener such as a recorder)
-        subs = all(self.count_subscribers(t) >= n + self.extra for t, n in _SUBSCRIBERS.items())
-        pubs = all(self.count_publishers(t) >= n for t, n in _PUBLISHERS.items())
+        subs = all(self.count_subscribers(t) >= n + self.extra
+                   for t, n in self._wanted_subscribers.items())
+        pubs = all(self.count_publishers(t) >= n for t, n in self._wanted_publishers.items())
         return subs and pubs
 
     def _wait_for_graph(self) -> None:
@@ -183,7 +207,7 @@ class MujocoBridgeNode(Node):
         self.last_effort_wall = time.monotonic()
         self._begin_step()
         if self.mode == "realtime":
-            self.step_timer = self.create_timer(self.settings.physics_dt, self._realtime_step)
+            self.step_timer = self.create_timer(self.settings.physics_dt, self._realtime_steps)
         else:
             self.step_timer = self.create_timer(0.05, self._watchdog)
 
@@ -207,6 +231,8 @@ class MujocoBridgeNode(Node):
         for side in SIDES:
             self.pub_wrench[side].publish(wrench_msg(t, side, s.wrenches[side]))
         self._sent_at = time.perf_counter()
+        if self.servo_link is not None:  # its torque may come back at once (_on_torque)
+            self.servo_link.push(t_ns, s.joint_pos.copy(), s.joint_vel.copy())
 
     def _advance(self, torque: np.ndarray) -> None:
         if not np.any(torque) and self.plant.fell is None:
@@ -233,7 +259,12 @@ class MujocoBridgeNode(Node):
             self.rejected += 1
             self.get_logger().warning(f"rejected effort command: {exc}")
             return
-        t_ns = stamp_ns(msg.header.stamp)
+        self._on_torque(stamp_ns(msg.header.stamp), torque)
+
+    def _on_torque(self, t_ns: int, torque: np.ndarray) -> None:
+        """The servo's torque for the step at ``t_ns`` (by DDS or by a call)."""
+        if self.finished:
+            return
         if self.hold is not None:
             return  # the hold, once on, stays on: a servo that comes back is not trusted
         self.last_effort_wall = time.monotonic()
@@ -245,12 +276,44 @@ class MujocoBridgeNode(Node):
         if t_ns != self.step_index * self.dt_ns:
             self.rejected += 1  # a stale or duplicate command: not for this step
             return
-        self.round_trips.append(time.perf_counter() - self._sent_at)
-        self._advance(torque)
+        if self.servo_link is None:
+            self.round_trips.append(time.perf_counter() - self._sent_at)
+        self.efforts[t_ns] = torque
+        self._run_lockstep()
 
-    def _realtime_step(self) -> None:
-        if self.finished:
+    def _run_lockstep(self) -> None:
+        """Step while the torque of the step is there. One loop, not a call per step: a servo
+        in this process hands the next torque back from inside :meth:`_advance`."""
+        if self._stepping:
             return
+        self._stepping = True
+        try:
+            while not self.finished and self.hold is None:
+                torque = self.efforts.pop(self.step_index * self.dt_ns, None)
+                if torque is None:
+                    return  # the servo waits for its command of this tick
+                self._advance(torque)
+        finally:
+            self._stepping = False
+
+    def _realtime_steps(self) -> None:
+        """The steps due by now on the wall clock (one, unless a step started late)."""
+        dt = self.settings.physics_dt
+        due = int((time.perf_counter() - self.wall0) / dt) + 1 - self.step_index
+        if due > RESYNC_STEPS:  # too far behind to catch up: go on from now
+            self.resyncs += 1
+            self.wall0 = time.perf_counter() - self.step_index * dt
+            due = 1
+        for _ in range(due):
+            if self.finished:
+                return
+            late = time.perf_counter() - (self.wall0 + self.step_index * dt) > LATE_START_S
+            self.late_starts += late
+            missing = self._realtime_step()
+            self.deadline_missed += late or missing
+
+    def _realtime_step(self) -> bool:
+        """One step on the latest torque; True when the servo's torque for it was missing."""
         t_ns = self.step_index * self.dt_ns
         if (self.hold is None and self.effort_seen
                 and t_ns - self.last_effort_ns > self.servo_timeout_ns):
@@ -258,13 +321,15 @@ class MujocoBridgeNode(Node):
                              "of sim time")
         if self.hold is not None:
             self._advance(self._hold_torque())
-            return
+            return False
         torque = self.efforts.pop(t_ns, None)
-        if torque is None:
+        missing = torque is None
+        if missing:
             self.missed += 1
             torque = self.effort  # the last one (the settled stance's before the first)
         self.efforts = {k: v for k, v in self.efforts.items() if k > t_ns}
         self._advance(torque)
+        return missing
 
     def _watchdog(self) -> None:
         if self.finished or self.hold is not None:
@@ -317,8 +382,16 @@ class MujocoBridgeNode(Node):
         wall = time.perf_counter() - self.wall0
         result = self.plant.result(judge_summary_from_status(self.status), wall, self.mode)
         steps = max(self.step_index, 1)
-        result["deadline_misses"] = self.missed
-        result["deadline_miss_ratio"] = self.missed / steps
+        result["physics_steps"] = self.step_index
+        result["torque_missing_steps"] = self.missed
+        result["late_start_steps"] = self.late_starts
+        result["resyncs"] = self.resyncs
+        result["deadline_misses"] = self.deadline_missed
+        result["deadline_miss_ratio"] = self.deadline_missed / steps
+        if self.servo_link is not None:
+            result["late_command_ticks"] = self.servo_link.late_ticks
+            result["late_command_ratio"] = self.servo_link.late_ticks / max(
+                1, self.servo_link.ticks)
         result["rejected_messages"] = self.rejected
         result["watchdog"] = self.watchdog
         result["zero_torque_steps"] = self.zero_torque_steps

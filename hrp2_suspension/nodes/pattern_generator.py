@@ -38,8 +38,10 @@ class PatternGeneratorNode(ControllerNode):
         subscription(self, Clock, topics.CLOCK, self.on_clock)
 
     def on_clock(self, msg: Clock) -> None:
-        """One tick per 5 ms of sim time reached (several if /clock jumped a little; a jump of
-        more than a second is a broken clock: rejected, and the references stop)."""
+        """One tick per 5 ms of sim time reached, one tick ahead (several if /clock jumped a
+        little; a jump of more than a second is a broken clock: rejected, and the references
+        stop). The references depend on time alone: made a tick early, they wait for the
+        sensors of their instant at the suspension system instead of the other way round."""
         now = stamp_ns(msg.clock)
         if now - self.next_ns > MAX_CLOCK_JUMP_NS:
             self.clock_rejected += 1
@@ -47,7 +49,7 @@ class PatternGeneratorNode(ControllerNode):
                 f"/clock jumped from {self.next_ns / 1e9:.3f} s to {now / 1e9:.3f} s: ignored",
                 throttle_duration_sec=1.0)
             return
-        while self.next_ns <= now:
+        while self.next_ns <= now + self.dt_ns:
             ref = self.pattern.tick()
             msgs = references_to_msgs(ref)
             f = self.fault

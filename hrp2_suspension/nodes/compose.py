@@ -1,0 +1,78 @@
+"""Several nodes of the graph in one process and one executor (the graph's default for the
+bridge and the servo, as ros2_control runs the hardware and its 1 kHz loop together).
+
+``python -m hrp2_suspension.nodes.compose --node NAME --ros-args ... [--node NAME --ros-args
+...]``: each ``--node`` section names a node and the ROS arguments of that node alone (its
+``--params-file`` and ``-p`` values). With ``mujoco_bridge`` and ``joint_servo`` together the
+bridge hands the servo each step's joints and takes its torque by a call
+(:meth:`~hrp2_suspension.nodes.mujoco_bridge.MujocoBridgeNode.attach_servo`).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+
+from rclpy.node import Node
+
+from .common import exit_process, run_nodes
+
+
+def _node_classes() -> dict[str, type[Node]]:
+    from .joint_servo import JointServoNode
+    from .motion_suspension import MotionSuspensionNode
+    from .mujoco_bridge import MujocoBridgeNode
+    from .pattern_generator import PatternGeneratorNode
+    from .stabilizer import StabilizerNode
+
+    return {"mujoco_bridge": MujocoBridgeNode, "pattern_generator": PatternGeneratorNode,
+            "motion_suspension": MotionSuspensionNode, "stabilizer": StabilizerNode,
+            "joint_servo": JointServoNode}
+
+
+def parse(argv: list[str]) -> list[tuple[str, list[str]]]:
+    """``[--node NAME ARGS...]...`` -> [(NAME, ARGS)]; ValueError for anything else."""
+    if not argv or argv[0] != "--node":
+        raise ValueError("usage: compose --node NAME [--ros-args ...] [--node NAME ...]")
+    sections: list[tuple[str, list[str]]] = []
+    for word in argv:
+        if word == "--node":
+            sections.append(("", []))
+        elif not sections[-1][0]:
+            sections[-1] = (word, [])
+        else:
+            sections[-1][1].append(word)
+    names = [name for name, _ in sections]
+    if "" in names or len(set(names)) != len(names):
+        raise ValueError(f"compose: each --node needs a name, once: {names}")
+    return sections
+
+
+def link(nodes: list[Node]) -> None:
+    """Connect the nodes that share this process (the bridge and the servo)."""
+    from .joint_servo import JointServoNode
+    from .mujoco_bridge import MujocoBridgeNode
+
+    bridge = next((n for n in nodes if isinstance(n, MujocoBridgeNode)), None)
+    servo = next((n for n in nodes if isinstance(n, JointServoNode)), None)
+    if bridge is not None and servo is not None:
+        bridge.attach_servo(servo)
+
+
+def main(argv: list[str] | None = None) -> None:
+    try:
+        sections = parse(sys.argv[1:] if argv is None else argv)
+        classes = _node_classes()
+        unknown = [name for name, _ in sections if name not in classes]
+        if unknown:
+            raise ValueError(f"compose: unknown node {unknown}; choose from {list(classes)}")
+    except ValueError as exc:
+        print(exc, file=sys.stderr)
+        exit_process(2)
+    factories: list[Callable[[], Node]] = [
+        (lambda cls=classes[name], args=args: cls(cli_args=args)) for name, args in sections]
+    exit_process(run_nodes(factories, link=link, init_args=[]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,13 +1,14 @@
-"""Start, watch and stop the five node processes (the bringup), and run a scenario on them.
+"""Start, watch and stop the node processes (the bringup), and run a scenario on them.
 
 Children are started with their YAML (and no ``use_sim_time``: no node reads its ROS clock,
 every output is stamped from its inputs, and a /clock time source per node would cost a
 delivery per millisecond each) and the loopback Fast DDS profile unless the user chose one,
-each in a process group of its own and set to die with this process (see :mod:`hrp2_suspension.lifecycle`), and stopped by
-signalling their own pid: SIGTERM (which a node handles as it does SIGINT), then SIGKILL after a
-grace period. Every function here that owns children stops them all in a ``finally``, on
-SIGINT and SIGTERM too (:func:`~hrp2_suspension.lifecycle.stop_signals`), and removes its work
-folder in the temp directory unless the caller asked to keep the logs.
+in the process layout asked for (:data:`LAYOUTS`), each in a process group of its own and set
+to die with this process (see :mod:`hrp2_suspension.lifecycle`), and stopped by signalling
+their own pid: SIGTERM (which a node handles as it does SIGINT), then SIGKILL after a grace
+period. Every function here that owns children stops them all in a ``finally``, on SIGINT and
+SIGTERM too (:func:`~hrp2_suspension.lifecycle.stop_signals`), and removes its work folder in
+the temp directory unless the caller asked to keep the logs.
 """
 
 from __future__ import annotations

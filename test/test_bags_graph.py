@@ -45,7 +45,8 @@ def test_rosbags_reads_every_message(recorded) -> None:
     for topic in ("/pattern/phase", "/pattern/body", "/suspension/joint_reference",
                   "/suspension/feet", "/motion_suspension/status", "/stabilizer/joint_command",
                   "/sim/ground_truth", "/servo/error"):
-        assert counts[topic] == ticks, topic
+        # the pattern generator works a tick ahead: the references of the tick after the end too
+        assert counts[topic] == ticks + topic.startswith("/pattern/"), topic
     assert counts["/sim/run_spec"] == 1
 
 

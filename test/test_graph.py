@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrp2_suspension.graph import run_graph
+from hrp2_suspension.graph import LAYOUTS, run_graph
 from hrp2_suspension.lifecycle import node_pids
 from hrp2_suspension.loop import ClosedLoop
 from hrp2_suspension.sim.scenarios import ScenarioOptions
@@ -163,7 +163,7 @@ def test_sigterm_stops_bringup_and_every_node(tmp_path: Path) -> None:
             assert proc.poll() is None, log.read_text()
             assert time.monotonic() < deadline, log.read_text()
             time.sleep(0.1)
-        assert len(node_pids(domain)) == 5
+        assert len(node_pids(domain)) == len(LAYOUTS["composed"])
         proc.send_signal(signal.SIGTERM)
         code = proc.wait(timeout=30)
     finally:

@@ -68,12 +68,11 @@ class JointServoNode(ControllerNode):
         self.error_pub = publisher(self, JointState, topics.SERVO_ERROR)
 
     def attach(self, deliver: Callable[[int, np.ndarray], None]) -> None:
-        """In the bridge's process: joint samples come by :meth:`push` and each step's torque
-        goes to ``deliver(stamp_ns, torque)`` instead of ``joint_states`` and
-        ``servo/effort_command``."""
+        """In the bridge's process: joint samples come by :meth:`push` instead of
+        ``joint_states`` and each step's torque goes to ``deliver(stamp_ns, torque)`` (and on
+        ``servo/effort_command`` still, for bags and tools)."""
         self.deliver = deliver
         self.destroy_subscription(self.joints_sub)
-        self.destroy_publisher(self.effort_pub)
 
     def on_command(self, msg: JointState) -> None:
         try:
@@ -166,11 +165,10 @@ class JointServoNode(ControllerNode):
         if (t_ns + self.step_ns) % self.tick_ns == 0:
             self.error_pub.publish(servo_error_msg(t, self.servo.error, self.servo.torque,
                                                    self.servo.saturated))
+        self.effort_pub.publish(effort_msg(t, torque))
         # last: a bridge in this process may step on at once (and push the next sample)
         if self.deliver is not None:
             self.deliver(t_ns, torque)
-        else:
-            self.effort_pub.publish(effort_msg(t, torque))
 
 
 def main() -> None:

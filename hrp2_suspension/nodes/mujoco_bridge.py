@@ -149,7 +149,7 @@ class MujocoBridgeNode(Node):
         self.pub_truth = publisher(self, JointState, topics.GROUND_TRUTH)
         self.pub_spec = publisher(self, String, topics.RUN_SPEC)
         self.pub_spec.publish(String(data=run_spec_to_json(spec)))
-        subscription(self, JointState, topics.EFFORT_COMMAND, self.on_effort)
+        self.effort_sub = subscription(self, JointState, topics.EFFORT_COMMAND, self.on_effort)
         subscription(self, DiagnosticArray, topics.STATUS, self.on_status)
         # what the controllers did, kept by stamp to complete the run's log (plots, report)
         self.by_stamp: dict[str, dict[int, object]] = {"status": {}, "zmp": {}, "body": {},
@@ -176,9 +176,9 @@ class MujocoBridgeNode(Node):
         ``servo.push`` and its torque comes back through :meth:`_on_torque`."""
         self.servo_link = servo
         servo.attach(self._on_torque)
+        self.destroy_subscription(self.effort_sub)  # the torque comes by the call
         self._wanted_subscribers[topics.JOINT_STATES] -= 1
         del self._wanted_subscribers[topics.EFFORT_COMMAND]
-        del self._wanted_publishers[topics.EFFORT_COMMAND]
 
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:

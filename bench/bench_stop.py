@@ -69,11 +69,12 @@ def main() -> None:
             row = one_run(i, delay, sig, args.domain, Path(tmp) / f"run{i}.log")
             rows.append(row)
             print(f"[{i + 1}/{args.runs}] {row['signal']} after {row['after_s']:.1f} s "
-                  f"({row['stage']}, {row['nodes']} nodes): all gone in {row['stopped_s']:.2f} s,"
-                  f" exit {row['exit']}, {row['left']} left", file=sys.stderr, flush=True)
+                  f"({row['stage']}, {row['nodes']} node processes): all gone in "
+                  f"{row['stopped_s']:.2f} s, exit {row['exit']}, {row['left']} left",
+                  file=sys.stderr, flush=True)
     worst = max(r["stopped_s"] for r in rows)
     bad = [r for r in rows if r["stopped_s"] > GOAL_S or r["left"] or r["exit"] != 0]
-    print("| run | signal | after, s | stage | nodes up | all gone in, s | exit | left |")
+    print("| run | signal | after, s | stage | node processes up | all gone in, s | exit | left |")
     print("|---:|---|---:|---|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r['run']} | {r['signal']} | {r['after_s']:.1f} | {r['stage']} | {r['nodes']} "

@@ -280,7 +280,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_record(args: argparse.Namespace) -> int:
     from .graph import record
 
-    return record(Path(args.output), args.topics or None)
+    return record(Path(args.output), args.topics or None, args.mode == "realtime")
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -393,6 +393,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "until Ctrl-C")
     rec.add_argument("--output", default="run.mcap", help="bag file to write")
     rec.add_argument("--topics", nargs="*", help="topics to record (default: all of the graph)")
+    rec.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                     help="the graph's mode (realtime: its sensor streams are best-effort)")
     rec.set_defaults(func=cmd_record)
 
     rep = sub.add_parser("replay", help="publish a bag's messages with their timing and /clock")

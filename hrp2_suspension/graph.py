@@ -263,8 +263,8 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     from rosgraph_msgs.msg import Clock
     from std_srvs.srv import Trigger
 
+    from .bags.mcap_io import decode_clock_ns
     from .wire import topics
-    from .wire.convert import clock_ns_from_cdr
     from .wire.qos import subscription
 
     result_path = work / "result.json"
@@ -295,14 +295,16 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     executor.add_node(node)
     sim = {"t": 0.0}
     subscription(node, Clock, topics.CLOCK,
-                 lambda data: sim.__setitem__("t", clock_ns_from_cdr(data) * 1e-9), raw=True)
+                 lambda data: sim.__setitem__("t", decode_clock_ns(data) * 1e-9), raw=True,
+                 realtime=mode == "realtime")
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     future = None
     recorder = None
     if bag is not None:  # every topic of the graph, raw, with sim time as log time
         from .bags.recorder import BagRecorder
 
-        recorder = BagRecorder(bag, use_sim_time=True, progress=progress, context=context)
+        recorder = BagRecorder(bag, use_sim_time=True, realtime=mode == "realtime",
+                               progress=progress, context=context)
         executor.add_node(recorder)
     wall0 = time.monotonic()
     last_print = wall0
@@ -432,8 +434,9 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
     from diagnostic_msgs.msg import DiagnosticArray
     from rosgraph_msgs.msg import Clock
 
+    from .bags.mcap_io import decode_clock_ns
     from .wire import topics
-    from .wire.convert import clock_ns_from_cdr, stamp_ns, status_values
+    from .wire.convert import stamp_ns, status_values
     from .wire.qos import subscription
 
     env = default_ros_env(domain_id=domain_id())
@@ -456,8 +459,8 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
         session = _ros_session(env, "hrp2_bringup")
         rclpy, context, node, executor = session
         subscription(node, Clock, topics.CLOCK,
-                     lambda data: sim.__setitem__("t", clock_ns_from_cdr(data) * 1e-9),
-                     raw=True)
+                     lambda data: sim.__setitem__("t", decode_clock_ns(data) * 1e-9),
+                     raw=True, realtime=mode == "realtime")
         subscription(node, DiagnosticArray, topics.STATUS, on_status)
         processes = ", ".join("+".join(names) for names in LAYOUTS[graph.layout])
         logs = f"logs in {work}" if keep else "logs kept only with --keep-logs"
@@ -545,17 +548,18 @@ def suspend(timeout: float = 10.0) -> tuple[bool, str]:
         rclpy.shutdown(context=context)
 
 
-def record(output: Path, topic_names: list[str] | None = None) -> int:
-    """Record the running graph (ROS_DOMAIN_ID default 42) until SIGINT (Ctrl-C) or SIGTERM,
-    then close the bag."""
+def record(output: Path, topic_names: list[str] | None = None, realtime: bool = False) -> int:
+    """Record the running graph (ROS_DOMAIN_ID default 42; ``realtime``: a graph in realtime
+    mode, whose sensor streams are best-effort) until SIGINT (Ctrl-C) or SIGTERM, then close
+    the bag."""
     with stop_signals():
         try:
-            return _record_in(output, topic_names)
+            return _record_in(output, topic_names, realtime)
         except StopRequested:  # before the bag was open: nothing to close
             return 0
 
 
-def _record_in(output: Path, topic_names: list[str] | None) -> int:
+def _record_in(output: Path, topic_names: list[str] | None, realtime: bool) -> int:
     from .bags.recorder import DEFAULT_TOPICS, BagRecorder
 
     env = default_ros_env(domain_id=domain_id())
@@ -569,7 +573,8 @@ def _record_in(output: Path, topic_names: list[str] | None) -> int:
             return 2
         wanted = {k: v for k, v in DEFAULT_TOPICS.items()
                   if k.lstrip("/") in {t.lstrip("/") for t in topic_names}}
-    recorder = BagRecorder(output, wanted, use_sim_time=True, progress=True, context=context)
+    recorder = BagRecorder(output, wanted, use_sim_time=True, realtime=realtime, progress=True,
+                           context=context)
     executor.add_node(recorder)
     print(f"[record] writing {output} (ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}); Ctrl-C to stop",
           flush=True)
@@ -655,10 +660,10 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
                 configs: Path | None, timeout: float) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from .bags.mcap_io import BagReader, require_topics
+    from .bags.mcap_io import BagReader, decode_clock_ns, require_topics
     from .bags.replay import BagPlayer
     from .wire import topics
-    from .wire.convert import clock_ns_from_cdr, judge_summary_from_status, stamp_ns, status_values
+    from .wire.convert import judge_summary_from_status, stamp_ns, status_values
     from .wire.qos import subscription
 
     with BagReader(bag) as reader:
@@ -686,7 +691,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
 
     sim = {"t": -1.0}
     subscription(node, Clock, topics.CLOCK,
-                 lambda data: sim.__setitem__("t", clock_ns_from_cdr(data) / 1e9), raw=True)
+                 lambda data: sim.__setitem__("t", decode_clock_ns(data) / 1e9), raw=True)
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     cmd = process_command(("motion_suspension",), {"motion_suspension": node_args(
         "motion_suspension", RunSpec(), "lockstep", config_dir(configs))})

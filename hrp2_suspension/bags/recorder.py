@@ -60,11 +60,12 @@ def _leading_stamp_ns(data: bytes) -> int | None:
     return sec * 1_000_000_000 + nanosec
 
 
-def qos_for_topic(topic: str) -> QoSProfile:
-    """Subscription QoS of a graph topic: the stream's own (``wire.qos``), deep enough that a
-    recorder lagging behind loses nothing; transient-local, so what the graph published before
-    this recorder matched is delivered from the writers' history."""
-    return qos_for(topic, DEPTH)
+def qos_for_topic(topic: str, realtime: bool = False) -> QoSProfile:
+    """Subscription QoS of a graph topic: the stream's own (``wire.qos``, lockstep or
+    ``realtime``), deep enough that a recorder lagging behind loses nothing; in lockstep
+    transient-local, so what the graph published before this recorder matched is delivered from
+    the writers' history."""
+    return qos_for(topic, DEPTH, realtime)
 
 
 def qos_metadata(qos: QoSProfile) -> str:
@@ -85,6 +86,7 @@ class BagRecorder(Node):
         topics: Mapping[str, str] | None = None,
         *,
         use_sim_time: bool | None = None,
+        realtime: bool = False,
         progress: bool = False,
         compression: str = 'zstd',
         node_name: str = 'bag_recorder',
@@ -97,6 +99,7 @@ class BagRecorder(Node):
             topics: ``{topic: msgtype}`` to record; default :data:`DEFAULT_TOPICS`.
             use_sim_time: set the node's ``use_sim_time`` parameter (None: leave it as given by
                 ``parameter_overrides`` / the command line; default false).
+            realtime: the graph runs in realtime mode (its sensor streams are best-effort).
             progress: print messages written and sim time on stderr every 2 s wall.
             compression: chunk compression (``zstd``, ``lz4``, ``none``).
             node_name: node name.
@@ -131,7 +134,7 @@ class BagRecorder(Node):
         self._subscriptions_by_topic = {}
         self._stamped = {t for t, m in wanted.items() if full_msgtype(m) in STAMPED_TYPES}
         for topic, msgtype in wanted.items():
-            qos = qos_for_topic(topic)
+            qos = qos_for_topic(topic, realtime)
             self._writer.add_topic(topic, msgtype, qos_metadata(qos))
             self._subscriptions_by_topic[topic] = self.create_subscription(
                 classes[topic], topic, self._callback(topic), qos, raw=True
@@ -141,7 +144,8 @@ class BagRecorder(Node):
             from rosgraph_msgs.msg import Clock
 
             self._subscriptions_by_topic[self._clock_topic] = self.create_subscription(
-                Clock, self._clock_topic, self._on_clock_only, qos_for_topic(self._clock_topic),
+                Clock, self._clock_topic, self._on_clock_only,
+                qos_for_topic(self._clock_topic, realtime),
                 raw=True,
             )
 

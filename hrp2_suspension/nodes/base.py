@@ -130,12 +130,13 @@ class SensorCache:
         self._on_any = on_any
         self._on_reject = on_reject
         self.subscriptions = [
-            subscription(node, Imu, topics.IMU, self._imu),
-            subscription(node, JointState, topics.JOINT_STATES, self._joints),
+            subscription(node, Imu, topics.IMU, self._imu, realtime=immediate),
+            subscription(node, JointState, topics.JOINT_STATES, self._joints,
+                         realtime=immediate),
         ]
         for side in SIDES:
             self.subscriptions.append(subscription(node, WrenchStamped, topics.WRENCH[side],
-                lambda msg, side=side: self._wrench(side, msg)))
+                lambda msg, side=side: self._wrench(side, msg), realtime=immediate))
 
     def _store(self, stream: str, ns: int, sample: object) -> None:
         h = self.history[stream]

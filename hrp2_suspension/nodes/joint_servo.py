@@ -62,7 +62,8 @@ class JointServoNode(ControllerNode):
         self.ticks = 0  # 5 ms ticks stepped into
         self.late_ticks = 0  # realtime: ticks without the previous tick's command
         self.patience_timer = steady_timer(self, 0.05, self._drain)
-        self.joints_sub = subscription(self, JointState, topics.JOINT_STATES, self.on_joints)
+        self.joints_sub = subscription(self, JointState, topics.JOINT_STATES, self.on_joints,
+                                       realtime=not self.lockstep)
         subscription(self, JointState, topics.JOINT_COMMAND, self.on_command)
         self.effort_pub = publisher(self, JointState, topics.EFFORT_COMMAND)
         self.error_pub = publisher(self, JointState, topics.SERVO_ERROR)

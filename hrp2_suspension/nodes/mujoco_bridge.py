@@ -141,11 +141,12 @@ class MujocoBridgeNode(Node):
         self.started = False
         self.wall0 = 0.0
         self.last_progress = time.monotonic()
-        self.pub_joints = publisher(self, JointState, topics.JOINT_STATES)
-        self.pub_imu = publisher(self, Imu, topics.IMU)
-        self.pub_wrench = {s: publisher(self, WrenchStamped, topics.WRENCH[s])
+        rt = self.mode == "realtime"  # sensor streams best-effort then (wire.qos)
+        self.pub_joints = publisher(self, JointState, topics.JOINT_STATES, rt)
+        self.pub_imu = publisher(self, Imu, topics.IMU, rt)
+        self.pub_wrench = {s: publisher(self, WrenchStamped, topics.WRENCH[s], rt)
                            for s in SIDES}
-        self.pub_clock = publisher(self, Clock, topics.CLOCK)
+        self.pub_clock = publisher(self, Clock, topics.CLOCK, rt)
         self.pub_truth = publisher(self, JointState, topics.GROUND_TRUTH)
         self.pub_spec = publisher(self, String, topics.RUN_SPEC)
         self.pub_spec.publish(String(data=run_spec_to_json(spec)))

@@ -35,7 +35,7 @@ class PatternGeneratorNode(ControllerNode):
         self.delayed: list[tuple[int, dict[str, object]]] = []  # (publish at ns, messages)
         self.dropped = 0
         self.clock_rejected = 0
-        subscription(self, Clock, topics.CLOCK, self.on_clock)
+        subscription(self, Clock, topics.CLOCK, self.on_clock, realtime=not self.lockstep)
 
     def on_clock(self, msg: Clock) -> None:
         """One tick per 5 ms of sim time reached, one tick ahead (several if /clock jumped a

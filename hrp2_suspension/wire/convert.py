@@ -4,7 +4,6 @@ raises :class:`MessageError` (never anything else) for a message it cannot use."
 from __future__ import annotations
 
 import math
-import struct
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -39,14 +38,6 @@ def stamp_ns(msg_stamp: Time) -> int:
 
 def seconds(ns: int) -> float:
     return ns / NS_PER_S
-
-
-def clock_ns_from_cdr(data: bytes) -> int:
-    """The time of a serialized rosgraph_msgs/Clock (CDR: 4-byte encapsulation header, then
-    int32 sec and uint32 nanosec), ns: a watcher of /clock at 1 kHz without building a message
-    per sample."""
-    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 def header(t: float, frame: str = "world") -> Header:

@@ -1,10 +1,12 @@
 """QoS of every stream of the graph, for its publishers, its subscribers, the bag recorder and
 the player alike (the table is in docs/contracts.md, "Topics and QoS").
 
-Every stream is reliable and transient-local on both sides: lockstep computes each tick from
+Lockstep: every stream is reliable and transient-local on both sides: each tick is computed from
 the samples of its own instant, so a lost sample would stall the graph or change the run, and a
 pair of nodes (or a recorder) that matches a moment late still gets the first samples from the
-writer's history.
+writer's history. Realtime: the 1 kHz sensor streams are best-effort and volatile (ROS's sensor
+data profile: a late sample is worth less than the next one) and ``/clock`` is best-effort
+keep-last 1 (what rclpy's time source asks for); the rest stays as in lockstep.
 """
 
 from __future__ import annotations
@@ -17,27 +19,39 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 
-from .topics import STATUS, normalize_topic
+from .topics import CLOCK, IMU, JOINT_STATES, STATUS, WRENCH, normalize_topic
 
 STREAM_DEPTH = 5000  # 5 s of a 1 kHz stream: a slow listener such as a recorder loses nothing
 STATUS_DEPTH = 200  # the judge's status: a late subscriber gets the latest state, a recorder all
+SENSOR_DEPTH = 5  # realtime sensor streams (rclpy's qos_profile_sensor_data)
+# best-effort in realtime (normalized names)
+REALTIME_STREAMS = frozenset(normalize_topic(t) for t in (CLOCK, IMU, JOINT_STATES,
+                                                         *WRENCH.values()))
 
 
-def qos_for(topic: str, depth: int | None = None) -> QoSProfile:
-    """The QoS of ``topic`` (with or without the leading slash); ``depth`` overrides the
-    history depth (a recorder keeps more)."""
-    default = STATUS_DEPTH if normalize_topic(topic) == normalize_topic(STATUS) else STREAM_DEPTH
+def qos_for(topic: str, depth: int | None = None, realtime: bool = False) -> QoSProfile:
+    """The QoS of ``topic`` (with or without the leading slash) in lockstep or ``realtime``;
+    ``depth`` overrides the history depth (a recorder keeps more)."""
+    name = normalize_topic(topic)
+    if realtime and name in REALTIME_STREAMS:
+        keep = 1 if name == normalize_topic(CLOCK) else SENSOR_DEPTH
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth or keep,
+                          reliability=ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.VOLATILE)
+    default = STATUS_DEPTH if name == normalize_topic(STATUS) else STREAM_DEPTH
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth or default,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def publisher(node: Node, msg_type: type, topic: str) -> Publisher:
+def publisher(node: Node, msg_type: type, topic: str, realtime: bool = False) -> Publisher:
     """A publisher on ``topic`` with the stream's QoS."""
-    return node.create_publisher(msg_type, topic, qos_for(topic))
+    return node.create_publisher(msg_type, topic, qos_for(topic, realtime=realtime))
 
 
 def subscription(node: Node, msg_type: type, topic: str, callback: Callable[[Any], None],
-                 depth: int | None = None, **kwargs: Any) -> Subscription:
+                 depth: int | None = None, realtime: bool = False,
+                 **kwargs: Any) -> Subscription:
     """A subscription to ``topic`` with the stream's QoS (``kwargs``: e.g. ``raw=True``)."""
-    return node.create_subscription(msg_type, topic, callback, qos_for(topic, depth), **kwargs)
+    return node.create_subscription(msg_type, topic, callback,
+                                    qos_for(topic, depth, realtime), **kwargs)

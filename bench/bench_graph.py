@@ -83,8 +83,11 @@ def main() -> None:
     print("| measure | value | goal |")
     print("|---|---:|---|")
     for label, r in runs:
-        print(f"| {label}, {args.realtime_s:.0f} s: fell | {r['fell']}"
-              + (f" (at {r['t_fall']:.2f} s)" if r["fell"] else "") + " | no fall |")
+        fell = f"fell at {r['t_fall']:.2f} s" if r["fell"] else "no fall"
+        stop = (f"suspended by {r['trigger']} at {r['t_judge']:.2f} s" if r["suspended"]
+                else "not suspended")
+        print(f"| {label}, {args.realtime_s:.0f} s | {fell}, {stop}, {r['steps']} steps, "
+              f"{r['distance_m']:.2f} m | no fall, not suspended, walking |")
     steps = sum(r["physics_steps"] for _, r in runs)
     late = sum(r["deadline_misses"] for _, r in runs)
     ticks = sum(r.get("late_command_ticks", 0) for _, r in runs)

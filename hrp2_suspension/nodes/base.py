@@ -18,14 +18,8 @@ from rclpy.node import Node
 from ..core.robot import SIDES
 from ..core.types import References, SensorReading
 from ..wire import topics
-from ..wire.convert import (
-    MessageError,
-    imu_from_msg,
-    joints_from_msg,
-    references_from_msgs,
-    stamp_ns,
-    wrench_from_msg,
-)
+from ..wire.cdr import as_cdr, imu_from_cdr, joints_from_cdr, wrench_from_cdr
+from ..wire.convert import MessageError, references_from_msgs, stamp_ns
 from ..wire.qos import subscription
 
 
@@ -129,14 +123,17 @@ class SensorCache:
         self._on_imu = on_imu
         self._on_any = on_any
         self._on_reject = on_reject
+        # raw: the 1 kHz samples are unpacked from their CDR bytes (wire.cdr), not built as
+        # Python messages first
         self.subscriptions = [
-            subscription(node, Imu, topics.IMU, self._imu, realtime=immediate),
+            subscription(node, Imu, topics.IMU, self._imu, realtime=immediate, raw=True),
             subscription(node, JointState, topics.JOINT_STATES, self._joints,
-                         realtime=immediate),
+                         realtime=immediate, raw=True),
         ]
         for side in SIDES:
             self.subscriptions.append(subscription(node, WrenchStamped, topics.WRENCH[side],
-                lambda msg, side=side: self._wrench(side, msg), realtime=immediate))
+                lambda data, side=side: self._wrench(side, data), realtime=immediate,
+                raw=True))
 
     def _store(self, stream: str, ns: int, sample: object) -> None:
         h = self.history[stream]
@@ -153,22 +150,22 @@ class SensorCache:
         h = self.history[stream]
         return next(iter(h)) if self._in_order[stream] else min(h)
 
-    def _joints(self, msg: object) -> None:
+    def _joints(self, data: bytes | object) -> None:
+        """A ``joint_states`` sample: its CDR bytes (or a message, as tests give it)."""
         try:
-            _, pos, vel = joints_from_msg(msg, allow_nan=True)
+            ns, pos, vel = joints_from_cdr(as_cdr(data))
         except MessageError as exc:
             self._on_reject(topics.JOINT_STATES, exc)
             return
-        self._store("joints", stamp_ns(msg.header.stamp), (pos, vel))
+        self._store("joints", ns, (pos, vel))
         self._on_any()
 
-    def _imu(self, msg: object) -> None:
+    def _imu(self, data: bytes | object) -> None:
         try:
-            _, gyro, accel = imu_from_msg(msg)
+            ns, gyro, accel = imu_from_cdr(as_cdr(data))
         except MessageError as exc:
             self._on_reject(topics.IMU, exc)
             return
-        ns = stamp_ns(msg.header.stamp)
         if ns <= self.filtered_ns or ns in self.history["imu"]:
             self._on_reject(topics.IMU, MessageError("out-of-order or repeated stamp"))
             return
@@ -178,13 +175,13 @@ class SensorCache:
             self.advance_filters(ns)
         self._on_any()
 
-    def _wrench(self, side: str, msg: object) -> None:
+    def _wrench(self, side: str, data: bytes | object) -> None:
         try:
-            _, w = wrench_from_msg(msg)
+            ns, w = wrench_from_cdr(as_cdr(data))
         except MessageError as exc:
             self._on_reject(topics.WRENCH[side], exc)
             return
-        self._store(side, stamp_ns(msg.header.stamp), w)
+        self._store(side, ns, w)
         self._on_any()
 
     def advance_filters(self, up_to_ns: int) -> None:

@@ -40,18 +40,16 @@ from ..run_setup import RunSetup
 from ..sim.plant import Plant
 from ..spec import run_spec_from_json, run_spec_to_json
 from ..wire import topics
+from ..wire.cdr import imu_cdr, joint_state_cdr, wrench_cdr
 from ..wire.convert import (
     MessageError,
     effort_from_msg,
     ground_truth_msg,
-    imu_msg,
-    joint_state_msg,
     judge_summary_from_status,
     stamp,
     stamp_ns,
     status_values,
     to_ns,
-    wrench_msg,
 )
 from ..wire.qos import publisher, subscription
 from .common import MODE, RUN_SPEC, declare_node_parameters, exit_process, run_node
@@ -226,11 +224,12 @@ class MujocoBridgeNode(Node):
                 self._finish()
                 return
         self.pub_clock.publish(Clock(clock=stamp(t)))
-        self.pub_joints.publish(joint_state_msg(t, s.joint_pos, s.joint_vel, self.effort))
+        # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly)
+        self.pub_joints.publish(joint_state_cdr(t, s.joint_pos, s.joint_vel, self.effort))
         if "imu" not in plant.sensor_faults.dropped:
-            self.pub_imu.publish(imu_msg(t, s.gyro, s.accel))
+            self.pub_imu.publish(imu_cdr(t, s.gyro, s.accel))
         for side in SIDES:
-            self.pub_wrench[side].publish(wrench_msg(t, side, s.wrenches[side]))
+            self.pub_wrench[side].publish(wrench_cdr(t, side, s.wrenches[side]))
         self._sent_at = time.perf_counter()
         if self.servo_link is not None:  # its torque may come back at once (_on_torque)
             self.servo_link.push(t_ns, s.joint_pos.copy(), s.joint_vel.copy())

@@ -1,0 +1,204 @@
+"""The 1 kHz streams in their wire form (CDR, little-endian, as rmw_fastrtps writes them), for
+the bridge's publishers and the 5 ms nodes' subscriptions: packing or unpacking a sample with
+``struct`` costs a few microseconds, building or parsing the Python message 20-35 (measured),
+1000 times a second per stream and reader.
+
+Each encoder gives the bytes of what the builder of the same name in :mod:`.convert` builds
+(``joint_state_msg``, ``imu_msg``, ``wrench_msg``; the tests compare them). Each decoder takes
+the fast way only for a message as our bridge writes it and otherwise falls back to rclpy's
+deserializer and the checks of :mod:`.convert`, so it returns the same values and refuses
+the same messages with the same :class:`MessageError`.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import Imu, JointState
+
+from ..core.errors import MessageError
+from ..core.robot import JOINT_NAMES
+from ..core.types import FootWrench
+from .convert import (
+    IMPLAUSIBLE,
+    imu_from_msg,
+    joints_from_msg,
+    stamp_ns,
+    to_ns,
+    wrench_from_msg,
+)
+
+_ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
+_N = len(JOINT_NAMES)
+
+
+def _pad(buf: bytearray, align: int) -> None:
+    """Pad ``buf`` (encapsulation header included) so the next field is ``align``-aligned
+    relative to the payload, as CDR wants."""
+    buf += b"\0" * ((-(len(buf) - 4)) % align)
+
+
+def _header(t: float, frame: bytes) -> bytearray:
+    sec, nanosec = divmod(to_ns(t), 1_000_000_000)
+    buf = bytearray(_ENCAPSULATION)
+    buf += struct.pack("<iII", sec, nanosec, len(frame) + 1) + frame + b"\0"
+    return buf
+
+
+def _names_block() -> tuple[bytes, tuple[tuple[int, bytes], ...]]:
+    """The JointState names sequence (count, then each string) starting 4-aligned, and its
+    parts without the padding (other writers leave any bytes there) at their offsets."""
+    buf = bytearray(_ENCAPSULATION)
+    buf += struct.pack("<I", _N)
+    parts = [(0, bytes(buf[4:]))]
+    for name in JOINT_NAMES:
+        _pad(buf, 4)
+        raw = name.encode()
+        part = struct.pack("<I", len(raw) + 1) + raw + b"\0"
+        parts.append((len(buf) - 4, part))
+        buf += part
+    return bytes(buf[4:]), tuple(parts)
+
+
+_NAMES, _NAME_PARTS = _names_block()
+_DOUBLES = struct.Struct(f"<{_N}d")
+
+
+def _doubles(buf: bytearray, values: object | None) -> None:
+    _pad(buf, 4)
+    if values is None:
+        buf += struct.pack("<I", 0)
+        return
+    buf += struct.pack("<I", _N)
+    _pad(buf, 8)
+    buf += _DOUBLES.pack(*values.tolist() if hasattr(values, "tolist") else values)
+
+
+def joint_state_cdr(t: float, position: np.ndarray, velocity: np.ndarray | None = None,
+                    effort: np.ndarray | None = None) -> bytes:
+    """The bytes of :func:`.convert.joint_state_msg` (12 joints)."""
+    buf = _header(t, b"base")
+    _pad(buf, 4)
+    buf += _NAMES
+    _doubles(buf, position)
+    _doubles(buf, velocity)
+    _doubles(buf, effort)
+    return bytes(buf)
+
+
+_IMU_TAIL = struct.Struct("<4d9d3d9d3d9d")
+_ZEROS9 = (0.0,) * 9
+
+
+def imu_cdr(t: float, gyro: np.ndarray, accel: np.ndarray) -> bytes:
+    """The bytes of :func:`.convert.imu_msg` (orientation covariance[0] = -1: none)."""
+    buf = _header(t, b"imu")
+    _pad(buf, 8)
+    buf += _IMU_TAIL.pack(0.0, 0.0, 0.0, 1.0, -1.0, *_ZEROS9[1:], *gyro.tolist(), *_ZEROS9,
+                          *accel.tolist(), *_ZEROS9)
+    return bytes(buf)
+
+
+_WRENCH_TAIL = struct.Struct("<6d")
+_FOOT_FRAME = {"right": b"r_ft", "left": b"l_ft"}
+
+
+def wrench_cdr(t: float, side: str, w: FootWrench) -> bytes:
+    """The bytes of :func:`.convert.wrench_msg`."""
+    buf = _header(t, _FOOT_FRAME[side])
+    _pad(buf, 8)
+    buf += _WRENCH_TAIL.pack(*w.force.tolist(), *w.torque.tolist())
+    return bytes(buf)
+
+
+# ---------------------------------------------------------------------------------- decoding
+def as_cdr(data: bytes | object) -> bytes:
+    """``data`` as CDR bytes: a raw subscription's own, or a message serialized."""
+    return data if isinstance(data, bytes) else serialize_message(data)
+
+
+def _after_header(data: bytes) -> tuple[int, int]:
+    """(stamp ns, offset after the frame id) of a little-endian stamped message."""
+    sec, nanosec, length = struct.unpack_from("<iII", data, 4)
+    return sec * 1_000_000_000 + nanosec, 16 + length
+
+
+def _aligned(offset: int, align: int) -> int:
+    return offset + (-(offset - 4)) % align
+
+
+def _sane(values: tuple[float, ...]) -> bool:
+    """No finite value beyond IMPLAUSIBLE (one sum is finite when every value is; else the
+    slow path sorts NaN from Inf from implausible)."""
+    return math.isfinite(sum(values)) and max(map(abs, values)) <= IMPLAUSIBLE
+
+
+def _deserialize(data: bytes, cls: type) -> object:
+    try:
+        return deserialize_message(data, cls)
+    except Exception as exc:  # bytes that are no such message: refused, never a crash
+        raise MessageError(f"{cls.__name__}: cannot be read ({exc})") from exc
+
+
+def _stamp_ns(msg: object) -> int:
+    return stamp_ns(msg.header.stamp)
+
+
+def joints_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp ns, position, velocity) of serialized ``joint_states``, as
+    ``convert.joints_from_msg(allow_nan=True)`` gives them (MessageError as it raises)."""
+    try:
+        if data[:2] == _ENCAPSULATION[:2]:
+            ns, off = _after_header(data)
+            off = _aligned(off, 4)
+            if all(data[off + rel:off + rel + len(part)] == part for rel, part in _NAME_PARTS):
+                off += len(_NAMES)
+                off = _aligned(off, 4)
+                n_pos, = struct.unpack_from("<I", data, off)
+                off = _aligned(off + 4, 8)
+                pos = _DOUBLES.unpack_from(data, off)
+                off = _aligned(off + 8 * _N, 4)
+                n_vel, = struct.unpack_from("<I", data, off)
+                vel = _DOUBLES.unpack_from(data, _aligned(off + 4, 8)) if n_vel == _N else None
+                if n_pos == _N and vel is not None and _sane(pos) and _sane(vel):
+                    return ns, np.array(pos), np.array(vel)
+    except struct.error:
+        pass  # truncated: the slow path says what is wrong
+    msg = _deserialize(data, JointState)
+    _, pos, vel = joints_from_msg(msg, allow_nan=True)
+    return _stamp_ns(msg), pos, vel
+
+
+def imu_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp ns, gyro, accel) of serialized ``imu/data_raw``, as ``convert.imu_from_msg``."""
+    try:
+        if data[:2] == _ENCAPSULATION[:2]:
+            ns, off = _after_header(data)
+            v = _IMU_TAIL.unpack_from(data, _aligned(off, 8))
+            gyro, accel = v[13:16], v[25:28]
+            if _sane(gyro + accel):
+                return ns, np.array(gyro), np.array(accel)
+    except struct.error:
+        pass
+    msg = _deserialize(data, Imu)
+    _, gyro, accel = imu_from_msg(msg)
+    return _stamp_ns(msg), gyro, accel
+
+
+def wrench_from_cdr(data: bytes) -> tuple[int, FootWrench]:
+    """(stamp ns, wrench) of a serialized foot wrench, as ``convert.wrench_from_msg``."""
+    try:
+        if data[:2] == _ENCAPSULATION[:2]:
+            ns, off = _after_header(data)
+            v = _WRENCH_TAIL.unpack_from(data, _aligned(off, 8))
+            if _sane(v):
+                return ns, FootWrench(np.array(v[:3]), np.array(v[3:]))
+    except struct.error:
+        pass
+    msg = _deserialize(data, WrenchStamped)
+    _, w = wrench_from_msg(msg)
+    return _stamp_ns(msg), w

@@ -204,6 +204,16 @@ class GraphResult(dict):
         self.node_logs = node_logs or {}
 
 
+def _track(sim: dict[str, float], data: bytes) -> None:
+    """Sim time (``sim["t"]``, s) from a raw ``sim/ground_truth`` sample: the bridge's 200 Hz
+    stream, read by its stamp alone (a watcher on the 1 kHz /clock took a fifth of a core)."""
+    from .wire.cdr import leading_stamp_ns
+
+    ns = leading_stamp_ns(data)
+    if ns is not None:
+        sim["t"] = max(sim["t"], ns * 1e-9)
+
+
 def _work_dir(prefix: str, keep: Path | None) -> Path:
     """``keep`` (created if need be) when the user keeps the logs, else a fresh temp folder
     that the caller removes (:func:`_remove_work`)."""
@@ -260,10 +270,9 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
-    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 
-    from .bags.mcap_io import decode_clock_ns
     from .wire import topics
     from .wire.qos import subscription
 
@@ -294,9 +303,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     sim = {"t": 0.0}
-    subscription(node, Clock, topics.CLOCK,
-                 lambda data: sim.__setitem__("t", decode_clock_ns(data) * 1e-9), raw=True,
-                 realtime=mode == "realtime")
+    subscription(node, JointState, topics.GROUND_TRUTH, lambda data: _track(sim, data), raw=True)
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     future = None
     recorder = None
@@ -432,9 +439,8 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
                 configs: Path | None, connect_timeout: float, layout: str) -> int:
     """bringup, its work folder given."""
     from diagnostic_msgs.msg import DiagnosticArray
-    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
 
-    from .bags.mcap_io import decode_clock_ns
     from .wire import topics
     from .wire.convert import stamp_ns, status_values
     from .wire.qos import subscription
@@ -458,9 +464,8 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
     try:
         session = _ros_session(env, "hrp2_bringup")
         rclpy, context, node, executor = session
-        subscription(node, Clock, topics.CLOCK,
-                     lambda data: sim.__setitem__("t", decode_clock_ns(data) * 1e-9),
-                     raw=True, realtime=mode == "realtime")
+        subscription(node, JointState, topics.GROUND_TRUTH, lambda data: _track(sim, data),
+                     raw=True)
         subscription(node, DiagnosticArray, topics.STATUS, on_status)
         processes = ", ".join("+".join(names) for names in LAYOUTS[graph.layout])
         logs = f"logs in {work}" if keep else "logs kept only with --keep-logs"

@@ -32,6 +32,7 @@ from hrp2_suspension.bags.mcap_io import (
     qos_yaml,
 )
 from hrp2_suspension.wire import topics as T
+from hrp2_suspension.wire.cdr import leading_stamp_ns
 from hrp2_suspension.wire.qos import STREAM_DEPTH, qos_for
 from hrp2_suspension.wire.topics import normalize_topic
 
@@ -46,18 +47,6 @@ STAMPED_TYPES = frozenset({
     'geometry_msgs/msg/PointStamped', 'geometry_msgs/msg/PoseArray', 'std_msgs/msg/Header',
     'diagnostic_msgs/msg/DiagnosticArray',
 })
-
-
-def _leading_stamp_ns(data: bytes) -> int | None:
-    """The stamp (ns) that opens a stamped message's CDR bytes, or None if it cannot be read."""
-    if len(data) < 12:
-        return None
-    order = 'little' if data[1] & 1 else 'big'  # CDR_LE = 0x0001, CDR_BE = 0x0000
-    sec = int.from_bytes(data[4:8], order, signed=True)
-    nanosec = int.from_bytes(data[8:12], order)
-    if sec < 0 or nanosec >= 1_000_000_000:
-        return None
-    return sec * 1_000_000_000 + nanosec
 
 
 def qos_for_topic(topic: str, realtime: bool = False) -> QoSProfile:
@@ -166,7 +155,7 @@ class BagRecorder(Node):
     def _record(self, topic: str, data: bytes) -> None:
         # a stamped message is logged at its own stamp: samples that reach a late-matching
         # recorder from the writer's (transient-local) history still land at their sim time
-        stamp = _leading_stamp_ns(data) if topic in self._stamped else None
+        stamp = leading_stamp_ns(data) if topic in self._stamped else None
         with self._lock:
             self._write(topic, self.log_time_ns() if stamp is None else stamp, data)
 

@@ -116,6 +116,18 @@ def wrench_cdr(t: float, side: str, w: FootWrench) -> bytes:
 
 
 # ---------------------------------------------------------------------------------- decoding
+def leading_stamp_ns(data: bytes) -> int | None:
+    """The stamp (ns) that opens a stamped message's CDR bytes, or None if it cannot be read."""
+    if len(data) < 12:
+        return None
+    order = 'little' if data[1] & 1 else 'big'  # CDR_LE = 0x0001, CDR_BE = 0x0000
+    sec = int.from_bytes(data[4:8], order, signed=True)
+    nanosec = int.from_bytes(data[8:12], order)
+    if sec < 0 or nanosec >= 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nanosec
+
+
 def as_cdr(data: bytes | object) -> bytes:
     """``data`` as CDR bytes: a raw subscription's own, or a message serialized."""
     return data if isinstance(data, bytes) else serialize_message(data)

@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +17,11 @@ import pytest
 from hrp2_suspension.graph import LAYOUTS, run_graph
 from hrp2_suspension.lifecycle import node_pids
 from hrp2_suspension.loop import ClosedLoop
+from hrp2_suspension.ros_env import default_ros_env
 from hrp2_suspension.sim.scenarios import ScenarioOptions
 from hrp2_suspension.spec import RunSpec
+
+CLI = [sys.executable, "-m", "hrp2_suspension.cli"]
 
 
 @pytest.fixture(scope="module")
@@ -90,53 +99,62 @@ def test_realtime_mode_walks_and_counts_deadlines() -> None:
         assert result["sim_time_s"] == pytest.approx(2.0, abs=0.01)
 
 
+def start_bringup(domain: str, log: Path) -> subprocess.Popen:
+    with open(log, "wb") as out:
+        return subprocess.Popen(CLI + ["bringup", "--duration", "60"],
+                                env=default_ros_env(domain_id=int(domain)), stdout=out,
+                                stderr=subprocess.STDOUT)
+
+
+def wait_for(proc: subprocess.Popen, log: Path, done: Callable[[str], bool],
+             seconds: float) -> None:
+    """Until ``done(the log so far)``; fails with the log if the process ends or time runs out."""
+    deadline = time.monotonic() + seconds
+    while not done(log.read_text()):
+        assert proc.poll() is None, log.read_text()
+        assert time.monotonic() < deadline, log.read_text()
+        time.sleep(0.1)
+
+
+def stop(proc: subprocess.Popen, sig: signal.Signals) -> int:
+    """``sig`` to bringup and its exit code (SIGKILL if it has not ended in 30 s: no process
+    outlives the test)."""
+    proc.send_signal(sig)
+    try:
+        return proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        raise
+
+
 def test_bringup_and_the_operator_terminal(tmp_path: Path) -> None:
     """`hrp2-suspension bringup` + `hrp2-suspension suspend` twice while walking, then Ctrl-C:
     the robot stops, the status names the operator, the second call changes nothing."""
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    from hrp2_suspension.ros_env import default_ros_env
-
     domain = str(int(os.environ["ROS_DOMAIN_ID"]) % 100 + 120)
     env = default_ros_env(domain_id=int(domain))
-    cli = [sys.executable, "-m", "hrp2_suspension.cli"]
     log = tmp_path / "bringup.log"
-    with open(log, "wb") as out:
-        proc = subprocess.Popen(cli + ["bringup", "--duration", "60"], env=env, stdout=out,
-                                stderr=subprocess.STDOUT)
+    proc = start_bringup(domain, log)
+    code = None
     try:
-        deadline = time.monotonic() + 90
-        while "graph connected" not in log.read_text():
-            assert proc.poll() is None, log.read_text()
-            assert time.monotonic() < deadline, log.read_text()
-            time.sleep(0.5)
-        import re
+        wait_for(proc, log, lambda text: "graph connected" in text, 90)
 
-        def sim_time() -> float:
-            times = re.findall(r"sim time ([0-9.]+) s", log.read_text())
-            return float(times[-1]) if times else 0.0
+        def walking(text: str) -> bool:  # the stand phase lasts 3 s
+            times = re.findall(r"sim time ([0-9.]+) s", text)
+            return bool(times) and float(times[-1]) >= 4.0
 
-        while sim_time() < 4.0:  # walking (the stand phase lasts 3 s)
-            assert proc.poll() is None, log.read_text()
-            assert time.monotonic() < deadline, log.read_text()
-            time.sleep(0.5)
-        first = subprocess.run(cli + ["suspend"], env=env, capture_output=True, text=True,
+        wait_for(proc, log, walking, 90)
+        first = subprocess.run(CLI + ["suspend"], env=env, capture_output=True, text=True,
                                timeout=60)
-        second = subprocess.run(cli + ["suspend"], env=env, capture_output=True, text=True,
+        second = subprocess.run(CLI + ["suspend"], env=env, capture_output=True, text=True,
                                 timeout=60)
         assert first.returncode == 0 and "new stop request" in first.stdout, first
         assert second.returncode == 0 and "already latched" in second.stdout, second
         assert "first source operator" in second.stdout
-        deadline = time.monotonic() + 60
-        while "state stopped, trigger operator" not in log.read_text():  # stopped by the request
-            assert time.monotonic() < deadline, log.read_text()
-            time.sleep(0.5)
+        # stopped by the request
+        wait_for(proc, log, lambda text: "state stopped, trigger operator" in text, 60)
     finally:
-        proc.send_signal(signal.SIGINT)
-        code = proc.wait(timeout=30)
+        code = stop(proc, signal.SIGINT)
     assert code == 0, log.read_text()
     assert node_pids(domain) == []
 
@@ -144,31 +162,13 @@ def test_bringup_and_the_operator_terminal(tmp_path: Path) -> None:
 def test_sigterm_stops_bringup_and_every_node(tmp_path: Path) -> None:
     """SIGTERM (systemd, `docker stop`) while the nodes are still starting: bringup stops every
     child and exits 0; no node process is left."""
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    from hrp2_suspension.ros_env import default_ros_env
-
     domain = str(int(os.environ["ROS_DOMAIN_ID"]) % 50 + 50)
     log = tmp_path / "bringup.log"
-    with open(log, "wb") as out:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "hrp2_suspension.cli", "bringup", "--duration", "60"],
-            env=default_ros_env(domain_id=int(domain)), stdout=out, stderr=subprocess.STDOUT)
+    proc = start_bringup(domain, log)
     try:
-        deadline = time.monotonic() + 60
-        while "[bringup] pids" not in log.read_text():
-            assert proc.poll() is None, log.read_text()
-            assert time.monotonic() < deadline, log.read_text()
-            time.sleep(0.1)
+        wait_for(proc, log, lambda text: "[bringup] pids" in text, 60)
         assert len(node_pids(domain)) == len(LAYOUTS["composed"])
-        proc.send_signal(signal.SIGTERM)
-        code = proc.wait(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        code = stop(proc, signal.SIGTERM)
     assert code == 0, log.read_text()
     assert node_pids(domain) == []

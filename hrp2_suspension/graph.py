@@ -267,9 +267,6 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
                   node_params: dict[str, dict[str, str]] | None,
                   bag: Path | None, layout: str) -> GraphResult:
     """run_graph, its work folder given."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 
@@ -294,14 +291,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
         layout = "separate"  # the victim dies alone
     killed = False
     graph = Graph(spec, mode, configs, env, work, bridge, node_params or {}, layout=layout)
-    os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",
-                                            "RMW_IMPLEMENTATION", "ROS_DOMAIN_ID") if k in env})
-    context = rclpy.Context()
-    # our handlers only (stop_signals): rclpy's own would shut the context down under the stop
-    rclpy.init(context=context, domain_id=dom, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("hrp2_run", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    rclpy, context, node, executor = _ros_session(env, "hrp2_run")
     sim = {"t": 0.0}
     subscription(node, JointState, topics.GROUND_TRUTH, lambda data: _track(sim, data), raw=True)
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)

@@ -61,12 +61,17 @@ def _scenario(name: str) -> None:
         raise UsageError(f"unknown scenario '{name}'; choose one of: {', '.join(SCENARIOS)}")
 
 
-def _check_run_args(args: argparse.Namespace) -> None:
-    SCENARIOS, DEFAULT_SPEED_KMH = _scenarios()  # noqa: N806
-    if args.speed_kmh is None:
-        args.speed_kmh = DEFAULT_SPEED_KMH.get(args.scenario, 1.35)
+def _speed_of(args: argparse.Namespace) -> float:
+    """``--speed-kmh``, or the scenario's own speed when none is given (checked), km/h."""
     _scenario(args.scenario)
-    _speed("speed-kmh", args.speed_kmh)
+    speed = args.speed_kmh if args.speed_kmh is not None else _scenarios()[1].get(
+        args.scenario, 1.35)
+    _speed("speed-kmh", speed)
+    return speed
+
+
+def _check_run_args(args: argparse.Namespace) -> None:
+    args.speed_kmh = _speed_of(args)
     _positive("duration", args.duration)
     if args.duration > 3600:
         raise UsageError(f"--duration must be at most 3600 s, got {args.duration}")
@@ -245,11 +250,7 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     from .sim.scenarios import ScenarioOptions
     from .spec import RunSpec
 
-    SCENARIOS, DEFAULT_SPEED_KMH = _scenarios()  # noqa: N806
-    _scenario(args.scenario)
-    speed = args.speed_kmh if args.speed_kmh is not None else DEFAULT_SPEED_KMH.get(
-        args.scenario, 1.35)
-    _speed("speed-kmh", speed)
+    speed = _speed_of(args)
     _positive("duration", args.duration)
     spec = RunSpec(scenario=args.scenario, speed_kmh=speed, duration=args.duration,
                    seed=args.seed, options=ScenarioOptions())

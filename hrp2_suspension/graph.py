@@ -204,14 +204,22 @@ class GraphResult(dict):
         self.node_logs = node_logs or {}
 
 
-def _track(sim: dict[str, float], data: bytes) -> None:
-    """Sim time (``sim["t"]``, s) from a raw ``sim/ground_truth`` sample: the bridge's 200 Hz
-    stream, read by its stamp alone (a watcher on the 1 kHz /clock took a fifth of a core)."""
-    from .wire.cdr import leading_stamp_ns
+def _sim_time_watch(node: object, sim: dict[str, float]) -> None:
+    """Keep ``sim["t"]`` (s) at the latest ``sim/ground_truth`` stamp: the bridge's 200 Hz
+    stream, raw and read by its stamp alone (a watcher on the 1 kHz /clock took a fifth of a
+    core)."""
+    from sensor_msgs.msg import JointState
 
-    ns = leading_stamp_ns(data)
-    if ns is not None:
-        sim["t"] = max(sim["t"], ns * 1e-9)
+    from .wire import topics
+    from .wire.cdr import leading_stamp_ns
+    from .wire.qos import subscription
+
+    def on_truth(data: bytes) -> None:
+        ns = leading_stamp_ns(data)
+        if ns is not None:
+            sim["t"] = max(sim["t"], ns * 1e-9)
+
+    subscription(node, JointState, topics.GROUND_TRUTH, on_truth, raw=True)
 
 
 def _work_dir(prefix: str, keep: Path | None) -> Path:
@@ -267,11 +275,9 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
                   node_params: dict[str, dict[str, str]] | None,
                   bag: Path | None, layout: str) -> GraphResult:
     """run_graph, its work folder given."""
-    from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 
     from .wire import topics
-    from .wire.qos import subscription
 
     result_path = work / "result.json"
     dom = 100 + os.getpid() % 100 if "ROS_DOMAIN_ID" not in os.environ else domain_id()
@@ -293,7 +299,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     graph = Graph(spec, mode, configs, env, work, bridge, node_params or {}, layout=layout)
     rclpy, context, node, executor = _ros_session(env, "hrp2_run")
     sim = {"t": 0.0}
-    subscription(node, JointState, topics.GROUND_TRUTH, lambda data: _track(sim, data), raw=True)
+    _sim_time_watch(node, sim)
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     future = None
     recorder = None
@@ -429,7 +435,6 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
                 configs: Path | None, connect_timeout: float, layout: str) -> int:
     """bringup, its work folder given."""
     from diagnostic_msgs.msg import DiagnosticArray
-    from sensor_msgs.msg import JointState
 
     from .wire import topics
     from .wire.convert import stamp_ns, status_values
@@ -454,8 +459,7 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
     try:
         session = _ros_session(env, "hrp2_bringup")
         rclpy, context, node, executor = session
-        subscription(node, JointState, topics.GROUND_TRUTH, lambda data: _track(sim, data),
-                     raw=True)
+        _sim_time_watch(node, sim)
         subscription(node, DiagnosticArray, topics.STATUS, on_status)
         processes = ", ".join("+".join(names) for names in LAYOUTS[graph.layout])
         logs = f"logs in {work}" if keep else "logs kept only with --keep-logs"

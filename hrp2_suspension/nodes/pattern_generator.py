@@ -25,8 +25,9 @@ class PatternGeneratorNode(ControllerNode):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("pattern_generator", **kwargs)
-        setup = RunSetup.from_spec(self.spec, self.settings)
-        self.pattern = PatternGenerator(RobotModel(), setup.gait, self.settings.pattern)
+        robot = RobotModel()  # one model for the setup and the generator, as the loop has
+        setup = RunSetup.from_spec(self.spec, self.settings, robot)
+        self.pattern = PatternGenerator(robot, setup.gait, self.settings.pattern)
         self.dt_ns = to_ns(self.settings.pattern.dt)
         self.next_ns = 0
         self.pubs = {part: publisher(self, t, f"{topics.PATTERN}/{part}")

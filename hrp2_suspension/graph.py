@@ -33,11 +33,17 @@ from .ros_env import default_ros_env, find_share_file
 from .spec import RunSpec, run_spec_to_json
 
 NODES = ("mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer", "joint_servo")
-# which nodes share a process (the first holds the bridge): the default runs the servo in the
-# bridge's process (its 1 kHz law by a call, no DDS round trip); "separate": one process each
+# which nodes share a process (the first holds the bridge). The default, two processes: the
+# hardware side (the bridge and the servo: its 1 kHz law by a call, no DDS round trip) and the
+# controllers (the three 5 ms nodes: one reader per sensor stream, references by a call; see
+# nodes/compose.py), one per core; "separate": one process each
+CONTROLLERS = ("pattern_generator", "motion_suspension", "stabilizer")
+# realtime mode: SCHED_FIFO priority of each node's process (ros2_control's loop runs at 50);
+# where it is not permitted the nodes say so and run on the normal scheduler
+REALTIME_PRIORITY = {"mujoco_bridge": 50, "joint_servo": 50, "pattern_generator": 40,
+                     "motion_suspension": 40, "stabilizer": 40}
 LAYOUTS: dict[str, tuple[tuple[str, ...], ...]] = {
-    "composed": (("mujoco_bridge", "joint_servo"), ("pattern_generator",),
-                 ("motion_suspension",), ("stabilizer",)),
+    "composed": (("mujoco_bridge", "joint_servo"), CONTROLLERS),
     "separate": tuple((name,) for name in NODES),
 }
 DEFAULT_DOMAIN_ID = 42  # bringup and suspend must meet: a fixed default, overridable
@@ -151,8 +157,12 @@ class Graph:
         args = {}
         for name in NODES:
             extra = dict(self.node_params.get(name, {}))
+            if self.mode == "realtime":  # the hardware loop first, then the controllers
+                extra.setdefault("realtime_priority", str(REALTIME_PRIORITY.get(name, 0)))
             if name == "mujoco_bridge":
                 extra.update(self.bridge_params)
+                if CONTROLLERS in LAYOUTS[self.layout]:
+                    extra["controllers_composed"] = "true"
             args[name] = node_args(name, self.spec, self.mode, configs, extra)
         for names in LAYOUTS[self.layout]:
             label = "+".join(names)

@@ -29,9 +29,10 @@ def obstacle_pair() -> tuple[dict, dict, object, object]:
     spec = RunSpec(scenario="obstacle", speed_kmh=1.35, duration=7.5)
     loop = ClosedLoop(spec)
     in_process = loop.run()
-    graph = run_graph(spec, "lockstep")  # composed: the bridge and the servo in one process
-    assert graph["exit_codes"].keys() == {"mujoco_bridge+joint_servo", "pattern_generator",
-                                          "motion_suspension", "stabilizer"}
+    # composed: the hardware side (bridge + servo) and the three controllers, two processes
+    graph = run_graph(spec, "lockstep")
+    assert graph["exit_codes"].keys() == {"mujoco_bridge+joint_servo",
+                                          "pattern_generator+motion_suspension+stabilizer"}
     return in_process, graph, loop.log, graph.log
 
 

@@ -11,6 +11,7 @@ again. What is missing is then seen by the judge (stale sensors, a lost referenc
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Hashable
 
 from rclpy.node import Node
@@ -66,10 +67,17 @@ class ReferenceAssembler:
         self._parts: dict[int, dict[str, object]] = {}
         self._on_reference = on_reference
         self._on_reject = on_reject
+        self._node = node
         self.subscriptions = []
         for part, msg_type in part_types().items():
             self.subscriptions.append(subscription(node, msg_type, f"{stage}/{part}",
                 lambda msg, part=part: self._add(part, msg)))
+
+    def close(self) -> None:
+        """Unsubscribe: the references come by a call from a node in this process."""
+        for sub in self.subscriptions:
+            self._node.destroy_subscription(sub)
+        self.subscriptions = []
 
     MAX_PENDING = 64  # stamps with parts waiting for the rest (bounded: garbage stamps)
 
@@ -109,8 +117,10 @@ class SensorCache:
         from geometry_msgs.msg import WrenchStamped
         from sensor_msgs.msg import Imu, JointState
 
-        self.history: dict[str, dict[int, object]] = {
-            "joints": {}, "imu": {}, "right": {}, "left": {}}
+        # ordered: dropping the oldest of a dict that was never resized rescans its deleted
+        # slots each time, an OrderedDict unlinks it
+        self.history: dict[str, OrderedDict[int, object]] = {
+            k: OrderedDict() for k in ("joints", "imu", "right", "left")}
         self.latest_ns = {k: -1 for k in self.history}
         # stamps come in order from one writer: the oldest sample is then the first inserted
         # (constant time); a stream that ever went back is searched with min()
@@ -123,6 +133,9 @@ class SensorCache:
         self._on_imu = on_imu
         self._on_any = on_any
         self._on_reject = on_reject
+        self._node = node
+        self._caches: list[SensorCache] = [self]  # this one and those it shares with (share)
+        self._time_listeners: list[Callable[[int], None]] = []
         # raw: the 1 kHz samples are unpacked from their CDR bytes (wire.cdr), not built as
         # Python messages first
         self.subscriptions = [
@@ -135,13 +148,31 @@ class SensorCache:
                 lambda data, side=side: self._wrench(side, data), realtime=immediate,
                 raw=True))
 
+    def share(self, other: SensorCache) -> None:
+        """``other`` (the cache of a node in this process) gets every sample this one
+        subscribes to, decoded once, and drops its own subscriptions: one delivery per stream
+        for both (:mod:`~hrp2_suspension.nodes.compose`). Each keeps its own history, filters
+        and rejects."""
+        for sub in other.subscriptions:
+            other._node.destroy_subscription(sub)
+        other.subscriptions = []
+        self._caches.append(other)
+
+    def on_joints_stored(self, callback: Callable[[int], None]) -> None:
+        """Call ``callback(stamp_ns)`` with every joint sample once every cache has it, before
+        their ticks are tried (a pattern generator in this process keeps its time by it)."""
+        self._time_listeners.append(callback)
+
     def _store(self, stream: str, ns: int, sample: object) -> None:
         h = self.history[stream]
         if ns < self.latest_ns[stream]:
             self._in_order[stream] = False
         h[ns] = sample
         if len(h) > self.HISTORY:
-            del h[self._oldest(stream)]
+            if self._in_order[stream]:
+                h.popitem(last=False)
+            else:
+                del h[min(h)]
         self.latest_ns[stream] = max(self.latest_ns[stream], ns)
         if stream in self.absent and ns > self.absent[stream]:
             del self.absent[stream]  # it sends again: wait for it again
@@ -150,39 +181,56 @@ class SensorCache:
         h = self.history[stream]
         return next(iter(h)) if self._in_order[stream] else min(h)
 
+    def _reject_all(self, topic: str, exc: Exception) -> None:
+        for c in self._caches:
+            c._on_reject(topic, exc)
+
+    def _deliver(self, stream: str, ns: int, sample: object) -> None:
+        """A decoded sample into every cache, then each node's ticks are tried."""
+        for c in self._caches:
+            c._put(stream, ns, sample)
+        if stream == "joints":
+            for callback in self._time_listeners:
+                callback(ns)
+        for c in self._caches:
+            c._on_any()
+
+    def _put(self, stream: str, ns: int, sample: object) -> None:
+        if stream != "imu":
+            self._store(stream, ns, sample)
+            return
+        if ns <= self.filtered_ns or ns in self.history["imu"]:
+            self._on_reject(topics.IMU, MessageError("out-of-order or repeated stamp"))
+            return
+        self._store("imu", ns, sample)
+        self._imu_queue.append(ns)
+        if self.immediate:
+            self.advance_filters(ns)
+
     def _joints(self, data: bytes | object) -> None:
         """A ``joint_states`` sample: its CDR bytes (or a message, as tests give it)."""
         try:
             ns, pos, vel = joints_from_cdr(as_cdr(data))
         except MessageError as exc:
-            self._on_reject(topics.JOINT_STATES, exc)
+            self._reject_all(topics.JOINT_STATES, exc)
             return
-        self._store("joints", ns, (pos, vel))
-        self._on_any()
+        self._deliver("joints", ns, (pos, vel))
 
     def _imu(self, data: bytes | object) -> None:
         try:
             ns, gyro, accel = imu_from_cdr(as_cdr(data))
         except MessageError as exc:
-            self._on_reject(topics.IMU, exc)
+            self._reject_all(topics.IMU, exc)
             return
-        if ns <= self.filtered_ns or ns in self.history["imu"]:
-            self._on_reject(topics.IMU, MessageError("out-of-order or repeated stamp"))
-            return
-        self._store("imu", ns, (gyro, accel))
-        self._imu_queue.append(ns)
-        if self.immediate:
-            self.advance_filters(ns)
-        self._on_any()
+        self._deliver("imu", ns, (gyro, accel))
 
     def _wrench(self, side: str, data: bytes | object) -> None:
         try:
             ns, w = wrench_from_cdr(as_cdr(data))
         except MessageError as exc:
-            self._on_reject(topics.WRENCH[side], exc)
+            self._reject_all(topics.WRENCH[side], exc)
             return
-        self._store(side, ns, w)
-        self._on_any()
+        self._deliver(side, ns, w)
 
     def advance_filters(self, up_to_ns: int) -> None:
         """Give the filters every IMU sample stamped <= ``up_to_ns`` not given yet, in order.
@@ -259,13 +307,15 @@ class ControllerNode(Node):
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         from ..params import settings_from_config
         from ..spec import run_spec_from_json
-        from .common import MODE, RUN_SPEC, declare_node_parameters
+        from .common import MODE, REALTIME_PRIORITY, RUN_SPEC, declare_node_parameters
 
         super().__init__(name, **kwargs)
-        values = declare_node_parameters(self, name, (RUN_SPEC, MODE))
+        extra = (RUN_SPEC, MODE, REALTIME_PRIORITY)
+        values = declare_node_parameters(self, name, extra)
         self.lockstep = values["mode"] == "lockstep"
+        self.realtime_priority = int(values["realtime_priority"])
         self.params = values
-        own = {k: v for k, v in values.items() if k not in ("run_spec", "mode")}
+        own = {k: v for k, v in values.items() if k not in {e.name for e in extra}}
         self.settings = settings_from_config(overrides={name: own})
         self.spec = run_spec_from_json(values["run_spec"])
         self.rejected: dict[str, int] = {}
@@ -295,13 +345,19 @@ class ControllerNode(Node):
         self.unit.on_imu(gyro, accel, dt)
 
     def on_reference(self, ref: References) -> None:
+        self.on_references([ref])
+
+    def on_references(self, refs: list[References]) -> None:
+        """References in stamp order, queued together before any tick is tried (a tick tried
+        between them would find the next one missing)."""
         from ..wire.convert import to_ns
 
-        if self.last_t_ns is not None and to_ns(ref.t) <= self.last_t_ns:
-            # its tick has run without it (counted with the rejects, published in the status)
-            self._reject("late reference", ValueError(f"reference {ref.t:.3f} s came late"))
-            return
-        self.pending.append(ref)
+        for ref in refs:
+            if self.last_t_ns is not None and to_ns(ref.t) <= self.last_t_ns:
+                # its tick ran without it (counted with the rejects, published in the status)
+                self._reject("late reference", ValueError(f"reference {ref.t:.3f} s came late"))
+                continue
+            self.pending.append(ref)
         self._try_tick()
 
     def tick_ns(self, ref: References) -> int:

@@ -21,6 +21,7 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from ..core.errors import ParameterError, ScenarioError
 from ..lifecycle import STOP_SIGNALS, StopSignals
@@ -42,6 +43,12 @@ RUN_SPEC = ParamSpec(
     "friction, fault_at, fault_joint, fault_fraction}",
     read_only=True,
 )
+REALTIME_PRIORITY = ParamSpec(
+    "realtime_priority", "int", 0,
+    "SCHED_FIFO priority of the process's executor thread while it spins, as ros2_control "
+    "runs its loop (0: the normal scheduler; the process takes the highest of its nodes'). "
+    "Without the permission: a warning, and the normal scheduler", minimum=0, maximum=98,
+    read_only=True)
 MODES = ("lockstep", "realtime")
 MODE = ParamSpec("mode", "str", "lockstep",
                  "lockstep (the bridge steps when the servo's command for the step has arrived) "
@@ -87,6 +94,20 @@ def declare_node_parameters(node: Node, name: str,
     return checked
 
 
+def set_realtime_priority(priority: int) -> str:
+    """Put the calling thread under SCHED_FIFO at ``priority`` (0: leave it); returns the
+    scheduling in effect, for the result record and the log."""
+    if priority <= 0:
+        return "SCHED_OTHER"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:  # no CAP_SYS_NICE / RLIMIT_RTPRIO: say so, go on
+        print(f"realtime_priority {priority}: SCHED_FIFO refused ({exc}); normal scheduler",
+              file=sys.stderr)
+        return f"SCHED_OTHER (SCHED_FIFO {priority} refused)"
+    return f"SCHED_FIFO {priority}"
+
+
 def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
     """:func:`run_nodes` of one node, with this process's ROS arguments."""
     return run_nodes([factory], executor_name)
@@ -128,10 +149,16 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
             executor = SingleThreadedExecutor()
         for node in nodes:
             executor.add_node(node)
+        scheduling = set_realtime_priority(max(getattr(n, "realtime_priority", 0) for n in nodes))
+        for node in nodes:
+            node.scheduling = scheduling
         stop.hold()  # from here on a flag (see above)
+        # the executor runs callbacks for up to 0.05 s per call (a call per callback cost as
+        # much again in Python as the executor itself); then the flags are looked at
+        never = Future()
         while (not stop.requested and rclpy.ok()
                and not any(getattr(node, "finished", False) for node in nodes)):
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_until_future_complete(never, timeout_sec=0.05)
         code = max(int(getattr(node, "exit_code", 0)) for node in nodes)
     except (ParameterError, ScenarioError) as exc:  # a configuration that cannot run
         print(f"{exc}", file=sys.stderr)

@@ -49,14 +49,38 @@ def parse(argv: list[str]) -> list[tuple[str, list[str]]]:
 
 
 def link(nodes: list[Node]) -> None:
-    """Connect the nodes that share this process (the bridge and the servo)."""
-    from .joint_servo import JointServoNode
-    from .mujoco_bridge import MujocoBridgeNode
+    """Connect the nodes that share this process, as rclcpp's intra-process delivery would:
+    what one of them gives another goes by a call, and on its topic still for everyone else.
 
-    bridge = next((n for n in nodes if isinstance(n, MujocoBridgeNode)), None)
-    servo = next((n for n in nodes if isinstance(n, JointServoNode)), None)
+    - the bridge and the servo: each step's joint sample to the servo, its torque back;
+    - the 5 ms nodes: one subscription per sensor stream for all of them (the first one's,
+      shared with the others); the pattern generator keeps time by those joint samples
+      instead of /clock and hands each reference to the motion suspension node, which hands
+      its output to the stabilizer.
+    """
+    from .joint_servo import JointServoNode
+    from .motion_suspension import MotionSuspensionNode
+    from .mujoco_bridge import MujocoBridgeNode
+    from .pattern_generator import PatternGeneratorNode
+    from .stabilizer import StabilizerNode
+
+    def find(cls: type[Node]) -> Node | None:
+        return next((n for n in nodes if isinstance(n, cls)), None)
+
+    bridge, servo = find(MujocoBridgeNode), find(JointServoNode)
     if bridge is not None and servo is not None:
         bridge.attach_servo(servo)
+    pattern, suspension, stabilizer = (find(PatternGeneratorNode), find(MotionSuspensionNode),
+                                       find(StabilizerNode))
+    listeners = [n for n in (suspension, stabilizer) if n is not None]
+    for other in listeners[1:]:
+        listeners[0].sensors.share(other.sensors)
+    if pattern is not None and suspension is not None:
+        suspension.refs.close()
+        pattern.follow(suspension.sensors, suspension.on_references)
+    if suspension is not None and stabilizer is not None:
+        stabilizer.refs.close()
+        suspension.hand_to = stabilizer.on_reference
 
 
 def main(argv: list[str] | None = None) -> None:

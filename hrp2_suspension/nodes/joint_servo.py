@@ -24,9 +24,9 @@ from sensor_msgs.msg import JointState
 from ..core.servo import JointServo, ServoConfig
 from ..run_setup import RunSetup
 from ..wire import topics
+from ..wire.cdr import effort_cdr
 from ..wire.convert import (
     MessageError,
-    effort_msg,
     joints_from_msg,
     servo_error_msg,
     stamp_ns,
@@ -166,7 +166,10 @@ class JointServoNode(ControllerNode):
         if (t_ns + self.step_ns) % self.tick_ns == 0:
             self.error_pub.publish(servo_error_msg(t, self.servo.error, self.servo.torque,
                                                    self.servo.saturated))
-        self.effort_pub.publish(effort_msg(t, torque))
+        # 1 kHz, its bytes packed directly; with the torque handed over by a call, the topic is
+        # for whoever else listens (a bag, a tool) and skipped when no one does
+        if self.deliver is None or self.effort_pub.get_subscription_count():
+            self.effort_pub.publish(effort_cdr(t, torque))
         # last: a bridge in this process may step on at once (and push the next sample)
         if self.deliver is not None:
             self.deliver(t_ns, torque)

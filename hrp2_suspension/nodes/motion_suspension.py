@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -54,6 +55,8 @@ class MotionSuspensionNode(ControllerNode):
         self._sensor_rejects_seen = 0
         self.servo_absent = False  # no servo/error in time (lockstep): not waited for
         self.servo_seen = False  # a servo that never spoke is starting, not failed
+        # the stabilizer in this process takes each output by a call (compose)
+        self.hand_to: Callable[[References], None] | None = None
 
     def on_servo(self, msg: JointState) -> None:
         try:
@@ -114,6 +117,8 @@ class MotionSuspensionNode(ControllerNode):
                 del self.servo_errors[old]
         out, state = self.unit.tick(ref, reading, *servo, t=t_ns / 1e9,
                                     rejected_inputs=self._sensor_rejects())
+        if self.hand_to is not None:  # first: the stabilizer's command is what the robot waits for
+            self.hand_to(out)
         for part, msg in references_to_msgs(out).items():
             self.pubs[part].publish(msg)
         extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}

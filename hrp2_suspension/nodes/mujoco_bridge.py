@@ -40,19 +40,33 @@ from ..run_setup import RunSetup
 from ..sim.plant import Plant
 from ..spec import run_spec_from_json, run_spec_to_json
 from ..wire import topics
-from ..wire.cdr import imu_cdr, joint_state_cdr, wrench_cdr
+from ..wire.cdr import (
+    as_cdr,
+    clock_cdr,
+    imu_cdr,
+    joint_state_cdr,
+    leading_stamp_ns,
+    message_from_cdr,
+    wrench_cdr,
+)
 from ..wire.convert import (
     MessageError,
     effort_from_msg,
     ground_truth_msg,
     judge_summary_from_status,
-    stamp,
     stamp_ns,
     status_values,
     to_ns,
 )
 from ..wire.qos import publisher, subscription
-from .common import MODE, RUN_SPEC, declare_node_parameters, exit_process, run_node
+from .common import (
+    MODE,
+    REALTIME_PRIORITY,
+    RUN_SPEC,
+    declare_node_parameters,
+    exit_process,
+    run_node,
+)
 
 RESULT_PATH = ParamSpec("result_path", "str", "",
                         "write the result record (JSON) here when the run ends", read_only=True)
@@ -60,14 +74,28 @@ EXTRA_SUBSCRIBERS = ParamSpec(
     "extra_subscribers", "int", 0,
     "listeners besides the four nodes (e.g. a bag recorder) that every topic must have before "
     "the first step", minimum=0, maximum=100, read_only=True)
-# who must be connected before the first step (topic: minimum number of peers)
-_SUBSCRIBERS = {topics.JOINT_STATES: 3, topics.IMU: 2, topics.WRENCH["right"]: 2,
-                topics.WRENCH["left"]: 2, topics.CLOCK: 1, topics.EFFORT_COMMAND: 1,
-                topics.SERVO_ERROR: 1, topics.JOINT_COMMAND: 1, topics.STATUS: 1,
-                topics.GROUND_TRUTH: 0, topics.RUN_SPEC: 0, topics.ZMP: 0}
-for _part in topics.REFERENCE_PARTS:  # pattern/* -> motion_suspension, suspension/* -> stabilizer
-    _SUBSCRIBERS[f"{topics.PATTERN}/{_part}"] = 1
-    _SUBSCRIBERS[f"{topics.SUSPENSION}/{_part}"] = 1
+CONTROLLERS_COMPOSED = ParamSpec(
+    "controllers_composed", "bool", False,
+    "the three 5 ms nodes share one process (nodes/compose.py): one reader per sensor stream, "
+    "no /clock reader, references passed by a call", read_only=True)
+
+
+def wanted_subscribers(controllers_composed: bool) -> dict[str, int]:
+    """Who must be connected before the first step (topic: minimum number of readers, this
+    node's own included); the bridge's own servo (attach_servo) is taken off later."""
+    sensor_readers = 1 if controllers_composed else 2  # motion_suspension, stabilizer
+    wanted = {topics.JOINT_STATES: sensor_readers + 1, topics.IMU: sensor_readers,  # + servo
+              topics.WRENCH["right"]: sensor_readers, topics.WRENCH["left"]: sensor_readers,
+              topics.CLOCK: 0 if controllers_composed else 1, topics.EFFORT_COMMAND: 1,
+              topics.SERVO_ERROR: 1, topics.JOINT_COMMAND: 1, topics.STATUS: 1,
+              topics.GROUND_TRUTH: 0, topics.RUN_SPEC: 0, topics.ZMP: 0}
+    by_call = 0 if controllers_composed else 1
+    for part in topics.REFERENCE_PARTS:  # pattern/* -> motion_suspension, suspension/* ->
+        wanted[f"{topics.PATTERN}/{part}"] = by_call  # stabilizer (the bridge reads three)
+        wanted[f"{topics.SUSPENSION}/{part}"] = by_call
+    return wanted
+
+
 LATE_START_S = 0.001  # realtime: a step started later than this after its instant is late
 RESYNC_STEPS = 100  # realtime: this far behind (0.1 s) the bridge re-syncs to the wall clock
 _PUBLISHERS = {topics.EFFORT_COMMAND: 1, topics.JOINT_COMMAND: 1,
@@ -75,9 +103,8 @@ _PUBLISHERS = {topics.EFFORT_COMMAND: 1, topics.JOINT_COMMAND: 1,
 
 
 def _check_status(values: dict[str, str]) -> None:
-    """MessageError unless the result record (:meth:`MujocoBridgeNode._finish`) and the run log
-    (:meth:`MujocoBridgeNode._complete_log`) can read ``values``: a bad status is rejected when
-    it arrives rather than crashing the end of the run."""
+    """MessageError unless the result record and the run log (:meth:`MujocoBridgeNode._finish`)
+    can read ``values``: a bad status is rejected rather than crashing the end of the run."""
     judge_summary_from_status(values)
     for key, value in values.items():
         try:
@@ -93,13 +120,15 @@ class MujocoBridgeNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("mujoco_bridge", **kwargs)
-        values = declare_node_parameters(self, "mujoco_bridge",
-                                         (RUN_SPEC, MODE, RESULT_PATH, EXTRA_SUBSCRIBERS))
+        extra = (RUN_SPEC, MODE, REALTIME_PRIORITY, RESULT_PATH, EXTRA_SUBSCRIBERS,
+                 CONTROLLERS_COMPOSED)
+        values = declare_node_parameters(self, "mujoco_bridge", extra)
         self.mode = values["mode"]
+        self.realtime_priority = int(values["realtime_priority"])
+        self.scheduling = "SCHED_OTHER"  # set by run_nodes once spinning
         spec = run_spec_from_json(values["run_spec"])
         self.spec = spec
-        own = {k: v for k, v in values.items()
-               if k not in ("run_spec", "mode", "result_path", "extra_subscribers")}
+        own = {k: v for k, v in values.items() if k not in {e.name for e in extra}}
         self.extra = int(values["extra_subscribers"])
         settings = settings_from_config(overrides={"mujoco_bridge": own})
         noise = noise_from_config(overrides={"mujoco_bridge": own})
@@ -133,7 +162,6 @@ class MujocoBridgeNode(Node):
         self.round_trips: list[float] = []  # wall s from sensors out to the step's command in
         self._sent_at = 0.0
         self.rejected = 0
-        self.status: dict[str, str] = {}
         self.finished = False
         self.exit_code = 0
         self.started = False
@@ -149,18 +177,19 @@ class MujocoBridgeNode(Node):
         self.pub_spec = publisher(self, String, topics.RUN_SPEC)
         self.pub_spec.publish(String(data=run_spec_to_json(spec)))
         self.effort_sub = subscription(self, JointState, topics.EFFORT_COMMAND, self.on_effort)
-        subscription(self, DiagnosticArray, topics.STATUS, self.on_status)
-        # what the controllers did, kept by stamp to complete the run's log (plots, report)
-        self.by_stamp: dict[str, dict[int, object]] = {"status": {}, "zmp": {}, "body": {},
-                                                        "phase": {}}
+        # what the controllers did, kept by stamp as it came (CDR bytes) and read when the run
+        # ends, to complete the run's log (plots, report): a decode at 200 Hz here would take
+        # its time from the 1 kHz steps
+        self.by_stamp: dict[str, dict[int, bytes]] = {"status": {}, "zmp": {}, "body": {},
+                                                       "phase": {}}
+        subscription(self, DiagnosticArray, topics.STATUS, self.on_status, raw=True)
         for part, msg_type, key in (("zmp_reference", PointStamped, "zmp"),
                                     ("body", PoseArray, "body"), ("phase", Header, "phase")):
             subscription(self, msg_type, f"{topics.SUSPENSION}/{part}",
-                lambda m, key=key: self.by_stamp[key].__setitem__(
-                    stamp_ns(m.stamp if key == "phase" else m.header.stamp), m))
+                         lambda data, key=key: self._keep(key, data), raw=True)
         self.sensors = self.plant.read_sensors()
         self.servo_link: Any = None  # the JointServoNode of this process (attach_servo)
-        self._wanted_subscribers = dict(_SUBSCRIBERS)
+        self._wanted_subscribers = wanted_subscribers(bool(values["controllers_composed"]))
         self._wanted_publishers = dict(_PUBLISHERS)
         self._stepping = False  # inside _run_lockstep
         self.deadline_missed = 0  # realtime: steps late or without the servo's torque
@@ -223,13 +252,15 @@ class MujocoBridgeNode(Node):
             if plant.fell:
                 self._finish()
                 return
-        self.pub_clock.publish(Clock(clock=stamp(t)))
-        # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly)
-        self.pub_joints.publish(joint_state_cdr(t, s.joint_pos, s.joint_vel, self.effort))
+        if self.pub_clock.get_subscription_count():  # 1 kHz: not made for no one
+            self.pub_clock.publish(clock_cdr(t))
+        # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly);
+        # joint states last: a step's joint sample says that the step's sensors are out
         if "imu" not in plant.sensor_faults.dropped:
             self.pub_imu.publish(imu_cdr(t, s.gyro, s.accel))
         for side in SIDES:
             self.pub_wrench[side].publish(wrench_cdr(t, side, s.wrenches[side]))
+        self.pub_joints.publish(joint_state_cdr(t, s.joint_pos, s.joint_vel, self.effort))
         self._sent_at = time.perf_counter()
         if self.servo_link is not None:  # its torque may come back at once (_on_torque)
             self.servo_link.push(t_ns, s.joint_pos.copy(), s.joint_vel.copy())
@@ -358,21 +389,37 @@ class MujocoBridgeNode(Node):
                 return
             self._advance(self._hold_torque())
 
-    def on_status(self, msg: DiagnosticArray) -> None:
-        try:
-            values = status_values(msg)
-            _check_status(values)
-        except MessageError:
+    def on_status(self, data: bytes | DiagnosticArray) -> None:
+        self._keep("status", data)
+
+    def _keep(self, key: str, data: bytes | object) -> None:
+        """A tick's controller output (its CDR bytes, or a message as tests give it)."""
+        data = as_cdr(data)
+        ns = leading_stamp_ns(data)
+        if ns is None:
             self.rejected += 1
             return
-        self.status = values
-        self.by_stamp["status"][stamp_ns(msg.header.stamp)] = values
+        self.by_stamp[key][ns] = data
 
-    def _complete_log(self) -> None:
-        from ..bags.report import complete_log
-
-        b = self.by_stamp
-        complete_log(self.plant.log, b["status"], b["zmp"], b["body"], b["phase"], self.tick_ns)
+    def _read_kept(self) -> dict[str, dict[int, object]]:
+        """The kept outputs decoded (statuses as their values); what cannot be read, or a
+        status the result record could not use, is counted as rejected and left out."""
+        types = {"status": DiagnosticArray, "zmp": PointStamped, "body": PoseArray,
+                 "phase": Header}
+        out: dict[str, dict[int, object]] = {}
+        for key, kept in self.by_stamp.items():
+            out[key] = {}
+            for ns in sorted(kept):
+                try:
+                    msg = message_from_cdr(kept[ns], types[key])
+                    if key == "status":
+                        msg = status_values(msg)
+                        _check_status(msg)
+                except MessageError:
+                    self.rejected += 1
+                    continue
+                out[key][ns] = msg
+        return out
 
     # ------------------------------------------------------------------ the end
     def _finish(self) -> None:
@@ -380,12 +427,15 @@ class MujocoBridgeNode(Node):
             return
         self.finished = True
         wall = time.perf_counter() - self.wall0
-        result = self.plant.result(judge_summary_from_status(self.status), wall, self.mode)
+        kept = self._read_kept()
+        last_status = kept["status"][max(kept["status"])] if kept["status"] else {}
+        result = self.plant.result(judge_summary_from_status(last_status), wall, self.mode)
         steps = max(self.step_index, 1)
         result["physics_steps"] = self.step_index
         result["torque_missing_steps"] = self.missed
         result["late_start_steps"] = self.late_starts
         result["resyncs"] = self.resyncs
+        result["scheduling"] = self.scheduling
         result["deadline_misses"] = self.deadline_missed
         result["deadline_miss_ratio"] = self.deadline_missed / steps
         if self.servo_link is not None:
@@ -402,7 +452,10 @@ class MujocoBridgeNode(Node):
                 "tick_median": float(np.median(rt[::5])), "tick_p99":
                 float(np.percentile(rt[::5], 99)),
             }
-        self._complete_log()
+        from ..bags.report import complete_log
+
+        complete_log(self.plant.log, kept["status"], kept["zmp"], kept["body"], kept["phase"],
+                     self.tick_ns)
         if self.result_path:
             path = Path(self.result_path)
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -4,18 +4,20 @@ Reference faults (``ref_drop``, ``ref_delay``) are injected here, on the way out
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from rosgraph_msgs.msg import Clock
 
 from ..core.pattern import PatternGenerator
 from ..core.robot import RobotModel
+from ..core.types import References
 from ..run_setup import RunSetup
 from ..sim.faults import REFERENCE_FAULTS
 from ..wire import topics
 from ..wire.convert import references_to_msgs, stamp_ns, to_ns
 from ..wire.qos import publisher, subscription
-from .base import ControllerNode, part_types
+from .base import ControllerNode, SensorCache, part_types
 from .common import exit_process, run_node
 
 MAX_CLOCK_JUMP_NS = 1_000_000_000
@@ -33,41 +35,63 @@ class PatternGeneratorNode(ControllerNode):
         self.pubs = {part: publisher(self, t, f"{topics.PATTERN}/{part}")
                      for part, t in part_types().items()}
         self.fault = setup.fault_of(REFERENCE_FAULTS)
-        self.delayed: list[tuple[int, dict[str, object]]] = []  # (publish at ns, messages)
+        self.delayed: list[tuple[int, References]] = []  # (publish at ns, reference)
+        # the motion suspension node in this process takes each reference by a call
+        self.hand_to: Callable[[list[References]], None] | None = None
         self.dropped = 0
         self.clock_rejected = 0
-        subscription(self, Clock, topics.CLOCK, self.on_clock, realtime=not self.lockstep)
+        self.clock_sub = subscription(self, Clock, topics.CLOCK, self.on_clock,
+                                      realtime=not self.lockstep)
+
+    def follow(self, sensors: SensorCache,
+               hand_to: Callable[[list[References]], None]) -> None:
+        """In one process with the motion suspension node (:mod:`.compose`): keep time by its
+        joint samples instead of /clock, and hand it the references of each call by a call
+        (``hand_to(refs)``; they are still published on ``pattern/*`` for anyone listening)."""
+        self.destroy_subscription(self.clock_sub)
+        sensors.on_joints_stored(self.on_time)
+        self.hand_to = hand_to
 
     def on_clock(self, msg: Clock) -> None:
-        """One tick per 5 ms of sim time reached, one tick ahead (several if /clock jumped a
-        little; a jump of more than a second is a broken clock: rejected, and the references
-        stop). The references depend on time alone: made a tick early, they wait for the
-        sensors of their instant at the suspension system instead of the other way round."""
-        now = stamp_ns(msg.clock)
+        self.on_time(stamp_ns(msg.clock))
+
+    def on_time(self, now: int) -> None:
+        """Sim time ``now`` (ns) reached: one tick per 5 ms, one tick ahead (several if the
+        time jumped a little; a jump of more than a second is a broken clock: rejected, and the
+        references stop). The references depend on time alone: made a tick early, they wait
+        for the sensors of their instant at the suspension system instead of the other way
+        round."""
         if now - self.next_ns > MAX_CLOCK_JUMP_NS:
             self.clock_rejected += 1
             self.get_logger().error(
                 f"/clock jumped from {self.next_ns / 1e9:.3f} s to {now / 1e9:.3f} s: ignored",
                 throttle_duration_sec=1.0)
             return
-        while self.next_ns <= now + self.dt_ns:
+        due: list[References] = []  # handed on together once made: a node fed by a call
+        while self.next_ns <= now + self.dt_ns:  # sees the whole catch-up, not a gap in it
             ref = self.pattern.tick()
-            msgs = references_to_msgs(ref)
             f = self.fault
             if f is not None and f.active(self.next_ns / 1e9):
                 if f.kind == "ref_drop":
                     self.dropped += 1
                 else:
-                    self.delayed.append((self.next_ns + to_ns(f.delay), msgs))
+                    self.delayed.append((self.next_ns + to_ns(f.delay), ref))
             else:
-                self._publish(msgs)
+                due.append(ref)
             self.next_ns += self.dt_ns
         while self.delayed and self.delayed[0][0] <= now:
-            self._publish(self.delayed.pop(0)[1])
+            due.append(self.delayed.pop(0)[1])
+        for ref in due:
+            self._publish(ref)
+        if self.hand_to is not None and due:
+            self.hand_to(due)
 
-    def _publish(self, msgs: dict[str, object]) -> None:
-        for part, m in msgs.items():
-            self.pubs[part].publish(m)
+    def _publish(self, ref: References) -> None:
+        # handed on by a call, the messages are for whoever else listens (a bag, a tool):
+        # not built when no one does
+        if self.hand_to is None or any(p.get_subscription_count() for p in self.pubs.values()):
+            for part, m in references_to_msgs(ref).items():
+                self.pubs[part].publish(m)
 
 
 def main() -> None:

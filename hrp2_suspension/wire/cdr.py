@@ -115,6 +115,20 @@ def wrench_cdr(t: float, side: str, w: FootWrench) -> bytes:
     return bytes(buf)
 
 
+_CLOCK = struct.Struct("<iI")
+
+
+def clock_cdr(t: float) -> bytes:
+    """The bytes of a ``rosgraph_msgs/Clock`` at ``t`` s."""
+    ns = to_ns(t)
+    return _ENCAPSULATION + _CLOCK.pack(*divmod(ns, 1_000_000_000))
+
+
+def effort_cdr(t: float, torque: np.ndarray) -> bytes:
+    """The bytes of :func:`.convert.effort_msg`."""
+    return joint_state_cdr(t, np.zeros(len(torque)), None, torque)
+
+
 # ---------------------------------------------------------------------------------- decoding
 def leading_stamp_ns(data: bytes) -> int | None:
     """The stamp (ns) that opens a stamped message's CDR bytes, or None if it cannot be read."""
@@ -147,6 +161,11 @@ def _sane(values: tuple[float, ...]) -> bool:
     """No finite value beyond IMPLAUSIBLE (one sum is finite when every value is; else the
     slow path sorts NaN from Inf from implausible)."""
     return math.isfinite(sum(values)) and max(map(abs, values)) <= IMPLAUSIBLE
+
+
+def message_from_cdr(data: bytes, cls: type) -> object:
+    """The ``cls`` message in ``data``; MessageError for bytes that are no such message."""
+    return _deserialize(data, cls)
 
 
 def _deserialize(data: bytes, cls: type) -> object:

@@ -4,9 +4,11 @@ specification and mode parameters, and a ``main`` that turns errors into exit co
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import signal
 import sys
+import time
 import traceback
 from collections.abc import Callable
 from typing import Any, NoReturn
@@ -95,12 +97,24 @@ def declare_node_parameters(node: Node, name: str,
 
 
 def set_realtime_priority(priority: int) -> str:
-    """Put the calling thread under SCHED_FIFO at ``priority`` (0: leave it); returns the
-    scheduling in effect, for the result record and the log."""
+    """Put this process under SCHED_FIFO at ``priority`` (0: leave it); returns the scheduling
+    in effect, for the result record and the log."""
     if priority <= 0:
         return "SCHED_OTHER"
+    # nor does the garbage collector's full pass stop the loop (measured: 40 ms once the run's
+    # log has grown): what set-up built is frozen out of it, and the oldest generation is not
+    # collected automatically while the loop runs (reference counting still frees everything
+    # without a cycle; the younger generations are collected as usual)
+    gc.freeze()
+    young, middle, _ = gc.get_threshold()
+    gc.set_threshold(young, middle, 1_000_000_000)
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        # every thread of the process, as ``chrt --all-tasks``: the DDS threads that deliver
+        # and acknowledge what the loop publishes and takes too (a normal thread holding a
+        # writer's lock on a busy machine would stall the loop behind it for milliseconds)
+        for tid in sorted(int(t) for t in os.listdir("/proc/self/task")):
+            with contextlib.suppress(ProcessLookupError):  # a thread that has just ended
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
     except (PermissionError, OSError) as exc:  # no CAP_SYS_NICE / RLIMIT_RTPRIO: say so, go on
         print(f"realtime_priority {priority}: SCHED_FIFO refused ({exc}); normal scheduler",
               file=sys.stderr)
@@ -139,6 +153,11 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
             nodes.append(factory())
         if link is not None:
             link(nodes)
+        # before the executor: the threads it starts (the events executor's timer thread, which
+        # wakes the 1 kHz step) inherit the priority, else a busy machine delays them
+        scheduling = set_realtime_priority(max(getattr(n, "realtime_priority", 0) for n in nodes))
+        for node in nodes:
+            node.scheduling = scheduling
         if executor_name == "events":
             from rclpy.experimental import EventsExecutor
 
@@ -149,16 +168,22 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
             executor = SingleThreadedExecutor()
         for node in nodes:
             executor.add_node(node)
-        scheduling = set_realtime_priority(max(getattr(n, "realtime_priority", 0) for n in nodes))
-        for node in nodes:
-            node.scheduling = scheduling
         stop.hold()  # from here on a flag (see above)
         # the executor runs callbacks for up to 0.05 s per call (a call per callback cost as
-        # much again in Python as the executor itself); then the flags are looked at
+        # much again in Python as the executor itself), or until the deadline of a node that
+        # paces itself (the realtime bridge's next step); then the flags are looked at
         never = Future()
+        paced = [n for n in nodes if hasattr(n, "next_deadline")]
         while (not stop.requested and rclpy.ok()
                and not any(getattr(node, "finished", False) for node in nodes)):
-            executor.spin_until_future_complete(never, timeout_sec=0.05)
+            due = [d for n in paced if (d := n.next_deadline()) is not None]
+            wait = 0.05 if not due else min(0.05, min(due) - time.perf_counter())
+            if wait > 0.0:
+                executor.spin_until_future_complete(never, timeout_sec=wait)
+            for node in paced:
+                deadline = node.next_deadline()
+                if deadline is not None and deadline <= time.perf_counter():
+                    node.on_deadline()
         code = max(int(getattr(node, "exit_code", 0)) for node in nodes)
     except (ParameterError, ScenarioError) as exc:  # a configuration that cannot run
         print(f"{exc}", file=sys.stderr)

@@ -197,7 +197,7 @@ class MujocoBridgeNode(Node):
         self.resyncs = 0  # realtime: times it fell > 0.1 s behind and re-synced
         self._ready_since: float | None = None
         self.wait_timer = self.create_timer(0.05, self._wait_for_graph)
-        self.step_timer = None
+        self.step_timer = None  # lockstep: the watchdog's
 
     def attach_servo(self, servo: Any) -> None:
         """The joint servo runs in this process: each step's joint sample goes to
@@ -235,7 +235,10 @@ class MujocoBridgeNode(Node):
         self.last_effort_wall = time.monotonic()
         self._begin_step()
         if self.mode == "realtime":
-            self.step_timer = self.create_timer(self.settings.physics_dt, self._realtime_steps)
+            # stepped by the spin loop at each step's instant (next_deadline), the first one
+            # period from now: counted from before the first sensors went out, every step
+            # would start that much late, half the 1 ms of slack gone before any jitter
+            self.wall0 = time.perf_counter() + self.settings.physics_dt
         else:
             self.step_timer = self.create_timer(0.05, self._watchdog)
 
@@ -326,6 +329,18 @@ class MujocoBridgeNode(Node):
                 self._advance(torque)
         finally:
             self._stepping = False
+
+    def next_deadline(self) -> float | None:
+        """Realtime: the ``time.perf_counter()`` instant of the next step, at which the spin
+        loop calls :meth:`on_deadline` (the executor waits for messages until then, in its
+        own thread and priority: no 1 kHz timer to wake through the executor's timer thread).
+        None: nothing to pace."""
+        if self.mode != "realtime" or not self.started or self.finished:
+            return None
+        return self.wall0 + self.step_index * self.settings.physics_dt
+
+    def on_deadline(self) -> None:
+        self._realtime_steps()
 
     def _realtime_steps(self) -> None:
         """The steps due by now on the wall clock (one, unless a step started late)."""

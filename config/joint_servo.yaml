@@ -19,3 +19,6 @@ joint_servo:
       lockstep_patience: 1.5
       # realtime: sim seconds without a new joint command before it reports holding the last one; [0.005, 10.0]
       command_timeout: 0.02
+    realtime:
+      # realtime: sim seconds after its sensors' instant at which a joint command takes effect, however early it came: one constant latency (varying from tick to tick, it shakes the servo); a later one is used on arrival and counted late; [0.0, 0.004]
+      command_delay: 0.004

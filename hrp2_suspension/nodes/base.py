@@ -159,8 +159,10 @@ class SensorCache:
         self._caches.append(other)
 
     def on_joints_stored(self, callback: Callable[[int], None]) -> None:
-        """Call ``callback(stamp_ns)`` with every joint sample once every cache has it, before
-        their ticks are tried (a pattern generator in this process keeps its time by it)."""
+        """Call ``callback(stamp_ns)`` with every joint sample once every cache has it and
+        their ticks have been tried (a pattern generator in this process keeps its time by it:
+        the references it makes are a tick ahead, so the tick of this instant has its own
+        already, and its command need not wait for the next one to be made)."""
         self._time_listeners.append(callback)
 
     def _store(self, stream: str, ns: int, sample: object) -> None:
@@ -189,11 +191,11 @@ class SensorCache:
         """A decoded sample into every cache, then each node's ticks are tried."""
         for c in self._caches:
             c._put(stream, ns, sample)
-        if stream == "joints":
-            for callback in self._time_listeners:
-                callback(ns)
         for c in self._caches:
             c._on_any()
+        if stream == "joints":  # after the ticks: the commands go out first (see below)
+            for callback in self._time_listeners:
+                callback(ns)
 
     def _put(self, stream: str, ns: int, sample: object) -> None:
         if stream != "imu":
@@ -368,10 +370,13 @@ class ControllerNode(Node):
 
     def _sensors_ready(self, ns: int) -> bool:
         """Lockstep: the sensors stamped ``ns`` have arrived, or waiting for the missing ones
-        ran out of patience. Realtime: the latest will do."""
+        ran out of patience. Realtime: the hardware has got to ``ns`` (a joint sample stamped
+        ``ns`` or later, the last of a step's sensors), and the latest samples will do. The
+        references come a tick ahead: run on their arrival, a tick would act on sensors a tick
+        old and send its command a tick early."""
         sensors = self.sensors
         if not self.lockstep:
-            return sensors.have_any()
+            return sensors.have_any() and sensors.latest_ns["joints"] >= ns
         if sensors.complete_at(ns):
             return True
         if not (sensors.reached(ns) and sensors.usable_at(ns)):

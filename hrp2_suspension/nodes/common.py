@@ -8,6 +8,7 @@ import gc
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -96,6 +97,9 @@ def declare_node_parameters(node: Node, name: str,
     return checked
 
 
+COMMS_PRIORITY = 30  # SCHED_FIFO of a realtime process's other threads (set_realtime_priority)
+
+
 def set_realtime_priority(priority: int) -> str:
     """Put this process under SCHED_FIFO at ``priority`` (0: leave it); returns the scheduling
     in effect, for the result record and the log."""
@@ -109,12 +113,16 @@ def set_realtime_priority(priority: int) -> str:
     young, middle, _ = gc.get_threshold()
     gc.set_threshold(young, middle, 1_000_000_000)
     try:
-        # every thread of the process, as ``chrt --all-tasks``: the DDS threads that deliver
-        # and acknowledge what the loop publishes and takes too (a normal thread holding a
-        # writer's lock on a busy machine would stall the loop behind it for milliseconds)
+        # every thread of the process (as ``chrt --all-tasks``): the loop's at ``priority``,
+        # the others (DDS delivery and acknowledgement) at COMMS_PRIORITY, above any normal
+        # thread (one holding a writer's lock on a busy machine stalled the loop behind it for
+        # milliseconds) and below every loop (the hardware's receiving the controllers' many
+        # outputs preempted the controllers' own loop on the core they shared)
+        me = threading.get_native_id()
         for tid in sorted(int(t) for t in os.listdir("/proc/self/task")):
+            level = priority if tid == me else min(priority, COMMS_PRIORITY)
             with contextlib.suppress(ProcessLookupError):  # a thread that has just ended
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(level))
     except (PermissionError, OSError) as exc:  # no CAP_SYS_NICE / RLIMIT_RTPRIO: say so, go on
         print(f"realtime_priority {priority}: SCHED_FIFO refused ({exc}); normal scheduler",
               file=sys.stderr)

@@ -6,6 +6,13 @@ graph) the bridge hands each step's joint sample to :meth:`JointServoNode.push` 
 torque back by a call (:meth:`attach`), as a motor driver shares memory with its servo loop:
 the same law, the same waits, no 1 kHz round trip through DDS.
 
+Lockstep applies each tick's command from the step of the sensors it was made from, as the
+one-process loop does. Realtime cannot (the command is computed after those sensors went out):
+a command takes effect ``realtime.command_delay`` (3 ms) after that instant, whenever it came
+before; a constant latency, because one that varies from tick to tick (1 or 2 steps, as the
+controllers' work varies) drives the servo with setpoints held for uneven times, which shook a
+2.8 km/h walk into a posture suspension where a constant 2 or 3 steps did not.
+
 Watchdog on the command's age: when the stabilizer (or what feeds it) is gone the servo holds
 its last command instead of passing zero torque. Lockstep notices after
 ``watchdog.lockstep_patience`` wall seconds without the tick's command (once commands have
@@ -61,6 +68,8 @@ class JointServoNode(ControllerNode):
         self.holds = 0  # times it started holding
         self.ticks = 0  # 5 ms ticks stepped into
         self.late_ticks = 0  # realtime: ticks without the previous tick's command
+        self.command_delay_ns = to_ns(float(self.params["realtime.command_delay"]))
+        self.late_commands = 0  # realtime: commands that took effect after their step
         self.patience_timer = steady_timer(self, 0.05, self._drain)
         self.joints_sub = subscription(self, JointState, topics.JOINT_STATES, self.on_joints,
                                        realtime=not self.lockstep)
@@ -87,9 +96,7 @@ class JointServoNode(ControllerNode):
         if t_ns <= self.last_command_ns:
             self.rejected += 1  # late or repeated: its tick has gone
             return
-        self.commands[t_ns] = q
-        if not self.lockstep:
-            self._use(t_ns)  # realtime: from the next step on (a late command only lags)
+        self.commands[t_ns] = q  # realtime: takes effect at its step (_apply_due)
         self._drain()
 
     def on_joints(self, msg: JointState) -> None:
@@ -121,9 +128,12 @@ class JointServoNode(ControllerNode):
         """Set the command for the tick ending at ``key`` (ns); False: wait for it."""
         self.ticks += 1
         if not self.lockstep:
-            # realtime uses each command as it comes (on_command); the previous tick's should
-            # be in by now, else it is more than one tick late
+            # realtime: each command takes effect at its own step (_apply_due); the previous
+            # tick's should be in use by now, else it is more than one tick late
             self.late_ticks += self.last_command_ns < key - self.tick_ns
+            if not self.holding and key - self.last_command_ns > self.command_timeout_ns:
+                self._start_holding(key)
+            return True
         if key in self.commands:
             self._use(key)
             return True
@@ -139,14 +149,27 @@ class JointServoNode(ControllerNode):
             # waiting for good would leave a merely slow graph running out of step)
             self._use(newest)
             return True
-        if not self.holding and (self.lockstep or key - self.last_command_ns
-                                 > self.command_timeout_ns):
-            self.holding = True
-            self.holds += 1
-            self.get_logger().error(
-                f"no joint command for {key / 1e9:.3f} s (last {self.last_command_ns / 1e9:.3f}"
-                " s): holding the last command")
+        if not self.holding:
+            self._start_holding(key)
         return True
+
+    def _start_holding(self, key: int) -> None:
+        self.holding = True
+        self.holds += 1
+        self.get_logger().error(
+            f"no joint command for {key / 1e9:.3f} s (last {self.last_command_ns / 1e9:.3f}"
+            " s): holding the last command")
+
+    def _apply_due(self, t_ns: int) -> None:
+        """Realtime: the newest command whose step has come takes effect at step ``t_ns``: the
+        step ``realtime.command_delay`` after the instant of the sensors it was made from (a
+        tick before its reference time). One that came after its step counts as late."""
+        due = [k for k in self.commands
+               if k - self.tick_ns + self.command_delay_ns <= t_ns]
+        if due:
+            key = max(due)
+            self.late_commands += key - self.tick_ns + self.command_delay_ns < t_ns
+            self._use(key)
 
     def _use(self, key: int) -> None:
         self.servo.set_command(self.commands.pop(key))
@@ -158,6 +181,8 @@ class JointServoNode(ControllerNode):
             del self.commands[old]
 
     def _step(self, t_ns: int, q: np.ndarray | None, dq: np.ndarray | None) -> None:
+        if not self.lockstep:
+            self._apply_due(t_ns)
         t = t_ns / 1e9
         while self.events and self.events[0].t <= t + 1e-9:
             e = self.events.pop(0)

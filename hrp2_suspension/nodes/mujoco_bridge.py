@@ -457,6 +457,7 @@ class MujocoBridgeNode(Node):
             result["late_command_ticks"] = self.servo_link.late_ticks
             result["late_command_ratio"] = self.servo_link.late_ticks / max(
                 1, self.servo_link.ticks)
+            result["commands_after_their_step"] = self.servo_link.late_commands
         result["rejected_messages"] = self.rejected
         result["watchdog"] = self.watchdog
         result["zero_torque_steps"] = self.zero_torque_steps

@@ -237,6 +237,11 @@ _SERVO_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("watchdog.command_timeout", "float", 0.02,
               "realtime: sim seconds without a new joint command before it reports holding "
               "the last one", minimum=0.005, maximum=10.0),
+    ParamSpec("realtime.command_delay", "float", 0.004,
+              "realtime: sim seconds after its sensors' instant at which a joint command takes "
+              "effect, however early it came: one constant latency (varying from tick to "
+              "tick, it shakes the servo); a later one is used on arrival and counted late",
+              minimum=0.0, maximum=0.004),
 )
 
 _JUDGE_TEXT = {

@@ -4,8 +4,8 @@ Run: ``.venv/bin/python bench/bench_graph.py [--quick] [--json out/bench_graph.j
 - realtime mode (the bridge on the wall clock), walk at 1.35 and 2.8 km/h, ``--seeds`` seeds of
   ``--realtime-s`` s each: fell, physics steps started > 1 ms late or without the servo's
   torque, 5 ms ticks whose joint command came more than one tick late, sim time / wall time;
-- lockstep real-time factor of a ``--lockstep-s`` s walk, processes composed (the default) and
-  separate (one per node);
+- lockstep real-time factor of a ``--lockstep-s`` s walk in each process layout (single, the
+  default; composed; separate);
 - the one-process loop's real-time factor and a bare ``mj_step`` loop's, measured here too
   (the share says how much of the machine the controllers leave to the physics).
 Not a test: it asserts nothing. ``--quick``: 20 s of realtime, one seed.
@@ -52,11 +52,13 @@ def main() -> None:
     parser.add_argument("--lockstep-s", type=float, default=10.0)
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", metavar="PATH", help="write every run's figures here")
+    parser.add_argument("--processes", default="single",
+                        help="process layout of the realtime runs (graph.LAYOUTS)")
     args = parser.parse_args()
     if args.quick:
         args.realtime_s, args.seeds = 20.0, 1
     runs: list[tuple[str, dict]] = []
-    todo = len(args.speeds) * args.seeds + 3
+    todo = len(args.speeds) * args.seeds + 4
     done = 0
 
     def progress(what: str) -> None:
@@ -67,12 +69,12 @@ def main() -> None:
     for speed in args.speeds:
         for seed in range(args.seeds):
             r = run_graph(RunSpec(scenario="walk", speed_kmh=speed, duration=args.realtime_s,
-                                  seed=seed), "realtime")
+                                  seed=seed), "realtime", layout=args.processes)
             runs.append((f"realtime {speed} km/h seed {seed}", r))
             progress(f"realtime walk {speed} km/h seed {seed}: fell {r['fell']}, "
                      f"{r['deadline_misses']} of {r['physics_steps']} steps late")
     lock = {}
-    for layout in ("composed", "separate"):
+    for layout in ("single", "composed", "separate"):
         lock[layout] = run_graph(RunSpec(scenario="walk", speed_kmh=1.35,
                                          duration=args.lockstep_s), "lockstep", layout=layout)
         progress(f"lockstep {layout}: {lock[layout]['real_time_factor']:.2f}x")
@@ -86,7 +88,8 @@ def main() -> None:
         fell = f"fell at {r['t_fall']:.2f} s" if r["fell"] else "no fall"
         stop = (f"suspended by {r['trigger']} at {r['t_judge']:.2f} s" if r["suspended"]
                 else "not suspended")
-        print(f"| {label}, {args.realtime_s:.0f} s | {fell}, {stop}, {r['steps']} steps, "
+        print(f"| {label}, {args.realtime_s:.0f} s ({args.processes}) | {fell}, {stop}, "
+              f"{r['steps']} steps, "
               f"{r['distance_m']:.2f} m | no fall, not suspended, walking |")
     steps = sum(r["physics_steps"] for _, r in runs)
     late = sum(r["deadline_misses"] for _, r in runs)

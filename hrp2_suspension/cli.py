@@ -326,9 +326,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run on the five-process ROS 2 node graph instead of one process")
     run.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                      help="graph mode (with --graph)")
-    run.add_argument("--processes", choices=("composed", "separate"), default="composed",
-                     help="with --graph: the bridge and the servo in one process (composed, "
-                          "default) or one process per node")
+    run.add_argument("--processes", choices=("single", "composed", "separate"),
+                     default="single",
+                     help="with --graph: which nodes share a process: all five (single, "
+                          "default), the hardware side and the controllers (composed), or one "
+                          "process per node (separate)")
     run.add_argument("--bag", metavar="PATH", help="record every topic into this MCAP file")
     run.add_argument("--keep-logs", metavar="DIR",
                      help="with --graph: keep the nodes' logs (and the bridge's files) in DIR "
@@ -378,8 +380,10 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--duration", type=float, default=120.0, help="simulated time, s")
     up.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     up.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
-    up.add_argument("--processes", choices=("composed", "separate"), default="composed",
-                    help="the bridge and the servo in one process (default) or one per node")
+    up.add_argument("--processes", choices=("single", "composed", "separate"),
+                    default="single",
+                    help="which nodes share a process: all five (default), the hardware side "
+                         "and the controllers (composed), or one per node (separate)")
     up.add_argument("--keep-logs", metavar="DIR",
                     help="keep the nodes' logs in DIR (default: a temp folder, removed at the "
                          "end)")

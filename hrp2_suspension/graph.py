@@ -33,10 +33,11 @@ from .ros_env import default_ros_env, find_share_file
 from .spec import RunSpec, run_spec_to_json
 
 NODES = ("mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer", "joint_servo")
-# which nodes share a process (the first holds the bridge). The default, two processes: the
-# hardware side (the bridge and the servo: its 1 kHz law by a call, no DDS round trip) and the
-# controllers (the three 5 ms nodes: one reader per sensor stream, references by a call; see
-# nodes/compose.py), one per core; "separate": one process each
+# which nodes share a process (nodes/compose.py links the nodes of one process by calls, as
+# rclcpp's intra-process delivery does, and still publishes everything). "single", the
+# default: all five, one loop as ros2_control runs read -> update -> write (realtime: each
+# tick inside its step); "composed": the hardware side (bridge + servo) and the three 5 ms
+# nodes, one process per core; "separate": one process per node, everything on topics
 CONTROLLERS = ("pattern_generator", "motion_suspension", "stabilizer")
 # realtime mode: SCHED_FIFO priority of each node's process (ros2_control's loop runs at 50);
 # where it is not permitted the nodes say so and run on the normal scheduler
@@ -44,6 +45,7 @@ REALTIME_PRIORITY = {"mujoco_bridge": 50, "joint_servo": 50, "pattern_generator"
                      "motion_suspension": 40, "stabilizer": 40}
 LAYOUTS: dict[str, tuple[tuple[str, ...], ...]] = {
     "composed": (("mujoco_bridge", "joint_servo"), CONTROLLERS),
+    "single": (("mujoco_bridge", "joint_servo", *CONTROLLERS),),
     "separate": tuple((name,) for name in NODES),
 }
 DEFAULT_DOMAIN_ID = 42  # bringup and suspend must meet: a fixed default, overridable
@@ -140,7 +142,8 @@ class Graph:
     bridge_params: dict[str, str] = field(default_factory=dict)
     node_params: dict[str, dict[str, str]] = field(default_factory=dict)
     inherit_output: bool = False
-    layout: str = "composed"  # a key of LAYOUTS
+    layout: str = "single"  # a key of LAYOUTS
+    alone: str | None = None  # a node to run in a process of its own (groups())
     children: list[Child] = field(default_factory=list)
     # made by start() (no log_dir given): removed by stop()
     _own_log_dir: Path | None = field(default=None, init=False, repr=False)
@@ -161,15 +164,23 @@ class Graph:
                 extra.setdefault("realtime_priority", str(REALTIME_PRIORITY.get(name, 0)))
             if name == "mujoco_bridge":
                 extra.update(self.bridge_params)
-                if CONTROLLERS in LAYOUTS[self.layout]:
-                    extra["controllers_composed"] = "true"
+                extra["process_layout"] = " ".join("+".join(g) for g in self.groups())
             args[name] = node_args(name, self.spec, self.mode, configs, extra)
-        for names in LAYOUTS[self.layout]:
+        for names in self.groups():
             label = "+".join(names)
             with lifecycle.deferred():  # no child unrecorded, whenever a signal comes
                 self.children.append(Child.spawn(
                     label, process_command(names, args), env, self.log_dir / f"{label}.log",
                     self.inherit_output))
+
+    def groups(self) -> tuple[tuple[str, ...], ...]:
+        """The processes of this graph: the layout's, with ``alone`` taken out into one of
+        its own (a node a fault will kill dies alone; the others stay as they were)."""
+        groups = LAYOUTS[self.layout]
+        if self.alone is None:
+            return groups
+        rest = tuple(tuple(n for n in g if n != self.alone) for g in groups)
+        return (*(g for g in rest if g), (self.alone,))
 
     def dead(self) -> list[Child]:
         return [c for c in self.children if c.process.poll() is not None]
@@ -250,11 +261,11 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
               timeout: float | None = None, progress: bool = False,
               node_params: dict[str, dict[str, str]] | None = None,
               bag: Path | None = None, keep_logs: Path | None = None,
-              layout: str = "composed") -> GraphResult:
+              layout: str = "single") -> GraphResult:
     """Run ``spec`` on the node graph and return the result record (``mode`` set).
 
     ``layout`` (a key of :data:`LAYOUTS`) says which nodes share a process; a node to be
-    killed runs alone (the ``separate`` layout).
+    killed runs in a process of its own.
 
     The operator scenario's stop request is sent through the ``motion_suspension/suspend``
     service when sim time reaches ``stop_at``; a ``kill_<node>`` fault sends that node SIGKILL
@@ -303,10 +314,9 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     stop_at = setup.operator_stop_at
     kill = setup.fault_of(KILL_FAULTS)
     victim = kill.kind.removeprefix("kill_") if kill is not None else None
-    if victim is not None and (victim,) not in LAYOUTS.get(layout, ()):
-        layout = "separate"  # the victim dies alone
     killed = False
-    graph = Graph(spec, mode, configs, env, work, bridge, node_params or {}, layout=layout)
+    graph = Graph(spec, mode, configs, env, work, bridge, node_params or {}, layout=layout,
+                  alone=victim)  # the victim dies alone
     rclpy, context, node, executor = _ros_session(env, "hrp2_run")
     sim = {"t": 0.0}
     _sim_time_watch(node, sim)
@@ -421,7 +431,7 @@ def _ros_session(env: dict[str, str], name: str):
 
 def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
             connect_timeout: float = 60.0, keep_logs: Path | None = None,
-            layout: str = "composed") -> int:
+            layout: str = "single") -> int:
     """Start the five nodes, report the judge's state changes, stop them all on SIGINT (Ctrl-C)
     or SIGTERM or when the run ends. Returns the exit code (0, or 1 when a node died or exited
     non-zero). The nodes' output goes to ``keep_logs`` if given, else to a temp folder removed
@@ -471,7 +481,7 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
         rclpy, context, node, executor = session
         _sim_time_watch(node, sim)
         subscription(node, DiagnosticArray, topics.STATUS, on_status)
-        processes = ", ".join("+".join(names) for names in LAYOUTS[graph.layout])
+        processes = ", ".join("+".join(names) for names in graph.groups())
         logs = f"logs in {work}" if keep else "logs kept only with --keep-logs"
         print(f"[bringup] starting {processes} ({mode}, ROS_DOMAIN_ID "
               f"{env['ROS_DOMAIN_ID']}, {logs})", flush=True)

@@ -29,10 +29,9 @@ def obstacle_pair() -> tuple[dict, dict, object, object]:
     spec = RunSpec(scenario="obstacle", speed_kmh=1.35, duration=7.5)
     loop = ClosedLoop(spec)
     in_process = loop.run()
-    # composed: the hardware side (bridge + servo) and the three controllers, two processes
-    graph = run_graph(spec, "lockstep")
-    assert graph["exit_codes"].keys() == {"mujoco_bridge+joint_servo",
-                                          "pattern_generator+motion_suspension+stabilizer"}
+    graph = run_graph(spec, "lockstep")  # the default: all five nodes in one process
+    assert graph["exit_codes"].keys() == {
+        "mujoco_bridge+joint_servo+pattern_generator+motion_suspension+stabilizer"}
     return in_process, graph, loop.log, graph.log
 
 
@@ -52,14 +51,23 @@ def test_lockstep_obstacle_matches_the_one_process_run(obstacle_pair) -> None:
     assert float(np.max(np.abs(com1 - com2))) < 1e-5
 
 
-def test_one_process_per_node_matches_the_one_process_run(obstacle_pair) -> None:
-    """The separate layout (the servo's torque over servo/effort_command) equals the one-process
-    run as the composed default does."""
+@pytest.mark.parametrize(("layout", "processes"), [
+    ("composed", {"mujoco_bridge+joint_servo", "pattern_generator+motion_suspension+stabilizer"}),
+    ("separate", {"mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer",
+                  "joint_servo"}),
+    ("realtime", {"mujoco_bridge+joint_servo+pattern_generator+motion_suspension+stabilizer"}),
+])
+def test_every_process_layout_matches_the_one_process_run(obstacle_pair, layout,
+                                                          processes) -> None:
+    """The two-process layout (sensors, references and commands on topics between the
+    hardware side and the controllers), one process per node (everything on topics) and the
+    realtime run of the single-process default (each tick inside its step, on the wall clock)
+    all equal the one-process run."""
     one, _, log1, _ = obstacle_pair
-    graph = run_graph(RunSpec(scenario="obstacle", speed_kmh=1.35, duration=7.5), "lockstep",
-                      layout="separate")
-    assert graph["exit_codes"].keys() == {"mujoco_bridge", "pattern_generator",
-                                          "motion_suspension", "stabilizer", "joint_servo"}
+    mode = "realtime" if layout == "realtime" else "lockstep"
+    graph = run_graph(RunSpec(scenario="obstacle", speed_kmh=1.35, duration=7.5), mode,
+                      layout="single" if layout == "realtime" else layout)
+    assert graph["exit_codes"].keys() == processes
     for key in ("trigger", "t_judge", "t_start", "steps_after_judge", "fell", "steps"):
         assert graph[key] == one[key], key
     com1, com2 = np.asarray(log1.com), np.asarray(graph.log.com)
@@ -168,7 +176,7 @@ def test_sigterm_stops_bringup_and_every_node(tmp_path: Path) -> None:
     proc = start_bringup(domain, log)
     try:
         wait_for(proc, log, lambda text: "[bringup] pids" in text, 60)
-        assert len(node_pids(domain)) == len(LAYOUTS["composed"])
+        assert len(node_pids(domain)) == len(LAYOUTS["single"])
     finally:
         code = stop(proc, signal.SIGTERM)
     assert code == 0, log.read_text()

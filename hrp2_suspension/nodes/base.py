@@ -153,10 +153,24 @@ class SensorCache:
         subscribes to, decoded once, and drops its own subscriptions: one delivery per stream
         for both (:mod:`~hrp2_suspension.nodes.compose`). Each keeps its own history, filters
         and rejects."""
-        for sub in other.subscriptions:
-            other._node.destroy_subscription(sub)
-        other.subscriptions = []
+        other.unsubscribe()
         self._caches.append(other)
+
+    def take(self, topic: str, data: bytes) -> None:
+        """A sensor sample handed over by a call (the bridge in this process), taken as if it
+        had come on ``topic``."""
+        if topic == topics.JOINT_STATES:
+            self._joints(data)
+        elif topic == topics.IMU:
+            self._imu(data)
+        else:
+            self._wrench(next(s for s in SIDES if topics.WRENCH[s] == topic), data)
+
+    def unsubscribe(self) -> None:
+        """The samples come by :meth:`take`: no subscriptions."""
+        for sub in self.subscriptions:
+            self._node.destroy_subscription(sub)
+        self.subscriptions = []
 
     def on_joints_stored(self, callback: Callable[[int], None]) -> None:
         """Call ``callback(stamp_ns)`` with every joint sample once every cache has it and

@@ -180,14 +180,21 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
         # the executor runs callbacks for up to 0.05 s per call (a call per callback cost as
         # much again in Python as the executor itself), or until the deadline of a node that
         # paces itself (the realtime bridge's next step); then the flags are looked at
-        never = Future()
+        def done() -> bool:
+            return (stop.requested or not rclpy.ok()
+                    or any(getattr(node, "finished", False) for node in nodes))
+
+        # the executor returns when this is done, set by a timer among the other events: a
+        # process whose callbacks never run out (all five nodes in lockstep) never reaches the
+        # timeout of its wait
+        ended = Future()
+        nodes[0].create_timer(0.05, lambda: done() and not ended.done() and ended.set_result(1))
         paced = [n for n in nodes if hasattr(n, "next_deadline")]
-        while (not stop.requested and rclpy.ok()
-               and not any(getattr(node, "finished", False) for node in nodes)):
+        while not done():
             due = [d for n in paced if (d := n.next_deadline()) is not None]
             wait = 0.05 if not due else min(0.05, min(due) - time.perf_counter())
             if wait > 0.0:
-                executor.spin_until_future_complete(never, timeout_sec=wait)
+                executor.spin_until_future_complete(ended, timeout_sec=wait)
             for node in paced:
                 deadline = node.next_deadline()
                 if deadline is not None and deadline <= time.perf_counter():

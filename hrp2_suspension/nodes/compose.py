@@ -56,7 +56,9 @@ def link(nodes: list[Node]) -> None:
     - the 5 ms nodes: one subscription per sensor stream for all of them (the first one's,
       shared with the others); the pattern generator keeps time by those joint samples
       instead of /clock and hands each reference to the motion suspension node, which hands
-      its output to the stabilizer.
+      its output to the stabilizer;
+    - all five: also the stabilizer's commands to the servo and the servo's errors to the
+      judge, and in realtime the bridge's sensor samples to the controllers (one loop).
     """
     from .joint_servo import JointServoNode
     from .motion_suspension import MotionSuspensionNode
@@ -81,6 +83,21 @@ def link(nodes: list[Node]) -> None:
     if suspension is not None and stabilizer is not None:
         stabilizer.refs.close()
         suspension.hand_to = stabilizer.on_reference
+    if None not in (bridge, servo, pattern, suspension, stabilizer):
+        # all five: the commands and servo errors by calls too; realtime, the sensors as well,
+        # so each tick runs inside its step: the command takes effect at the step of its
+        # sensors, as in lockstep (no latency to absorb); lockstep keeps the sensors on topics
+        # (the bridge's steps then come back to the executor at every tick)
+        servo.destroy_subscription(servo.command_sub)
+        stabilizer.command_to = servo.on_command
+        suspension.destroy_subscription(suspension.servo_sub)
+        servo.error_to = suspension.on_servo
+        realtime = bridge.mode == "realtime"
+        bridge.attach_controllers(suspension.sensors if realtime else None)
+        suspension.keep_to = bridge.keep
+        if realtime:
+            suspension.follow(suspension.sensors)
+        servo.command_delay_ns = 0
 
 
 def main(argv: list[str] | None = None) -> None:

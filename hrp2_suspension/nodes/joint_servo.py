@@ -73,7 +73,9 @@ class JointServoNode(ControllerNode):
         self.patience_timer = steady_timer(self, 0.05, self._drain)
         self.joints_sub = subscription(self, JointState, topics.JOINT_STATES, self.on_joints,
                                        realtime=not self.lockstep)
-        subscription(self, JointState, topics.JOINT_COMMAND, self.on_command)
+        self.command_sub = subscription(self, JointState, topics.JOINT_COMMAND, self.on_command)
+        # the motion suspension node in this process takes servo/error by a call (compose)
+        self.error_to: Callable[[JointState], None] | None = None
         self.effort_pub = publisher(self, JointState, topics.EFFORT_COMMAND)
         self.error_pub = publisher(self, JointState, topics.SERVO_ERROR)
 
@@ -189,8 +191,10 @@ class JointServoNode(ControllerNode):
             self.servo.set_torque_limit(e.joint, e.fraction * self.config.torque_limit[e.joint])
         torque = self.servo.torque if q is None else self.servo.step(q, dq)
         if (t_ns + self.step_ns) % self.tick_ns == 0:
-            self.error_pub.publish(servo_error_msg(t, self.servo.error, self.servo.torque,
-                                                   self.servo.saturated))
+            msg = servo_error_msg(t, self.servo.error, self.servo.torque, self.servo.saturated)
+            self.error_pub.publish(msg)
+            if self.error_to is not None:
+                self.error_to(msg)
         # 1 kHz, its bytes packed directly; with the torque handed over by a call, the topic is
         # for whoever else listens (a bag, a tool) and skipped when no one does
         if self.deliver is None or self.effort_pub.get_subscription_count():

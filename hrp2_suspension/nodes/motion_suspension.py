@@ -26,7 +26,7 @@ from ..wire.convert import (
     to_ns,
 )
 from ..wire.qos import publisher, subscription
-from .base import ControllerNode, part_types
+from .base import ControllerNode, SensorCache, part_types
 from .common import exit_process, run_node
 
 
@@ -45,7 +45,7 @@ class MotionSuspensionNode(ControllerNode):
         self.servo_error = (0.0, False)  # the latest (realtime mode)
         self.servo_errors: dict[int, tuple[float, bool]] = {}  # by stamp (lockstep)
         self.listen(topics.PATTERN)
-        subscription(self, JointState, topics.SERVO_ERROR, self.on_servo)
+        self.servo_sub = subscription(self, JointState, topics.SERVO_ERROR, self.on_servo)
         self.pubs = {part: publisher(self, t, f"{topics.SUSPENSION}/{part}")
                      for part, t in part_types().items()}
         self.status_pub = publisher(self, DiagnosticArray, topics.STATUS)
@@ -57,6 +57,10 @@ class MotionSuspensionNode(ControllerNode):
         self.servo_seen = False  # a servo that never spoke is starting, not failed
         # the stabilizer in this process takes each output by a call (compose)
         self.hand_to: Callable[[References], None] | None = None
+        # the bridge in this process takes the outputs it logs by a call (compose)
+        self.keep_to: Callable[[str, object], None] | None = None
+        self.defer_outputs = False  # follow()
+        self._deferred: list[tuple[References, DiagnosticArray]] = []
 
     def on_servo(self, msg: JointState) -> None:
         try:
@@ -119,13 +123,36 @@ class MotionSuspensionNode(ControllerNode):
                                     rejected_inputs=self._sensor_rejects())
         if self.hand_to is not None:  # first: the stabilizer's command is what the robot waits for
             self.hand_to(out)
-        for part, msg in references_to_msgs(out).items():
-            self.pubs[part].publish(msg)
         extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}
         extra["references_missed"] = str(self.unit.references_missed)
-        self.status_pub.publish(status_msg(out.t, state, self.unit.system.state.value,
-                                           self.unit.system.eq13, extra))
+        status = status_msg(out.t, state, self.unit.system.state.value, self.unit.system.eq13,
+                            extra)
         self.ticks += 1
+        if self.defer_outputs:  # sent with the next sample, out of this step (see follow)
+            self._deferred.append((out, status))
+        else:
+            self._send(out, status)
+
+    def follow(self, sensors: SensorCache) -> None:
+        """In one process with the bridge (realtime, one loop): send each tick's outputs with
+        the next joint sample, a step later, so that building and publishing them (half the
+        tick's time) does not make the step after the tick start late."""
+        self.defer_outputs = True
+        sensors.on_joints_stored(lambda _ns: self._flush())
+
+    def _flush(self) -> None:
+        while self._deferred:
+            self._send(*self._deferred.pop(0))
+
+    def _send(self, out: References, status: DiagnosticArray) -> None:
+        msgs = references_to_msgs(out)
+        for part, msg in msgs.items():
+            self.pubs[part].publish(msg)
+        self.status_pub.publish(status)
+        if self.keep_to is not None:  # the bridge in this process keeps them for the run log
+            for key, msg in (("status", status), ("zmp", msgs["zmp_reference"]),
+                             ("body", msgs["body"]), ("phase", msgs["phase"])):
+                self.keep_to(key, msg)
 
 
 def main() -> None:

@@ -41,7 +41,6 @@ from ..sim.plant import Plant
 from ..spec import run_spec_from_json, run_spec_to_json
 from ..wire import topics
 from ..wire.cdr import (
-    as_cdr,
     clock_cdr,
     imu_cdr,
     joint_state_cdr,
@@ -74,25 +73,39 @@ EXTRA_SUBSCRIBERS = ParamSpec(
     "extra_subscribers", "int", 0,
     "listeners besides the four nodes (e.g. a bag recorder) that every topic must have before "
     "the first step", minimum=0, maximum=100, read_only=True)
-CONTROLLERS_COMPOSED = ParamSpec(
-    "controllers_composed", "bool", False,
-    "the three 5 ms nodes share one process (nodes/compose.py): one reader per sensor stream, "
-    "no /clock reader, references passed by a call", read_only=True)
+PROCESS_LAYOUT = ParamSpec(
+    "process_layout", "str", "",
+    "which nodes share a process, e.g. 'mujoco_bridge+joint_servo pattern_generator+"
+    "motion_suspension+stabilizer' (nodes/compose.py links those of one process by calls): "
+    "the readers the first step waits for follow from it; empty: one process per node",
+    read_only=True)
 
 
-def wanted_subscribers(controllers_composed: bool) -> dict[str, int]:
+def wanted_subscribers(layout: str) -> dict[str, int]:
     """Who must be connected before the first step (topic: minimum number of readers, this
-    node's own included); the bridge's own servo (attach_servo) is taken off later."""
-    sensor_readers = 1 if controllers_composed else 2  # motion_suspension, stabilizer
-    wanted = {topics.JOINT_STATES: sensor_readers + 1, topics.IMU: sensor_readers,  # + servo
-              topics.WRENCH["right"]: sensor_readers, topics.WRENCH["left"]: sensor_readers,
-              topics.CLOCK: 0 if controllers_composed else 1, topics.EFFORT_COMMAND: 1,
-              topics.SERVO_ERROR: 1, topics.JOINT_COMMAND: 1, topics.STATUS: 1,
-              topics.GROUND_TRUTH: 0, topics.RUN_SPEC: 0, topics.ZMP: 0}
-    by_call = 0 if controllers_composed else 1
-    for part in topics.REFERENCE_PARTS:  # pattern/* -> motion_suspension, suspension/* ->
-        wanted[f"{topics.PATTERN}/{part}"] = by_call  # stabilizer (the bridge reads three)
-        wanted[f"{topics.SUSPENSION}/{part}"] = by_call
+    node's own included), for the process layout ``layout`` (see PROCESS_LAYOUT; the links
+    of :func:`~hrp2_suspension.nodes.compose.link`). The bridge's own servo and an all-in-one
+    process are taken off later (attach_servo, attach_controllers)."""
+    groups = [set(g.split("+")) for g in layout.split()]
+
+    def together(a: str, b: str) -> bool:
+        return any(a in g and b in g for g in groups)
+
+    five_ms = ("motion_suspension", "stabilizer")
+    # one reader per process holding a 5 ms node (they share its subscriptions), + the servo
+    readers = sum(1 for g in groups if g & set(five_ms)) if groups else 2
+    wanted = {topics.JOINT_STATES: readers + 1, topics.IMU: readers,
+              topics.WRENCH["right"]: readers, topics.WRENCH["left"]: readers,
+              # the pattern generator keeps time by the joint samples of a motion_suspension
+              # node beside it, else by /clock
+              topics.CLOCK: 0 if together("pattern_generator", "motion_suspension") else 1,
+              topics.EFFORT_COMMAND: 1, topics.SERVO_ERROR: 1, topics.JOINT_COMMAND: 1,
+              topics.STATUS: 1, topics.GROUND_TRUTH: 0, topics.RUN_SPEC: 0, topics.ZMP: 0}
+    for part in topics.REFERENCE_PARTS:  # each stage hands its references to the next beside
+        wanted[f"{topics.PATTERN}/{part}"] = int(  # it by a call (the bridge reads three
+            not together("pattern_generator", "motion_suspension"))  # suspension/* itself)
+        wanted[f"{topics.SUSPENSION}/{part}"] = int(
+            not together("motion_suspension", "stabilizer"))
     return wanted
 
 
@@ -121,7 +134,7 @@ class MujocoBridgeNode(Node):
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("mujoco_bridge", **kwargs)
         extra = (RUN_SPEC, MODE, REALTIME_PRIORITY, RESULT_PATH, EXTRA_SUBSCRIBERS,
-                 CONTROLLERS_COMPOSED)
+                 PROCESS_LAYOUT)
         values = declare_node_parameters(self, "mujoco_bridge", extra)
         self.mode = values["mode"]
         self.realtime_priority = int(values["realtime_priority"])
@@ -177,19 +190,22 @@ class MujocoBridgeNode(Node):
         self.pub_spec = publisher(self, String, topics.RUN_SPEC)
         self.pub_spec.publish(String(data=run_spec_to_json(spec)))
         self.effort_sub = subscription(self, JointState, topics.EFFORT_COMMAND, self.on_effort)
-        # what the controllers did, kept by stamp as it came (CDR bytes) and read when the run
-        # ends, to complete the run's log (plots, report): a decode at 200 Hz here would take
-        # its time from the 1 kHz steps
-        self.by_stamp: dict[str, dict[int, bytes]] = {"status": {}, "zmp": {}, "body": {},
-                                                       "phase": {}}
-        subscription(self, DiagnosticArray, topics.STATUS, self.on_status, raw=True)
+        # what the controllers did, kept by stamp as it came (CDR bytes; a message when handed
+        # over by a call) and read when the run ends, to complete the run's log (plots,
+        # report): a decode at 200 Hz here would take its time from the 1 kHz steps
+        self.by_stamp: dict[str, dict[int, object]] = {"status": {}, "zmp": {}, "body": {},
+                                                        "phase": {}}
+        self.kept_subs = [subscription(self, DiagnosticArray, topics.STATUS, self.on_status,
+                                       raw=True)]
         for part, msg_type, key in (("zmp_reference", PointStamped, "zmp"),
                                     ("body", PoseArray, "body"), ("phase", Header, "phase")):
-            subscription(self, msg_type, f"{topics.SUSPENSION}/{part}",
-                         lambda data, key=key: self._keep(key, data), raw=True)
+            self.kept_subs.append(subscription(
+                self, msg_type, f"{topics.SUSPENSION}/{part}",
+                lambda data, key=key: self.keep(key, data), raw=True))
         self.sensors = self.plant.read_sensors()
         self.servo_link: Any = None  # the JointServoNode of this process (attach_servo)
-        self._wanted_subscribers = wanted_subscribers(bool(values["controllers_composed"]))
+        self.sensor_link: Any = None  # the controllers' SensorCache here (attach_sensors)
+        self._wanted_subscribers = wanted_subscribers(values["process_layout"])
         self._wanted_publishers = dict(_PUBLISHERS)
         self._stepping = False  # inside _run_lockstep
         self.deadline_missed = 0  # realtime: steps late or without the servo's torque
@@ -207,6 +223,26 @@ class MujocoBridgeNode(Node):
         self.destroy_subscription(self.effort_sub)  # the torque comes by the call
         self._wanted_subscribers[topics.JOINT_STATES] -= 1
         del self._wanted_subscribers[topics.EFFORT_COMMAND]
+
+    def attach_controllers(self, cache: Any | None) -> None:
+        """Every node runs in this process: their commands and servo errors pass by calls
+        (:func:`~.compose.link`), so no topic between them needs a reader. With ``cache``
+        (realtime) each step's sensor samples also go to ``cache.take`` as they are published,
+        and the controllers' tick runs inside the step, as ros2_control runs read -> update
+        -> write in one thread."""
+        wanted = self._wanted_subscribers
+        for topic in (topics.CLOCK, topics.JOINT_COMMAND, topics.SERVO_ERROR, topics.STATUS,
+                      *(f"{stage}/{part}" for stage in (topics.PATTERN, topics.SUSPENSION)
+                        for part in topics.REFERENCE_PARTS)):
+            wanted[topic] = 0
+        for topic in (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values()):
+            wanted[topic] = 0 if cache is not None else 1
+        if cache is not None:
+            self.sensor_link = cache
+            cache.unsubscribe()
+        for sub in self.kept_subs:  # the judge's outputs come by keep()
+            self.destroy_subscription(sub)
+        self.kept_subs = []
 
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:
@@ -259,11 +295,16 @@ class MujocoBridgeNode(Node):
             self.pub_clock.publish(clock_cdr(t))
         # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly);
         # joint states last: a step's joint sample says that the step's sensors are out
-        if "imu" not in plant.sensor_faults.dropped:
-            self.pub_imu.publish(imu_cdr(t, s.gyro, s.accel))
-        for side in SIDES:
-            self.pub_wrench[side].publish(wrench_cdr(t, side, s.wrenches[side]))
-        self.pub_joints.publish(joint_state_cdr(t, s.joint_pos, s.joint_vel, self.effort))
+        out = [] if "imu" in plant.sensor_faults.dropped else [
+            (self.pub_imu, topics.IMU, imu_cdr(t, s.gyro, s.accel))]
+        out += [(self.pub_wrench[side], topics.WRENCH[side], wrench_cdr(t, side, s.wrenches[side]))
+                for side in SIDES]
+        out.append((self.pub_joints, topics.JOINT_STATES,
+                    joint_state_cdr(t, s.joint_pos, s.joint_vel, self.effort)))
+        for pub, topic, data in out:
+            pub.publish(data)
+            if self.sensor_link is not None:  # the controllers of this process: by a call
+                self.sensor_link.take(topic, data)
         self._sent_at = time.perf_counter()
         if self.servo_link is not None:  # its torque may come back at once (_on_torque)
             self.servo_link.push(t_ns, s.joint_pos.copy(), s.joint_vel.copy())
@@ -405,12 +446,16 @@ class MujocoBridgeNode(Node):
             self._advance(self._hold_torque())
 
     def on_status(self, data: bytes | DiagnosticArray) -> None:
-        self._keep("status", data)
+        self.keep("status", data)
 
-    def _keep(self, key: str, data: bytes | object) -> None:
-        """A tick's controller output (its CDR bytes, or a message as tests give it)."""
-        data = as_cdr(data)
-        ns = leading_stamp_ns(data)
+    def keep(self, key: str, data: bytes | object) -> None:
+        """A tick's controller output ``key`` (status, zmp, body, phase): its CDR bytes, or the
+        message (handed over by a call in this process, or given by a test)."""
+        if isinstance(data, bytes):
+            ns = leading_stamp_ns(data)
+        else:
+            st = getattr(data, "header", data).stamp  # a Header is its own
+            ns = stamp_ns(st) if st.sec >= 0 and st.nanosec < 1_000_000_000 else None
         if ns is None:
             self.rejected += 1
             return
@@ -426,7 +471,9 @@ class MujocoBridgeNode(Node):
             out[key] = {}
             for ns in sorted(kept):
                 try:
-                    msg = message_from_cdr(kept[ns], types[key])
+                    msg = kept[ns]
+                    if isinstance(msg, bytes):
+                        msg = message_from_cdr(msg, types[key])
                     if key == "status":
                         msg = status_values(msg)
                         _check_status(msg)

@@ -49,7 +49,12 @@ class PatternGeneratorNode(ControllerNode):
         joint samples instead of /clock, and hand it the references of each call by a call
         (``hand_to(refs)``; they are still published on ``pattern/*`` for anyone listening)."""
         self.destroy_subscription(self.clock_sub)
-        sensors.on_joints_stored(self.on_time)
+        # two steps behind the samples: its tick (the reference two ticks on) then falls in a
+        # step of its own, neither the controllers' tick nor the step after it (which sends
+        # the judge's outputs in one loop), and the reference of a tick is still made three
+        # steps before it
+        lag_ns = 2 * to_ns(self.settings.physics_dt)
+        sensors.on_joints_stored(lambda ns: self.on_time(ns - lag_ns))
         self.hand_to = hand_to
 
     def on_clock(self, msg: Clock) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from geometry_msgs.msg import PointStamped
@@ -26,11 +27,16 @@ class StabilizerNode(ControllerNode):
         self.listen(topics.SUSPENSION)
         self.command_pub = publisher(self, JointState, topics.JOINT_COMMAND)
         self.zmp_pub = publisher(self, PointStamped, topics.ZMP)
+        # the joint servo in this process takes each command by a call (compose)
+        self.command_to: Callable[[JointState], None] | None = None
 
     def process(self, ref: References | None, t_ns: int) -> None:  # noqa: ARG002
         assert ref is not None  # the stabilizer always has its reference (no stand-in)
         q_cmd = self.unit.tick(ref, self.tick_reading(ref))
-        self.command_pub.publish(joint_command_msg(ref.t, q_cmd))
+        msg = joint_command_msg(ref.t, q_cmd)
+        self.command_pub.publish(msg)
+        if self.command_to is not None:
+            self.command_to(msg)
         zmp = self.unit.stabilizer.act_zmp
         if zmp is not None:
             self.zmp_pub.publish(zmp_msg(ref.t, zmp))

@@ -239,9 +239,11 @@ def cmd_faults(args: argparse.Namespace) -> int:
     if args.duration < 6.0:
         raise UsageError(f"--duration must be >= 6 s (the faults come at 5.3 s), got "
                          f"{args.duration}")
+    if args.mode == "realtime" and args.wiring == "in-process":
+        raise UsageError("--mode realtime runs on the graph: drop --wiring in-process")
     return main_rows(kinds, tuple(args.speeds), args.wiring, args.duration,
                      Path(args.json) if args.json else None,
-                     Path(args.plot) if args.plot else None)
+                     Path(args.plot) if args.plot else None, args.mode)
 
 
 def cmd_bringup(args: argparse.Namespace) -> int:
@@ -370,6 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
     fm.add_argument("--wiring", choices=("graph", "in-process"), default="graph",
                     help="where the sensor and reference faults run (kill_* always on the graph)")
     fm.add_argument("--duration", type=float, default=8.0, help="simulated time per run, s")
+    fm.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                    help="graph mode of the rows (realtime: the watchdogs on sim-time "
+                         "timeouts, the bridge on the wall clock)")
     fm.set_defaults(func=cmd_faults)
 
     up = sub.add_parser("bringup", help="start the five nodes (ROS_DOMAIN_ID default 42) and "

@@ -2,6 +2,7 @@
 the robot did, checked against what must be true:
 
 * it did not fall, and no step applied zero torque to every joint while it stood;
+* it was not suspended before the fault came (every later check would hold for nothing);
 * a fault the judge can see was suspended by the expected source, at most one step after the
   judgement;
 * a killed stabilizer or motion_suspension left the servo holding its last command, a killed
@@ -38,6 +39,11 @@ def check_row(row: dict) -> list[str]:
         problems.append("fell")
     if row["zero_torque_steps"]:
         problems.append(f"{row['zero_torque_steps']} steps of zero torque on every joint")
+    if (row["suspended"] and row.get("t_judge") is not None and row.get("fault_at_s") is not None
+            and row["t_judge"] < row["fault_at_s"]):
+        # whatever was checked next would hold for the wrong reason
+        problems.append(f"suspended by {row['trigger']} at {row['t_judge']:.3f} s, before the "
+                        f"fault at {row['fault_at_s']:.3f} s")
     want = row["expected_source"]
     if want is not None:
         if not row["suspended"]:
@@ -70,11 +76,12 @@ def servo_held(result: dict) -> bool | None:
 
 
 def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: float,
-            error: str | None = None) -> dict:
+            error: str | None = None, mode: str = "lockstep") -> dict:
     """One row of the matrix from a run's result record."""
     r = result or {}
     row = {
         "fault": kind, "speed_kmh": speed, "wiring": wiring,
+        "mode": "in-process" if wiring == "in-process" else mode,
         "expected_source": expected_source(kind),
         "fault_at_s": r.get("fault_at_s"),
         "suspended": r.get("suspended"), "trigger": r.get("trigger"),
@@ -96,9 +103,9 @@ def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: flo
 
 
 def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
-            seed: int = 0, fault_at: float | None = None) -> dict:
+            seed: int = 0, fault_at: float | None = None, mode: str = "lockstep") -> dict:
     """Run the walk with fault ``kind`` at ``speed`` km/h (at ``fault_at`` s, default the
-    scenario's): ``graph`` (the five nodes, lockstep) or ``in-process`` (not for kill_*)."""
+    scenario's): ``graph`` (the five nodes, in ``mode``) or ``in-process`` (not for kill_*)."""
     from .sim.scenarios import ScenarioOptions
 
     spec = RunSpec(scenario="walk", speed_kmh=speed, duration=duration, seed=seed,
@@ -108,7 +115,7 @@ def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
         if wiring == "graph" or kind in KILL_FAULTS:
             from .graph import run_graph
 
-            result = run_graph(spec, "lockstep")
+            result = run_graph(spec, mode)
             wiring = "graph"
         else:
             from .loop import ClosedLoop
@@ -117,19 +124,20 @@ def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
             result.update(killed=None, watchdog=None, exit_codes=None)
     except Exception as exc:  # a failed row is recorded, not hidden; the command fails
         row = outcome(kind, speed, wiring, None, time.monotonic() - wall0,
-                      f"{type(exc).__name__}: {exc}")
+                      f"{type(exc).__name__}: {exc}", mode)
         row["fault_at_s"] = fault_at
         return row
-    return outcome(kind, speed, wiring, result, time.monotonic() - wall0)
+    return outcome(kind, speed, wiring, result, time.monotonic() - wall0, mode=mode)
 
 
 def run_matrix(kinds: tuple[str, ...] = tuple(FAULTS), speeds: tuple[float, ...] = SPEEDS_KMH,
                wiring: str = "graph", duration: float = DURATION_S,
-               on_row: Callable[[dict], None] | None = None) -> list[dict]:
+               on_row: Callable[[dict], None] | None = None,
+               mode: str = "lockstep") -> list[dict]:
     rows = []
     for speed in speeds:
         for kind in kinds:
-            row = run_one(kind, speed, wiring, duration)
+            row = run_one(kind, speed, wiring, duration, mode=mode)
             rows.append(row)
             if on_row is not None:
                 on_row(row)
@@ -148,15 +156,16 @@ def _cell(value: object) -> str:
 
 def markdown(rows: list[dict]) -> str:
     """The matrix as a Markdown table (the README's)."""
-    head = ("fault", "km/h", "wiring", "expected", "suspended", "source", "judged after fault, s",
-            "steps after judge", "fell", "killed / watchdogs", "holds")
+    head = ("fault", "km/h", "wiring / mode", "expected", "suspended", "source",
+            "judged after fault, s", "steps after judge", "fell", "killed / watchdogs", "holds")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         extra = " / ".join(v for v in (r["killed"] and f"killed {r['killed']}", r["watchdog"],
                                        r.get("servo_held") and "servo held last command")
                            if v) or "-"
         lines.append("| " + " | ".join(_cell(v) for v in (
-            r["fault"], r["speed_kmh"], r["wiring"], r["expected_source"], r["suspended"],
+            r["fault"], r["speed_kmh"], r.get("mode", r["wiring"]), r["expected_source"],
+            r["suspended"],
             r["trigger"], r["judge_delay_s"], r["steps_after_judge"], r["fell"], extra,
             "yes" if r["ok"] else "NO: " + "; ".join(r["problems"]))) + " |")
     return "\n".join(lines)
@@ -169,14 +178,15 @@ def write(rows: list[dict], path: Path) -> None:
 
 
 def main_rows(kinds: tuple[str, ...], speeds: tuple[float, ...], wiring: str,
-              duration: float, json_path: Path | None, plot_path: Path | None = None) -> int:
+              duration: float, json_path: Path | None, plot_path: Path | None = None,
+              mode: str = "lockstep") -> int:
     """Run, print each row as it comes and the table at the end; 0 when every row holds."""
     def show(row: dict) -> None:
-        print(f"[faults] {row['fault']} at {row['speed_kmh']} km/h ({row['wiring']}): "
+        print(f"[faults] {row['fault']} at {row['speed_kmh']} km/h ({row['mode']}): "
               f"{'ok' if row['ok'] else 'FAILED: ' + '; '.join(row['problems'])} "
               f"({row['wall_s']} s)", file=sys.stderr, flush=True)
 
-    rows = run_matrix(kinds, speeds, wiring, duration, show)
+    rows = run_matrix(kinds, speeds, wiring, duration, show, mode)
     if json_path is not None:
         write(rows, json_path)
     if plot_path is not None:

@@ -48,9 +48,10 @@ RUN_SPEC = ParamSpec(
 )
 REALTIME_PRIORITY = ParamSpec(
     "realtime_priority", "int", 0,
-    "SCHED_FIFO priority of the process's executor thread while it spins, as ros2_control "
-    "runs its loop (0: the normal scheduler; the process takes the highest of its nodes'). "
-    "Without the permission: a warning, and the normal scheduler", minimum=0, maximum=98,
+    "SCHED_FIFO priority of the process's loop thread while it spins, as ros2_control runs "
+    "its loop; its other threads at 30 (0: the normal scheduler; the process takes the highest "
+    "of its nodes'). Without the permission: a warning, and the normal scheduler", minimum=0,
+    maximum=98,
     read_only=True)
 MODES = ("lockstep", "realtime")
 MODE = ParamSpec("mode", "str", "lockstep",
@@ -161,8 +162,7 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
             nodes.append(factory())
         if link is not None:
             link(nodes)
-        # before the executor: the threads it starts (the events executor's timer thread, which
-        # wakes the 1 kHz step) inherit the priority, else a busy machine delays them
+        # before the executor: the threads it starts get their priority with the others
         scheduling = set_realtime_priority(max(getattr(n, "realtime_priority", 0) for n in nodes))
         for node in nodes:
             node.scheduling = scheduling

@@ -164,8 +164,9 @@ def markdown(rows: list[dict]) -> str:
                                        r.get("servo_held") and "servo held last command")
                            if v) or "-"
         lines.append("| " + " | ".join(_cell(v) for v in (
-            r["fault"], r["speed_kmh"], r.get("mode", r["wiring"]), r["expected_source"],
-            r["suspended"],
+            r["fault"], r["speed_kmh"],
+            r["wiring"] if r["wiring"] == "in-process" else f"graph, {r.get('mode', 'lockstep')}",
+            r["expected_source"], r["suspended"],
             r["trigger"], r["judge_delay_s"], r["steps_after_judge"], r["fell"], extra,
             "yes" if r["ok"] else "NO: " + "; ".join(r["problems"]))) + " |")
     return "\n".join(lines)

@@ -304,7 +304,8 @@ def test_fault_matrix_rows_are_checked(tmp_path) -> None:
     failed = outcome("kill_stabilizer", 2.8, "graph", None, 3.0, "GraphError: node x died\nlog")
     assert check_row(failed) == ["run failed: GraphError: node x died"]
     table = markdown([row, failed])
-    assert table.count("\n") == 3 and "| imu_nan | 1.35 | graph | sensor | yes | sensor |" in table
+    assert table.count("\n") == 3
+    assert "| imu_nan | 1.35 | graph, lockstep | sensor | yes | sensor |" in table
     assert "NO: run failed" in table
 
 

@@ -41,7 +41,7 @@ bench: install
 sweep: install
 	$(BIN)/python bench/sweep_suspension.py --json out/sweep.json
 
-# every injected fault at 1.35 and 2.8 km/h on the node graph (about 8 minutes): the README's
+# every injected fault at 1.35 and 2.8 km/h on the node graph (about 4 minutes): the README's
 # fault matrix; exits 1 when a row fails
 faults: install
 	mkdir -p out

@@ -302,8 +302,11 @@ class MujocoBridgeNode(Node):
         out.append((self.pub_joints, topics.JOINT_STATES,
                     joint_state_cdr(t, s.joint_pos, s.joint_vel, self.effort)))
         for pub, topic, data in out:
-            pub.publish(data)
-            if self.sensor_link is not None:  # the controllers of this process: by a call
+            if self.sensor_link is None:
+                pub.publish(data)
+            else:  # the controllers of this process take it by a call; others if they listen
+                if pub.get_subscription_count():
+                    pub.publish(data)
                 self.sensor_link.take(topic, data)
         self._sent_at = time.perf_counter()
         if self.servo_link is not None:  # its torque may come back at once (_on_torque)

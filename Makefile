@@ -17,7 +17,8 @@ $(STAMP): requirements.txt setup.py | $(BIN)/python
 	touch $@
 
 # the paper's Fig 8 experiment: an unexpected 1 cm object under a landing foot at 1.35 km/h,
-# on the five-process node graph in lockstep mode (drop --graph for the one-process run)
+# on the ROS 2 node graph in lockstep mode, its five nodes in one process by default (drop
+# --graph for the one-process loop)
 demo: install
 	mkdir -p out
 	MUJOCO_GL=egl $(BIN)/hrp2-suspension run obstacle --graph --speed-kmh 1.35 --duration 8 \

@@ -325,7 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
     run.add_argument("--t-e", type=float, default=None, help="T_e of eqs 10-11, s")
     run.add_argument("--graph", action="store_true",
-                     help="run on the five-process ROS 2 node graph instead of one process")
+                     help="run on the ROS 2 node graph (the five nodes; --processes) instead "
+                          "of the one-process loop")
     run.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                      help="graph mode (with --graph)")
     run.add_argument("--processes", choices=("single", "composed", "separate"),

@@ -742,14 +742,14 @@ def test_fuzz_every_node_callback_rejects_and_never_raises(fuzz_nodes, inputs) -
     for kind, msg in inputs:
         if kind == "imu":
             for name in five_ms:
-                n[name].sensors._imu(msg)
+                n[name].sensors.take(topics.IMU, msg)
         elif kind == "joints":
             for name in five_ms:
-                n[name].sensors._joints(msg)
+                n[name].sensors.take(topics.JOINT_STATES, msg)
             n["joint_servo"].on_joints(msg)
         elif kind in SIDES:
             for name in five_ms:
-                n[name].sensors._wrench(kind, msg)
+                n[name].sensors.take(topics.WRENCH[kind], msg)
         elif kind == "parts":
             for name in five_ms:
                 for part, m in msg.items():
@@ -858,11 +858,12 @@ def test_a_missing_stream_does_not_make_the_others_look_stale(ros) -> None:
     rng = np.random.default_rng(0)
     for k in range(8):
         t = k * 0.005
-        cache._joints(convert.joint_state_msg(t, rng.normal(size=12), rng.normal(size=12)))
+        cache.take(topics.JOINT_STATES,
+                   convert.joint_state_msg(t, rng.normal(size=12), rng.normal(size=12)))
         if k < 2:  # the IMU stops after 5 ms
-            cache._imu(convert.imu_msg(t, rng.normal(size=3), rng.normal(size=3) + 9.8))
+            cache.take(topics.IMU, convert.imu_msg(t, rng.normal(size=3), rng.normal(size=3) + 9.8))
         for side in SIDES:
-            cache._wrench(side, convert.wrench_msg(t, side, FootWrench(
+            cache.take(topics.WRENCH[side], convert.wrench_msg(t, side, FootWrench(
                 rng.normal(size=3) + [0, 0, 280], rng.normal(size=3))))
     ns = 2 * 5_000_000
     assert cache.reached(ns) and not cache.complete_at(ns)

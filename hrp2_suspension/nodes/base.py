@@ -48,6 +48,26 @@ def steady_timer(node: Node, period: float, callback: Callable[[], None]) -> obj
     return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
+def _unsubscribe(node: Node, subscriptions: list) -> None:
+    """Destroy ``subscriptions`` (emptied): what they brought now comes by a call."""
+    for sub in subscriptions:
+        node.destroy_subscription(sub)
+    subscriptions.clear()
+
+
+def _decode(topic: str, data: bytes) -> tuple[int, str, object]:
+    """(stamp ns, stream, sample) of a sensor message's CDR bytes; MessageError if unusable."""
+    if topic == topics.JOINT_STATES:
+        ns, pos, vel = joints_from_cdr(data)
+        return ns, "joints", (pos, vel)
+    if topic == topics.IMU:
+        ns, gyro, accel = imu_from_cdr(data)
+        return ns, "imu", (gyro, accel)
+    side = next(s for s in SIDES if topics.WRENCH[s] == topic)
+    ns, wrench = wrench_from_cdr(data)
+    return ns, side, wrench
+
+
 def part_types() -> dict[str, type]:
     """Message class of each reference part (see topics.py)."""
     from geometry_msgs.msg import PointStamped, PoseArray
@@ -75,9 +95,7 @@ class ReferenceAssembler:
 
     def close(self) -> None:
         """Unsubscribe: the references come by a call from a node in this process."""
-        for sub in self.subscriptions:
-            self._node.destroy_subscription(sub)
-        self.subscriptions = []
+        _unsubscribe(self._node, self.subscriptions)
 
     MAX_PENDING = 64  # stamps with parts waiting for the rest (bounded: garbage stamps)
 
@@ -138,15 +156,12 @@ class SensorCache:
         self._time_listeners: list[Callable[[int], None]] = []
         # raw: the 1 kHz samples are unpacked from their CDR bytes (wire.cdr), not built as
         # Python messages first
+        types = {topics.IMU: Imu, topics.JOINT_STATES: JointState,
+                 **{topic: WrenchStamped for topic in topics.WRENCH.values()}}
         self.subscriptions = [
-            subscription(node, Imu, topics.IMU, self._imu, realtime=immediate, raw=True),
-            subscription(node, JointState, topics.JOINT_STATES, self._joints,
-                         realtime=immediate, raw=True),
-        ]
-        for side in SIDES:
-            self.subscriptions.append(subscription(node, WrenchStamped, topics.WRENCH[side],
-                lambda data, side=side: self._wrench(side, data), realtime=immediate,
-                raw=True))
+            subscription(node, msg_type, topic, lambda data, topic=topic: self.take(topic, data),
+                         realtime=immediate, raw=True)
+            for topic, msg_type in types.items()]
 
     def share(self, other: SensorCache) -> None:
         """``other`` (the cache of a node in this process) gets every sample this one
@@ -156,21 +171,21 @@ class SensorCache:
         other.unsubscribe()
         self._caches.append(other)
 
-    def take(self, topic: str, data: bytes) -> None:
-        """A sensor sample handed over by a call (the bridge in this process), taken as if it
-        had come on ``topic``."""
-        if topic == topics.JOINT_STATES:
-            self._joints(data)
-        elif topic == topics.IMU:
-            self._imu(data)
-        else:
-            self._wrench(next(s for s in SIDES if topics.WRENCH[s] == topic), data)
+    def take(self, topic: str, data: bytes | object) -> None:
+        """A sample of sensor ``topic``: its CDR bytes from a subscription or from the bridge
+        in this process (or a message, as tests give it). One that cannot be read is counted
+        as rejected by every cache."""
+        try:
+            ns, stream, sample = _decode(topic, as_cdr(data))
+        except MessageError as exc:
+            for c in self._caches:
+                c._on_reject(topic, exc)
+            return
+        self._deliver(stream, ns, sample)
 
     def unsubscribe(self) -> None:
         """The samples come by :meth:`take`: no subscriptions."""
-        for sub in self.subscriptions:
-            self._node.destroy_subscription(sub)
-        self.subscriptions = []
+        _unsubscribe(self._node, self.subscriptions)
 
     def on_joints_stored(self, callback: Callable[[int], None]) -> None:
         """Call ``callback(stamp_ns)`` with every joint sample once every cache has it and
@@ -197,10 +212,6 @@ class SensorCache:
         h = self.history[stream]
         return next(iter(h)) if self._in_order[stream] else min(h)
 
-    def _reject_all(self, topic: str, exc: Exception) -> None:
-        for c in self._caches:
-            c._on_reject(topic, exc)
-
     def _deliver(self, stream: str, ns: int, sample: object) -> None:
         """A decoded sample into every cache, then each node's ticks are tried."""
         for c in self._caches:
@@ -222,31 +233,6 @@ class SensorCache:
         self._imu_queue.append(ns)
         if self.immediate:
             self.advance_filters(ns)
-
-    def _joints(self, data: bytes | object) -> None:
-        """A ``joint_states`` sample: its CDR bytes (or a message, as tests give it)."""
-        try:
-            ns, pos, vel = joints_from_cdr(as_cdr(data))
-        except MessageError as exc:
-            self._reject_all(topics.JOINT_STATES, exc)
-            return
-        self._deliver("joints", ns, (pos, vel))
-
-    def _imu(self, data: bytes | object) -> None:
-        try:
-            ns, gyro, accel = imu_from_cdr(as_cdr(data))
-        except MessageError as exc:
-            self._reject_all(topics.IMU, exc)
-            return
-        self._deliver("imu", ns, (gyro, accel))
-
-    def _wrench(self, side: str, data: bytes | object) -> None:
-        try:
-            ns, w = wrench_from_cdr(as_cdr(data))
-        except MessageError as exc:
-            self._reject_all(topics.WRENCH[side], exc)
-            return
-        self._deliver(side, ns, w)
 
     def advance_filters(self, up_to_ns: int) -> None:
         """Give the filters every IMU sample stamped <= ``up_to_ns`` not given yet, in order.

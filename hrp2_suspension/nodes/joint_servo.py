@@ -8,10 +8,12 @@ the same law, the same waits, no 1 kHz round trip through DDS.
 
 Lockstep applies each tick's command from the step of the sensors it was made from, as the
 one-process loop does. Realtime cannot (the command is computed after those sensors went out):
-a command takes effect ``realtime.command_delay`` (3 ms) after that instant, whenever it came
+a command takes effect ``realtime.command_delay`` (4 ms) after that instant, whenever it came
 before; a constant latency, because one that varies from tick to tick (1 or 2 steps, as the
 controllers' work varies) drives the servo with setpoints held for uneven times, which shook a
-2.8 km/h walk into a posture suspension where a constant 2 or 3 steps did not.
+2.8 km/h walk into a posture suspension where a constant 2 to 5 steps did not. With the
+stabilizer in this process (all five nodes, :func:`~.compose.link`) the delay is 0: its tick
+runs inside the step of its sensors.
 
 Watchdog on the command's age: when the stabilizer (or what feeds it) is gone the servo holds
 its last command instead of passing zero torque. Lockstep notices after

@@ -204,7 +204,7 @@ class MujocoBridgeNode(Node):
                 lambda data, key=key: self.keep(key, data), raw=True))
         self.sensors = self.plant.read_sensors()
         self.servo_link: Any = None  # the JointServoNode of this process (attach_servo)
-        self.sensor_link: Any = None  # the controllers' SensorCache here (attach_sensors)
+        self.sensor_link: Any = None  # the controllers' SensorCache here (attach_controllers)
         self._wanted_subscribers = wanted_subscribers(values["process_layout"])
         self._wanted_publishers = dict(_PUBLISHERS)
         self._stepping = False  # inside _run_lockstep
@@ -384,9 +384,6 @@ class MujocoBridgeNode(Node):
         return self.wall0 + self.step_index * self.settings.physics_dt
 
     def on_deadline(self) -> None:
-        self._realtime_steps()
-
-    def _realtime_steps(self) -> None:
         """The steps due by now on the wall clock (one, unless a step started late)."""
         dt = self.settings.physics_dt
         due = int((time.perf_counter() - self.wall0) / dt) + 1 - self.step_index

@@ -131,6 +131,24 @@ def set_realtime_priority(priority: int) -> str:
     return f"SCHED_FIFO {priority}"
 
 
+FLUSH_S = 2.0  # at the end of a run: longest wait for readers to acknowledge (_flush)
+
+
+def _flush(nodes: list[Node]) -> None:
+    """Wait (``FLUSH_S`` in all, at most) until every reader has acknowledged what the nodes
+    published: a process that ends at once loses its last reliable messages, e.g. the last
+    references to a bag when the bridge finishing ends a process that holds every node."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + FLUSH_S
+    for node in nodes:
+        for pub in node.publishers:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+
+
 def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
     """:func:`run_nodes` of one node, with this process's ROS arguments."""
     return run_nodes([factory], executor_name)
@@ -200,6 +218,8 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
                 if deadline is not None and deadline <= time.perf_counter():
                     node.on_deadline()
         code = max(int(getattr(node, "exit_code", 0)) for node in nodes)
+        if not stop.requested:
+            _flush(nodes)
     except (ParameterError, ScenarioError) as exc:  # a configuration that cannot run
         print(f"{exc}", file=sys.stderr)
         code = 2

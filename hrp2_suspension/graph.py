@@ -679,7 +679,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
                 configs: Path | None, timeout: float) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from .bags.mcap_io import BagReader, decode_clock_ns, require_topics
+    from .bags.mcap_io import BagReader, require_topics
     from .bags.replay import BagPlayer
     from .wire import topics
     from .wire.convert import judge_summary_from_status, stamp_ns, status_values
@@ -688,7 +688,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
     with BagReader(bag) as reader:
         require_topics(reader, JUDGE_INPUTS)
         # the operator's requests, replayed as service calls at their sim time
-        requests = [t_ns / 1e9 for topic, _, t_ns, _ in reader.messages([topics.SUSPEND_EVENTS])
+        requests = [t_ns for topic, _, t_ns, _ in reader.messages([topics.SUSPEND_EVENTS])
                     ] if topics.SUSPEND_EVENTS in {k.lstrip("/") for k in reader.topics()} else []
         last_ref_ns = max(stamp_ns(reader.decode(msgtype, data).stamp)
                           for _, msgtype, _, data in reader.messages(["pattern/phase"]))
@@ -703,15 +703,21 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         seen["stamp"] = stamp_ns(m.header.stamp)
 
     subscription(node, DiagnosticArray, topics.STATUS, on_status)
-    from rosgraph_msgs.msg import Clock
     from std_srvs.srv import Trigger
 
-    from .wire.qos import subscription
-
-    sim = {"t": -1.0}
-    subscription(node, Clock, topics.CLOCK,
-                 lambda data: sim.__setitem__("t", decode_clock_ns(data) / 1e9), raw=True)
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
+
+    def operator_request() -> None:
+        """In the player's thread, at the request's bag time: call the service and wait for
+        its answer before the bag goes on, so that the node gets the request at the same point
+        of its input whatever the load (a call made when this process saw the replayed /clock
+        pass landed up to eight ticks late)."""
+        give_up = time.monotonic() + 10.0
+        while not client.service_is_ready() and time.monotonic() < give_up:
+            time.sleep(0.01)
+        future = client.call_async(Trigger.Request())
+        while not future.done() and time.monotonic() < give_up:
+            time.sleep(0.001)
     cmd = process_command(("motion_suspension",), {"motion_suspension": node_args(
         "motion_suspension", RunSpec(), "lockstep", config_dir(configs))})
     child = None
@@ -722,6 +728,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         proc = child.process
         stop.hold()  # a flag while spinning, checked on each turn (see StopSignals.hold)
         player = BagPlayer(bag, rate=rate, topics=list(JUDGE_INPUTS), context=context)
+        player.holds = [(t_ns, operator_request) for t_ns in requests]
         executor.add_node(player)
         deadline = time.monotonic() + timeout
         # every input matched before the first message (a volatile writer drops what it sends
@@ -748,10 +755,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         thread.start()
         while thread.is_alive():
             stop.check()
-            executor.spin_once(timeout_sec=0.002)
-            if requests and sim["t"] >= requests[0]:
-                requests.pop(0)
-                client.call_async(Trigger.Request())
+            executor.spin_once(timeout_sec=0.002)  # the operator's answer comes through here
             if time.monotonic() > deadline:
                 player.stop()
                 raise GraphError("replay did not finish in time")

@@ -16,7 +16,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -116,6 +116,9 @@ class BagPlayer(Node):
         self.clock_period_ns = max(1, int(round(clock_period_s * 1e9)))
         self.progress = progress
         self._stop = threading.Event()
+        # (bag time ns, call): play() makes the call, in its thread, before it publishes the
+        # first message at or after that time (rejudge: the operator's request, answered)
+        self.holds: list[tuple[int, Callable[[], None]]] = []
         self.published = 0
         super().__init__(node_name, **node_kwargs)
         self._publishers_by_topic = {}
@@ -192,6 +195,8 @@ class BagPlayer(Node):
                         next_tick += self.clock_period_ns
                 if not fast:
                     self._sleep_until(wall0 + (t_ns - t0) * 1e-9 / self.rate)
+                while self.holds and t_ns >= self.holds[0][0] and not self._stop.is_set():
+                    self.holds.pop(0)[1]()
                 if self._stop.is_set():
                     break
                 self._publishers_by_topic[topic].publish(data)

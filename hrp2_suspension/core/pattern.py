@@ -23,6 +23,8 @@ from .preview import PreviewController, SlidingWindow, preview_gains
 from .robot import SIDES, RobotModel
 from .types import References
 
+ZMP_TABLE_BLOCK = 100  # samples of the plan's ZMP added to the table at a time (0.5 s)
+
 
 @dataclass(frozen=True)
 class PatternConfig:
@@ -162,7 +164,10 @@ class PatternGenerator:
         if end > self._zmp_table.shape[0]:
             dt = self.config.dt
             start = self._zmp_table.shape[0]
-            extra = np.array([self.plan.zmp_at(i * dt) for i in range(start, end + 2000)])
+            # a short block at a time: each costs its tick ~3.5 us per sample (2000 at once
+            # stalled a realtime tick for 7 ms every 10 s)
+            extra = np.array([self.plan.zmp_at(i * dt)
+                              for i in range(start, end + ZMP_TABLE_BLOCK)])
             self._zmp_table = np.vstack([self._zmp_table, extra])
         return self._zmp_table[j:end]
 

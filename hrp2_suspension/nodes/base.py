@@ -291,6 +291,10 @@ class SensorCache:
                              wrenches={s: h[s][pick[s]] for s in SIDES})
 
 
+def _at_once(job: Callable[[], None]) -> None:
+    job()
+
+
 class ControllerNode(Node):
     """What the four controller nodes share: their parameters (with ``run_spec`` and ``mode``)
     and settings; for the two 5 ms nodes also the reference assembly, the sensor cache, the
@@ -325,6 +329,9 @@ class ControllerNode(Node):
         self.patience = Patience(float(values.get("watchdog.lockstep_patience", 1.0)))
         self.last_t_ns: int | None = None  # reference time of the last tick run
         self.reference_lost = False
+        # work after the tick's command that others may wait for a little (publishing, the
+        # status): at once, or in one realtime loop the bridge's slack (compose.link)
+        self.defer: Callable[[Callable[[], None]], None] = _at_once
 
     def listen(self, stage: str) -> None:
         """Subscribe the sensors and the ``stage``'s references (the 5 ms nodes)."""

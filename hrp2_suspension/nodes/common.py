@@ -23,6 +23,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
@@ -98,6 +99,13 @@ def declare_node_parameters(node: Node, name: str,
     return checked
 
 
+def heard(pub: Publisher) -> bool:
+    """Someone subscribes to ``pub``'s topic. What a node of one process hands on by a call
+    (:func:`~.compose.link`) it publishes only then, for a bag or a tool: not built for no one
+    (a subscriber that comes later gets the stream from then on, not the writer's history)."""
+    return pub.get_subscription_count() > 0
+
+
 COMMS_PRIORITY = 30  # SCHED_FIFO of a realtime process's other threads (set_realtime_priority)
 
 
@@ -106,13 +114,13 @@ def set_realtime_priority(priority: int) -> str:
     in effect, for the result record and the log."""
     if priority <= 0:
         return "SCHED_OTHER"
-    # nor does the garbage collector's full pass stop the loop (measured: 40 ms once the run's
-    # log has grown): what set-up built is frozen out of it, and the oldest generation is not
-    # collected automatically while the loop runs (reference counting still frees everything
-    # without a cycle; the younger generations are collected as usual)
+    # nor does the garbage collector stop the loop: it does not run automatically while the
+    # loop runs (reference counting still frees everything without a cycle, which is all but
+    # nothing here: over a 20 s realtime walk the young passes found 33 objects, the middle
+    # ones none, while these took 1.4 ms (median) to 3.3 ms every 0.6 s, each making the next
+    # steps late; a full pass took 40 ms once the run's log had grown)
     gc.freeze()
-    young, middle, _ = gc.get_threshold()
-    gc.set_threshold(young, middle, 1_000_000_000)
+    gc.disable()
     try:
         # every thread of the process (as ``chrt --all-tasks``): the loop's at ``priority``,
         # the others (DDS delivery and acknowledgement) at COMMS_PRIORITY, above any normal

@@ -89,14 +89,15 @@ def link(nodes: list[Node]) -> None:
         # sensors, as in lockstep (no latency to absorb); lockstep keeps the sensors on topics
         # (the bridge's steps then come back to the executor at every tick)
         servo.destroy_subscription(servo.command_sub)
-        stabilizer.command_to = servo.on_command
+        stabilizer.command_to = servo.take_command
         suspension.destroy_subscription(suspension.servo_sub)
-        servo.error_to = suspension.on_servo
+        servo.error_to = suspension.take_servo_error
         realtime = bridge.mode == "realtime"
         bridge.attach_controllers(suspension.sensors if realtime else None)
         suspension.keep_to = bridge.keep
-        if realtime:
-            suspension.follow(suspension.sensors)
+        if realtime:  # what can wait goes into the bridge's slack between steps
+            for node in (suspension, stabilizer, servo):
+                node.defer = bridge.defer
         servo.command_delay_ns = 0
 
 

@@ -43,7 +43,7 @@ from ..wire.convert import (
 )
 from ..wire.qos import publisher, subscription
 from .base import ControllerNode, Patience, steady_timer
-from .common import exit_process, run_node
+from .common import exit_process, heard, run_node
 
 
 class JointServoNode(ControllerNode):
@@ -76,8 +76,9 @@ class JointServoNode(ControllerNode):
         self.joints_sub = subscription(self, JointState, topics.JOINT_STATES, self.on_joints,
                                        realtime=not self.lockstep)
         self.command_sub = subscription(self, JointState, topics.JOINT_COMMAND, self.on_command)
-        # the motion suspension node in this process takes servo/error by a call (compose)
-        self.error_to: Callable[[JointState], None] | None = None
+        # the motion suspension node in this process takes servo/error by a call (compose):
+        # error_to(stamp ns, max |error| rad, any joint saturated)
+        self.error_to: Callable[[int, float, bool], None] | None = None
         self.effort_pub = publisher(self, JointState, topics.EFFORT_COMMAND)
         self.error_pub = publisher(self, JointState, topics.SERVO_ERROR)
 
@@ -96,7 +97,11 @@ class JointServoNode(ControllerNode):
             self.get_logger().warning(f"rejected joint command: {exc}",
                                       throttle_duration_sec=1.0)
             return
-        t_ns = stamp_ns(msg.header.stamp)
+        self.take_command(stamp_ns(msg.header.stamp), q)
+
+    def take_command(self, t_ns: int, q: np.ndarray) -> None:
+        """The joint command (rad) for reference time ``t_ns``: from the topic, or by a call
+        from the stabilizer in this process."""
         if t_ns <= self.last_command_ns:
             self.rejected += 1  # late or repeated: its tick has gone
             return
@@ -193,13 +198,16 @@ class JointServoNode(ControllerNode):
             self.servo.set_torque_limit(e.joint, e.fraction * self.config.torque_limit[e.joint])
         torque = self.servo.torque if q is None else self.servo.step(q, dq)
         if (t_ns + self.step_ns) % self.tick_ns == 0:
-            msg = servo_error_msg(t, self.servo.error, self.servo.torque, self.servo.saturated)
-            self.error_pub.publish(msg)
+            error, saturated = self.servo.error.copy(), self.servo.saturated.copy()
+            torque_now = np.array(torque)
             if self.error_to is not None:
-                self.error_to(msg)
+                self.error_to(t_ns, float(np.max(np.abs(error))), bool(np.any(saturated)))
+            if self.error_to is None or heard(self.error_pub):
+                self.defer(lambda: self.error_pub.publish(
+                    servo_error_msg(t, error, torque_now, saturated)))
         # 1 kHz, its bytes packed directly; with the torque handed over by a call, the topic is
         # for whoever else listens (a bag, a tool) and skipped when no one does
-        if self.deliver is None or self.effort_pub.get_subscription_count():
+        if self.deliver is None or heard(self.effort_pub):
             self.effort_pub.publish(effort_cdr(t, torque))
         # last: a bridge in this process may step on at once (and push the next sample)
         if self.deliver is not None:

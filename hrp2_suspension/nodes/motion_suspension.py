@@ -22,12 +22,16 @@ from ..wire.convert import (
     references_to_msgs,
     servo_error_from_msg,
     stamp_ns,
-    status_msg,
+    status_fields,
+    status_msg_of,
     to_ns,
 )
 from ..wire.qos import publisher, subscription
-from .base import ControllerNode, SensorCache, part_types
-from .common import exit_process, run_node
+from .base import ControllerNode, part_types
+from .common import exit_process, heard, run_node
+
+# the parts the bridge keeps for the run log (part -> its key there)
+KEPT_PARTS = {"zmp_reference": "zmp", "body": "body", "phase": "phase"}
 
 
 class MotionSuspensionNode(ControllerNode):
@@ -59,8 +63,6 @@ class MotionSuspensionNode(ControllerNode):
         self.hand_to: Callable[[References], None] | None = None
         # the bridge in this process takes the outputs it logs by a call (compose)
         self.keep_to: Callable[[str, object], None] | None = None
-        self.defer_outputs = False  # follow()
-        self._deferred: list[tuple[References, DiagnosticArray]] = []
 
     def on_servo(self, msg: JointState) -> None:
         try:
@@ -68,8 +70,13 @@ class MotionSuspensionNode(ControllerNode):
         except MessageError as exc:
             self._reject(topics.SERVO_ERROR, exc)
             return
+        self.take_servo_error(stamp_ns(msg.header.stamp), err, sat)
+
+    def take_servo_error(self, t_ns: int, err: float, sat: bool) -> None:
+        """The servo's step at ``t_ns``: its largest |tracking error| (rad) and whether a joint
+        saturated; from the topic, or by a call from the servo in this process."""
         self.servo_error = (err, sat)
-        self.servo_errors[stamp_ns(msg.header.stamp)] = (err, sat)
+        self.servo_errors[t_ns] = (err, sat)
         self.servo_absent = False
         self.servo_seen = True
         self._try_tick()
@@ -125,34 +132,26 @@ class MotionSuspensionNode(ControllerNode):
             self.hand_to(out)
         extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}
         extra["references_missed"] = str(self.unit.references_missed)
-        status = status_msg(out.t, state, self.unit.system.state.value, self.unit.system.eq13,
-                            extra)
         self.ticks += 1
-        if self.defer_outputs:  # sent with the next sample, out of this step (see follow)
-            self._deferred.append((out, status))
-        else:
-            self._send(out, status)
-
-    def follow(self, sensors: SensorCache) -> None:
-        """In one process with the bridge (realtime, one loop): send each tick's outputs with
-        the next joint sample, a step later, so that building and publishing them (half the
-        tick's time) does not make the step after the tick start late."""
-        self.defer_outputs = True
-        sensors.on_joints_stored(lambda _ns: self._flush())
-
-    def _flush(self) -> None:
-        while self._deferred:
-            self._send(*self._deferred.pop(0))
+        # the judge as it stands now (an operator's request may change it before the message
+        # is built)
+        fields = status_fields(state, self.unit.system.state.value, self.unit.system.eq13,
+                               extra)
+        self.defer(lambda: self._send(out, status_msg_of(out.t, fields)))
 
     def _send(self, out: References, status: DiagnosticArray) -> None:
-        msgs = references_to_msgs(out)
-        for part, msg in msgs.items():
-            self.pubs[part].publish(msg)
+        # handed to the stabilizer by a call, the parts are for whoever else listens; the
+        # status always goes out (a late subscriber gets the judge's latest state)
+        send = [part for part, pub in self.pubs.items() if self.hand_to is None or heard(pub)]
+        kept = KEPT_PARTS if self.keep_to is not None else {}
+        msgs = references_to_msgs(out, parts={*send, *kept})
+        for part in send:
+            self.pubs[part].publish(msgs[part])
         self.status_pub.publish(status)
         if self.keep_to is not None:  # the bridge in this process keeps them for the run log
-            for key, msg in (("status", status), ("zmp", msgs["zmp_reference"]),
-                             ("body", msgs["body"]), ("phase", msgs["phase"])):
-                self.keep_to(key, msg)
+            self.keep_to("status", status)
+            for part, key in kept.items():
+                self.keep_to(key, msgs[part])
 
 
 def main() -> None:

@@ -22,6 +22,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +66,7 @@ from .common import (
     RUN_SPEC,
     declare_node_parameters,
     exit_process,
+    heard,
     run_node,
 )
 
@@ -111,6 +114,10 @@ def wanted_subscribers(layout: str) -> dict[str, int]:
 
 LATE_START_S = 0.001  # realtime: a step started later than this after its instant is late
 RESYNC_STEPS = 100  # realtime: this far behind (0.1 s) the bridge re-syncs to the wall clock
+# realtime, one loop: deferred work starts only with this much time left before the next step,
+# unless more than LATER_MAX jobs wait (some 50 ticks of outputs: they must not fall ever behind)
+LATER_SLACK_S = 0.0003
+LATER_MAX = 200
 _PUBLISHERS = {topics.EFFORT_COMMAND: 1, topics.JOINT_COMMAND: 1,
                f"{topics.PATTERN}/phase": 1, f"{topics.SUSPENSION}/phase": 1}
 
@@ -205,6 +212,8 @@ class MujocoBridgeNode(Node):
         self.sensors = self.plant.read_sensors()
         self.servo_link: Any = None  # the JointServoNode of this process (attach_servo)
         self.sensor_link: Any = None  # the controllers' SensorCache here (attach_controllers)
+        # realtime, one loop: work that can wait for the slack between steps (defer)
+        self.later: deque[Callable[[], None]] = deque()
         self._wanted_subscribers = wanted_subscribers(values["process_layout"])
         self._wanted_publishers = dict(_PUBLISHERS)
         self._stepping = False  # inside _run_lockstep
@@ -240,6 +249,7 @@ class MujocoBridgeNode(Node):
         if cache is not None:
             self.sensor_link = cache
             cache.unsubscribe()
+            self.defer = self.later.append
         for sub in self.kept_subs:  # the judge's outputs come by keep()
             self.destroy_subscription(sub)
         self.kept_subs = []
@@ -287,11 +297,11 @@ class MujocoBridgeNode(Node):
         t_ns = self.step_index * self.dt_ns
         t = t_ns / 1e9
         if t_ns % self.tick_ns == 0:
-            self.pub_truth.publish(ground_truth_msg(plant.record(s)))
-            if plant.fell:
-                self._finish()
+            truth, scored = plant.take_truth(s)
+            self.defer(lambda: self._score(truth, scored))
+            if self.finished:  # a fall, noticed at once
                 return
-        if self.pub_clock.get_subscription_count():  # 1 kHz: not made for no one
+        if heard(self.pub_clock):  # 1 kHz: not made for no one
             self.pub_clock.publish(clock_cdr(t))
         # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly);
         # joint states last: a step's joint sample says that the step's sensors are out
@@ -305,12 +315,35 @@ class MujocoBridgeNode(Node):
             if self.sensor_link is None:
                 pub.publish(data)
             else:  # the controllers of this process take it by a call; others if they listen
-                if pub.get_subscription_count():
+                if heard(pub):
                     pub.publish(data)
                 self.sensor_link.take(topic, data)
         self._sent_at = time.perf_counter()
         if self.servo_link is not None:  # its torque may come back at once (_on_torque)
             self.servo_link.push(t_ns, s.joint_pos.copy(), s.joint_vel.copy())
+
+    def defer(self, job: Callable[[], None]) -> None:
+        """Work that is not the step's own (scoring, publishing for others): done at once, or,
+        in one realtime loop with the controllers (attach_controllers), in the slack before a
+        later step (:meth:`_use_slack`), as ros2_control leaves logging to a thread of its
+        own: the step after a tick then starts on time."""
+        job()
+
+    def _use_slack(self, drain: bool = False) -> None:
+        """Deferred jobs, oldest first, while the next step is more than LATER_SLACK_S away
+        (or more than LATER_MAX wait); every one with ``drain`` (at the end). Each job has
+        taken its values when it was deferred: the order of the ticks is all it needs."""
+        deadline = self.wall0 + self.step_index * self.settings.physics_dt - LATER_SLACK_S
+        later = self.later
+        while later and (drain or len(later) > LATER_MAX or time.perf_counter() < deadline):
+            later.popleft()()
+
+    def _score(self, truth: Any, scored: Any) -> None:
+        self.plant.score(truth, scored)
+        if heard(self.pub_truth):  # scored here: the topic is for bags and tools
+            self.pub_truth.publish(ground_truth_msg(truth))
+        if self.plant.fell:
+            self._finish()
 
     def _advance(self, torque: np.ndarray) -> None:
         if not np.any(torque) and self.plant.fell is None:
@@ -398,6 +431,7 @@ class MujocoBridgeNode(Node):
             self.late_starts += late
             missing = self._realtime_step()
             self.deadline_missed += late or missing
+        self._use_slack()
 
     def _realtime_step(self) -> bool:
         """One step on the latest torque; True when the servo's torque for it was missing."""
@@ -489,6 +523,7 @@ class MujocoBridgeNode(Node):
             return
         self.finished = True
         wall = time.perf_counter() - self.wall0
+        self._use_slack(drain=True)
         kept = self._read_kept()
         last_status = kept["status"][max(kept["status"])] if kept["status"] else {}
         result = self.plant.result(judge_summary_from_status(last_status), wall, self.mode)

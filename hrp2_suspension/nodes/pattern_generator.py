@@ -18,7 +18,7 @@ from ..wire import topics
 from ..wire.convert import references_to_msgs, stamp_ns, to_ns
 from ..wire.qos import publisher, subscription
 from .base import ControllerNode, SensorCache, part_types
-from .common import exit_process, run_node
+from .common import exit_process, heard, run_node
 
 MAX_CLOCK_JUMP_NS = 1_000_000_000
 
@@ -50,9 +50,8 @@ class PatternGeneratorNode(ControllerNode):
         (``hand_to(refs)``; they are still published on ``pattern/*`` for anyone listening)."""
         self.destroy_subscription(self.clock_sub)
         # two steps behind the samples: its tick (the reference two ticks on) then falls in a
-        # step of its own, neither the controllers' tick nor the step after it (which sends
-        # the judge's outputs in one loop), and the reference of a tick is still made three
-        # steps before it
+        # step of its own, neither the controllers' tick nor the step after it (late when the
+        # tick ran long), and the reference of a tick is still made three steps before it
         lag_ns = 2 * to_ns(self.settings.physics_dt)
         sensors.on_joints_stored(lambda ns: self.on_time(ns - lag_ns))
         self.hand_to = hand_to
@@ -94,8 +93,9 @@ class PatternGeneratorNode(ControllerNode):
     def _publish(self, ref: References) -> None:
         # handed on by a call, the messages are for whoever else listens (a bag, a tool):
         # not built when no one does
-        if self.hand_to is None or any(p.get_subscription_count() for p in self.pubs.values()):
-            for part, m in references_to_msgs(ref).items():
+        send = [part for part, pub in self.pubs.items() if self.hand_to is None or heard(pub)]
+        if send:
+            for part, m in references_to_msgs(ref, parts=send).items():
                 self.pubs[part].publish(m)
 
 

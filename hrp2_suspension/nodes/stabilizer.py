@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 from geometry_msgs.msg import PointStamped
 from sensor_msgs.msg import JointState
 
@@ -12,10 +13,10 @@ from ..core.robot import RobotModel
 from ..core.types import References
 from ..core.units import StabilizerUnit
 from ..wire import topics
-from ..wire.convert import joint_command_msg, zmp_msg
+from ..wire.convert import joint_command_msg, to_ns, zmp_msg
 from ..wire.qos import publisher
 from .base import ControllerNode
-from .common import exit_process, run_node
+from .common import exit_process, heard, run_node
 
 
 class StabilizerNode(ControllerNode):
@@ -27,19 +28,23 @@ class StabilizerNode(ControllerNode):
         self.listen(topics.SUSPENSION)
         self.command_pub = publisher(self, JointState, topics.JOINT_COMMAND)
         self.zmp_pub = publisher(self, PointStamped, topics.ZMP)
-        # the joint servo in this process takes each command by a call (compose)
-        self.command_to: Callable[[JointState], None] | None = None
+        # the joint servo in this process takes each command by a call (compose):
+        # command_to(reference time ns, joint angles rad)
+        self.command_to: Callable[[int, np.ndarray], None] | None = None
 
     def process(self, ref: References | None, t_ns: int) -> None:  # noqa: ARG002
         assert ref is not None  # the stabilizer always has its reference (no stand-in)
         q_cmd = self.unit.tick(ref, self.tick_reading(ref))
-        msg = joint_command_msg(ref.t, q_cmd)
-        self.command_pub.publish(msg)
-        if self.command_to is not None:
-            self.command_to(msg)
+        if self.command_to is not None:  # first: the servo's next step waits for it
+            self.command_to(to_ns(ref.t), q_cmd.copy())
         zmp = self.unit.stabilizer.act_zmp
+        self.defer(lambda: self._publish(ref.t, q_cmd, zmp))
+
+    def _publish(self, t: float, q_cmd: np.ndarray, zmp: np.ndarray | None) -> None:
+        if self.command_to is None or heard(self.command_pub):
+            self.command_pub.publish(joint_command_msg(t, q_cmd))
         if zmp is not None:
-            self.zmp_pub.publish(zmp_msg(ref.t, zmp))
+            self.zmp_pub.publish(zmp_msg(t, zmp))
 
 
 def main() -> None:

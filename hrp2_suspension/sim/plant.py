@@ -291,13 +291,22 @@ class Plant:
         )
 
     def record(self, sensors: SensorReading) -> GroundTruth:
-        """Score this control tick; returns the ground truth it used. The measured ZMP is
-        scored from what the F/T sensors really measured, before an injected fault."""
-        truth = self.ground_truth()
-        clean = self.sensor_faults.clean
-        self.recorder.add(truth, clean if clean is not None and clean.t == sensors.t
-                          else sensors)
+        """Score this control tick; returns the ground truth it used."""
+        truth, scored = self.take_truth(sensors)
+        self.recorder.add(truth, scored)
         return truth
+
+    def take_truth(self, sensors: SensorReading) -> tuple[GroundTruth, SensorReading]:
+        """This instant's ground truth and the reading to score it with (:meth:`score`, now or
+        later): the measured ZMP is scored from what the F/T sensors really measured, before
+        an injected fault."""
+        clean = self.sensor_faults.clean
+        return self.ground_truth(), (clean if clean is not None and clean.t == sensors.t
+                                     else sensors)
+
+    def score(self, truth: GroundTruth, sensors: SensorReading) -> None:
+        """Log a tick taken by :meth:`take_truth` (and notice a fall)."""
+        self.recorder.add(truth, sensors)
 
     @property
     def log(self) -> Log:

@@ -4,6 +4,7 @@ raises :class:`MessageError` (never anything else) for a message it cannot use."
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -116,20 +117,23 @@ def _pose_rpy(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ---------------------------------------------------------------------------------- references
-def references_to_msgs(ref: References, frame: str = "world") -> dict[str, object]:
-    """The five messages of one reference sample (see nodes/topics.py), keyed by topic suffix."""
+def references_to_msgs(ref: References, frame: str = "world",
+                       parts: Collection[str] | None = None) -> dict[str, object]:
+    """The five messages of one reference sample (see wire/topics.py), keyed by topic suffix;
+    only those of ``parts`` when given."""
     h = header(ref.t, frame)
-    joints = JointState(header=h, name=list(JOINT_NAMES), position=[float(v) for v in ref.joints])
-    zmp = PointStamped(header=h, point=Point(x=float(ref.zmp[0]), y=float(ref.zmp[1]), z=0.0))
-    body = PoseArray(header=h)
-    body.poses = [_pose(ref.body_pos, ref.body_rpy)] + [
-        Pose(position=_point(v)) for v in (ref.body_vel, ref.body_acc, ref.com, ref.com_vel)
-    ]
-    feet = PoseArray(header=h)
-    feet.poses = [_pose(ref.soles[s], ref.sole_rpy[s]) for s in SIDES]
-    phase = Header(stamp=h.stamp, frame_id=ref.phase.value)
-    return {"joint_reference": joints, "zmp_reference": zmp, "body": body, "feet": feet,
-            "phase": phase}
+    build = {
+        "joint_reference": lambda: JointState(header=h, name=list(JOINT_NAMES),
+                                              position=[float(v) for v in ref.joints]),
+        "zmp_reference": lambda: PointStamped(
+            header=h, point=Point(x=float(ref.zmp[0]), y=float(ref.zmp[1]), z=0.0)),
+        "body": lambda: PoseArray(header=h, poses=[_pose(ref.body_pos, ref.body_rpy)] + [
+            Pose(position=_point(v)) for v in (ref.body_vel, ref.body_acc, ref.com, ref.com_vel)]),
+        "feet": lambda: PoseArray(header=h,
+                                  poses=[_pose(ref.soles[s], ref.sole_rpy[s]) for s in SIDES]),
+        "phase": lambda: Header(stamp=h.stamp, frame_id=ref.phase.value),
+    }
+    return {part: make() for part, make in build.items() if parts is None or part in parts}
 
 
 _SUPPORT = {Phase.RIGHT: "right", Phase.LEFT: "left"}
@@ -263,6 +267,13 @@ def servo_error_from_msg(msg: JointState) -> tuple[float, float, bool]:
 def status_msg(t: float, state: JudgeState, system_state: str, eq13: object | None,
                extra: dict[str, str] | None = None) -> DiagnosticArray:
     """Every flag and counter of the judge (Fig 5) as one DiagnosticStatus."""
+    return status_msg_of(t, status_fields(state, system_state, eq13, extra))
+
+
+def status_fields(state: JudgeState, system_state: str, eq13: object | None,
+                  extra: dict[str, str] | None = None) -> dict[str, str]:
+    """The status's key/values, as the judge stands now (the message can be built from them
+    later: :func:`status_msg_of`)."""
     values = {
         "state": system_state,
         "trigger": state.trigger.value if state.trigger else "",
@@ -283,12 +294,17 @@ def status_msg(t: float, state: JudgeState, system_state: str, eq13: object | No
         values["eq13_v_y_mps"] = repr(eq13.v_y)
         values["eq13_satisfied"] = str(bool(eq13.satisfied))
     values.update(extra or {})
-    level = DiagnosticStatus.OK
-    if state.sflag or state.jflag:
-        level = DiagnosticStatus.WARN
+    return values
+
+
+def status_msg_of(t: float, values: dict[str, str]) -> DiagnosticArray:
+    """The status message of :func:`status_fields`: a warning once Sflag or any Jflag is up."""
+    warn = values["sflag"] == "1" or any(
+        v == "1" for k, v in values.items() if k.endswith(".jflag"))
+    trigger = values["trigger"]
     status = DiagnosticStatus(
-        level=level, name="motion_suspension", hardware_id="hrp2c",
-        message=system_state + (f" ({state.trigger.value})" if state.trigger else ""),
+        level=DiagnosticStatus.WARN if warn else DiagnosticStatus.OK, name="motion_suspension",
+        hardware_id="hrp2c", message=values["state"] + (f" ({trigger})" if trigger else ""),
         values=[KeyValue(key=k, value=v) for k, v in values.items()],
     )
     return DiagnosticArray(header=header(t, ""), status=[status])

@@ -31,6 +31,11 @@ class PatternGeneratorNode(ControllerNode):
         setup = RunSetup.from_spec(self.spec, self.settings, robot)
         self.pattern = PatternGenerator(robot, setup.gait, self.settings.pattern)
         self.dt_ns = to_ns(self.settings.pattern.dt)
+        # realtime: references made further ahead leave room for the latency of a process
+        # boundary (a reference 1 tick ahead that crossed one came after the judge had given
+        # up on it, 10 ms after its tick's sensors, at start-up and after stalls)
+        lead = 1 if self.lockstep else int(self.params["realtime.reference_lead"])
+        self.lead_ns = lead * self.dt_ns
         self.next_ns = 0
         self.pubs = {part: publisher(self, t, f"{topics.PATTERN}/{part}")
                      for part, t in part_types().items()}
@@ -60,11 +65,11 @@ class PatternGeneratorNode(ControllerNode):
         self.on_time(stamp_ns(msg.clock))
 
     def on_time(self, now: int) -> None:
-        """Sim time ``now`` (ns) reached: one tick per 5 ms, one tick ahead (several if the
-        time jumped a little; a jump of more than a second is a broken clock: rejected, and the
-        references stop). The references depend on time alone: made a tick early, they wait
-        for the sensors of their instant at the suspension system instead of the other way
-        round."""
+        """Sim time ``now`` (ns) reached: one tick per 5 ms, a tick ahead (realtime:
+        ``realtime.reference_lead`` ticks; several at once if the time jumped a little; a jump
+        of more than a second is a broken clock: rejected, and the references stop). The
+        references depend on time alone: made early, they wait for the sensors of their
+        instant at the suspension system instead of the other way round."""
         if now - self.next_ns > MAX_CLOCK_JUMP_NS:
             self.clock_rejected += 1
             self.get_logger().error(
@@ -72,7 +77,7 @@ class PatternGeneratorNode(ControllerNode):
                 throttle_duration_sec=1.0)
             return
         due: list[References] = []  # handed on together once made: a node fed by a call
-        while self.next_ns <= now + self.dt_ns:  # sees the whole catch-up, not a gap in it
+        while self.next_ns <= now + self.lead_ns:  # sees the whole catch-up, not a gap in it
             ref = self.pattern.tick()
             f = self.fault
             if f is not None and f.active(self.next_ns / 1e9):

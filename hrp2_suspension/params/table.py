@@ -180,6 +180,11 @@ _PATTERN_PARAMS: tuple[ParamSpec, ...] = (
             "single-support ZMP reference ahead of the sole centre, m (< 0: behind)"),
     _mirror("stand_time", GaitParameters,
             "standing time before the first step, s (covers the preview horizons)"),
+    ParamSpec("realtime.reference_lead", "int", 3,
+              "realtime: periods ahead of its tick's sensors at which a reference is made (they "
+              "depend on time alone); across processes it must arrive before the judge stops "
+              "waiting for it, motion_suspension's watchdog.reference_timeout after them "
+              "(lockstep: 1)", minimum=1, maximum=20),
 )
 
 _STABILIZER_PARAMS: tuple[ParamSpec, ...] = (

@@ -8,17 +8,17 @@ joint_servo:
     kp: [5000.0, 5000.0, 5000.0, 6000.0, 3000.0, 3000.0, 5000.0, 5000.0, 5000.0, 6000.0, 3000.0, 3000.0]
     # PD damping per joint, Nm s/rad; >= 0.0; 12 values
     kd: [30.0, 30.0, 30.0, 50.0, 20.0, 20.0, 30.0, 30.0, 30.0, 50.0, 20.0, 20.0]
-    # torque limit per joint, Nm; >= 0.0; 12 values
+    # torque limit per joint, Nm; >= 0.0; 12 values; read-only
     torque_limit: [200.0, 300.0, 300.0, 400.0, 300.0, 200.0, 200.0, 300.0, 300.0, 400.0, 300.0, 200.0]
     # servo period, s (a whole multiple of mujoco_bridge.timestep); (0.0, 0.01]; read-only
     dt: 0.001
     # period of the joint commands it interpolates, s (= pattern_generator.dt); (0.0, 0.1]; read-only
     command_period: 0.005
     watchdog:
-      # lockstep: wall seconds to wait for the stabilizer's joint command before holding the last one; [0.01, 60.0]
+      # lockstep: wall seconds to wait for the stabilizer's joint command before holding the last one; [0.01, 60.0]; read-only
       lockstep_patience: 1.5
-      # realtime: sim seconds without a new joint command before it reports holding the last one; [0.005, 10.0]
+      # realtime: sim seconds without a new joint command before it reports holding the last one; [0.005, 10.0]; read-only
       command_timeout: 0.02
     realtime:
-      # realtime: sim seconds after its sensors' instant at which a joint command takes effect, however early it came: one constant latency (varying from tick to tick, it shakes the servo); a later one is used on arrival and counted late; [0.0, 0.004]
+      # realtime: sim seconds after its sensors' instant at which a joint command takes effect, however early it came: one constant latency (varying from tick to tick, it shakes the servo); a later one is used on arrival and counted late; [0.0, 0.004]; read-only
       command_delay: 0.004

@@ -3,14 +3,14 @@
 # and ranges.
 motion_suspension:
   ros__parameters:
-    # control period, s (= pattern_generator.dt); > 0.0, <= 0.1, read-only
+    # control period, s (= pattern_generator.dt); > 0.0, <= 0.1, read-only; read-only
     dt: 0.005
     kalman:
-      # Kalman: white-noise std of the gyro, rad/s; >= 0.0
+      # Kalman: white-noise std of the gyro, rad/s; >= 0.0; read-only
       gyro_noise: 0.01
-      # Kalman: gyro-bias random walk, rad/s per sqrt(s); >= 0.0
+      # Kalman: gyro-bias random walk, rad/s per sqrt(s); >= 0.0; read-only
       bias_walk: 1.0e-05
-      # Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad; > 0.0
+      # Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad; > 0.0; read-only
       accel_angle_noise: 0.3
     judge:
       # phi_threshold of eq 2: body-posture error that sets Eflag_phi, rad; > 0.0
@@ -49,7 +49,7 @@ motion_suspension:
       # stop strategy: linear_deceleration; read-only
       strategy: linear_deceleration
     watchdog:
-      # lockstep: wall seconds to wait for a sensor sample or the pattern's reference of a tick before going on with the latest (a missing reference raises the judge's reference source); [0.01, 60.0]
+      # lockstep: wall seconds to wait for a sensor sample or the pattern's reference of a tick before going on with the latest (a missing reference raises the judge's reference source); [0.01, 60.0]; read-only
       lockstep_patience: 0.5
-      # realtime: sim seconds a pattern reference may lag the sensors before the tick runs without it; [0.001, 10.0]
+      # realtime: sim seconds a pattern reference may lag the sensors before the tick runs without it; [0.001, 10.0]; read-only
       reference_timeout: 0.01

@@ -13,22 +13,22 @@ mujoco_bridge:
     # sliding friction coefficient of the floor; [0.0, 5.0]; read-only
     floor_friction: 1.0
     noise:
-      # gyro white-noise std, rad/s (0 disables); [0.0, 1.0]
+      # gyro white-noise std, rad/s (0 disables); [0.0, 1.0]; read-only
       gyro: 0.01
-      # accelerometer white-noise std, m/s^2 (0 disables); [0.0, 10.0]
+      # accelerometer white-noise std, m/s^2 (0 disables); [0.0, 10.0]; read-only
       accel: 0.05
-      # foot F/T force white-noise std, N (0 disables); [0.0, 100.0]
+      # foot F/T force white-noise std, N (0 disables); [0.0, 100.0]; read-only
       force: 2.0
-      # foot F/T torque white-noise std, Nm (0 disables); [0.0, 10.0]
+      # foot F/T torque white-noise std, Nm (0 disables); [0.0, 10.0]; read-only
       torque: 0.2
-      # encoder angle white-noise std, rad (0 disables); [0.0, 0.1]
+      # encoder angle white-noise std, rad (0 disables); [0.0, 0.1]; read-only
       encoder: 1.0e-05
-      # joint velocity white-noise std, rad/s (0 disables); [0.0, 1.0]
+      # joint velocity white-noise std, rad/s (0 disables); [0.0, 1.0]; read-only
       encoder_velocity: 0.002
     watchdog:
-      # lockstep: wall seconds to wait for the servo's torque command before the damped hold takes over; [0.01, 60.0]
+      # lockstep: wall seconds to wait for the servo's torque command before the damped hold takes over; [0.01, 60.0]; read-only
       lockstep_patience: 3.0
-      # realtime: sim seconds without a servo torque command before the damped hold; [0.002, 10.0]
+      # realtime: sim seconds without a servo torque command before the damped hold; [0.002, 10.0]; read-only
       servo_timeout: 0.05
-      # damped hold: the servo's kd times this, the servo's kp, about the joint angles when the hold began; [0.0, 100.0]
+      # damped hold: the servo's kd times this, the servo's kp, about the joint angles when the hold began; [0.0, 100.0]; read-only
       hold_damping: 2.0

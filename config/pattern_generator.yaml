@@ -35,5 +35,5 @@ pattern_generator:
     # standing time before the first step, s (covers the preview horizons); [0.0, 60.0]; read-only
     stand_time: 3.0
     realtime:
-      # realtime: periods ahead of its tick's sensors at which a reference is made (they depend on time alone); across processes it must arrive before the judge stops waiting for it, motion_suspension's watchdog.reference_timeout after them (lockstep: 1); [1, 20]
+      # realtime: periods ahead of its tick's sensors at which a reference is made (they depend on time alone); across processes it must arrive before the judge stops waiting for it, motion_suspension's watchdog.reference_timeout after them (lockstep: 1); [1, 20]; read-only
       reference_lead: 3

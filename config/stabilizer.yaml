@@ -29,12 +29,12 @@ stabilizer:
     # limit of the foot height offset, m; [0.0, 0.1]
     force_diff_limit: 0.03
     kalman:
-      # Kalman: white-noise std of the gyro, rad/s; >= 0.0
+      # Kalman: white-noise std of the gyro, rad/s; >= 0.0; read-only
       gyro_noise: 0.01
-      # Kalman: gyro-bias random walk, rad/s per sqrt(s); >= 0.0
+      # Kalman: gyro-bias random walk, rad/s per sqrt(s); >= 0.0; read-only
       bias_walk: 1.0e-05
-      # Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad; > 0.0
+      # Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad; > 0.0; read-only
       accel_angle_noise: 0.03
     watchdog:
-      # lockstep: wall seconds to wait for a sensor sample of a tick before going on with the latest; [0.01, 60.0]
+      # lockstep: wall seconds to wait for a sensor sample of a tick before going on with the latest; [0.01, 60.0]; read-only
       lockstep_patience: 0.5

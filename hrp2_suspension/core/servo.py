@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -86,6 +86,13 @@ class JointServo:
         # constant over the period: computed once here rather than every servo step
         self._delta = self._to - self._from
         self._dq_cmd = self._delta / self.config.command_period
+
+    def set_gains(self, kp: tuple[float, ...], kd: tuple[float, ...]) -> None:
+        """New PD gains (N m/rad, N m s/rad per joint) from the next step on (a live
+        parameter change)."""
+        self.config = replace(self.config, kp=tuple(kp), kd=tuple(kd))
+        self.kp = np.asarray(kp, dtype=float)
+        self.kd = np.asarray(kd, dtype=float)
 
     def set_torque_limit(self, index: int, limit: float) -> None:
         """Change one joint's torque limit (fault injection: a weakened motor)."""

@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .errors import ParameterError
 from .estimation import (
     AttitudeKalmanFilter,
     EstimationError,
@@ -91,6 +92,22 @@ class MotionSuspensionUnit:
     def on_imu(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
         """One IMU sample; invalid ones are the monitor's business, not the filter's."""
         _update_if_finite(self.kalman, gyro, accel, dt, self._body_acc)
+
+    def reconfigure(self, judge: JudgeConfig, suspension: SuspensionConfig) -> None:
+        """New judge thresholds and counts and a new T_e / alpha, from the next tick (a live
+        parameter change). The stop strategy's settings cannot change once the stop has begun
+        (eqs 10-11 would jump): :class:`ParameterError` then, and nothing changes."""
+        strategy = self.system.strategy
+        if (suspension.t_e, suspension.alpha) != (strategy.t_e, strategy.alpha) and (
+                self.system.judge.state.t_s is not None):
+            raise ParameterError(
+                "suspension.t_e, suspension.alpha: the stop has begun (t_s "
+                f"{self.system.judge.state.t_s:.3f} s); it keeps T_e {strategy.t_e} s, "
+                f"alpha {strategy.alpha} m")
+        self.system.judge.config = judge
+        self.monitor.stale_ticks = judge.stale_ticks
+        self.slip.min_force = judge.slip_min_force
+        strategy.t_e, strategy.alpha = suspension.t_e, suspension.alpha
 
     def request_stop(self) -> bool:
         """The operator terminal's request; True if it was new."""
@@ -211,6 +228,10 @@ class StabilizerUnit:
 
     def on_imu(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
         _update_if_finite(self.kalman, gyro, accel, dt, self._body_acc)
+
+    def reconfigure(self, config: StabilizerConfig) -> None:
+        """New gains and limits, from the next tick (a live parameter change)."""
+        self.stabilizer.config = config
 
     def tick(self, ref: References, sensors: SensorReading) -> np.ndarray:
         """Joint command (rad) for the servo."""

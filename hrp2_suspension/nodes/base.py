@@ -10,11 +10,15 @@ again. What is missing is then seen by the judge (stale sensors, a lost referenc
 
 from __future__ import annotations
 
+import array
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
+from typing import TYPE_CHECKING, Any
 
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from ..core.robot import SIDES
 from ..core.types import References, SensorReading
@@ -22,6 +26,9 @@ from ..wire import topics
 from ..wire.cdr import as_cdr, imu_from_cdr, joints_from_cdr, wrench_from_cdr
 from ..wire.convert import MessageError, references_from_msgs, stamp_ns
 from ..wire.qos import subscription
+
+if TYPE_CHECKING:
+    from ..spec import Settings
 
 
 class Patience:
@@ -323,6 +330,9 @@ class ControllerNode(Node):
         self.params = values
         own = {k: v for k, v in values.items() if k not in {e.name for e in extra}}
         self.settings = settings_from_config(overrides={name: own})
+        self._values = own  # this node's parameters as they stand (live sets change them)
+        self.changed_parameters: dict[str, Any] = {}  # set on the running node, by name
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.spec = run_spec_from_json(values["run_spec"])
         self.rejected: dict[str, int] = {}
         self.pending: list[References] = []
@@ -332,6 +342,43 @@ class ControllerNode(Node):
         # work after the tick's command that others may wait for a little (publishing, the
         # status): at once, or in one realtime loop the bridge's slack (compose.link)
         self.defer: Callable[[Callable[[], None]], None] = _at_once
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """A set on the running node (``ros2 param set``, a parameter client). A live
+        parameter takes effect from the next tick, checked by the same rules as at start-up
+        (its range, the node's own rules, the core's settings); a read-only or invalid value
+        is refused with the reason, and nothing changes."""
+        from ..params import NODE_PARAMS, ParameterError, with_node_values
+
+        name = self.get_name()
+        specs = {s.name: s for s in NODE_PARAMS[name]}
+        changes = {p.name: list(p.value) if isinstance(p.value, array.array) else p.value
+                   for p in params if p.name in specs}  # others (use_sim_time): rclpy's
+        if not changes:
+            return SetParametersResult(successful=True)
+        fixed = [k for k in changes if specs[k].read_only]
+        if fixed:
+            return SetParametersResult(successful=False, reason=(
+                f"{name}.{fixed[0]} is read-only: fixed once the node has started"))
+        try:
+            settings = with_node_values(self.settings, name, {**self._values, **changes})
+            self.apply_settings(settings)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        for key, value in changes.items():
+            self.get_logger().info(f"parameter {key}: {self._values[key]} -> {value}, from "
+                                   "the next tick")
+        self._values = {**self._values, **changes}
+        self.changed_parameters.update(changes)
+        self.settings = settings
+        return SetParametersResult(successful=True)
+
+    def apply_settings(self, settings: Settings) -> None:
+        """Hand the core the live parameters of ``settings`` (a set on the running node); raise
+        ParameterError to refuse it. A node without live parameters never gets here."""
+        from ..params import ParameterError
+
+        raise ParameterError(f"{self.get_name()}: no parameter of this node is live")
 
     def listen(self, stage: str) -> None:
         """Subscribe the sensors and the ``stage``'s references (the 5 ms nodes)."""

@@ -32,6 +32,7 @@ from sensor_msgs.msg import JointState
 
 from ..core.servo import JointServo, ServoConfig
 from ..run_setup import RunSetup
+from ..spec import Settings
 from ..wire import topics
 from ..wire.cdr import effort_cdr
 from ..wire.convert import (
@@ -81,6 +82,11 @@ class JointServoNode(ControllerNode):
         self.error_to: Callable[[int, float, bool], None] | None = None
         self.effort_pub = publisher(self, JointState, topics.EFFORT_COMMAND)
         self.error_pub = publisher(self, JointState, topics.SERVO_ERROR)
+
+    def apply_settings(self, settings: Settings) -> None:
+        """Live: the PD gains kp and kd (the torque limits are the plant's to weaken)."""
+        self.config = settings.servo
+        self.servo.set_gains(settings.servo.kp, settings.servo.kd)
 
     def attach(self, deliver: Callable[[int, np.ndarray], None]) -> None:
         """In the bridge's process: joint samples come by :meth:`push` instead of

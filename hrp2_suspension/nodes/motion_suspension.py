@@ -16,6 +16,7 @@ from ..core.robot import RobotModel
 from ..core.types import References
 from ..core.units import MotionSuspensionUnit
 from ..run_setup import RunSetup
+from ..spec import Settings
 from ..wire import topics
 from ..wire.convert import (
     MessageError,
@@ -81,6 +82,10 @@ class MotionSuspensionNode(ControllerNode):
         self.servo_seen = True
         self._try_tick()
 
+    def apply_settings(self, settings: Settings) -> None:
+        """Live: the judge's thresholds and counts, T_e and alpha (not once the stop began)."""
+        self.unit.reconfigure(settings.judge, settings.suspension)
+
     def on_suspend(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         new = self.unit.request_stop()
         state = self.unit.system.state.value
@@ -132,6 +137,8 @@ class MotionSuspensionNode(ControllerNode):
             self.hand_to(out)
         extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}
         extra["references_missed"] = str(self.unit.references_missed)
+        for key, value in self.changed_parameters.items():  # set on the running node
+            extra[f"param.{key}"] = str(value)
         self.ticks += 1
         # the judge as it stands now (an operator's request may change it before the message
         # is built)

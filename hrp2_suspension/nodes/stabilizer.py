@@ -12,6 +12,7 @@ from sensor_msgs.msg import JointState
 from ..core.robot import RobotModel
 from ..core.types import References
 from ..core.units import StabilizerUnit
+from ..spec import Settings
 from ..wire import topics
 from ..wire.convert import joint_command_msg, to_ns, zmp_msg
 from ..wire.qos import publisher
@@ -31,6 +32,10 @@ class StabilizerNode(ControllerNode):
         # the joint servo in this process takes each command by a call (compose):
         # command_to(reference time ns, joint angles rad)
         self.command_to: Callable[[int, np.ndarray], None] | None = None
+
+    def apply_settings(self, settings: Settings) -> None:
+        """Live: every gain and limit of the stabilizer (not its period nor its filter)."""
+        self.unit.reconfigure(settings.stabilizer)
 
     def process(self, ref: References | None, t_ns: int) -> None:  # noqa: ARG002
         assert ref is not None  # the stabilizer always has its reference (no stand-in)

@@ -16,6 +16,7 @@ from .loading import (
     param_spec,
     settings_from_config,
     validate,
+    with_node_values,
 )
 from .table import GAIT_FIELDS, NODE_PARAMS, NODES
 
@@ -23,4 +24,5 @@ __all__ = [
     "GAIT_FIELDS", "NODES", "NODE_PARAMS", "Kind", "ParamSpec", "ParameterError", "check_periods",
     "config_file", "defaults", "flatten", "gait_defaults_from_config", "load_config", "load_yaml",
     "model_timestep", "noise_from_config", "param_spec", "settings_from_config", "validate",
+    "with_node_values",
 ]

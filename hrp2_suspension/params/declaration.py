@@ -30,7 +30,9 @@ class ParamSpec:
         description: One line, with units.
         minimum: Inclusive lower bound (per element for ``float_list``), or None.
         maximum: Inclusive upper bound (per element for ``float_list``), or None.
-        read_only: Fixed once the node has started (``ParameterDescriptor.read_only``).
+        read_only: Fixed once the node has started (``ParameterDescriptor.read_only``): a set
+            on a running node is refused. False (live) only where the node applies a new
+            value from its next tick (README, "Parameters").
         length: Required number of elements for list kinds, or None for any length.
         exclusive_minimum: The lower bound itself is not allowed (``value > minimum``). ROS 2
             ranges are inclusive: a node declares ``minimum`` as the range's ``from_value`` and
@@ -43,7 +45,7 @@ class ParamSpec:
     description: str
     minimum: float | int | None = None
     maximum: float | int | None = None
-    read_only: bool = False
+    read_only: bool = True
     length: int | None = None
     exclusive_minimum: bool = False
 
@@ -90,6 +92,15 @@ class ParamSpec:
             if not isinstance(v, str):
                 raise ParameterError(f"{where}[{i}]: expected a string, got {_describe(v)}")
         return tuple(value)
+
+    def range_text(self) -> str:
+        """The range as a reader writes it: ``[0.0, 0.1]``, ``(0.0, 5.0]``, ``>= 0.0``, ``-``."""
+        low, high = self.minimum, self.maximum
+        if low is not None and high is not None:
+            return f"{'(' if self.exclusive_minimum else '['}{low}, {high}]"
+        if low is not None:
+            return f"{'>' if self.exclusive_minimum else '>='} {low}"
+        return "-" if high is None else f"<= {high}"
 
     def _check_float(self, where: str, value: Any, strict_types: bool) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):

@@ -306,6 +306,17 @@ def load_config(
 
 
 # ------------------------------------------------------------------------------ builders
+# the Settings fields each node's parameters make: (field, core dataclass, name prefix)
+_SECTIONS: dict[str, tuple[tuple[str, type, str], ...]] = {
+    "pattern_generator": (("pattern", PatternConfig, ""),),
+    "stabilizer": (("stabilizer", StabilizerConfig, ""), ("kalman", KalmanConfig, "kalman.")),
+    "joint_servo": (("servo", ServoConfig, ""),),
+    "motion_suspension": (("judge", JudgeConfig, "judge."),
+                          ("judge_kalman", KalmanConfig, "kalman."),
+                          ("suspension", SuspensionConfig, "suspension.")),
+}
+
+
 def _subset(values: Mapping[str, Any], cls: type, prefix: str = "") -> dict[str, Any]:
     return {f.name: values[prefix + f.name] for f in dataclasses.fields(cls)}
 
@@ -330,22 +341,24 @@ def settings_from_config(
         ParameterError: See :func:`load_config`.
     """
     p = load_config(config_dir, overrides)
-    return Settings(
-        pattern=_build("pattern_generator", PatternConfig,
-                       _subset(p["pattern_generator"], PatternConfig)),
-        stabilizer=_build("stabilizer", StabilizerConfig,
-                          _subset(p["stabilizer"], StabilizerConfig)),
-        servo=_build("joint_servo", ServoConfig, _subset(p["joint_servo"], ServoConfig)),
-        kalman=_build("stabilizer", KalmanConfig,
-                      _subset(p["stabilizer"], KalmanConfig, "kalman.")),
-        judge=_build("motion_suspension", JudgeConfig,
-                     _subset(p["motion_suspension"], JudgeConfig, "judge.")),
-        judge_kalman=_build("motion_suspension", KalmanConfig,
-                            _subset(p["motion_suspension"], KalmanConfig, "kalman.")),
-        suspension=_build("motion_suspension", SuspensionConfig,
-                          _subset(p["motion_suspension"], SuspensionConfig, "suspension.")),
-        physics_dt=p["mujoco_bridge"]["timestep"],
-    )
+    return Settings(**{field: _build(node, cls, _subset(p[node], cls, prefix))
+                       for node, sections in _SECTIONS.items()
+                       for field, cls, prefix in sections},
+                    physics_dt=p["mujoco_bridge"]["timestep"])
+
+
+def with_node_values(settings: Settings, node: str, values: Mapping[str, Any]) -> Settings:
+    """``settings`` with the sections ``node``'s parameters make rebuilt from ``values`` (all
+    of that node's): a change on a running node, checked as at start-up (each value's range,
+    the node's own rules, the core dataclasses'), without reading a file.
+
+    Raises:
+        ParameterError: As :func:`validate` and the core's checks, naming the parameter.
+    """
+    checked = validate(node, values)
+    return dataclasses.replace(settings, **{
+        field: _build(node, cls, _subset(checked, cls, prefix))
+        for field, cls, prefix in _SECTIONS.get(node, ())})
 
 
 def noise_from_config(

@@ -190,34 +190,36 @@ _PATTERN_PARAMS: tuple[ParamSpec, ...] = (
 _STABILIZER_PARAMS: tuple[ParamSpec, ...] = (
     _control_dt(_STAB.dt, "control period, s (= pattern_generator.dt)"),
     ParamSpec("k_cog", "float", _STAB.k_cog, "k1: ZMP feedback on the CoM position error, m/m",
-              maximum=0.0),
+              maximum=0.0, read_only=False),
     ParamSpec("k_cog_vel", "float", _STAB.k_cog_vel,
-              "k2: ZMP feedback on the CoM velocity error, s", maximum=0.0),
+              "k2: ZMP feedback on the CoM velocity error, s", maximum=0.0, read_only=False),
     ParamSpec("k_zmp", "float", _STAB.k_zmp, "k3: ZMP feedback on the ZMP error, m/m",
-              maximum=0.0),
+              maximum=0.0, read_only=False),
     ParamSpec("com_vel_cutoff", "float", _STAB.com_vel_cutoff,
               "cutoff of the low-pass on the actual CoM velocity, Hz", minimum=0.0,
-              maximum=100.0, exclusive_minimum=True),
+              maximum=100.0, exclusive_minimum=True, read_only=False),
     ParamSpec("sole_inset", "float", _STAB.sole_inset,
               "desired ZMP kept this far inside the sole in single support, m", minimum=0.0,
-              maximum=0.05),
+              maximum=0.05, read_only=False),
     ParamSpec("damping_gain", "float", _STAB.damping_gain,
-              "ankle damping control gain D, Nm s/rad", minimum=1.0, maximum=1e5),
+              "ankle damping control gain D, Nm s/rad", minimum=1.0, maximum=1e5, read_only=False),
     ParamSpec("damping_time", "float", _STAB.damping_time,
               "ankle damping return-to-zero time constant, s", minimum=0.0, maximum=100.0,
-              exclusive_minimum=True),
+              exclusive_minimum=True, read_only=False),
     ParamSpec("ankle_limit", "float", _STAB.ankle_limit,
-              "limit of the ankle orientation offsets, rad", minimum=0.0, maximum=0.5),
+              "limit of the ankle orientation offsets, rad", minimum=0.0, maximum=0.5,
+              read_only=False),
     ParamSpec("contact_force", "float", _STAB.contact_force,
               "vertical load below which a foot is not under damping control, N", minimum=0.0,
-              maximum=2000.0),
+              maximum=2000.0, read_only=False),
     ParamSpec("force_diff_gain", "float", _STAB.force_diff_gain,
-              "foot-force-difference control gain, N s/m", minimum=1.0, maximum=1e7),
+              "foot-force-difference control gain, N s/m", minimum=1.0, maximum=1e7,
+              read_only=False),
     ParamSpec("force_diff_time", "float", _STAB.force_diff_time,
               "foot-force-difference return-to-zero time constant, s", minimum=0.0,
-              maximum=100.0, exclusive_minimum=True),
+              maximum=100.0, exclusive_minimum=True, read_only=False),
     ParamSpec("force_diff_limit", "float", _STAB.force_diff_limit,
-              "limit of the foot height offset, m", minimum=0.0, maximum=0.1),
+              "limit of the foot height offset, m", minimum=0.0, maximum=0.1, read_only=False),
     *_kalman_params(),
     _patience(0.5, "a sensor sample of a tick; then the tick runs on the latest"),
 )
@@ -227,9 +229,9 @@ _SERVO_PARAMS: tuple[ParamSpec, ...] = (
               "joint order of every joint vector (right leg then left leg)", read_only=True,
               length=N_JOINTS),
     ParamSpec("kp", "float_list", _floats(_SERVO.kp), "PD stiffness per joint, Nm/rad",
-              minimum=0.0, length=N_JOINTS),
+              minimum=0.0, length=N_JOINTS, read_only=False),
     ParamSpec("kd", "float_list", _floats(_SERVO.kd), "PD damping per joint, Nm s/rad",
-              minimum=0.0, length=N_JOINTS),
+              minimum=0.0, length=N_JOINTS, read_only=False),
     ParamSpec("torque_limit", "float_list", _floats(_SERVO.torque_limit),
               "torque limit per joint, Nm", minimum=0.0, length=N_JOINTS),
     ParamSpec("dt", "float", _SERVO.dt,
@@ -311,3 +313,24 @@ GAIT_FIELDS: tuple[str, ...] = (
     "stand_time",
 )
 """The pattern_generator parameters that describe the walk rather than the generator."""
+
+
+def parameter_table() -> str:
+    """Every node's parameters as a Markdown table (README, "Parameters on a running node"):
+    live ones take a set on the running node from its next tick, the others refuse it."""
+    rows = ["| node | parameter | default | range | set while running | meaning |",
+            "|---|---|---|---|---|---|"]
+    for node, specs in NODE_PARAMS.items():
+        for spec in specs:
+            default = spec.default
+            if isinstance(default, tuple):  # per-joint lists: say so rather than list 12
+                default = (f"{len(default)} x {default[0]}" if len(set(default)) == 1
+                           else f"{len(default)} values")
+            rows.append(f"| {node} | `{spec.name}` | {default} | {spec.range_text()} | "
+                        f"{'read-only' if spec.read_only else '**live**'} | "
+                        f"{_markdown(spec.description)} |")
+    return "\n".join(rows)
+
+
+def _markdown(text: str) -> str:
+    return text.replace("|", "/").replace("<", "&lt;").replace(">", "&gt;")

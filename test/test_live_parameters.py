@@ -28,7 +28,7 @@ from hrp2_suspension.nodes.stabilizer import StabilizerNode
 from hrp2_suspension.params import NODE_PARAMS, settings_from_config
 from hrp2_suspension.wire.convert import status_values
 
-DOMAIN = int(os.environ.get("ROS_DOMAIN_ID", "0")) % 50 + 160
+DOMAIN = int(os.environ.get("ROS_DOMAIN_ID", "0")) % 30 + 170  # and + 30 (Fast DDS: <= 232)
 
 
 # ------------------------------------------------------------------------------ core
@@ -157,7 +157,7 @@ def test_a_lower_posture_threshold_set_mid_walk_judges_the_walk(tmp_path) -> Non
     carries the new value."""
     from test_graph import start_bringup, stop, wait_for
 
-    domain = DOMAIN + 40
+    domain = DOMAIN + 30
     log = tmp_path / "bringup.log"
     proc = start_bringup(str(domain), log)
     ctx = rclpy.Context()

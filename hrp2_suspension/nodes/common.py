@@ -140,6 +140,7 @@ def set_realtime_priority(priority: int) -> str:
 
 
 FLUSH_S = 2.0  # at the end of a run: longest wait for readers to acknowledge (_flush)
+DRAIN_S = 0.2  # at the end of a run: the callbacks still pending in the process run this long
 
 
 def _flush(nodes: list[Node]) -> None:
@@ -227,6 +228,10 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
                     node.on_deadline()
         code = max(int(getattr(node, "exit_code", 0)) for node in nodes)
         if not stop.requested:
+            # what the nodes of this process published to each other before the end is still
+            # taken (the bridge's last joint samples give the pattern generator beside it the
+            # time of its last reference); then every reader's acknowledgement is waited for
+            executor.spin_until_future_complete(Future(), timeout_sec=DRAIN_S)
             _flush(nodes)
     except (ParameterError, ScenarioError) as exc:  # a configuration that cannot run
         print(f"{exc}", file=sys.stderr)

@@ -88,7 +88,7 @@ def wanted_subscribers(layout: str) -> dict[str, int]:
     """Who must be connected before the first step (topic: minimum number of readers, this
     node's own included), for the process layout ``layout`` (see PROCESS_LAYOUT; the links
     of :func:`~hrp2_suspension.nodes.compose.link`). The bridge's own servo and an all-in-one
-    process are taken off later (attach_servo, attach_controllers)."""
+    process are taken off later (attach_servo, hand_sensors_to, attach_controllers)."""
     groups = [set(g.split("+")) for g in layout.split()]
 
     def together(a: str, b: str) -> bool:
@@ -211,7 +211,7 @@ class MujocoBridgeNode(Node):
                 lambda data, key=key: self.keep(key, data), raw=True))
         self.sensors = self.plant.read_sensors()
         self.servo_link: Any = None  # the JointServoNode of this process (attach_servo)
-        self.sensor_link: Any = None  # the controllers' SensorCache here (attach_controllers)
+        self.sensor_link: Any = None  # the controllers' SensorCache here (hand_sensors_to)
         # realtime, one loop: work that can wait for the slack between steps (defer)
         self.later: deque[Callable[[], None]] = deque()
         self._wanted_subscribers = wanted_subscribers(values["process_layout"])
@@ -233,26 +233,30 @@ class MujocoBridgeNode(Node):
         self._wanted_subscribers[topics.JOINT_STATES] -= 1
         del self._wanted_subscribers[topics.EFFORT_COMMAND]
 
-    def attach_controllers(self, cache: Any | None) -> None:
+    def attach_controllers(self) -> None:
         """Every node runs in this process: their commands and servo errors pass by calls
-        (:func:`~.compose.link`), so no topic between them needs a reader. With ``cache``
-        (realtime) each step's sensor samples also go to ``cache.take`` as they are published,
-        and the controllers' tick runs inside the step, as ros2_control runs read -> update
-        -> write in one thread."""
+        (:func:`~.compose.link`), so no topic between them needs a reader."""
         wanted = self._wanted_subscribers
         for topic in (topics.CLOCK, topics.JOINT_COMMAND, topics.SERVO_ERROR, topics.STATUS,
                       *(f"{stage}/{part}" for stage in (topics.PATTERN, topics.SUSPENSION)
                         for part in topics.REFERENCE_PARTS)):
             wanted[topic] = 0
-        for topic in (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values()):
-            wanted[topic] = 0 if cache is not None else 1
-        if cache is not None:
-            self.sensor_link = cache
-            cache.unsubscribe()
-            self.defer = self.later.append
         for sub in self.kept_subs:  # the judge's outputs come by keep()
             self.destroy_subscription(sub)
         self.kept_subs = []
+
+    def hand_sensors_to(self, cache: Any) -> None:
+        """Realtime, a 5 ms node in this process: each step's sensor samples go to
+        ``cache.take`` as they are published (its subscriptions are dropped), and the
+        controllers' tick runs inside the step, as ros2_control runs read -> update -> write
+        in one thread; work that can wait goes into the slack between steps (:meth:`defer`).
+        Through DDS a burst of steps could outrun a keep-last-5 best-effort reader, and a
+        tick then found its sensors 10 ms on and gave up on its reference."""
+        self.sensor_link = cache
+        cache.unsubscribe()
+        for topic in (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values()):
+            self._wanted_subscribers[topic] -= 1  # this process's readers: one, shared
+        self.defer = self.later.append
 
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:
@@ -324,7 +328,7 @@ class MujocoBridgeNode(Node):
 
     def defer(self, job: Callable[[], None]) -> None:
         """Work that is not the step's own (scoring, publishing for others): done at once, or,
-        in one realtime loop with the controllers (attach_controllers), in the slack before a
+        in one realtime loop with the controllers (hand_sensors_to), in the slack before a
         later step (:meth:`_use_slack`), as ros2_control leaves logging to a thread of its
         own: the step after a tick then starts on time."""
         job()

@@ -21,6 +21,7 @@ from .base import ControllerNode, SensorCache, part_types
 from .common import exit_process, heard, run_node
 
 MAX_CLOCK_JUMP_NS = 1_000_000_000
+REALTIME_START_LEAD = 0.1  # s of references made at the first call in realtime
 
 
 class PatternGeneratorNode(ControllerNode):
@@ -36,6 +37,12 @@ class PatternGeneratorNode(ControllerNode):
         # up on it, 10 ms after its tick's sensors, at start-up and after stalls)
         lead = 1 if self.lockstep else int(self.params["realtime.reference_lead"])
         self.lead_ns = lead * self.dt_ns
+        # realtime: the first call makes REALTIME_START_LEAD of references, then none until
+        # time has caught up with the steady lead: the first ticks of a process that has just
+        # started are slow (a killed-to-be generator alone in its process was given up on
+        # 30 ms into a run with 15 ms of lead)
+        self.start_lead_ns = self.lead_ns if self.lockstep else max(
+            self.lead_ns, to_ns(REALTIME_START_LEAD))
         self.next_ns = 0
         self.pubs = {part: publisher(self, t, f"{topics.PATTERN}/{part}")
                      for part, t in part_types().items()}
@@ -77,7 +84,8 @@ class PatternGeneratorNode(ControllerNode):
                 throttle_duration_sec=1.0)
             return
         due: list[References] = []  # handed on together once made: a node fed by a call
-        while self.next_ns <= now + self.lead_ns:  # sees the whole catch-up, not a gap in it
+        lead = self.lead_ns if self.next_ns else self.start_lead_ns
+        while self.next_ns <= now + lead:  # sees the whole catch-up, not a gap in it
             ref = self.pattern.tick()
             f = self.fault
             if f is not None and f.active(self.next_ns / 1e9):

@@ -83,18 +83,13 @@ def link(nodes: list[Node]) -> None:
     if suspension is not None and stabilizer is not None:
         stabilizer.refs.close()
         suspension.hand_to = stabilizer.on_reference
-    realtime = bridge is not None and bridge.mode == "realtime"
-    if realtime and listeners:
-        # realtime: the sensors by calls, each tick inside its step (lockstep keeps them on
-        # topics: the bridge's steps then come back to the executor at every tick); what is
-        # only for other listeners waits for the bridge's slack between steps (what a node of
-        # another process consumes goes out at once)
-        bridge.hand_sensors_to(listeners[0].sensors)
-        if suspension is not None and stabilizer is not None:
-            suspension.defer = bridge.defer
     if None not in (bridge, servo, pattern, suspension, stabilizer):
-        # all five: the commands and servo errors by calls too: the command takes effect at
-        # the step of its sensors, as in lockstep (no latency to absorb)
+        # all five: the commands and servo errors by calls too; realtime, the sensors as well,
+        # so each tick runs inside its step: the command takes effect at the step of its
+        # sensors, as in lockstep (no latency to absorb); lockstep keeps the sensors on topics
+        # (the bridge's steps then come back to the executor at every tick). With a node in
+        # another process the ticks stay executor callbacks (with them inside the steps the
+        # realtime kill rows held no more often: 8 of 20 either way)
         servo.destroy_subscription(servo.command_sub)
         stabilizer.command_to = servo.take_command
         suspension.destroy_subscription(suspension.servo_sub)
@@ -102,8 +97,10 @@ def link(nodes: list[Node]) -> None:
         bridge.attach_controllers()
         suspension.keep_to = bridge.keep
         servo.command_delay_ns = 0
-        if realtime:
-            stabilizer.defer = servo.defer = bridge.defer
+        if bridge.mode == "realtime":  # what is only for others waits for the bridge's slack
+            bridge.hand_sensors_to(suspension.sensors)
+            for node in (suspension, stabilizer, servo):
+                node.defer = bridge.defer
 
 
 def main(argv: list[str] | None = None) -> None:

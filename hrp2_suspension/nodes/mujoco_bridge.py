@@ -246,12 +246,10 @@ class MujocoBridgeNode(Node):
         self.kept_subs = []
 
     def hand_sensors_to(self, cache: Any) -> None:
-        """Realtime, a 5 ms node in this process: each step's sensor samples go to
+        """Realtime, every node in this process: each step's sensor samples go to
         ``cache.take`` as they are published (its subscriptions are dropped), and the
         controllers' tick runs inside the step, as ros2_control runs read -> update -> write
-        in one thread; work that can wait goes into the slack between steps (:meth:`defer`).
-        Through DDS a burst of steps could outrun a keep-last-5 best-effort reader, and a
-        tick then found its sensors 10 ms on and gave up on its reference."""
+        in one thread; work that can wait goes into the slack between steps (:meth:`defer`)."""
         self.sensor_link = cache
         cache.unsubscribe()
         for topic in (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values()):

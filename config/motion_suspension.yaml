@@ -42,7 +42,7 @@ motion_suspension:
       # equal foot heights of eq 8 within this, m; > 0.0
       foot_height_tolerance: 0.0001
     suspension:
-      # T_e of eqs 10-11: time to bring the body to rest, s; > 0.0, <= 5.0
+      # T_e of eqs 10-11: time to bring the body to rest, s (0: the one with eq 13's largest margin, sqrt(2 z_c / g); else >= 0.05); [0.0, 2.0]
       t_e: 0.3
       # alpha of eq 13: about half the foot length, m; >= 0.0, <= 0.5
       alpha: 0.12

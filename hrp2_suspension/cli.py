@@ -83,6 +83,12 @@ def _check_run_args(args: argparse.Namespace) -> None:
         _param("ds-ratio", "pattern_generator", "ds_ratio", args.ds_ratio)
     if args.t_e is not None:
         _param("t-e", "motion_suspension", "suspension.t_e", args.t_e)
+        from .core.suspension import SuspensionConfig
+
+        try:  # the core's rule beside the range: 0 (auto) or at least 0.05 s
+            SuspensionConfig(t_e=args.t_e)
+        except ParameterError as exc:
+            raise UsageError(f"--t-e: {exc}") from None
     if not math.isfinite(args.frame_dt) or args.frame_dt <= 0:
         raise UsageError(f"--frame-dt must be a positive number, got {args.frame_dt}")
 
@@ -296,6 +302,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return replay(Path(args.bag), args.rate, args.topics or None, args.start, args.loop)
 
 
+def _t_e_arg(text: str) -> float:
+    """``--t-e``: seconds, or ``auto`` (0, the parameter's "chosen by eq 13")."""
+    if text.strip().lower() == "auto":
+        return 0.0
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds or auto, got {text!r}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     SCENARIOS, _ = _scenarios()  # noqa: N806
     FAULTS = _faults()  # noqa: N806
@@ -323,7 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--frames", metavar="PATH", help="write a PNG strip of the robot here")
     run.add_argument("--frame-dt", type=float, default=0.25, help="time between frames, s")
     run.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
-    run.add_argument("--t-e", type=float, default=None, help="T_e of eqs 10-11, s")
+    run.add_argument("--t-e", type=_t_e_arg, default=None, metavar="S|auto",
+                     help="T_e of eqs 10-11, s; auto: the one with eq 13's largest margin, "
+                          "sqrt(2 z_c / g), 0.40 s for this robot (the result's t_e_s says which)")
     run.add_argument("--graph", action="store_true",
                      help="run on the ROS 2 node graph (the five nodes; --processes) instead "
                           "of the one-process loop")

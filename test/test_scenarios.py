@@ -73,7 +73,7 @@ def test_walk_has_no_false_suspension() -> None:
         (["run", "servo_fault", "--fault-joint", "NECK"], "--fault-joint"),
         (["run", "servo_fault", "--fault-fraction", "1.5"], "--fault-fraction"),
         (["run", "imu_fault", "--fault-at", "99", "--duration", "5"], "--fault-at"),
-        (["run", "obstacle", "--t-e", "0"], "--t-e"),
+        (["run", "obstacle", "--t-e", "0.01"], "--t-e"),
     ],
 )
 def test_bad_scenario_values_are_refused(argv: list[str], needle: str,

@@ -78,7 +78,9 @@ def test_eq13_both_sides() -> None:
 
 def test_bad_suspension_config() -> None:
     with pytest.raises(ValueError, match="t_e"):
-        SuspensionConfig(t_e=0.0)
+        SuspensionConfig(t_e=0.01)  # 0 is "chosen by eq 13"; else >= 0.05 s
+    with pytest.raises(ValueError, match="t_e"):
+        SuspensionConfig(t_e=-0.3)
     with pytest.raises(ValueError, match="strategy"):
         SuspensionConfig(strategy="teleport")
 
@@ -116,3 +118,47 @@ def test_system_passes_the_pattern_through_then_holds_the_feet(robot: RobotModel
         np.testing.assert_allclose(robot.sole_pose(side)[0], held[side], atol=1e-9)
     assert states[-1] is SuspensionState.STOPPED
     assert SuspensionState.JUDGED in states and SuspensionState.SUSPENDING in states
+
+
+# ------------------------------------------------------------------------------ T_e by eq 13
+@given(v=st.floats(0.01, 1.5), z_c=st.floats(0.5, 1.0), other=st.floats(0.05, 2.0))
+def test_best_t_e_has_eq_13_s_largest_margin(v: float, z_c: float, other: float) -> None:
+    from hrp2_suspension.core.robot import GRAVITY
+    from hrp2_suspension.core.suspension import best_t_e
+
+    def lhs(t_e: float) -> float:
+        return z_c * v / (GRAVITY * t_e) + t_e / 2.0 * v
+
+    assert lhs(best_t_e(z_c)) <= lhs(other) + 1e-12
+
+
+def test_t_e_zero_is_chosen_by_eq_13_and_a_tiny_one_is_refused() -> None:
+    from hrp2_suspension.core.errors import ParameterError
+    from hrp2_suspension.core.suspension import SuspensionConfig, best_t_e, resolve_t_e
+
+    assert resolve_t_e(SuspensionConfig(t_e=0.0).t_e, 0.77) == pytest.approx(best_t_e(0.77))
+    assert best_t_e(0.814) == pytest.approx(0.407, abs=1e-3)
+    assert resolve_t_e(0.3, 0.77) == 0.3
+    with pytest.raises(ParameterError, match="suspension.t_e.*0: chosen by eq 13"):
+        SuspensionConfig(t_e=0.01)
+
+
+def test_run_with_t_e_auto_reports_the_t_e_it_used(tmp_path) -> None:
+    """`run obstacle --t-e auto`: the stop uses sqrt(2 z_c / g), the result says so, and eq 13's
+    margin is larger than with the default 0.3 s."""
+    import json
+
+    from hrp2_suspension.cli import main
+    from hrp2_suspension.core.suspension import best_t_e
+
+    out = {}
+    for name, t_e in (("auto", "auto"), ("fixed", "0.3")):
+        path = tmp_path / f"{name}.json"
+        assert main(["run", "obstacle", "--duration", "7.5", "--t-e", t_e,
+                     "--json", str(path)]) in (0, None)
+        out[name] = json.loads(path.read_text())
+    auto, fixed = out["auto"], out["fixed"]
+    assert fixed["t_e_s"] == 0.3
+    assert auto["t_e_s"] == pytest.approx(best_t_e(0.7716), abs=2e-3)
+    assert auto["suspended"] and not auto["fell"] and auto["eq13_satisfied"]
+    assert auto["eq13_rhs_m"] - auto["eq13_lhs_m"] > fixed["eq13_rhs_m"] - fixed["eq13_lhs_m"]

@@ -39,19 +39,39 @@ SWING_CLEARANCE = 0.03  # m, extra height of a foot finishing a step (0 at both 
 STEP_REACH = 0.2  # m, how far ahead of (or behind) the body a finishing step may land
 
 
+T_E_MIN = 0.05  # s, the shortest T_e (0 stands for "chosen by eq 13": best_t_e)
+
+
 @dataclass(frozen=True)
 class SuspensionConfig:
     """Suspension Motion Generator settings (eqs 10-13)."""
 
-    t_e: float = bounded(0.3, 0.05, 2.0)  # T_e, s: time to bring the body to rest
+    # T_e, s: time to bring the body to rest; 0: the one of eq 13's largest margin (best_t_e)
+    t_e: float = bounded(0.3, 0.0, 2.0)
     alpha: float = bounded(0.12, 0.0, 0.5)  # alpha of eq 13, m: about half the foot length
     strategy: str = "linear_deceleration"
 
     def __post_init__(self) -> None:
         check_fields(self, "suspension")
+        if 0.0 < self.t_e < T_E_MIN:
+            raise ParameterError(f"suspension.t_e: {self.t_e} s is below {T_E_MIN} s (0: chosen "
+                                 "by eq 13)")
         if self.strategy not in STRATEGIES:
             raise ParameterError(f"suspension.strategy: unknown stop strategy "
                                  f"'{self.strategy}' ({', '.join(STRATEGIES)})")
+
+
+def best_t_e(z_c: float) -> float:
+    """The T_e (s) with the largest margin in eq 13 at any body speed: its left side,
+    z_c v / (g T_e) + T_e v / 2, is smallest where its derivative -z_c v / (g T_e^2) + v / 2
+    vanishes, at T_e = sqrt(2 z_c / g) (0.41 s for z_c = 0.814 m), whatever v_y' is."""
+    return math.sqrt(2.0 * z_c / GRAVITY)
+
+
+def resolve_t_e(t_e: float, z_c: float) -> float:
+    """``t_e`` (s), or :func:`best_t_e` for 0, kept inside SuspensionConfig's range."""
+    maximum = SuspensionConfig.__dataclass_fields__["t_e"].metadata["bounds"].maximum
+    return t_e if t_e > 0.0 else min(max(best_t_e(z_c), T_E_MIN), maximum)
 
 
 class SuspensionState(StrEnum):

@@ -29,6 +29,7 @@ from .suspension import (
     MotionSuspensionSystem,
     StepCompletion,
     SuspensionConfig,
+    resolve_t_e,
 )
 from .types import FootWrench, References, SensorReading
 
@@ -76,7 +77,9 @@ class MotionSuspensionUnit:
         self.kalman.reset(np.zeros(2))  # the robot is initialised standing upright
         self.monitor = SensorMonitor(judge.stale_ticks)
         self.slip = SlipObserver(robot, dt, judge.slip_min_force)
-        strategy = LinearDecelerationStop(robot, suspension.t_e, z_c, suspension.alpha)
+        self._z_c = z_c
+        strategy = LinearDecelerationStop(robot, resolve_t_e(suspension.t_e, z_c), z_c,
+                                          suspension.alpha)
         self.system = MotionSuspensionSystem(JudgeOfSuspension(judge), strategy)
         self._body_acc = np.zeros(3)
         self.last_reference: References | None = None  # the pattern's latest
@@ -98,7 +101,8 @@ class MotionSuspensionUnit:
         parameter change). The stop strategy's settings cannot change once the stop has begun
         (eqs 10-11 would jump): :class:`ParameterError` then, and nothing changes."""
         strategy = self.system.strategy
-        if (suspension.t_e, suspension.alpha) != (strategy.t_e, strategy.alpha) and (
+        t_e = resolve_t_e(suspension.t_e, self._z_c)
+        if (t_e, suspension.alpha) != (strategy.t_e, strategy.alpha) and (
                 self.system.judge.state.t_s is not None):
             raise ParameterError(
                 "suspension.t_e, suspension.alpha: the stop has begun (t_s "
@@ -107,7 +111,7 @@ class MotionSuspensionUnit:
         self.system.judge.config = judge
         self.monitor.stale_ticks = judge.stale_ticks
         self.slip.min_force = judge.slip_min_force
-        strategy.t_e, strategy.alpha = suspension.t_e, suspension.alpha
+        strategy.t_e, strategy.alpha = t_e, suspension.alpha
 
     def request_stop(self) -> bool:
         """The operator terminal's request; True if it was new."""

@@ -280,7 +280,8 @@ _SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
     _control_dt(_PATTERN.dt, "control period, s (= pattern_generator.dt)"),
     *_kalman_params(JUDGE_KALMAN),
     *_judge_params(),
-    _mirror("t_e", SuspensionConfig, "T_e of eqs 10-11: time to bring the body to rest, s",
+    _mirror("t_e", SuspensionConfig, "T_e of eqs 10-11: time to bring the body to rest, s "
+            "(0: the one with eq 13's largest margin, sqrt(2 z_c / g); else >= 0.05)",
             read_only=False, prefix="suspension."),
     _mirror("alpha", SuspensionConfig, "alpha of eq 13: about half the foot length, m",
             read_only=False, prefix="suspension."),

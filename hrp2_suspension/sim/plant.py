@@ -177,7 +177,9 @@ class RunRecorder:
             "eq13_rhs_m": judge.get("eq13_rhs_m"),
             "eq13_satisfied": judge.get("eq13_satisfied"),
             "state": judge.get("state"),
-            "t_e_s": self.settings.suspension.t_e,
+            # the judge's T_e in use: a number even where the parameter says 0 (eq 13's
+            # choice) or was set on the running node
+            "t_e_s": judge.get("t_e_s") or self.settings.suspension.t_e,
             "stop_strategy": self.settings.suspension.strategy,
             "mode": mode,
         }

@@ -37,9 +37,10 @@ from std_msgs.msg import Header, String
 
 from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
+from ..core.types import SensorReading
 from ..params import ParamSpec, noise_from_config, settings_from_config
 from ..run_setup import RunSetup
-from ..sim.plant import Plant
+from ..sim.plant import GroundTruth, Plant
 from ..spec import run_spec_from_json, run_spec_to_json
 from ..wire import topics
 from ..wire.cdr import (
@@ -340,7 +341,7 @@ class MujocoBridgeNode(Node):
         while later and (drain or len(later) > LATER_MAX or time.perf_counter() < deadline):
             later.popleft()()
 
-    def _score(self, truth: Any, scored: Any) -> None:
+    def _score(self, truth: GroundTruth, scored: SensorReading) -> None:
         self.plant.score(truth, scored)
         if heard(self.pub_truth):  # scored here: the topic is for bags and tools
             self.pub_truth.publish(ground_truth_msg(truth))

@@ -263,9 +263,25 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     spec = RunSpec(scenario=args.scenario, speed_kmh=speed, duration=args.duration,
                    seed=args.seed, options=ScenarioOptions())
     RunSetup.from_spec(spec)
+    params_file = _params_file(args.params_file) if args.params_file else None
     return bringup(spec, args.mode, Path(args.config) if args.config else None,
                    keep_logs=Path(args.keep_logs) if args.keep_logs else None,
-                   layout=args.processes)
+                   layout=args.processes, params_file=params_file)
+
+
+def _params_file(text: str) -> Path:
+    """``--params-file``: a ROS 2 parameter file (a section per node), every value checked
+    as the node will (UsageError naming the first bad one)."""
+    from .params import load_yaml
+
+    path = Path(text)
+    if not path.is_file():
+        raise UsageError(f"--params-file: no file {path}")
+    try:
+        load_yaml(path)  # every node's section checked (names, types, ranges)
+    except ParameterError as exc:
+        raise UsageError(f"--params-file {path}: {exc}") from None
+    return path
 
 
 def cmd_suspend(args: argparse.Namespace) -> int:
@@ -404,6 +420,9 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--duration", type=float, default=120.0, help="simulated time, s")
     up.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     up.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
+    up.add_argument("--params-file", metavar="FILE",
+                    help="a ROS 2 parameter file (a section per node) over those files, as "
+                         "the launch file's params_file:=")
     up.add_argument("--processes", choices=("single", "composed", "separate"),
                     default="single",
                     help="which nodes share a process: all five (default), the hardware side "

@@ -68,10 +68,14 @@ def domain_id(env: dict[str, str] | None = None) -> int:
 
 
 def node_args(name: str, spec: RunSpec, mode: str, configs: Path,
-              extra: dict[str, str] | None = None) -> list[str]:
-    """The ROS arguments of one node."""
-    args = ["--ros-args", "--params-file", str(configs / f"{name}.yaml"),
-            "-p", f"run_spec:='{run_spec_to_json(spec)}'", "-p", f"mode:={mode}"]
+              extra: dict[str, str] | None = None,
+              params_file: Path | None = None) -> list[str]:
+    """The ROS arguments of one node (``params_file``: a ROS 2 parameter file over its
+    ``<node>.yaml``, as ``ros2 launch ... params_file:=`` gives it)."""
+    args = ["--ros-args", "--params-file", str(configs / f"{name}.yaml")]
+    if params_file is not None:
+        args += ["--params-file", str(params_file)]
+    args += ["-p", f"run_spec:='{run_spec_to_json(spec)}'", "-p", f"mode:={mode}"]
     for key, value in (extra or {}).items():
         args += ["-p", f"{key}:={value}"]
     return args
@@ -144,6 +148,7 @@ class Graph:
     inherit_output: bool = False
     layout: str = "single"  # a key of LAYOUTS
     alone: str | None = None  # a node to run in a process of its own (groups())
+    params_file: Path | None = None  # over every node's <node>.yaml (node_args)
     children: list[Child] = field(default_factory=list)
     # made by start() (no log_dir given): removed by stop()
     _own_log_dir: Path | None = field(default=None, init=False, repr=False)
@@ -165,7 +170,8 @@ class Graph:
             if name == "mujoco_bridge":
                 extra.update(self.bridge_params)
                 extra["process_layout"] = " ".join("+".join(g) for g in self.groups())
-            args[name] = node_args(name, self.spec, self.mode, configs, extra)
+            args[name] = node_args(name, self.spec, self.mode, configs, extra,
+                                   self.params_file)
         for names in self.groups():
             label = "+".join(names)
             with lifecycle.deferred():  # no child unrecorded, whenever a signal comes
@@ -431,7 +437,7 @@ def _ros_session(env: dict[str, str], name: str):
 
 def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
             connect_timeout: float = 60.0, keep_logs: Path | None = None,
-            layout: str = "single") -> int:
+            layout: str = "single", params_file: Path | None = None) -> int:
     """Start the five nodes, report the judge's state changes, stop them all on SIGINT (Ctrl-C)
     or SIGTERM or when the run ends. Returns the exit code (0, or 1 when a node died or exited
     non-zero). The nodes' output goes to ``keep_logs`` if given, else to a temp folder removed
@@ -441,7 +447,7 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
         try:
             work = _work_dir("hrp2_bringup_", keep_logs)
             return _bringup_in(work, keep_logs is not None, stop, spec, mode, configs,
-                               connect_timeout, layout)
+                               connect_timeout, layout, params_file)
         except StopRequested as exc:  # before anything started: nothing to stop
             print(f"[bringup] {exc.name}: stopped", flush=True)
             return 0
@@ -452,7 +458,8 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
 
 
 def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSpec, mode: str,
-                configs: Path | None, connect_timeout: float, layout: str) -> int:
+                configs: Path | None, connect_timeout: float, layout: str,
+                params_file: Path | None = None) -> int:
     """bringup, its work folder given."""
     from diagnostic_msgs.msg import DiagnosticArray
 
@@ -461,7 +468,7 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
     from .wire.qos import subscription
 
     env = default_ros_env(domain_id=domain_id())
-    graph = Graph(spec, mode, configs, env, work, layout=layout)
+    graph = Graph(spec, mode, configs, env, work, layout=layout, params_file=params_file)
     sim = {"t": -1.0}
     last = {"state": None}
 

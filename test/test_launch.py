@@ -44,14 +44,11 @@ def _stand_ins(share: Path) -> dict[str, types.ModuleType]:
     return {
         "launch": module("launch", "LaunchDescription"),
         "launch.actions": module("launch.actions", "DeclareLaunchArgument", "EmitEvent",
-                                 "RegisterEventHandler"),
+                                 "OpaqueFunction", "RegisterEventHandler"),
         "launch.event_handlers": module("launch.event_handlers", "OnProcessExit"),
         "launch.events": module("launch.events", "Shutdown"),
-        "launch.substitutions": module("launch.substitutions", "LaunchConfiguration"),
         "launch_ros": module("launch_ros"),
         "launch_ros.actions": module("launch_ros.actions", "Node"),
-        "launch_ros.parameter_descriptions": module("launch_ros.parameter_descriptions",
-                                                    "ParameterValue"),
         "ament_index_python": module("ament_index_python"),
         "ament_index_python.packages": module("ament_index_python.packages",
                                               get_package_share_directory=share_dir),
@@ -69,9 +66,21 @@ def description(monkeypatch):
     return module.generate_launch_description()
 
 
-def _of(description, cls: str) -> list[Recorded]:
+def _all(description, **arguments: str) -> list[Recorded]:
+    return _of(description, "", **arguments)
+
+
+def _of(description, cls: str, **arguments: str) -> list[Recorded]:
+    """The entities of type ``cls`` (every one for ""), those the OpaqueFunction makes
+    included (run once with the arguments' defaults, overridden by ``arguments``, as launch's
+    context would give them)."""
     (entities,) = description.args
-    return [e for e in entities if type(e).__name__ == cls]
+    declared = {e.args[0]: e.kwargs["default_value"] for e in entities
+                if type(e).__name__ == "DeclareLaunchArgument"}
+    context = types.SimpleNamespace(launch_configurations={**declared, **arguments})
+    made = [m for e in entities if type(e).__name__ == "OpaqueFunction"
+            for m in e.kwargs["function"](context)]
+    return [e for e in [*entities, *made] if not cls or type(e).__name__ == cls]
 
 
 def test_launch_file_is_valid_python_with_the_entry_point() -> None:
@@ -86,6 +95,39 @@ def test_launch_file_is_valid_python_with_the_entry_point() -> None:
     assert "'.yaml'" in text and "'config'" in text
 
 
+def test_arguments_are_bringups_options_one_to_one(description) -> None:
+    from hrp2_suspension.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    bringup = sub.choices["bringup"]
+    options = {a.dest for a in bringup._actions if a.dest != "help"}
+    launch_only_not = {"config", "processes", "keep_logs"}  # bringup's alone (docstring)
+    args = {a.args[0] for a in _of(description, "DeclareLaunchArgument")}
+    assert args == options - launch_only_not
+    defaults = {a.dest: a.default for a in bringup._actions}
+    for a in _of(description, "DeclareLaunchArgument"):
+        name, default = a.args[0], a.kwargs["default_value"]
+        expected = defaults[name]
+        assert default == ("" if expected is None else str(expected)), name
+
+
+def test_run_spec_and_params_file_from_the_arguments(description) -> None:
+    from hrp2_suspension.spec import run_spec_from_json
+
+    for node in _of(description, "Node", scenario="impact", duration="6.5", seed="3",
+                    params_file="/tmp/p.yaml", mode="realtime"):
+        yaml_path, params_file, overrides = node.kwargs["parameters"]
+        assert params_file == "/tmp/p.yaml"
+        spec = run_spec_from_json(overrides["run_spec"])
+        assert (spec.scenario, spec.speed_kmh, spec.duration, spec.seed) == ("impact", 2.8,
+                                                                               6.5, 3)
+        assert overrides["mode"] == "realtime"
+    (walk,) = {run_spec_from_json(n.kwargs["parameters"][-1]["run_spec"]).speed_kmh
+               for n in _of(description, "Node", speed_kmh="2.0")}
+    assert walk == 2.0
+
+
 def test_five_nodes_with_their_yaml_and_sim_time(description) -> None:
     nodes = _of(description, "Node")
     assert [n.kwargs["executable"] for n in nodes] == list(NODES)
@@ -96,32 +138,27 @@ def test_five_nodes_with_their_yaml_and_sim_time(description) -> None:
         assert node.kwargs["name"] == name
         # a console script of the package (what `ros2 run hrp2_suspension <name>` finds)
         assert re.search(rf"'{name} = hrp2_suspension\.nodes\.{name}:main'", setup), name
-        yaml_path, overrides = node.kwargs["parameters"]
+        yaml_path, overrides = node.kwargs["parameters"]  # no params_file given
         assert Path(yaml_path) == REPO / "config" / f"{name}.yaml"
         assert Path(yaml_path).is_file()
         assert "use_sim_time" not in overrides  # no node reads its ROS clock
-        for key in ("mode", "run_spec"):
-            value = overrides[key]
-            assert type(value).__name__ == "ParameterValue"
-            (config,) = value.args
-            assert type(config).__name__ == "LaunchConfiguration"
-            assert config.args == (key,)
-            assert value.kwargs == {"value_type": str}  # '{}' must stay a string
+        assert overrides["mode"] == "lockstep"
+        assert isinstance(overrides["run_spec"], str)  # a JSON string, not a map
 
 
 def test_launch_arguments(description) -> None:
     args = {a.args[0]: a.kwargs for a in _of(description, "DeclareLaunchArgument")}
-    assert set(args) == {"mode", "run_spec"}
+    assert set(args) == {"mode", "scenario", "speed_kmh", "duration", "seed", "params_file"}
     assert args["mode"]["default_value"] == "lockstep"
     assert set(args["mode"]["choices"]) == {"lockstep", "realtime"}
-    assert args["run_spec"]["default_value"] == "{}"
 
 
 def test_launch_ends_with_the_bridge(description) -> None:
-    (handler,) = _of(description, "RegisterEventHandler")
+    everything = _all(description)
+    (handler,) = [e for e in everything if type(e).__name__ == "RegisterEventHandler"]
     (on_exit,) = handler.args
-    bridge = next(n for n in _of(description, "Node")
-                  if n.kwargs["executable"] == "mujoco_bridge")
+    bridge = next(n for n in everything if type(n).__name__ == "Node"
+                  and n.kwargs["executable"] == "mujoco_bridge")
     assert on_exit.kwargs["target_action"] is bridge
     (emit,) = on_exit.kwargs["on_exit"]
     assert type(emit.kwargs["event"]).__name__ == "Shutdown"

@@ -218,3 +218,25 @@ def test_readme_lists_every_parameter_as_the_table_says() -> None:
     block = text.split("<!-- parameter-table:start -->\n")[1].split(
         "\n<!-- parameter-table:end -->")[0]
     assert block == parameter_table()
+
+
+def test_bringup_params_file_is_checked_and_given_to_every_node(tmp_path, capsys) -> None:
+    """`bringup --params-file` (the launch file's params_file:=): a bad value exits 2 naming
+    it before anything starts; a good file goes to each node after its own YAML."""
+    from pathlib import Path
+
+    from hrp2_suspension.cli import main
+    from hrp2_suspension.graph import config_dir, node_args
+    from hrp2_suspension.spec import RunSpec
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("motion_suspension:\n  ros__parameters:\n    judge:\n"
+                   "      posture_threshold: -1.0\n")
+    assert main(["bringup", "--params-file", str(bad)]) == 2
+    assert "motion_suspension.judge.posture_threshold" in capsys.readouterr().err
+    assert main(["bringup", "--params-file", str(tmp_path / "none.yaml")]) == 2
+    good = tmp_path / "good.yaml"
+    args = node_args("stabilizer", RunSpec(), "lockstep", config_dir(), params_file=good)
+    files = [args[i + 1] for i, a in enumerate(args) if a == "--params-file"]
+    assert files == [str(config_dir() / "stabilizer.yaml"), str(good)]
+    assert Path(files[0]).is_file()

@@ -26,7 +26,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .bounds import bounded, check_fields
+from .bounds import bounded, bounds_of, check_fields
 from .errors import ParameterError
 from .gait import Phase
 from .judge import JudgeInputs, JudgeOfSuspension, JudgeState
@@ -70,7 +70,7 @@ def best_t_e(z_c: float) -> float:
 
 def resolve_t_e(t_e: float, z_c: float) -> float:
     """``t_e`` (s), or :func:`best_t_e` for 0, kept inside SuspensionConfig's range."""
-    maximum = SuspensionConfig.__dataclass_fields__["t_e"].metadata["bounds"].maximum
+    maximum = bounds_of(SuspensionConfig, "t_e").maximum
     return t_e if t_e > 0.0 else min(max(best_t_e(z_c), T_E_MIN), maximum)
 
 

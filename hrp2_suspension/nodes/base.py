@@ -351,15 +351,11 @@ class ControllerNode(Node):
         from ..params import NODE_PARAMS, ParameterError, with_node_values
 
         name = self.get_name()
-        specs = {s.name: s for s in NODE_PARAMS[name]}
+        own = {s.name for s in NODE_PARAMS[name]}
         changes = {p.name: list(p.value) if isinstance(p.value, array.array) else p.value
-                   for p in params if p.name in specs}  # others (use_sim_time): rclpy's
-        if not changes:
+                   for p in params if p.name in own}  # others (use_sim_time): rclpy's
+        if not changes:  # (a read-only one never gets here: rclpy refuses it by its descriptor)
             return SetParametersResult(successful=True)
-        fixed = [k for k in changes if specs[k].read_only]
-        if fixed:
-            return SetParametersResult(successful=False, reason=(
-                f"{name}.{fixed[0]} is read-only: fixed once the node has started"))
         try:
             settings = with_node_values(self.settings, name, {**self._values, **changes})
             self.apply_settings(settings)

@@ -204,13 +204,13 @@ class JointServoNode(ControllerNode):
             self.servo.set_torque_limit(e.joint, e.fraction * self.config.torque_limit[e.joint])
         torque = self.servo.torque if q is None else self.servo.step(q, dq)
         if (t_ns + self.step_ns) % self.tick_ns == 0:
-            error, saturated = self.servo.error.copy(), self.servo.saturated.copy()
-            torque_now = np.array(torque)
+            error, saturated = self.servo.error, self.servo.saturated
             if self.error_to is not None:
                 self.error_to(t_ns, float(np.max(np.abs(error))), bool(np.any(saturated)))
             if self.error_to is None or heard(self.error_pub):
-                self.defer(lambda: self.error_pub.publish(
-                    servo_error_msg(t, error, torque_now, saturated)))
+                # the message may be built later (defer): this step's values, copied
+                args = (t, error.copy(), np.array(torque), saturated.copy())
+                self.defer(lambda: self.error_pub.publish(servo_error_msg(*args)))
         # 1 kHz, its bytes packed directly; with the torque handed over by a call, the topic is
         # for whoever else listens (a bag, a tool) and skipped when no one does
         if self.deliver is None or heard(self.effort_pub):

@@ -49,6 +49,7 @@ from ..wire.cdr import (
     joint_state_cdr,
     leading_stamp_ns,
     message_from_cdr,
+    valid_stamp_ns,
     wrench_cdr,
 )
 from ..wire.convert import (
@@ -492,7 +493,7 @@ class MujocoBridgeNode(Node):
             ns = leading_stamp_ns(data)
         else:
             st = getattr(data, "header", data).stamp  # a Header is its own
-            ns = stamp_ns(st) if st.sec >= 0 and st.nanosec < 1_000_000_000 else None
+            ns = valid_stamp_ns(st.sec, st.nanosec)
         if ns is None:
             self.rejected += 1
             return

@@ -295,7 +295,7 @@ class Plant:
     def record(self, sensors: SensorReading) -> GroundTruth:
         """Score this control tick; returns the ground truth it used."""
         truth, scored = self.take_truth(sensors)
-        self.recorder.add(truth, scored)
+        self.score(truth, scored)
         return truth
 
     def take_truth(self, sensors: SensorReading) -> tuple[GroundTruth, SensorReading]:

@@ -135,8 +135,13 @@ def leading_stamp_ns(data: bytes) -> int | None:
     if len(data) < 12:
         return None
     order = 'little' if data[1] & 1 else 'big'  # CDR_LE = 0x0001, CDR_BE = 0x0000
-    sec = int.from_bytes(data[4:8], order, signed=True)
-    nanosec = int.from_bytes(data[8:12], order)
+    return valid_stamp_ns(int.from_bytes(data[4:8], order, signed=True),
+                          int.from_bytes(data[8:12], order))
+
+
+def valid_stamp_ns(sec: int, nanosec: int) -> int | None:
+    """A stamp's ns, or None for one no clock of this graph writes (before 0, or nanosec out
+    of range)."""
     if sec < 0 or nanosec >= 1_000_000_000:
         return None
     return sec * 1_000_000_000 + nanosec

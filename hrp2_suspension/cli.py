@@ -297,7 +297,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     from .bags.report import write_report
 
     result = write_report(Path(args.bag), Path(args.json) if args.json else None,
-                          Path(args.plot) if args.plot else None)
+                          Path(args.plot) if args.plot else None,
+                          Path(args.frames) if args.frames else None, args.frame_dt)
     print(summary(result))
     return 0
 
@@ -458,6 +459,9 @@ def build_parser() -> argparse.ArgumentParser:
     rpt.add_argument("bag", help="MCAP file")
     rpt.add_argument("--json", metavar="PATH")
     rpt.add_argument("--plot", metavar="PATH")
+    rpt.add_argument("--frames", metavar="PATH",
+                     help="a PNG strip drawn from the bag's viz/robot and viz/suspension markers")
+    rpt.add_argument("--frame-dt", type=float, default=0.25, help="time between frames, s")
     rpt.set_defaults(func=cmd_report)
     return parser
 

@@ -162,3 +162,125 @@ def render_strip(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     strip.save(path)
+
+
+# ---------------------------------------------------------------------------------- markers
+# an empty world to draw marker arrays in (the floor, a light; the markers bring the rest)
+_MARKER_WORLD = """
+<mujoco>
+  <visual><global offwidth="1280" offheight="720"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.6 0.6 0.6"/></visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.55 0.6 0.65" rgb2="0.45 0.5 0.55"
+             width="512" height="512" mark="edge" markrgb="0.3 0.3 0.3"/>
+    <material name="floor" texture="grid" texrepeat="8 8" reflectance="0.05"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 4" dir="0 0 -1" directional="true"/>
+    <geom type="plane" size="0 0 0.05" material="floor"/>
+  </worldbody>
+</mujoco>
+"""
+# visualization_msgs/Marker type constants (the message's own values)
+_CUBE, _SPHERE, _CYLINDER, _LINE_STRIP, _TEXT = 1, 2, 3, 4, 9
+_ADD = 0
+
+
+def _add_geom(scene: mujoco.MjvScene, kind: int, size: np.ndarray, pos: np.ndarray,
+              mat: np.ndarray, rgba: np.ndarray) -> None:
+    if scene.ngeom >= scene.maxgeom:
+        raise RuntimeError(f"the picture holds at most {scene.maxgeom} shapes")
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], kind, size, pos, mat, rgba)
+    scene.ngeom += 1
+
+
+def _add_line(scene: mujoco.MjvScene, a: np.ndarray, b: np.ndarray, width: float,
+              rgba: np.ndarray) -> None:
+    if scene.ngeom >= scene.maxgeom:
+        raise RuntimeError(f"the picture holds at most {scene.maxgeom} shapes")
+    geom = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
+                        np.eye(3).ravel(), rgba)
+    mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, width / 2, a, b)
+    scene.ngeom += 1
+
+
+def add_markers(scene: mujoco.MjvScene, markers: list, alpha: float = 1.0) -> list[str]:
+    """Draw ``visualization_msgs/Marker``-like objects (rclpy or rosbags messages) into a
+    MuJoCo scene: cubes, spheres (ellipsoids when unequal), cylinders and line strips, their
+    opacity times ``alpha``; the texts are returned (for the caption), other types raise
+    ValueError (not silently left out)."""
+    g = mujoco.mjtGeom
+    texts = []
+    for m in markers:
+        if m.action != _ADD:
+            continue
+        p, o, s, c = m.pose.position, m.pose.orientation, m.scale, m.color
+        pos = np.array([p.x, p.y, p.z])
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, np.array([o.w, o.x, o.y, o.z]))
+        rgba = np.array([c.r, c.g, c.b, c.a * alpha], dtype=np.float32)
+        half = np.array([s.x, s.y, s.z]) / 2
+        if m.type == _CUBE:
+            _add_geom(scene, g.mjGEOM_BOX, half, pos, mat, rgba)
+        elif m.type == _SPHERE:
+            kind = g.mjGEOM_SPHERE if np.ptp(half) < 1e-12 else g.mjGEOM_ELLIPSOID
+            _add_geom(scene, kind, half, pos, mat, rgba)
+        elif m.type == _CYLINDER:
+            _add_geom(scene, g.mjGEOM_CYLINDER, half, pos, mat, rgba)
+        elif m.type == _LINE_STRIP:
+            pts = [np.array([q.x, q.y, q.z]) for q in m.points]
+            for a, b in zip(pts, pts[1:], strict=False):
+                _add_line(scene, a, b, float(s.x), rgba)
+        elif m.type == _TEXT:
+            texts.append(m.text)
+        else:
+            raise ValueError(f"marker {m.ns}/{m.id}: type {m.type} is not drawn here")
+    return texts
+
+
+def render_marker_strip(frames: list[tuple[float, list, list]], path: Path, width: int = 320,
+                        height: int = 400, camera: SideCamera | None = None,
+                        follow: str = "waist_geom", robot_alpha: float = 0.5) -> None:
+    """A photo strip drawn from marker arrays alone (a bag's ``viz/robot`` and
+    ``viz/suspension``): ``frames`` is [(t s, robot markers, overlay markers)]; the robot is
+    drawn ``robot_alpha`` opaque so that the overlay on the floor shows through its feet; the
+    camera follows the robot marker of namespace ``follow`` along x; each caption has the time
+    and the judge's text."""
+    if not frames:
+        raise ValueError("no frames given")
+    model = mujoco.MjModel.from_xml_string(_MARKER_WORLD)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam_cfg = camera or SideCamera(distance=3.0, elevation=-25.0, lookat_z=0.6)  # floor in sight
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.distance, cam.azimuth, cam.elevation = (cam_cfg.distance, cam_cfg.azimuth,
+                                                cam_cfg.elevation)
+    font = _font(15)
+    caption = 2 * CAPTION_HEIGHT - 8  # the time, then the judge's text
+    strip = Image.new("RGB", (width * len(frames), height + caption), "white")
+    draw = ImageDraw.Draw(strip)
+    renderer = _renderer(model, width, height)
+    try:
+        for k, (t, robot, overlay) in enumerate(frames):
+            lead = [m for m in robot if m.ns == follow]
+            x = float(lead[0].pose.position.x) if lead else 0.0
+            cam.lookat[:] = [x, cam_cfg.lookat_y, cam_cfg.lookat_z]
+            renderer.update_scene(data, camera=cam)
+            texts = add_markers(renderer.scene, robot, robot_alpha)
+            texts += add_markers(renderer.scene, overlay)
+            frame = Image.fromarray(renderer.render())
+            x0 = k * width
+            strip.paste(frame, (x0, 0))
+            if k:
+                draw.line([(x0, 0), (x0, height + caption)], fill=(90, 90, 90), width=1)
+            for line, text in enumerate([f"t = {round(t, 3):g} s", "  ".join(texts)]):
+                box = draw.textbbox((0, 0), text, font=font)
+                draw.text((x0 + max(2, (width - (box[2] - box[0])) / 2), height + 4 + 22 * line),
+                          text, fill="black", font=font)
+    finally:
+        renderer.close()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    strip.save(path)

@@ -109,7 +109,7 @@ class ClosedLoop:
         if bag is not None:
             from .bags.run_bag import RunBag
 
-            self.bag = RunBag(bag, spec)
+            self.bag = RunBag(bag, spec, self.hw.model, self.robot.geometry, setup.z_c)
 
     def _on_event(self, event: Event) -> None:
         if event.kind == "operator_stop":

@@ -8,6 +8,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
@@ -48,6 +49,60 @@ def test_rosbags_reads_every_message(recorded) -> None:
         # the pattern generator works a tick ahead: the references of the tick after the end too
         assert counts[topic] == ticks + topic.startswith("/pattern/"), topic
     assert counts["/sim/run_spec"] == 1
+    # the viewers' markers, 50 Hz of sim time (every 20 ms: the bridge's steps, the judge's
+    # reference times)
+    assert counts["/viz/robot"] == 325
+    assert counts["/viz/suspension"] in (324, 325)
+
+
+def test_robot_markers_are_the_bodies_of_the_ground_truth(recorded) -> None:
+    """Issue 12: each viz/robot marker where MuJoCo puts its geom for the ground truth's qpos
+    at the same stamp (body pose and the geom's place in it), within 1 mm."""
+    import mujoco
+
+    from hrp2_suspension.sim.hardware import MujocoRobot
+
+    _, bag = recorded
+    model = MujocoRobot().model  # the robot's geoms (the bag's terrain is checked by name)
+    data = mujoco.MjData(model)
+    markers: dict[int, object] = {}
+    truth: dict[int, object] = {}
+    with AnyReader([bag]) as reader:
+        wanted = [c for c in reader.connections if c.topic in ("/viz/robot", "/sim/ground_truth")]
+        for connection, log_ns, raw in reader.messages(connections=wanted):
+            msg = reader.deserialize(raw, connection.msgtype)
+            (markers if connection.topic == "/viz/robot" else truth)[log_ns] = msg
+    common = sorted(set(markers) & set(truth))
+    assert len(common) == len(markers) == 325
+    worst = 0.0
+    for ns in common[::5]:
+        gt = truth[ns]
+        qpos = np.array(gt.position)[[i for i, n in enumerate(gt.name) if n.startswith("qpos")]]
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        seen = {m.ns for m in markers[ns].markers}
+        assert "obstacle" in seen  # the scenario's terrain is drawn too
+        for m in markers[ns].markers:
+            if m.id != 0 or m.ns == "obstacle":
+                continue
+            geom = model.geom(m.ns).id
+            body = model.geom_bodyid[geom]
+            expect = data.xpos[body] + data.xmat[body].reshape(3, 3) @ model.geom_pos[geom]
+            p = m.pose.position
+            worst = max(worst, float(np.max(np.abs(np.array([p.x, p.y, p.z]) - expect))))
+    assert worst < 1e-3
+
+
+def test_report_draws_the_markers_of_the_bag(recorded, tmp_path: Path) -> None:
+    from PIL import Image
+
+    _, bag = recorded
+    png = tmp_path / "frames.png"
+    assert main(["report", str(bag), "--frames", str(png), "--frame-dt", "0.5"]) == 0
+    image = np.asarray(Image.open(png).convert("RGB"), dtype=float)
+    assert image.shape[1] % 320 == 0 and image.shape[1] >= 3 * 320
+    frame = image[:400, :320]
+    assert frame.std() > 10  # not a blank picture: floor, robot and overlay
 
 
 def test_report_from_the_bag_alone_matches_the_run(recorded) -> None:

@@ -32,7 +32,7 @@ from hrp2_suspension.bags.mcap_io import (
     qos_yaml,
 )
 from hrp2_suspension.wire import topics as T
-from hrp2_suspension.wire.cdr import leading_stamp_ns
+from hrp2_suspension.wire.cdr import leading_stamp_ns, marker_array_stamp_ns
 from hrp2_suspension.wire.qos import STREAM_DEPTH, qos_for
 from hrp2_suspension.wire.topics import normalize_topic
 
@@ -122,6 +122,8 @@ class BagRecorder(Node):
         self._next_progress = time.monotonic() + PROGRESS_PERIOD_S
         self._subscriptions_by_topic = {}
         self._stamped = {t for t, m in wanted.items() if full_msgtype(m) in STAMPED_TYPES}
+        self._marker_arrays = {t for t, m in wanted.items()
+                               if full_msgtype(m) == 'visualization_msgs/msg/MarkerArray'}
         for topic, msgtype in wanted.items():
             qos = qos_for_topic(topic, realtime)
             self._writer.add_topic(topic, msgtype, qos_metadata(qos))
@@ -155,7 +157,12 @@ class BagRecorder(Node):
     def _record(self, topic: str, data: bytes) -> None:
         # a stamped message is logged at its own stamp: samples that reach a late-matching
         # recorder from the writer's (transient-local) history still land at their sim time
-        stamp = leading_stamp_ns(data) if topic in self._stamped else None
+        if topic in self._stamped:
+            stamp = leading_stamp_ns(data)
+        elif topic in self._marker_arrays:  # no header: its first marker's stamp
+            stamp = marker_array_stamp_ns(data)
+        else:
+            stamp = None
         with self._lock:
             self._write(topic, self.log_time_ns() if stamp is None else stamp, data)
 

@@ -125,8 +125,51 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
     return result, recorder.log, spec
 
 
-def write_report(path: Path, json_path: Path | None, plot_path: Path | None) -> dict:
+MARKER_TOPICS = (topics.ROBOT_MARKERS, topics.SUSPENSION_MARKERS)
+
+
+def marker_frames(path: Path, times: list[float]) -> list[tuple[float, list, list]]:
+    """[(t, robot markers, suspension markers)] for each of ``times`` (s): the bag's
+    ``viz/robot`` array nearest to it and the ``viz/suspension`` array nearest to that.
+    Raises BagError for a bag without them (recorded before they existed)."""
+    if not times:
+        raise ValueError("no frame times given")
+    arrays: dict[str, dict[int, bytes]] = {t: {} for t in MARKER_TOPICS}
+    with BagReader(path) as reader:
+        require_topics(reader, MARKER_TOPICS)
+        msgtype = reader.msgtype(topics.ROBOT_MARKERS)
+        for topic, _, log_ns, data in reader.messages(topics=list(MARKER_TOPICS)):
+            arrays[topic.lstrip("/")][log_ns] = data
+        for topic, found in arrays.items():
+            if not found:
+                raise BagError(f"{path}: no {topic} message")
+        stamps = {topic: np.array(sorted(found)) for topic, found in arrays.items()}
+
+        def nearest(topic: str, ns: int) -> int:
+            return int(stamps[topic][int(np.argmin(np.abs(stamps[topic] - ns)))])
+
+        frames = []
+        for t in times:
+            ns = nearest(topics.ROBOT_MARKERS, to_ns(t))
+            # the judge's arrays are on the grid of its reference times: the nearest one
+            robot = reader.decode(msgtype, arrays[topics.ROBOT_MARKERS][ns]).markers
+            overlay = reader.decode(msgtype, arrays[topics.SUSPENSION_MARKERS][
+                nearest(topics.SUSPENSION_MARKERS, ns)]).markers
+            frames.append((ns / 1e9, list(robot), list(overlay)))
+    return frames
+
+
+def write_report(path: Path, json_path: Path | None, plot_path: Path | None,
+                 frames_path: Path | None = None, frame_dt: float = 0.25) -> dict:
+    """The result record (``json_path``), Figs 5-6 (``plot_path``) and a photo strip drawn
+    from the marker streams alone (``frames_path``, a frame every ``frame_dt`` s)."""
     result, log, _ = report(path)
+    if frames_path is not None:
+        from ..frames import frame_times, render_marker_strip
+
+        end = float(log.t[-1]) if len(log.t) else 0.0
+        render_marker_strip(marker_frames(path, frame_times(result, frame_dt, end)),
+                            frames_path)
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(result, indent=2) + "\n")

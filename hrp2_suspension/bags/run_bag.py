@@ -5,13 +5,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import mujoco
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from ..core.judge import JudgeState
-from ..core.robot import SIDES
+from ..core.overlay import suspension_overlay
+from ..core.robot import SIDES, LegGeometry
 from ..core.types import References, SensorReading
+from ..sim.scene import ShapePoser
 from ..spec import RunSpec, run_spec_to_json
 from ..wire import topics
 from ..wire.convert import (
@@ -29,18 +32,26 @@ from ..wire.convert import (
     wrench_msg,
     zmp_msg,
 )
+from ..wire.markers import MARKER_PERIOD_S, RobotMarkersEncoder, suspension_markers_msg
 from .mcap_io import BagWriter, MessageEncoder
 
 
 class RunBag:
     """Writes what the graph's nodes would publish, message for message."""
 
-    def __init__(self, path: Path, spec: RunSpec) -> None:
+    def __init__(self, path: Path, spec: RunSpec, model: mujoco.MjModel, geometry: LegGeometry,
+                 z_c: float) -> None:
+        """``model``: the simulator's (the robot markers are drawn from it and the ground
+        truth's qpos); ``geometry``, ``z_c``: the robot's soles and pendulum height (m)."""
         self.writer = BagWriter(path)
         self.encoder = MessageEncoder()
         for topic, msgtype in topics.TOPIC_TYPES.items():
             self.writer.add_topic(topic, msgtype)
         self.write(topics.RUN_SPEC, 0.0, String(data=run_spec_to_json(spec)))
+        self.poser = ShapePoser(model)
+        self.robot_markers = RobotMarkersEncoder(self.poser.shapes)
+        self.geometry, self.z_c = geometry, z_c
+        self.marker_ns = to_ns(MARKER_PERIOD_S)
 
     def write(self, topic: str, t: float, msg: object) -> None:
         """Log ``msg`` at its own stamp when it has one (as the graph's recorder does), else
@@ -52,6 +63,8 @@ class RunBag:
             log_ns = stamp_ns(msg.clock)
         elif hasattr(msg, "stamp"):
             log_ns = stamp_ns(msg.stamp)
+        elif getattr(msg, "markers", None):  # a MarkerArray: its first marker's stamp
+            log_ns = stamp_ns(msg.markers[0].header.stamp)
         else:
             log_ns = to_ns(t)
         self.writer.write(topic, log_ns, self.encoder.encode(msgtype, msg))
@@ -86,6 +99,14 @@ class RunBag:
         if act_zmp is not None:
             self.write(topics.ZMP, t, zmp_msg(out.t, act_zmp))
         self.write(topics.GROUND_TRUTH, t, ground_truth_msg(truth))
+        if to_ns(t) % self.marker_ns == 0:  # the bridge's and the judge's 50 Hz
+            pos, quat = self.poser.poses(truth.qpos)
+            self.writer.write(topics.ROBOT_MARKERS, to_ns(t),
+                              self.robot_markers.encode(t, pos, quat))
+        if to_ns(out.t) % self.marker_ns == 0:
+            overlay = suspension_overlay(out, state, system_state, self.geometry, self.z_c)
+            measured = None if act_zmp is None else (out.t, act_zmp)
+            self.write(topics.SUSPENSION_MARKERS, t, suspension_markers_msg(overlay, measured))
 
     def event(self, t: float, text: str) -> None:
         self.write(topics.SUSPEND_EVENTS, t, String(data=text))

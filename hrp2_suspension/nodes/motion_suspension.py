@@ -7,11 +7,16 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
+from ..core.overlay import SuspensionOverlay, suspension_overlay
 from ..core.robot import RobotModel
 from ..core.types import References
 from ..core.units import MotionSuspensionUnit
@@ -21,12 +26,14 @@ from ..wire import topics
 from ..wire.convert import (
     MessageError,
     references_to_msgs,
+    seconds,
     servo_error_from_msg,
     stamp_ns,
     status_fields,
     status_msg_of,
     to_ns,
 )
+from ..wire.markers import MARKER_PERIOD_S, suspension_markers_msg
 from ..wire.qos import publisher, subscription
 from .base import ControllerNode, part_types
 from .common import exit_process, heard, run_node
@@ -43,7 +50,8 @@ class MotionSuspensionNode(ControllerNode):
         super().__init__("motion_suspension", **kwargs)
         settings = self.settings
         robot = RobotModel()
-        z_c = RunSetup.from_spec(self.spec, settings, robot).z_c
+        self.geometry = robot.geometry
+        self.z_c = z_c = RunSetup.from_spec(self.spec, settings, robot).z_c
         self.unit = MotionSuspensionUnit(robot, settings.judge, settings.judge_kalman,
                                          settings.suspension, z_c, settings.pattern.dt)
         self.physics_ns = to_ns(settings.physics_dt)
@@ -56,6 +64,11 @@ class MotionSuspensionNode(ControllerNode):
         self.status_pub = publisher(self, DiagnosticArray, topics.STATUS)
         self.events_pub = publisher(self, String, topics.SUSPEND_EVENTS)
         self.create_service(Trigger, topics.SUSPEND_SERVICE, self.on_suspend)
+        # viz/suspension: the measured ZMP is the stabilizer's (its latest, by its own stamp)
+        self.markers_pub = publisher(self, MarkerArray, topics.SUSPENSION_MARKERS)
+        self.marker_ns = to_ns(MARKER_PERIOD_S)
+        self.measured_zmp: bytes | None = None
+        self.zmp_sub = subscription(self, PointStamped, topics.ZMP, self.on_zmp, raw=True)
         self.ticks = 0
         self._sensor_rejects_seen = 0
         self.servo_absent = False  # no servo/error in time (lockstep): not waited for
@@ -72,6 +85,25 @@ class MotionSuspensionNode(ControllerNode):
             self._reject(topics.SERVO_ERROR, exc)
             return
         self.take_servo_error(stamp_ns(msg.header.stamp), err, sat)
+
+    def on_zmp(self, data: bytes) -> None:
+        self.measured_zmp = data  # read only when markers are drawn (50 Hz, and heard)
+
+    def _measured_zmp(self, data: bytes | None) -> tuple[float, np.ndarray] | None:
+        """(its tick's time s, (x, y) m) of the stabilizer's latest ``zmp``; None without one
+        or for a message that cannot be used (counted in ``rejected.zmp``)."""
+        if data is None:
+            return None
+        try:
+            msg = deserialize_message(data, PointStamped)
+        except Exception as exc:  # noqa: BLE001 - rclpy raises several kinds for bad bytes
+            self._reject(topics.ZMP, MessageError(f"zmp: {exc}"))
+            return None
+        xy = np.array([msg.point.x, msg.point.y])
+        if not np.all(np.isfinite(xy)):
+            self._reject(topics.ZMP, MessageError(f"zmp: non-finite {xy.tolist()}"))
+            return None
+        return seconds(stamp_ns(msg.header.stamp)), xy
 
     def take_servo_error(self, t_ns: int, err: float, sat: bool) -> None:
         """The servo's step at ``t_ns``: its largest |tracking error| (rad) and whether a joint
@@ -146,6 +178,13 @@ class MotionSuspensionNode(ControllerNode):
         fields = status_fields(state, self.unit.system.state.value, self.unit.system.eq13,
                                extra)
         self.defer(lambda: self._send(out, status_msg_of(out.t, fields)))
+        if t_ns % self.marker_ns == 0 and heard(self.markers_pub):
+            overlay = suspension_overlay(out, state, fields["state"], self.geometry, self.z_c)
+            zmp = self.measured_zmp
+            self.defer(lambda: self._send_markers(overlay, zmp))
+
+    def _send_markers(self, overlay: SuspensionOverlay, zmp: bytes | None) -> None:
+        self.markers_pub.publish(suspension_markers_msg(overlay, self._measured_zmp(zmp)))
 
     def _send(self, out: References, status: DiagnosticArray) -> None:
         # handed to the stabilizer by a call, the parts are for whoever else listens; the

@@ -34,6 +34,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header, String
+from visualization_msgs.msg import MarkerArray
 
 from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
@@ -41,6 +42,7 @@ from ..core.types import SensorReading
 from ..params import ParamSpec, noise_from_config, settings_from_config
 from ..run_setup import RunSetup
 from ..sim.plant import GroundTruth, Plant
+from ..sim.scene import ShapePoser
 from ..spec import run_spec_from_json, run_spec_to_json
 from ..wire import topics
 from ..wire.cdr import (
@@ -61,6 +63,7 @@ from ..wire.convert import (
     status_values,
     to_ns,
 )
+from ..wire.markers import MARKER_PERIOD_S, RobotMarkersEncoder
 from ..wire.qos import publisher, subscription
 from .common import (
     MODE,
@@ -105,7 +108,8 @@ def wanted_subscribers(layout: str) -> dict[str, int]:
               # node beside it, else by /clock
               topics.CLOCK: 0 if together("pattern_generator", "motion_suspension") else 1,
               topics.EFFORT_COMMAND: 1, topics.SERVO_ERROR: 1, topics.JOINT_COMMAND: 1,
-              topics.STATUS: 1, topics.GROUND_TRUTH: 0, topics.RUN_SPEC: 0, topics.ZMP: 0}
+              topics.STATUS: 1, topics.GROUND_TRUTH: 0, topics.RUN_SPEC: 0, topics.ZMP: 0,
+              topics.ROBOT_MARKERS: 0, topics.SUSPENSION_MARKERS: 0}
     for part in topics.REFERENCE_PARTS:  # each stage hands its references to the next beside
         wanted[f"{topics.PATTERN}/{part}"] = int(  # it by a call (the bridge reads three
             not together("pattern_generator", "motion_suspension"))  # suspension/* itself)
@@ -197,6 +201,10 @@ class MujocoBridgeNode(Node):
         self.pub_clock = publisher(self, Clock, topics.CLOCK, rt)
         self.pub_truth = publisher(self, JointState, topics.GROUND_TRUTH)
         self.pub_spec = publisher(self, String, topics.RUN_SPEC)
+        self.pub_markers = publisher(self, MarkerArray, topics.ROBOT_MARKERS)
+        self.poser = ShapePoser(self.hw.model)
+        self.markers_encoder = RobotMarkersEncoder(self.poser.shapes)
+        self.marker_ns = to_ns(MARKER_PERIOD_S)
         self.pub_spec.publish(String(data=run_spec_to_json(spec)))
         self.effort_sub = subscription(self, JointState, topics.EFFORT_COMMAND, self.on_effort)
         # what the controllers did, kept by stamp as it came (CDR bytes; a message when handed
@@ -305,6 +313,8 @@ class MujocoBridgeNode(Node):
             self.defer(lambda: self._score(truth, scored))
             if self.finished:  # a fall, noticed at once
                 return
+            if t_ns % self.marker_ns == 0 and heard(self.pub_markers):
+                self.defer(lambda: self._publish_markers(t, truth.qpos))
         if heard(self.pub_clock):  # 1 kHz: not made for no one
             self.pub_clock.publish(clock_cdr(t))
         # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly);
@@ -348,6 +358,11 @@ class MujocoBridgeNode(Node):
             self.pub_truth.publish(ground_truth_msg(truth))
         if self.plant.fell:
             self._finish()
+
+    def _publish_markers(self, t: float, qpos: np.ndarray) -> None:
+        """``viz/robot`` for the state ``qpos`` at sim time ``t`` (the ground truth's)."""
+        pos, quat = self.poser.poses(qpos)
+        self.pub_markers.publish(self.markers_encoder.encode(t, pos, quat))
 
     def _advance(self, torque: np.ndarray) -> None:
         if not np.any(torque) and self.plant.fell is None:

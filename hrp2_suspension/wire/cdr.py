@@ -139,6 +139,19 @@ def leading_stamp_ns(data: bytes) -> int | None:
                           int.from_bytes(data[8:12], order))
 
 
+def marker_array_stamp_ns(data: bytes) -> int | None:
+    """The stamp (ns) of the first marker of a MarkerArray's CDR bytes (the array has no header
+    of its own; ours stamp every marker with the array's instant), None for an empty or short
+    one."""
+    if len(data) < 16:
+        return None
+    order = 'little' if data[1] & 1 else 'big'
+    if int.from_bytes(data[4:8], order) == 0:
+        return None
+    return valid_stamp_ns(int.from_bytes(data[8:12], order, signed=True),
+                          int.from_bytes(data[12:16], order))
+
+
 def valid_stamp_ns(sec: int, nanosec: int) -> int | None:
     """A stamp's ns, or None for one no clock of this graph writes (before 0, or nanosec out
     of range)."""

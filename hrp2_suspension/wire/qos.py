@@ -19,14 +19,28 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 
-from .topics import CLOCK, IMU, JOINT_STATES, STATUS, WRENCH, normalize_topic
+from .topics import (
+    CLOCK,
+    IMU,
+    JOINT_STATES,
+    ROBOT_MARKERS,
+    STATUS,
+    SUSPENSION_MARKERS,
+    WRENCH,
+    normalize_topic,
+)
 
 STREAM_DEPTH = 5000  # 5 s of a 1 kHz stream: a slow listener such as a recorder loses nothing
 STATUS_DEPTH = 200  # the judge's status: a late subscriber gets the latest state, a recorder all
 SENSOR_DEPTH = 5  # realtime sensor streams (rclpy's qos_profile_sensor_data)
+MARKER_DEPTH = 250  # 5 s of 50 Hz marker arrays (5.5 kB each): a viewer joining late sees the robot
 # best-effort in realtime (normalized names)
 REALTIME_STREAMS = frozenset(normalize_topic(t) for t in (CLOCK, IMU, JOINT_STATES,
                                                          *WRENCH.values()))
+
+
+_DEPTHS = {normalize_topic(STATUS): STATUS_DEPTH, normalize_topic(ROBOT_MARKERS): MARKER_DEPTH,
+           normalize_topic(SUSPENSION_MARKERS): MARKER_DEPTH}
 
 
 def qos_for(topic: str, depth: int | None = None, realtime: bool = False) -> QoSProfile:
@@ -38,7 +52,7 @@ def qos_for(topic: str, depth: int | None = None, realtime: bool = False) -> QoS
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth or keep,
                           reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)
-    default = STATUS_DEPTH if name == normalize_topic(STATUS) else STREAM_DEPTH
+    default = _DEPTHS.get(name, STREAM_DEPTH)
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth or default,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -26,6 +26,10 @@ The simulator also publishes what only it knows, for scoring and bags: ``sim/gro
 (JointState whose ``name`` lists channels and ``position`` their values: waist pose, CoM, sole
 poses, contact flags, the MuJoCo qpos; every 5 ms) and ``sim/run_spec`` (String, JSON, once,
 transient-local). ``motion_suspension/suspend_events`` (String) marks each operator request.
+For viewers (RViz, Foxglove; :mod:`hrp2_suspension.wire.markers`): ``viz/robot`` (MarkerArray,
+from the bridge: the robot's bodies and the terrain) and ``viz/suspension`` (MarkerArray, from
+``motion_suspension``: ZMP reference and measured, CoM, capture point, support polygon,
+footprints, the judge's state), both at 50 Hz of sim time, world frame.
 
 QoS: :mod:`hrp2_suspension.wire.qos`.
 """
@@ -45,6 +49,8 @@ CLOCK = "/clock"
 GROUND_TRUTH = "sim/ground_truth"  # JointState of named channels, see convert.ground_truth_msg
 RUN_SPEC = "sim/run_spec"  # std_msgs/String: the run's RunSpec as JSON (transient-local)
 SUSPEND_EVENTS = "motion_suspension/suspend_events"  # std_msgs/String per operator request
+ROBOT_MARKERS = "viz/robot"
+SUSPENSION_MARKERS = "viz/suspension"
 REFERENCE_PARTS = ("joint_reference", "zmp_reference", "body", "feet", "phase")
 PATTERN = "pattern"
 SUSPENSION = "suspension"
@@ -64,6 +70,8 @@ TOPIC_TYPES: dict[str, str] = {
     GROUND_TRUTH: "sensor_msgs/msg/JointState",
     RUN_SPEC: "std_msgs/msg/String",
     SUSPEND_EVENTS: "std_msgs/msg/String",
+    ROBOT_MARKERS: "visualization_msgs/msg/MarkerArray",
+    SUSPENSION_MARKERS: "visualization_msgs/msg/MarkerArray",
 }
 _PART_TYPES = {
     "joint_reference": "sensor_msgs/msg/JointState",

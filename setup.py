@@ -14,6 +14,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.xml')),
         ('share/' + package_name + '/config/sros2', glob('config/sros2/*.xml')),
+        ('share/' + package_name + '/config/foxglove', glob('config/foxglove/*.json')),
+        ('share/' + package_name + '/config/rviz', glob('config/rviz/*.rviz')),
         ('share/' + package_name + '/models', glob('hrp2_suspension/models/*.xml')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
     ],

@@ -252,7 +252,7 @@ def render_marker_strip(frames: list[tuple[float, list, list]], path: Path, widt
     model = mujoco.MjModel.from_xml_string(_MARKER_WORLD)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    cam_cfg = camera or SideCamera(distance=3.0, elevation=-25.0, lookat_z=0.6)  # floor in sight
+    cam_cfg = camera or SideCamera(distance=2.6, elevation=-28.0, lookat_z=0.5)  # floor in sight
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.distance, cam.azimuth, cam.elevation = (cam_cfg.distance, cam_cfg.azimuth,

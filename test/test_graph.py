@@ -108,9 +108,9 @@ def test_realtime_mode_walks_and_counts_deadlines() -> None:
         assert result["sim_time_s"] == pytest.approx(2.0, abs=0.01)
 
 
-def start_bringup(domain: str, log: Path) -> subprocess.Popen:
+def start_bringup(domain: str, log: Path, *options: str) -> subprocess.Popen:
     with open(log, "wb") as out:
-        return subprocess.Popen(CLI + ["bringup", "--duration", "60"],
+        return subprocess.Popen(CLI + ["bringup", "--duration", "60", *options],
                                 env=default_ros_env(domain_id=int(domain)), stdout=out,
                                 stderr=subprocess.STDOUT)
 

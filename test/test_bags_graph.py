@@ -93,6 +93,36 @@ def test_robot_markers_are_the_bodies_of_the_ground_truth(recorded) -> None:
     assert worst < 1e-3
 
 
+def test_suspension_markers_are_the_zmps_of_their_stamps(recorded) -> None:
+    """viz/suspension's ZMP reference is suspension/zmp_reference of the array's stamp and its
+    measured ZMP the stabilizer's zmp of the marker's own stamp (handed by a call in the
+    single-process graph); the judge's text turns to the stop."""
+    _, bag = recorded
+    by_topic: dict[str, dict[int, object]] = {"/viz/suspension": {}, "/zmp": {},
+                                              "/suspension/zmp_reference": {}}
+    with AnyReader([bag]) as reader:
+        wanted = [c for c in reader.connections if c.topic in by_topic]
+        for connection, log_ns, raw in reader.messages(connections=wanted):
+            by_topic[connection.topic][log_ns] = reader.deserialize(raw, connection.msgtype)
+    measured = 0
+    texts = []
+    for ns, array in by_topic["/viz/suspension"].items():
+        markers = {m.ns: m for m in array.markers}
+        ref = by_topic["/suspension/zmp_reference"][ns].point
+        assert (markers["zmp_reference"].pose.position.x,
+                markers["zmp_reference"].pose.position.y) == (ref.x, ref.y)
+        zmp = markers["zmp_measured"]
+        if zmp.action == 0:  # ADD
+            stamp = zmp.header.stamp.sec * 1_000_000_000 + zmp.header.stamp.nanosec
+            point = by_topic["/zmp"][stamp].point
+            assert (zmp.pose.position.x, zmp.pose.position.y) == (point.x, point.y)
+            assert ns - stamp <= 5_000_000  # the latest: at most one tick old
+            measured += 1
+        texts.append(markers["judge"].text)
+    assert measured >= 0.9 * len(by_topic["/viz/suspension"])
+    assert texts[0] == "walking" and texts[-1].startswith("stopped (posture at")
+
+
 def test_report_draws_the_markers_of_the_bag(recorded, tmp_path: Path) -> None:
     from PIL import Image
 

@@ -56,7 +56,7 @@ def link(nodes: list[Node]) -> None:
     - the 5 ms nodes: one subscription per sensor stream for all of them (the first one's,
       shared with the others); the pattern generator keeps time by those joint samples
       instead of /clock and hands each reference to the motion suspension node, which hands
-      its output to the stabilizer;
+      its output to the stabilizer, which hands back the measured ZMP (for the markers);
     - all five: also the stabilizer's commands to the servo and the servo's errors to the
       judge, and in realtime the bridge's sensor samples to the controllers (one loop).
     """
@@ -83,6 +83,8 @@ def link(nodes: list[Node]) -> None:
     if suspension is not None and stabilizer is not None:
         stabilizer.refs.close()
         suspension.hand_to = stabilizer.on_reference
+        suspension.destroy_subscription(suspension.zmp_sub)  # the measured ZMP, for markers
+        stabilizer.zmp_to = suspension.take_zmp
     if None not in (bridge, servo, pattern, suspension, stabilizer):
         # all five: the commands and servo errors by calls too; realtime, the sensors as well,
         # so each tick runs inside its step: the command takes effect at the step of its

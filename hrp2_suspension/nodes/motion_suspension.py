@@ -67,7 +67,7 @@ class MotionSuspensionNode(ControllerNode):
         # viz/suspension: the measured ZMP is the stabilizer's (its latest, by its own stamp)
         self.markers_pub = publisher(self, MarkerArray, topics.SUSPENSION_MARKERS)
         self.marker_ns = to_ns(MARKER_PERIOD_S)
-        self.measured_zmp: bytes | None = None
+        self.measured_zmp: bytes | tuple[float, np.ndarray] | None = None
         self.zmp_sub = subscription(self, PointStamped, topics.ZMP, self.on_zmp, raw=True)
         self.ticks = 0
         self._sensor_rejects_seen = 0
@@ -89,11 +89,16 @@ class MotionSuspensionNode(ControllerNode):
     def on_zmp(self, data: bytes) -> None:
         self.measured_zmp = data  # read only when markers are drawn (50 Hz, and heard)
 
-    def _measured_zmp(self, data: bytes | None) -> tuple[float, np.ndarray] | None:
+    def take_zmp(self, t: float, xy: np.ndarray) -> None:
+        """The stabilizer's measured ZMP of reference time ``t`` (s), by a call (compose)."""
+        self.measured_zmp = (t, xy)
+
+    def _measured_zmp(self, data: bytes | tuple[float, np.ndarray] | None
+                      ) -> tuple[float, np.ndarray] | None:
         """(its tick's time s, (x, y) m) of the stabilizer's latest ``zmp``; None without one
         or for a message that cannot be used (counted in ``rejected.zmp``)."""
-        if data is None:
-            return None
+        if data is None or isinstance(data, tuple):
+            return data
         try:
             msg = deserialize_message(data, PointStamped)
         except Exception as exc:  # noqa: BLE001 - rclpy raises several kinds for bad bytes
@@ -183,7 +188,8 @@ class MotionSuspensionNode(ControllerNode):
             zmp = self.measured_zmp
             self.defer(lambda: self._send_markers(overlay, zmp))
 
-    def _send_markers(self, overlay: SuspensionOverlay, zmp: bytes | None) -> None:
+    def _send_markers(self, overlay: SuspensionOverlay,
+                      zmp: bytes | tuple[float, np.ndarray] | None) -> None:
         self.markers_pub.publish(suspension_markers_msg(overlay, self._measured_zmp(zmp)))
 
     def _send(self, out: References, status: DiagnosticArray) -> None:

@@ -32,6 +32,9 @@ class StabilizerNode(ControllerNode):
         # the joint servo in this process takes each command by a call (compose):
         # command_to(reference time ns, joint angles rad)
         self.command_to: Callable[[int, np.ndarray], None] | None = None
+        # the motion suspension node in this process takes the measured ZMP by a call:
+        # zmp_to(reference time s, (x, y) m)
+        self.zmp_to: Callable[[float, np.ndarray], None] | None = None
 
     def apply_settings(self, settings: Settings) -> None:
         """Live: every gain and limit of the stabilizer (not its period nor its filter)."""
@@ -43,6 +46,8 @@ class StabilizerNode(ControllerNode):
         if self.command_to is not None:  # first: the servo's next step waits for it
             self.command_to(to_ns(ref.t), q_cmd.copy())
         zmp = self.unit.stabilizer.act_zmp
+        if self.zmp_to is not None and zmp is not None:
+            self.zmp_to(ref.t, zmp)
         self.defer(lambda: self._publish(ref.t, q_cmd, zmp))
 
     def _publish(self, t: float, q_cmd: np.ndarray, zmp: np.ndarray | None) -> None:

@@ -49,14 +49,17 @@ _SENSORS = (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values())
 
 NODE_IO: dict[str, NodeIO] = {
     "mujoco_bridge": NodeIO(
-        publish=(topics.CLOCK, *_SENSORS, topics.GROUND_TRUTH, topics.RUN_SPEC),
+        publish=(topics.CLOCK, *_SENSORS, topics.GROUND_TRUTH, topics.RUN_SPEC,
+                 topics.ROBOT_MARKERS),
         # the servo's torque; the judge's status and the stop's references for the result record
         subscribe=(topics.EFFORT_COMMAND, topics.STATUS, f"{topics.SUSPENSION}/zmp_reference",
                    f"{topics.SUSPENSION}/body", f"{topics.SUSPENSION}/phase")),
     "pattern_generator": NodeIO(publish=_parts(topics.PATTERN), subscribe=(topics.CLOCK,)),
     "motion_suspension": NodeIO(
-        publish=(*_parts(topics.SUSPENSION), topics.STATUS, topics.SUSPEND_EVENTS),
-        subscribe=(topics.CLOCK, *_SENSORS, *_parts(topics.PATTERN), topics.SERVO_ERROR),
+        publish=(*_parts(topics.SUSPENSION), topics.STATUS, topics.SUSPEND_EVENTS,
+                 topics.SUSPENSION_MARKERS),
+        subscribe=(topics.CLOCK, *_SENSORS, *_parts(topics.PATTERN), topics.SERVO_ERROR,
+                   topics.ZMP),
         reply=(topics.SUSPEND_SERVICE,)),
     "stabilizer": NodeIO(publish=(topics.JOINT_COMMAND, topics.ZMP),
                          subscribe=(topics.CLOCK, *_SENSORS, *_parts(topics.SUSPENSION))),

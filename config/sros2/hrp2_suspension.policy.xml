@@ -13,6 +13,7 @@
             <topic>foot/left/wrench</topic>
             <topic>sim/ground_truth</topic>
             <topic>sim/run_spec</topic>
+            <topic>viz/robot</topic>
             <topic>rosout</topic>
           </topics>
           <topics subscribe="ALLOW">
@@ -77,6 +78,7 @@
             <topic>suspension/phase</topic>
             <topic>motion_suspension/status</topic>
             <topic>motion_suspension/suspend_events</topic>
+            <topic>viz/suspension</topic>
             <topic>rosout</topic>
           </topics>
           <topics subscribe="ALLOW">
@@ -91,6 +93,7 @@
             <topic>pattern/feet</topic>
             <topic>pattern/phase</topic>
             <topic>servo/error</topic>
+            <topic>zmp</topic>
           </topics>
           <topics publish="ALLOW" subscribe="ALLOW">
             <topic>/parameter_events</topic>

@@ -46,8 +46,10 @@ motion_suspension:
       t_e: 0.3
       # alpha of eq 13: about half the foot length, m; >= 0.0, <= 0.5
       alpha: 0.12
-      # stop strategy: linear_deceleration; read-only
+      # stop strategy: linear_deceleration or capture_point (the paper's eqs 10-12, or the capture point held in the support polygon, from any phase)
       strategy: linear_deceleration
+      # when the stop begins after a Jflag: aflag or immediate (eq 9's middle of double support, or at once in any phase, a lifted foot landing first)
+      gate: aflag
     watchdog:
       # lockstep: wall seconds to wait for a sensor sample or the pattern's reference of a tick before going on with the latest (a missing reference raises the judge's reference source); [0.01, 60.0]; read-only
       lockstep_patience: 0.5

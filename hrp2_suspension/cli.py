@@ -93,6 +93,12 @@ def _check_run_args(args: argparse.Namespace) -> None:
         raise UsageError(f"--frame-dt must be a positive number, got {args.frame_dt}")
 
 
+def _stop_options(args: argparse.Namespace) -> dict[str, object]:
+    """The suspension settings given on the command line (--t-e, --strategy, --gate)."""
+    given = {"t_e": args.t_e, "strategy": args.strategy, "gate": args.gate}
+    return {k: v for k, v in given.items() if v is not None}
+
+
 def _fmt(value: object, unit: str = "", digits: int = 3) -> str:
     if value is None:
         return "-"
@@ -170,8 +176,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         options=options,
     )
     settings = settings_from_config(Path(args.config) if args.config else None)
-    if args.t_e is not None:
-        settings.suspension = replace(settings.suspension, t_e=args.t_e)
+    settings.suspension = replace(settings.suspension, **_stop_options(args))
     if args.graph:
         RunSetup.from_spec(spec, settings)  # the one-process run's checks, before any process
     else:
@@ -214,8 +219,10 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
     from .sim.plant import Plant
 
     params: dict[str, dict[str, str]] = {}
-    if args.t_e is not None:
-        params["motion_suspension"] = {"suspension.t_e": repr(float(args.t_e))}
+    stop = {f"suspension.{k}": (repr(float(v)) if k == "t_e" else str(v))
+            for k, v in _stop_options(args).items()}
+    if stop:
+        params["motion_suspension"] = stop
     configs = Path(args.config) if args.config else None
     keep = Path(args.keep_logs) if args.keep_logs else None
     try:
@@ -330,6 +337,8 @@ def _t_e_arg(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .core.suspension import GATES, STRATEGIES
+
     SCENARIOS, _ = _scenarios()  # noqa: N806
     FAULTS = _faults()  # noqa: N806
     parser = argparse.ArgumentParser(
@@ -356,6 +365,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--frames", metavar="PATH", help="write a PNG strip of the robot here")
     run.add_argument("--frame-dt", type=float, default=0.25, help="time between frames, s")
     run.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
+    run.add_argument("--strategy", choices=STRATEGIES, default=None,
+                     help="stop strategy (suspension.strategy; default the paper's "
+                          "linear_deceleration)")
+    run.add_argument("--gate", choices=GATES, default=None,
+                     help="when the stop begins after a Jflag (suspension.gate): aflag, eq 9's "
+                          "middle of double support (default), or immediate, in any phase")
     run.add_argument("--t-e", type=_t_e_arg, default=None, metavar="S|auto",
                      help="T_e of eqs 10-11, s; auto: the one with eq 13's largest margin, "
                           "sqrt(2 z_c / g), 0.40 s for this robot (the result's t_e_s says which)")

@@ -56,8 +56,9 @@ def test_t_e_is_fixed_once_the_stop_began() -> None:
 
 
 def test_every_live_parameter_is_one_a_node_applies() -> None:
-    """What README's table says is live: the judge, T_e and alpha, the stabilizer's gains and
-    limits, the servo's PD gains; nothing of the bridge or the pattern generator."""
+    """What README's table says is live: the judge, T_e, alpha, the strategy and the gate, the
+    stabilizer's gains and limits, the servo's PD gains; nothing of the bridge or the pattern
+    generator."""
     live = {node: {p.name for p in specs if not p.read_only} for node, specs in
             NODE_PARAMS.items()}
     assert live["mujoco_bridge"] == set() and live["pattern_generator"] == set()
@@ -65,7 +66,7 @@ def test_every_live_parameter_is_one_a_node_applies() -> None:
     assert live["motion_suspension"] == {n for n in live["motion_suspension"]
                                          if n.startswith(("judge.", "suspension."))}
     assert {"judge.posture_threshold", "suspension.t_e"} <= live["motion_suspension"]
-    assert "suspension.strategy" not in live["motion_suspension"]
+    assert {"suspension.strategy", "suspension.gate"} <= live["motion_suspension"]
     assert {"k_zmp", "damping_gain"} <= live["stabilizer"] and "dt" not in live["stabilizer"]
 
 
@@ -128,12 +129,15 @@ def test_parameter_client_sets_live_values_and_is_refused_the_rest(session) -> N
                                 ("judge.posture_threshold", 0.0, "not above the minimum"),
                                 ("judge.posture_count_max", 0, "judge.posture_count_max"),
                                 ("dt", 0.01, "read-only"),
-                                ("suspension.strategy", "x", "read-only")]:
+                                ("suspension.strategy", "x", "unknown stop strategy 'x'")]:
         ok, why = _set(ms, spin_until, name, value)
         assert not ok and reason in why, (name, why)
     assert judge.unit.system.judge.config.posture_threshold == 0.004
     assert judge.get_parameter("judge.posture_threshold").value == 0.004
     assert judge.settings.pattern.dt == 0.005
+    assert judge.unit.system.strategy.name == "linear_deceleration"
+    ok, why = _set(ms, spin_until, "suspension.strategy", "capture_point")
+    assert ok and judge.unit.system.strategy.name == "capture_point", why
 
     ok, why = _set(clients["stabilizer"], spin_until, "k_zmp", -0.5)
     assert ok and stabilizer.unit.stabilizer.config.k_zmp == -0.5, why
@@ -147,7 +151,8 @@ def test_parameter_client_sets_live_values_and_is_refused_the_rest(session) -> N
 
     # the change appears in the judge's status
     fields = judge.changed_parameters
-    assert fields == {"judge.posture_threshold": 0.004, "suspension.t_e": 0.5}
+    assert fields == {"judge.posture_threshold": 0.004, "suspension.t_e": 0.5,
+                      "suspension.strategy": "capture_point"}
 
 
 # ------------------------------------------------------------------------------ the graph

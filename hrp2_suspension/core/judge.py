@@ -185,8 +185,10 @@ class JudgeOfSuspension:
             self.state.trigger = source
             self.state.t_judge = t
 
-    def step(self, ref: References, inputs: JudgeInputs) -> JudgeState:
-        """Update every flag for this tick (the reference is the Pattern Generator's)."""
+    def step(self, ref: References, inputs: JudgeInputs, immediate: bool = False) -> JudgeState:
+        """Update every flag for this tick (the reference is the Pattern Generator's).
+        ``immediate``: Sflag rises with the first Jflag, in any phase (``suspension.gate``), not
+        only at Aflag (eq 9)."""
         st = self.state
         st.t = inputs.t
         if self._count_max is None or self._count_max[0] is not self.config:
@@ -209,7 +211,7 @@ class JudgeOfSuspension:
         # eq 9; a lost pattern will never bring the middle of double support (Aflag), so its
         # Jflag alone starts the stop (the generator then lands a lifted foot)
         no_pattern = st.sources[Source.REFERENCE].jflag
-        if not st.sflag and st.jflag and (st.aflag or no_pattern):
+        if not st.sflag and st.jflag and (st.aflag or no_pattern or immediate):
             st.sflag = True
             st.t_s = inputs.t
         return st

@@ -33,7 +33,10 @@ from .judge import JudgeInputs, JudgeOfSuspension, JudgeState
 from .robot import GRAVITY, SIDES, RobotModel, rpy_to_matrix
 from .types import References
 
-STRATEGIES = ("linear_deceleration",)
+STRATEGIES = ("linear_deceleration", "capture_point")  # the paper's (eqs 10-12); core/capture.py
+# when the stop may begin once a Jflag is up: eq 9 (Aflag, the middle of double support) or at
+# once, in any phase (a lifted foot then lands first)
+GATES = ("aflag", "immediate")
 LIFTED = 1e-3  # m: a memorised sole this much above the other is in the air and must land
 SWING_CLEARANCE = 0.03  # m, extra height of a foot finishing a step (0 at both ends)
 STEP_REACH = 0.2  # m, how far ahead of (or behind) the body a finishing step may land
@@ -50,6 +53,7 @@ class SuspensionConfig:
     t_e: float = bounded(0.3, 0.0, 2.0)
     alpha: float = bounded(0.12, 0.0, 0.5)  # alpha of eq 13, m: about half the foot length
     strategy: str = "linear_deceleration"
+    gate: str = "aflag"
 
     def __post_init__(self) -> None:
         check_fields(self, "suspension")
@@ -59,6 +63,9 @@ class SuspensionConfig:
         if self.strategy not in STRATEGIES:
             raise ParameterError(f"suspension.strategy: unknown stop strategy "
                                  f"'{self.strategy}' ({', '.join(STRATEGIES)})")
+        if self.gate not in GATES:
+            raise ParameterError(f"suspension.gate: unknown gate '{self.gate}' "
+                                 f"({', '.join(GATES)})")
 
 
 def best_t_e(z_c: float) -> float:
@@ -100,11 +107,13 @@ class Eq13:
 class StepCompletion:
     """Finish the step in progress: the swing foot reaches ``target`` (sole position, m)
     ``duration`` s after t_s; until then the CoM is a linear inverted pendulum about ``zmp``
-    (x, y, m), the support foot's ZMP reference."""
+    (x, y, m), the support foot's ZMP reference. ``foot``: the foot that steps when both are
+    down at t_s (a capture step from double support); None: the lifted one."""
 
     duration: float
     target: np.ndarray
     zmp: np.ndarray
+    foot: str | None = None
 
 
 @dataclass(frozen=True)
@@ -122,7 +131,9 @@ class Memorised:
 
     @property
     def support(self) -> str | None:
-        """The foot on the floor when the other is lifted at t_s (None: both down)."""
+        """The foot on the floor while the other is lifted at t_s or steps (None: both down)."""
+        if self.completion is not None and self.completion.foot is not None:
+            return "left" if self.completion.foot == "right" else "right"
         z = {s: float(self.soles[s][2]) for s in SIDES}
         low = min(SIDES, key=lambda s: z[s])
         high = max(SIDES, key=lambda s: z[s])
@@ -155,6 +166,76 @@ def eq13(memorised: Memorised, t_e: float, z_c: float, alpha: float) -> Eq13:
     return Eq13(lhs=lhs, rhs=dist / 2.0 + alpha, v_y=v_y)
 
 
+def pendulum_state(m: Memorised, z_c: float, tau: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Body (position, velocity, acceleration) tau s after t_s while the CoM swings about the
+    completion's ZMP p: c = p + (c0 - p) cosh(tau/T_c) + T_c v0 sinh(tau/T_c), with
+    T_c = sqrt(z_c / g); the body height is held."""
+    c = m.completion
+    assert c is not None, "a pendulum phase needs a step completion"
+    t_c = math.sqrt(z_c / GRAVITY)
+    p = np.array([c.zmp[0], c.zmp[1], 0.0])
+    com0 = m.body_pos + m.com_offset
+    ch, sh = math.cosh(tau / t_c), math.sinh(tau / t_c)
+    d = com0 - p
+    com = p + d * ch + t_c * m.body_vel * sh
+    vel = d / t_c * sh + m.body_vel * ch
+    acc = (com - p) / t_c**2
+    com[2], vel[2], acc[2] = com0[2], 0.0, 0.0
+    return com - m.com_offset, vel, acc
+
+
+def landing_soles(m: Memorised, t: float, t_e: float) -> tuple[dict[str, np.ndarray], str | None]:
+    """Sole positions at t (held; a lifted one lands: at the completion's target over its
+    duration, else where it is over ``t_e`` s) and the support foot while one is in the air."""
+    soles = {s: m.soles[s].copy() for s in SIDES}
+    support = m.support
+    if support is None:
+        return soles, None
+    lifted = "left" if support == "right" else "right"
+    c = m.completion
+    span = c.duration if c is not None else t_e
+    target = c.target if c is not None else np.array(
+        [m.soles[lifted][0], m.soles[lifted][1], m.soles[support][2]])
+    u = min(max((t - m.t_s) / span, 0.0), 1.0)
+    k = u * u * (3.0 - 2.0 * u)  # smoothstep: leaves and lands at rest
+    travel = target - m.soles[lifted]
+    soles[lifted] = m.soles[lifted] + k * travel
+    # a foot that still has a way to go is lifted clear of the floor on the way
+    reach = float(np.hypot(travel[0], travel[1]))
+    soles[lifted][2] += SWING_CLEARANCE * min(1.0, reach / 0.1) * 4.0 * u * (1.0 - u)
+    return soles, (support if u < 1.0 else None)
+
+
+def stop_references(robot: RobotModel, m: Memorised, z_c: float, t: float,
+                    template: References, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray,
+                    sole_pos: dict[str, np.ndarray], support: str | None) -> References:
+    """The references of a stop at t: the body (``pos``, ``vel``, ``acc``), the soles, the legs
+    by eq 12 (a pose just out of reach is clamped to the stretched leg, never an exception in
+    the middle of a stop) and the cart-table ZMP of the modified motion."""
+    soles = {s: (sole_pos[s], rpy_to_matrix(m.sole_rpy[s])) for s in SIDES}
+    joints = robot.legs_ik(pos, rpy_to_matrix(m.body_rpy), soles, strict=False)
+    com = pos + m.com_offset
+    zmp = com[:2] - z_c / GRAVITY * acc[:2]  # cart-table ZMP of the modified motion
+    return replace(
+        template,
+        t=t,
+        joints=joints,
+        body_pos=pos,
+        body_vel=vel,
+        body_acc=acc,
+        body_rpy=m.body_rpy.copy(),
+        soles=sole_pos,
+        sole_rpy={s: m.sole_rpy[s].copy() for s in SIDES},
+        zmp=zmp,
+        com=np.array([com[0], com[1], template.com[2]]),
+        com_vel=vel.copy(),
+        phase=Phase.DOUBLE if support is None else (
+            Phase.RIGHT if support == "right" else Phase.LEFT),
+        support=support,
+    )
+
+
 class LinearDecelerationStop:
     """The paper's stop: eqs 10-12 with T_e in seconds."""
 
@@ -168,7 +249,6 @@ class LinearDecelerationStop:
         self.z_c = z_c
         self.alpha = alpha
         self.memorised: Memorised | None = None
-        self.t_c = math.sqrt(z_c / GRAVITY)  # time constant of the inverted pendulum, s
         # where the deceleration of eqs 10-11 starts: (t, body position, body velocity)
         self._decel: tuple[float, np.ndarray, np.ndarray] | None = None
 
@@ -189,19 +269,8 @@ class LinearDecelerationStop:
         return eq13(replace(m, soles=soles, body_vel=vel), self.t_e, self.z_c, self.alpha)
 
     def _pendulum(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Body (position, velocity, acceleration) tau s after t_s while the CoM swings about
-        the completion's ZMP: c = p + (c0 - p) cosh(tau/T_c) + T_c v0 sinh(tau/T_c)."""
-        m = self.memorised
-        c = m.completion
-        p = np.array([c.zmp[0], c.zmp[1], 0.0])
-        com0 = m.body_pos + m.com_offset
-        ch, sh = math.cosh(tau / self.t_c), math.sinh(tau / self.t_c)
-        d = com0 - p
-        com = p + d * ch + self.t_c * m.body_vel * sh
-        vel = d / self.t_c * sh + m.body_vel * ch
-        acc = (com - p) / self.t_c**2
-        com[2], vel[2], acc[2] = com0[2], 0.0, 0.0  # the body height is held
-        return com - m.com_offset, vel, acc
+        assert self.memorised is not None, "start() first"
+        return pendulum_state(self.memorised, self.z_c, tau)
 
     def body(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(p_b^mod, dp_b^mod/dt, d2p_b^mod/dt2) at time t >= t_s (eqs 10-11; before them the
@@ -223,56 +292,17 @@ class LinearDecelerationStop:
         return pos, vel, acc
 
     def soles(self, t: float) -> tuple[dict[str, np.ndarray], str | None]:
-        """Sole positions at t (held; a lifted one lands: at the completion's target over its
-        duration, else where it is over T_e) and the support foot while one is in the air."""
         m = self.memorised
         assert m is not None, "start() first"
-        soles = {s: m.soles[s].copy() for s in SIDES}
-        support = m.support
-        if support is None:
-            return soles, None
-        lifted = "left" if support == "right" else "right"
-        c = m.completion
-        span = c.duration if c is not None else self.t_e
-        target = c.target if c is not None else np.array(
-            [m.soles[lifted][0], m.soles[lifted][1], m.soles[support][2]])
-        u = min(max((t - m.t_s) / span, 0.0), 1.0)
-        k = u * u * (3.0 - 2.0 * u)  # smoothstep: leaves and lands at rest
-        travel = target - m.soles[lifted]
-        soles[lifted] = m.soles[lifted] + k * travel
-        # a foot that still has a way to go is lifted clear of the floor on the way
-        reach = float(np.hypot(travel[0], travel[1]))
-        soles[lifted][2] += SWING_CLEARANCE * min(1.0, reach / 0.1) * 4.0 * u * (1.0 - u)
-        return soles, (support if u < 1.0 else None)
+        return landing_soles(m, t, self.t_e)
 
     def references(self, t: float, template: References) -> References:
         m = self.memorised
         assert m is not None, "start() first"
         pos, vel, acc = self.body(t)
         sole_pos, support = self.soles(t)
-        soles = {s: (sole_pos[s], rpy_to_matrix(m.sole_rpy[s])) for s in SIDES}
-        # eq 12; a pose just out of reach is clamped to the stretched leg, never an exception
-        # in the middle of a stop
-        joints = self.robot.legs_ik(pos, rpy_to_matrix(m.body_rpy), soles, strict=False)
-        com = pos + m.com_offset
-        zmp = com[:2] - self.z_c / GRAVITY * acc[:2]  # cart-table ZMP of the modified motion
-        return replace(
-            template,
-            t=t,
-            joints=joints,
-            body_pos=pos,
-            body_vel=vel,
-            body_acc=acc,
-            body_rpy=m.body_rpy.copy(),
-            soles=sole_pos,
-            sole_rpy={s: m.sole_rpy[s].copy() for s in SIDES},
-            zmp=zmp,
-            com=np.array([com[0], com[1], template.com[2]]),
-            com_vel=vel.copy(),
-            phase=Phase.DOUBLE if support is None else (
-                Phase.RIGHT if support == "right" else Phase.LEFT),
-            support=support,
-        )
+        return stop_references(self.robot, m, self.z_c, t, template, pos, vel, acc, sole_pos,
+                               support)
 
     def finished(self, t: float) -> bool:
         return self._decel is not None and t >= self._decel[0] + self.t_e
@@ -282,9 +312,14 @@ class MotionSuspensionSystem:
     """Judge of Suspension + Suspension Motion Generator, between Pattern Generator and
     Stabilizer (Fig 3-4). One :meth:`step` per pattern tick."""
 
-    def __init__(self, judge: JudgeOfSuspension, strategy: StopStrategy) -> None:
+    def __init__(self, judge: JudgeOfSuspension, strategy: StopStrategy,
+                 gate: str = "aflag") -> None:
+        """``gate``: ``aflag`` (eq 9) or ``immediate`` (the stop begins at the Jflag)."""
+        if gate not in GATES:
+            raise ParameterError(f"suspension.gate: unknown gate '{gate}' ({', '.join(GATES)})")
         self.judge = judge
         self.strategy = strategy
+        self.gate = gate
         self.eq13: Eq13 | None = None
         self.memorised: Memorised | None = None
         self.last_output: References | None = None
@@ -314,7 +349,7 @@ class MotionSuspensionSystem:
     def step(self, ref: References, inputs: JudgeInputs) -> tuple[References, JudgeState]:
         """References for the Stabilizer: the pattern's until t_s, the suspension's after."""
         if self.memorised is None:
-            state = self.judge.step(ref, inputs)
+            state = self.judge.step(ref, inputs, immediate=self.gate == "immediate")
             if state.sflag:
                 self.memorised = Memorised(
                     t_s=ref.t,

@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .capture import CapturePointStop
 from .errors import ParameterError
 from .estimation import (
     AttitudeKalmanFilter,
@@ -28,6 +29,7 @@ from .suspension import (
     LinearDecelerationStop,
     MotionSuspensionSystem,
     StepCompletion,
+    StopStrategy,
     SuspensionConfig,
     resolve_t_e,
 )
@@ -60,6 +62,14 @@ def _update_if_finite(kalman: AttitudeKalmanFilter, gyro: np.ndarray, accel: np.
             raise
 
 
+def make_strategy(robot: RobotModel, config: SuspensionConfig, z_c: float) -> StopStrategy:
+    """The stop strategy ``config.strategy`` names: the paper's linear deceleration (eqs 10-12,
+    T_e of ``config.t_e``) or the capture-point stop (core/capture.py)."""
+    if config.strategy == "capture_point":
+        return CapturePointStop(robot, z_c, config.alpha)
+    return LinearDecelerationStop(robot, resolve_t_e(config.t_e, z_c), z_c, config.alpha)
+
+
 class MotionSuspensionUnit:
     """Judge of Suspension + Suspension Motion Generator with their sensor processing: the
     judge's Kalman filter, the sensor monitor and the slip observer."""
@@ -78,9 +88,11 @@ class MotionSuspensionUnit:
         self.monitor = SensorMonitor(judge.stale_ticks)
         self.slip = SlipObserver(robot, dt, judge.slip_min_force)
         self._z_c = z_c
-        strategy = LinearDecelerationStop(robot, resolve_t_e(suspension.t_e, z_c), z_c,
-                                          suspension.alpha)
-        self.system = MotionSuspensionSystem(JudgeOfSuspension(judge), strategy)
+        self._robot = robot
+        self.suspension_config = suspension
+        self.system = MotionSuspensionSystem(JudgeOfSuspension(judge),
+                                             make_strategy(robot, suspension, z_c),
+                                             suspension.gate)
         self._body_acc = np.zeros(3)
         self.last_reference: References | None = None  # the pattern's latest
         self.references_missed = 0  # ticks run on a reused reference
@@ -97,21 +109,27 @@ class MotionSuspensionUnit:
         _update_if_finite(self.kalman, gyro, accel, dt, self._body_acc)
 
     def reconfigure(self, judge: JudgeConfig, suspension: SuspensionConfig) -> None:
-        """New judge thresholds and counts and a new T_e / alpha, from the next tick (a live
-        parameter change). The stop strategy's settings cannot change once the stop has begun
-        (eqs 10-11 would jump): :class:`ParameterError` then, and nothing changes."""
-        strategy = self.system.strategy
-        t_e = resolve_t_e(suspension.t_e, self._z_c)
-        if (t_e, suspension.alpha) != (strategy.t_e, strategy.alpha) and (
-                self.system.judge.state.t_s is not None):
+        """New judge thresholds and counts and new stop settings (T_e, alpha, strategy, gate),
+        from the next tick (a live parameter change). The stop's settings cannot change once
+        the stop has begun (eqs 10-11 would jump): :class:`ParameterError` then, and nothing
+        changes."""
+        old = self.suspension_config
+        t_s = self.system.judge.state.t_s
+        changed = [name for name in ("t_e", "alpha", "strategy", "gate")
+                   if getattr(suspension, name) != getattr(old, name)]
+        if changed and t_s is not None:
+            strategy = self.system.strategy
             raise ParameterError(
-                "suspension.t_e, suspension.alpha: the stop has begun (t_s "
-                f"{self.system.judge.state.t_s:.3f} s); it keeps T_e {strategy.t_e} s, "
-                f"alpha {strategy.alpha} m")
+                f"{', '.join('suspension.' + n for n in changed)}: the stop has begun (t_s "
+                f"{t_s:.3f} s); it keeps strategy {strategy.name}, T_e {strategy.t_e} s, "
+                f"alpha {strategy.alpha} m, gate {self.system.gate}")
         self.system.judge.config = judge
         self.monitor.stale_ticks = judge.stale_ticks
         self.slip.min_force = judge.slip_min_force
-        strategy.t_e, strategy.alpha = t_e, suspension.alpha
+        if changed:
+            self.system.strategy = make_strategy(self._robot, suspension, self._z_c)
+            self.system.gate = suspension.gate
+        self.suspension_config = suspension
 
     def request_stop(self) -> bool:
         """The operator terminal's request; True if it was new."""
@@ -185,7 +203,9 @@ class MotionSuspensionUnit:
         else:
             self.last_reference = ref
             self._follow_steps(ref)
-            self.system.completion = None
+            # a stop that may begin in single support (gate immediate) finishes the step
+            self.system.completion = (self.step_completion(ref) if self.system.gate ==
+                                      "immediate" and ref.support is not None else None)
         fault = self.monitor.check(sensor_streams(sensors))
         if rejected_inputs > 0:
             fault = True

@@ -120,7 +120,8 @@ class MotionSuspensionNode(ControllerNode):
         self._try_tick()
 
     def apply_settings(self, settings: Settings) -> None:
-        """Live: the judge's thresholds and counts, T_e and alpha (not once the stop began)."""
+        """Live: the judge's thresholds and counts, T_e, alpha, the strategy and the gate (not
+        once the stop began)."""
         self.unit.reconfigure(settings.judge, settings.suspension)
 
     def on_suspend(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:

@@ -25,7 +25,7 @@ from ..core.pattern import PatternConfig
 from ..core.robot import JOINT_NAMES, N_JOINTS
 from ..core.servo import ServoConfig
 from ..core.stabilizer import StabilizerConfig
-from ..core.suspension import STRATEGIES, SuspensionConfig
+from ..core.suspension import GATES, STRATEGIES, SuspensionConfig
 from ..sim.hardware import SensorNoise
 from .declaration import ParamSpec
 
@@ -286,7 +286,12 @@ _SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
     _mirror("alpha", SuspensionConfig, "alpha of eq 13: about half the foot length, m",
             read_only=False, prefix="suspension."),
     ParamSpec("suspension.strategy", "str", _SUSP.strategy,
-              f"stop strategy: {', '.join(STRATEGIES)}", read_only=True),
+              f"stop strategy: {' or '.join(STRATEGIES)} (the paper's eqs 10-12, or the "
+              "capture point held in the support polygon, from any phase)", read_only=False),
+    ParamSpec("suspension.gate", "str", _SUSP.gate,
+              f"when the stop begins after a Jflag: {' or '.join(GATES)} (eq 9's middle of "
+              "double support, or at once in any phase, a lifted foot landing first)",
+              read_only=False),
     _patience(0.5, "a sensor sample or the pattern's reference of a tick; then the tick runs "
               "on the latest (a missing reference raises the judge's reference source)"),
     ParamSpec("watchdog.reference_timeout", "float", 0.01,

@@ -1,0 +1,196 @@
+"""Issue 13: the capture-point stop and the immediate gate (core properties, then whole runs)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_judge import inputs
+
+from hrp2_suspension.core.capture import (
+    MAX_STEP,
+    CapturePointStop,
+    capture_point,
+    choose_landing,
+    plan_capture,
+    support_polygon,
+)
+from hrp2_suspension.core.errors import ParameterError
+from hrp2_suspension.core.geometry import signed_distance
+from hrp2_suspension.core.judge import JudgeOfSuspension
+from hrp2_suspension.core.robot import GRAVITY, SIDES, RobotModel
+from hrp2_suspension.core.suspension import (
+    STEP_REACH,
+    Memorised,
+    MotionSuspensionSystem,
+    StepCompletion,
+    SuspensionConfig,
+)
+
+Z_C = 0.814
+OMEGA = math.sqrt(GRAVITY / Z_C)
+HL, HW = 0.12, 0.07  # the shipped model's sole half length and width
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return RobotModel()
+
+
+def test_the_capture_point_of_a_pendulum_at_rest_is_its_com() -> None:
+    assert np.array_equal(capture_point(np.array([0.3, -0.1, 0.8]), np.zeros(3), Z_C),
+                          [0.3, -0.1])
+    moving = capture_point(np.array([0.0, 0.0, 0.8]), np.array([0.5, 0.0, 0.0]), Z_C)
+    assert moving == pytest.approx([0.5 / OMEGA, 0.0])
+    with pytest.raises(ValueError, match="z_c"):
+        capture_point(np.zeros(3), np.zeros(3), 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(xi_x=st.floats(-0.6, 0.9), planned_x=st.floats(-0.3, 0.6), planned_y=st.floats(-0.25, 0.25),
+       body_x=st.floats(-0.2, 0.4))
+def test_a_landing_is_within_reach_and_never_on_the_support_foot(xi_x, planned_x, planned_y,
+                                                                 body_x) -> None:
+    support = np.array([0.1, 0.09, 0.0])
+    xi = np.array([xi_x, 0.0])
+    land = choose_landing(support, np.array([planned_x, planned_y, 0.0]), xi, body_x, HL, HW)
+    assert abs(land[0] - support[0]) <= MAX_STEP + 1e-12
+    at_max = abs(land[0] - support[0]) >= MAX_STEP - 1e-12
+    assert abs(land[0] - body_x) <= STEP_REACH + 1e-12 or at_max
+    apart_x = abs(land[0] - support[0]) >= 2 * HL - 1e-12
+    apart_y = abs(land[1] - support[1]) >= 2 * HW - 1e-12
+    assert apart_x or apart_y  # the two sole rectangles do not overlap
+    assert land[2] == support[2]
+
+
+def test_a_landing_keeps_the_plan_when_the_capture_point_is_covered() -> None:
+    support = np.array([0.0, 0.09, 0.0])
+    planned = np.array([0.25, -0.09, 0.0])
+    assert np.array_equal(choose_landing(support, planned, np.array([0.2, 0.0]), 0.1, HL, HW),
+                          planned)
+    # a capture point beyond the planned sole: the landing moves just enough to cover it
+    far = choose_landing(support, planned, np.array([0.40, 0.0]), 0.25, HL, HW, margin=0.02)
+    assert far[0] == pytest.approx(0.40 - (HL - 0.02))
+
+
+@settings(max_examples=60, deadline=None)
+@given(cx=st.floats(-0.1, 0.1), vx=st.floats(-0.4, 0.6), vy=st.floats(-0.2, 0.2))
+def test_a_capture_plan_is_a_pendulum_with_its_zmp_in_the_feet(cx, vx, vy) -> None:
+    soles = {"right": np.array([0.15, -0.09, 0.0]), "left": np.array([-0.1, 0.09, 0.0])}
+    inside = support_polygon(soles, {s: 0.0 for s in SIDES}, list(SIDES), HL, HW, 0.02)
+    com = np.array([cx, 0.0])
+    vel = np.array([vx, vy])
+    xi = com + vel / OMEGA
+    plan = plan_capture(com, vel, xi, inside, OMEGA)
+    c0, v0, _ = plan.state(0.0)
+    assert c0 == pytest.approx(com, abs=1e-12) and v0 == pytest.approx(vel, abs=1e-12)
+    for tau in np.linspace(0.0, plan.settle, 25):
+        c, _, a = plan.state(float(tau))
+        zmp = c - a / OMEGA**2  # the linear inverted pendulum's ZMP of this motion
+        assert zmp == pytest.approx(plan.zmp(float(tau)), abs=1e-9)
+        if signed_distance(xi, inside) >= 0.0:
+            assert signed_distance(zmp, inside) >= -1e-9  # inside the inset feet
+    c_end, v_end, _ = plan.state(plan.settle)
+    # at rest then: the speed down to a few per cent of the motion's own scale
+    scale = np.linalg.norm(vel) + OMEGA * np.linalg.norm(plan.d)
+    assert np.linalg.norm(v_end) <= 0.05 * scale + 1e-9
+
+
+def _memorised(support_lifted: bool, vel: float) -> Memorised:
+    soles = {"right": np.array([0.25, -0.06, 0.0]), "left": np.array([0.0, 0.06, 0.0])}
+    if support_lifted:
+        soles["right"] = np.array([0.15, -0.06, 0.03])
+    return Memorised(t_s=1.0, soles=soles, sole_rpy={s: np.zeros(3) for s in SIDES},
+                     body_pos=np.array([0.1, 0.0, 0.7]), body_vel=np.array([vel, 0.0, 0.0]),
+                     body_rpy=np.zeros(3), com_offset=np.array([0.01, 0.0, 0.0]))
+
+
+def test_single_support_finishes_the_step_where_the_capture_point_lies(robot) -> None:
+    stop = CapturePointStop(robot, Z_C, 0.12)
+    m = replace(_memorised(True, 0.5), completion=StepCompletion(
+        duration=0.2, target=np.array([0.3, -0.06, 0.0]), zmp=np.array([0.0, 0.06])))
+    stop.start(m)
+    landed = stop.memorised.soles["left"], stop.memorised.completion.target
+    assert landed[1][2] == 0.0 and stop.capture_margin is not None and stop.capture_margin > 0
+    # the swing foot is down at the end of the completion; both stay where they are after
+    late = stop.references(1.0 + 0.2 + stop.t_e + 0.5, _template(robot))
+    assert late.support is None and np.allclose(late.soles["right"], landed[1])
+    assert np.allclose(late.body_vel, 0.0)
+    assert stop.finished(1.0 + 0.2 + stop.t_e)
+
+
+def test_double_support_with_the_capture_point_at_the_toes_takes_one_step(robot) -> None:
+    stop = CapturePointStop(robot, Z_C, 0.12)
+    fast = _memorised(False, 0.9)  # xi far ahead of the front sole
+    stop.start(fast)
+    c = stop.memorised.completion
+    assert c is not None and c.foot == "left"  # the rear foot steps
+    assert c.target[0] > fast.soles["right"][0]
+    slow = CapturePointStop(robot, Z_C, 0.12)
+    slow.start(_memorised(False, 0.1))
+    assert slow.memorised.completion is None  # held in this double support
+
+
+def _template(robot: RobotModel):
+    from hrp2_suspension.core.gait import GaitParameters
+    from hrp2_suspension.core.pattern import PatternConfig, PatternGenerator
+
+    gait = GaitParameters(speed=1.35 / 3.6, step_period=0.8, ds_ratio=0.1875, stand_time=3.0)
+    return PatternGenerator(robot, gait, PatternConfig()).tick()
+
+
+def test_the_immediate_gate_starts_the_stop_at_the_jflag(robot) -> None:
+    from hrp2_suspension.core.suspension import LinearDecelerationStop
+
+    ref = _template(robot)
+    for gate, started in (("aflag", False), ("immediate", True)):
+        system = MotionSuspensionSystem(
+            JudgeOfSuspension(), LinearDecelerationStop(robot, 0.3, Z_C, 0.12), gate)
+        ref_off = replace(ref, soles={**ref.soles, "right": ref.soles["right"] + [0.1, 0, 0]})
+        system.request_stop()
+        _, state = system.step(ref_off, inputs(t=ref.t))
+        assert state.jflag and (state.t_s is not None) == started, gate
+    with pytest.raises(ParameterError, match="suspension.gate"):
+        SuspensionConfig(gate="now")
+    with pytest.raises(ParameterError, match="suspension.strategy"):
+        SuspensionConfig(strategy="brake")
+
+
+@pytest.mark.parametrize("scenario, speed", [("operator", 1.35), ("obstacle", 2.8)])
+def test_capture_point_stop_from_any_phase_in_one_step(scenario: str, speed: float) -> None:
+    """Whole runs: the stop begins within a tick of the judgement, lands at most one step and
+    the robot does not fall (obstacle at 2.8 km/h: the paper's strategy falls there)."""
+    from hrp2_suspension.loop import ClosedLoop
+    from hrp2_suspension.params import settings_from_config
+    from hrp2_suspension.spec import RunSpec
+
+    settings = settings_from_config()
+    settings.suspension = replace(settings.suspension, strategy="capture_point",
+                                  gate="immediate")
+    result = ClosedLoop(RunSpec(scenario=scenario, speed_kmh=speed, duration=8.0),
+                        settings).run()
+    assert result["suspended"] and not result["fell"], result
+    assert result["t_start"] - result["t_judge"] <= 0.1
+    assert result["steps_after_judge"] <= 1
+    assert result["stop_strategy"] == "capture_point"
+
+
+def test_strategy_and_gate_change_live_until_the_stop_begins(robot) -> None:
+    from hrp2_suspension.core.estimation import KalmanConfig
+    from hrp2_suspension.core.judge import JudgeConfig
+    from hrp2_suspension.core.units import MotionSuspensionUnit
+
+    unit = MotionSuspensionUnit(robot, JudgeConfig(), KalmanConfig(), SuspensionConfig(), Z_C,
+                                0.005)
+    assert unit.system.strategy.name == "linear_deceleration" and unit.system.gate == "aflag"
+    cp = SuspensionConfig(strategy="capture_point", gate="immediate")
+    unit.reconfigure(JudgeConfig(), cp)
+    assert unit.system.strategy.name == "capture_point" and unit.system.gate == "immediate"
+    unit.system.judge.state.t_s = 1.0  # the stop has begun
+    with pytest.raises(ParameterError, match="suspension.strategy, suspension.gate"):
+        unit.reconfigure(JudgeConfig(), SuspensionConfig())
+    assert unit.system.strategy.name == "capture_point"  # nothing changed

@@ -41,6 +41,12 @@ motion_suspension:
       aflag_margin: 0.01
       # equal foot heights of eq 8 within this, m; > 0.0
       foot_height_tolerance: 0.0001
+      # judge by the capture point too (beyond the paper; off keeps the paper's sources)
+      capture_point_source: false
+      # distance of the measured capture point (estimated CoM + its velocity / omega) from the reference's that counts as an error (a push, a trip), m; > 0.0
+      capture_point_threshold: 0.08
+      # count_max of the capture-point source, ticks; >= 1, <= 100000
+      capture_point_count_max: 4
     suspension:
       # T_e of eqs 10-11: time to bring the body to rest, s (0: the one with eq 13's largest margin, sqrt(2 z_c / g); else >= 0.05); [0.0, 2.0]
       t_e: 0.3

@@ -156,6 +156,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         rise_height=args.rise_height,
         drop_x=args.drop_x,
         stop_at=args.stop_at,
+        push_at=args.push_at,
+        push_impulse=args.push_impulse,
+        push_direction=args.push_direction,
         slip_x=args.slip_x,
         friction=args.friction,
         fault_at=args.fault_at,
@@ -177,6 +180,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     settings = settings_from_config(Path(args.config) if args.config else None)
     settings.suspension = replace(settings.suspension, **_stop_options(args))
+    if args.capture_point_source:
+        settings.judge = replace(settings.judge, capture_point_source=True)
     if args.graph:
         RunSetup.from_spec(spec, settings)  # the one-process run's checks, before any process
     else:
@@ -221,6 +226,8 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
     params: dict[str, dict[str, str]] = {}
     stop = {f"suspension.{k}": (repr(float(v)) if k == "t_e" else str(v))
             for k, v in _stop_options(args).items()}
+    if args.capture_point_source:
+        stop["judge.capture_point_source"] = "true"
     if stop:
         params["motion_suspension"] = stop
     configs = Path(args.config) if args.config else None
@@ -371,6 +378,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gate", choices=GATES, default=None,
                      help="when the stop begins after a Jflag (suspension.gate): aflag, eq 9's "
                           "middle of double support (default), or immediate, in any phase")
+    run.add_argument("--capture-point-source", action="store_true",
+                     help="judge by the measured capture point too (judge.capture_point_source)")
     run.add_argument("--t-e", type=_t_e_arg, default=None, metavar="S|auto",
                      help="T_e of eqs 10-11, s; auto: the one with eq 13's largest margin, "
                           "sqrt(2 z_c / g), 0.40 s for this robot (the result's t_e_s says which)")
@@ -395,6 +404,11 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--rise-height", type=float, help="impact: step up by this much, m (0.02)")
     sc.add_argument("--drop-x", type=float, help="impact: where the floor level changes, m")
     sc.add_argument("--stop-at", type=float, help="operator: stop request time, s")
+    sc.add_argument("--push-at", type=float, help="push: when the shove begins, s")
+    sc.add_argument("--push-impulse", type=float, default=20.0,
+                    help="push: impulse, N s (the force acts 0.1 s)")
+    sc.add_argument("--push-direction", type=float, default=0.0,
+                    help="push: direction in the floor plane, deg (0 forward, 90 to the left)")
     sc.add_argument("--slip-x", type=float, help="slip: start of the low-friction patch, m")
     sc.add_argument("--friction", type=float, default=0.05, help="slip: patch friction")
     sc.add_argument("--fault-at", type=float,

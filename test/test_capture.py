@@ -194,3 +194,52 @@ def test_strategy_and_gate_change_live_until_the_stop_begins(robot) -> None:
     with pytest.raises(ParameterError, match="suspension.strategy, suspension.gate"):
         unit.reconfigure(JudgeConfig(), SuspensionConfig())
     assert unit.system.strategy.name == "capture_point"  # nothing changed
+
+
+def test_a_push_is_a_force_on_the_waist_for_a_tenth_of_a_second() -> None:
+    from hrp2_suspension.core.errors import ScenarioError
+    from hrp2_suspension.core.gait import GaitParameters, GaitPlan
+    from hrp2_suspension.sim.scenarios import ScenarioOptions, build_scenario
+
+    plan = GaitPlan(GaitParameters(speed=1.35 / 3.6, step_period=0.8, ds_ratio=0.1875,
+                                   stand_time=3.0), 10.0)
+    setup = build_scenario("push", ScenarioOptions(push_at=5.0, push_impulse=30.0,
+                                                   push_direction=90.0), plan, 10.0)
+    start, end = setup.events
+    assert (start.kind, end.kind) == ("push", "push") and end.t - start.t == pytest.approx(0.1)
+    assert start.force == pytest.approx((0.0, 300.0, 0.0), abs=1e-9)  # 30 N s over 0.1 s
+    assert end.force == (0.0, 0.0, 0.0)
+    for options, match in [(dict(push_impulse=0.0), "push-impulse"),
+                           (dict(push_impulse=150.0), "collision"),
+                           (dict(push_direction=math.nan), "push-direction"),
+                           (dict(push_at=9.95), "must end before")]:
+        with pytest.raises(ScenarioError, match=match):
+            build_scenario("push", ScenarioOptions(**options), plan, 10.0)
+
+
+def _run(scenario: str, speed: float, duration: float, source: bool, **options):
+    from hrp2_suspension.loop import ClosedLoop
+    from hrp2_suspension.params import settings_from_config
+    from hrp2_suspension.sim.scenarios import ScenarioOptions
+    from hrp2_suspension.spec import RunSpec
+
+    settings = settings_from_config()
+    settings.judge = replace(settings.judge, capture_point_source=source)
+    spec = RunSpec(scenario=scenario, speed_kmh=speed, duration=duration,
+                   options=ScenarioOptions(**options))
+    return ClosedLoop(spec, settings).run()
+
+
+def test_the_capture_point_source_judges_a_push_before_the_posture() -> None:
+    paper = _run("push", 1.35, 7.0, False, push_impulse=40.0)
+    with_cp = _run("push", 1.35, 7.0, True, push_impulse=40.0)
+    assert paper["trigger"] == "posture"
+    assert with_cp["trigger"] == "capture_point"
+    assert with_cp["t_judge"] < paper["t_judge"] - 0.01
+    assert not with_cp["fell"]
+
+
+def test_the_capture_point_source_lets_a_fast_walk_be() -> None:
+    """At 2.8 km/h the measured capture point stays within 0.07 m of the reference's (the
+    touchdowns included): the source does not judge a plain walk."""
+    assert _run("walk", 2.8, 12.0, True)["suspended"] is False

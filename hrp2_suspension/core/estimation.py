@@ -1,4 +1,5 @@
-"""State estimation: body attitude (Kalman filter on gyro + accelerometer) and ZMP from F/T.
+"""State estimation: body attitude (Kalman filter on gyro + accelerometer), ZMP from F/T, and
+the actual CoM from the encoders.
 
 The paper's Judge of Suspension compares the reference body posture with "a real angle of body
 posture calculated in our Kalman filter from a 3-axis angular velocity sensor and a 3-axis
@@ -15,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ModelError
-from .robot import RobotModel, rpy_to_matrix
+from .robot import SIDES, RobotModel, rpy_to_matrix
+from .types import References
 
 
 class EstimationError(ModelError):
@@ -255,3 +257,67 @@ class SlipObserver:
         self._last = vector
         self.speed = speed or 0.0
         return speed
+
+
+class CoMEstimator:
+    """The actual CoM from the encoders and the body attitude, in the frame of the reference
+    support: the robot's kinematics with the body at the origin, shifted so that the soles the
+    reference stands on (both in double support) are where the reference puts them; its
+    velocity (x, y) through a first-order low-pass. Shared by the stabilizer (its CoM and ZMP
+    feedback) and the judge (the measured capture point).
+
+    ``steady_anchors``: the velocity of a tick whose support feet changed (a touchdown, a
+    lift-off) is taken with the previous tick's feet, so that the landing foot's offset from
+    its reference does not show as a jump of the CoM (measured: a 0.1 m spike of the capture
+    point at every touchdown at 2.8 km/h without it). The stabilizer keeps the plain form.
+    """
+
+    def __init__(self, robot: RobotModel, steady_anchors: bool = False) -> None:
+        self.robot = robot
+        self.steady_anchors = steady_anchors
+        self._prev: np.ndarray | None = None
+        self._prev_anchors: list[str] | None = None
+        self.velocity = np.zeros(2)  # m/s, filtered
+
+    def update(self, ref: References, attitude: np.ndarray, joints: np.ndarray, dt: float,
+               cutoff: float) -> tuple[np.ndarray, np.ndarray, dict[str, tuple[np.ndarray,
+                                                                                 np.ndarray]]]:
+        """(CoM (3,), the shift of the kinematics onto the reference support (3,), each sole's
+        (position, rotation) before the shift) for body (roll, pitch) ``attitude`` and the
+        joint angles; the velocity filter (``cutoff`` Hz) steps by ``dt`` s."""
+        robot = self.robot
+        body_rot = rpy_to_matrix(np.array([attitude[0], attitude[1], ref.body_rpy[2]]))
+        q = robot.configuration(np.zeros(3), body_rot, joints)
+        robot.forward(q)
+        soles_b = {s: robot.sole_pose(s) for s in SIDES}
+        com_b = robot.com_after_forward()
+        anchors = [ref.support] if ref.support is not None else list(SIDES)
+        # on plain floats: the same sums (from 0, in anchor order), differences and quotients
+        # as on the 3-vectors, without an array per step
+        n_a = len(anchors)
+        ref_pts = [ref.soles[s].tolist() for s in anchors]
+        act_pts = [soles_b[s][0].tolist() for s in anchors]
+        shift_l = [sum(p[i] for p in ref_pts) / n_a - sum(p[i] for p in act_pts) / n_a
+                   for i in range(3)]
+        shift = np.array(shift_l)
+        act_l = [v + d for v, d in zip(com_b.tolist(), shift_l, strict=True)]
+        act_com = np.array(act_l)
+        if self._prev is None:
+            self._prev = act_com.copy()
+        moved = act_l
+        prev_anchors = self._prev_anchors
+        if self.steady_anchors and prev_anchors is not None and prev_anchors != anchors:
+            n_p = len(prev_anchors)
+            ref_p = [ref.soles[s].tolist() for s in prev_anchors]
+            act_p = [soles_b[s][0].tolist() for s in prev_anchors]
+            moved = [v + sum(p[i] for p in ref_p) / n_p - sum(p[i] for p in act_p) / n_p
+                     for i, v in enumerate(com_b.tolist())]
+        self._prev_anchors = anchors
+        prev_x, prev_y = self._prev[:2].tolist()
+        alpha = dt / (dt + 1.0 / (2.0 * np.pi * cutoff))
+        vel_x, vel_y = self.velocity.tolist()
+        vel_x += alpha * ((moved[0] - prev_x) / dt - vel_x)
+        vel_y += alpha * ((moved[1] - prev_y) / dt - vel_y)
+        self.velocity[0], self.velocity[1] = vel_x, vel_y
+        self._prev = act_com.copy()
+        return act_com, shift, soles_b

@@ -35,6 +35,7 @@ class Source(StrEnum):
     SENSOR = "sensor"  # invalid (NaN/Inf) or stale ("disconnected") sensor data
     OPERATOR = "operator"  # stop request from the operator terminal
     REFERENCE = "reference"  # the pattern generator's references missing (dead or late)
+    CAPTURE_POINT = "capture_point"  # the measured capture point off the reference one (a push)
 
 
 def _positive(default: float) -> float:
@@ -63,6 +64,12 @@ class JudgeConfig:
     reference_count_max: int = _count(2)  # ticks without a new pattern reference before Jflag
     aflag_margin: float = _positive(0.01)  # epsilon of eq 8, m
     foot_height_tolerance: float = _positive(1e-4)  # m, "equal" foot heights of eq 8
+    # beyond the paper, off by default (it keeps the paper's results): the measured capture
+    # point (estimated CoM and its velocity) |xi - xi_ref| m from the reference's is an error
+    # (a push or a trip, judged before the posture error grows)
+    capture_point_source: bool = False
+    capture_point_threshold: float = _positive(0.08)
+    capture_point_count_max: int = _count(4)
 
     def __post_init__(self) -> None:
         check_fields(self, "judge")
@@ -76,6 +83,7 @@ class JudgeConfig:
             Source.SENSOR: self.sensor_count_max,
             Source.OPERATOR: 1,  # the operator's request latches at once
             Source.REFERENCE: self.reference_count_max,
+            Source.CAPTURE_POINT: self.capture_point_count_max,
         }[source]
 
 
@@ -92,6 +100,7 @@ class JudgeInputs:
     sensor_fault: bool  # non-finite or stale sensor data seen this tick
     operator_request: bool  # the operator asked to stop (edge or level)
     reference_lost: bool = False  # no new pattern reference this tick (the last one reused)
+    capture_point_error: float = 0.0  # m, |measured capture point - the reference's|
 
 
 @dataclass
@@ -168,6 +177,9 @@ class JudgeOfSuspension:
             Source.SENSOR: (inputs.sensor_fault, float(inputs.sensor_fault)),
             Source.OPERATOR: (inputs.operator_request, float(inputs.operator_request)),
             Source.REFERENCE: (inputs.reference_lost, float(inputs.reference_lost)),
+            Source.CAPTURE_POINT: (c.capture_point_source
+                                   and inputs.capture_point_error >= c.capture_point_threshold,
+                                   inputs.capture_point_error),
         }
 
     def request_stop(self) -> bool:

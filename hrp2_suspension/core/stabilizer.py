@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .estimation import foot_cop, zmp_from_feet
+from .estimation import CoMEstimator, foot_cop, zmp_from_feet
 from .geometry import clip_to_polygon, convex_hull, inside_rectangle, sole_corners
 from .robot import SIDES, RobotModel, _is_identity, matrix_to_rpy, rot_x, rot_y, rpy_to_matrix
 from .types import FootWrench, References
@@ -58,8 +58,7 @@ class Stabilizer:
         self.config = config
         self.ankle = {s: np.zeros(2) for s in SIDES}  # (pitch, roll) offsets, rad
         self.height = 0.0  # foot-force-difference offset z, m
-        self._com_prev: np.ndarray | None = None
-        self._com_vel = np.zeros(2)
+        self.com_estimator = CoMEstimator(robot)
         self.act_com = np.zeros(3)
         self.act_zmp: np.ndarray | None = None
         self.zmp_cmd = np.zeros(2)
@@ -113,31 +112,10 @@ class Stabilizer:
             attitude = self.kinematic_attitude(ref, joints, wrenches)
         self.attitude_used = np.asarray(attitude, dtype=float)[:2].copy()
         # --- actual CoM and feet in the frame of the reference support ----------------------
-        body_rot = rpy_to_matrix(np.array([attitude[0], attitude[1], ref.body_rpy[2]]))
-        q = robot.configuration(np.zeros(3), body_rot, joints)
-        robot.forward(q)
-        soles_b = {s: robot.sole_pose(s) for s in SIDES}
-        com_b = robot.com_after_forward()
-        anchors = [ref.support] if ref.support is not None else list(SIDES)
-        # on plain floats: the same sums (from 0, in anchor order), differences and quotients
-        # as on the 3-vectors, without an array per step
-        n_a = len(anchors)
-        ref_pts = [ref.soles[s].tolist() for s in anchors]
-        act_pts = [soles_b[s][0].tolist() for s in anchors]
-        shift_l = [sum(p[i] for p in ref_pts) / n_a - sum(p[i] for p in act_pts) / n_a
-                   for i in range(3)]
-        shift = np.array(shift_l)
-        act_l = [v + d for v, d in zip(com_b.tolist(), shift_l, strict=True)]
-        act_com = np.array(act_l)
-        if self._com_prev is None:
-            self._com_prev = act_com.copy()
-        prev_x, prev_y = self._com_prev[:2].tolist()
-        alpha = dt / (dt + 1.0 / (2.0 * np.pi * c.com_vel_cutoff))
-        vel_x, vel_y = self._com_vel.tolist()
-        vel_x += alpha * ((act_l[0] - prev_x) / dt - vel_x)
-        vel_y += alpha * ((act_l[1] - prev_y) / dt - vel_y)
-        self._com_vel[0], self._com_vel[1] = vel_x, vel_y
-        self._com_prev = act_com.copy()
+        act_com, shift, soles_b = self.com_estimator.update(ref, attitude, joints, dt,
+                                                            c.com_vel_cutoff)
+        act_l = act_com.tolist()
+        vel_x, vel_y = self.com_estimator.velocity.tolist()
         self.act_com = act_com
         # --- actual ZMP from the foot F/T sensors ------------------------------------------
         h = robot.geometry.ankle_height

@@ -17,6 +17,7 @@ from .capture import CapturePointStop
 from .errors import ParameterError
 from .estimation import (
     AttitudeKalmanFilter,
+    CoMEstimator,
     EstimationError,
     KalmanConfig,
     SensorMonitor,
@@ -62,6 +63,9 @@ def _update_if_finite(kalman: AttitudeKalmanFilter, gyro: np.ndarray, accel: np.
             raise
 
 
+CP_VEL_CUTOFF = 10.0  # Hz, low-pass of the estimated CoM velocity (the stabilizer's default)
+
+
 def make_strategy(robot: RobotModel, config: SuspensionConfig, z_c: float) -> StopStrategy:
     """The stop strategy ``config.strategy`` names: the paper's linear deceleration (eqs 10-12,
     T_e of ``config.t_e``) or the capture-point stop (core/capture.py)."""
@@ -87,6 +91,9 @@ class MotionSuspensionUnit:
         self.kalman.reset(np.zeros(2))  # the robot is initialised standing upright
         self.monitor = SensorMonitor(judge.stale_ticks)
         self.slip = SlipObserver(robot, dt, judge.slip_min_force)
+        self.com = CoMEstimator(robot, steady_anchors=True)  # the measured capture point
+        self._dt = dt
+        self._omega = math.sqrt(GRAVITY / z_c)
         self._z_c = z_c
         self._robot = robot
         self.suspension_config = suspension
@@ -130,6 +137,16 @@ class MotionSuspensionUnit:
             self.system.strategy = make_strategy(self._robot, suspension, self._z_c)
             self.system.gate = suspension.gate
         self.suspension_config = suspension
+
+    def capture_point_error(self, ref: References, joints: np.ndarray) -> float:
+        """|xi - xi_ref| (m, x and y): the capture point of the CoM estimated from the encoders
+        and the judge's attitude (anchored on the reference's support feet) against the
+        reference's own, xi = c + c_dot / omega."""
+        com, _, _ = self.com.update(ref, self.kalman.angle, joints, self._dt, CP_VEL_CUTOFF)
+        vel = self.com.velocity.tolist()
+        w = self._omega
+        return math.hypot(com[0] + vel[0] / w - (ref.com[0] + ref.com_vel[0] / w),
+                          com[1] + vel[1] / w - (ref.com[1] + ref.com_vel[1] / w))
 
     def request_stop(self) -> bool:
         """The operator terminal's request; True if it was new."""
@@ -226,6 +243,8 @@ class MotionSuspensionUnit:
             sensor_fault=fault,
             operator_request=False,
             reference_lost=lost,
+            capture_point_error=self.capture_point_error(self.system.judged_reference(ref),
+                                                         sensors.joint_pos),
         )
         out, state = self.system.step(ref, inputs)
         self._body_acc = out.body_acc

@@ -144,7 +144,9 @@ def _mirror(name: str, cls: type, description: str, read_only: bool = True,
     default (when it has one) and its range are the field's."""
     field = next(f for f in dataclasses.fields(cls) if f.name == name)
     default = field.default
-    kind = "int" if isinstance(default, int) and not isinstance(default, bool) else "float"
+    if isinstance(default, bool):
+        return ParamSpec(prefix + name, "bool", default, description, read_only=read_only)
+    kind = "int" if isinstance(default, int) else "float"
     return ParamSpec(prefix + name, kind, default, description, read_only=read_only,
                      **bounds_of(cls, name).as_kwargs())
 
@@ -256,6 +258,12 @@ _JUDGE_TEXT = {
     "posture_count_max": "count_phi_max of eq 3: 5 ms ticks of posture error to latch Jflag",
     "impact_threshold": "vertical force on either foot that counts as an impact, N",
     "impact_count_max": "count_max of the impact source, ticks",
+    "capture_point_source": "judge by the capture point too (beyond the paper; off keeps the "
+                            "paper's sources)",
+    "capture_point_threshold": "distance of the measured capture point (estimated CoM + its "
+                               "velocity / omega) from the reference's that counts as an error "
+                               "(a push, a trip), m",
+    "capture_point_count_max": "count_max of the capture-point source, ticks",
     "slip_threshold": "slip observer: relative speed of the two loaded soles, m/s",
     "slip_count_max": "count_max of the slip source, ticks",
     "slip_min_force": "slip observer: both feet must carry at least this, N",

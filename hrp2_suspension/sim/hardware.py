@@ -231,6 +231,11 @@ class MujocoRobot:
         d = self.data
         return d.qpos[self._qadr].copy(), d.qvel[self._dadr].copy()
 
+    def push(self, force: tuple[float, float, float]) -> None:
+        """An external force (N, world frame) on the waist's centre of mass from now on (zero
+        ends it): a push scenario's shove."""
+        self.data.xfrc_applied[self._waist, :3] = force
+
     def freeze_imu(self, reading: SensorReading) -> None:
         """Fault injection: from now on the IMU repeats this reading's gyro and accelerometer."""
         self._imu_frozen = np.concatenate([reading.gyro, reading.accel])

@@ -272,6 +272,8 @@ class Plant:
                 self.recorder.t_disturbance = self.hw.time
             if event.kind == "imu_freeze":
                 self.hw.freeze_imu(sensors)
+            elif event.kind == "push":  # the world's, not a controller's: every wiring alike
+                self.hw.push(event.force)
             elif handler is not None:
                 handler(event)
 

@@ -23,7 +23,11 @@ SCENARIOS: dict[str, str] = {
     "slip": "a low-friction floor patch from --slip-x m",
     "imu_fault": "the IMU freezes at --fault-at s",
     "servo_fault": "one leg joint's torque limit drops to a fraction at --fault-at s",
+    "push": "a shove on the waist at --push-at s: --push-impulse N s over 0.1 s, "
+            "--push-direction deg (0 forward, 90 to the left)",
 }
+PUSH_DURATION = 0.1  # s, how long a push's force acts
+MAX_PUSH_IMPULSE = 100.0  # N s: more is a collision, not a push
 
 DEFAULT_SPEED_KMH: dict[str, float] = {"impact": 2.8}
 
@@ -46,16 +50,21 @@ class ScenarioOptions:
     fault: str | None = None  # an injected fault (sim/faults.py), with any scenario
     fault_duration: float | None = None  # s (None: the fault kind's default)
     fault_delay: float | None = None  # s, ref_delay: how late the references arrive
+    push_at: float | None = None  # s, when a push begins
+    push_impulse: float = 20.0  # N s, force x PUSH_DURATION
+    push_direction: float = 0.0  # deg in the floor plane: 0 forward (+x), 90 left (+y)
 
 
 @dataclass(frozen=True)
 class Event:
-    """Something that happens at time t: ``operator_stop``, ``imu_freeze`` or ``servo_weak``."""
+    """Something that happens at time t: ``operator_stop``, ``imu_freeze``, ``servo_weak``,
+    ``push`` (``force`` N on the waist from t; a zero force ends it)."""
 
     t: float
     kind: str
     joint: int = -1
     fraction: float = 1.0
+    force: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass
@@ -188,6 +197,22 @@ def build_scenario(
         t = o.fault_at if o.fault_at is not None else walk_start + 2.3
         _check_time("fault-at", t, duration, 0.0)
         setup.events = [Event(t, "imu_freeze")]
+    elif name == "push":
+        t = o.push_at if o.push_at is not None else walk_start + 2.3
+        _check_time("push-at", t, duration, 0.0)
+        if t + PUSH_DURATION > duration:
+            raise ScenarioError(f"--push-at {t} s: the push ({PUSH_DURATION} s) must end before "
+                                f"the run ({duration} s)")
+        _check_positive("push-impulse", o.push_impulse)
+        if o.push_impulse > MAX_PUSH_IMPULSE:
+            raise ScenarioError(f"--push-impulse {o.push_impulse} N s is a collision, not a push "
+                                f"(at most {MAX_PUSH_IMPULSE} N s)")
+        if not math.isfinite(o.push_direction):
+            raise ScenarioError(f"--push-direction must be finite, got {o.push_direction}")
+        f = o.push_impulse / PUSH_DURATION
+        a = math.radians(o.push_direction)
+        setup.events = [Event(t, "push", force=(f * math.cos(a), f * math.sin(a), 0.0)),
+                        Event(t + PUSH_DURATION, "push")]
     elif name == "servo_fault":
         t = o.fault_at if o.fault_at is not None else walk_start + 2.3
         _check_time("fault-at", t, duration, 0.0)

@@ -243,3 +243,8 @@ def test_the_capture_point_source_lets_a_fast_walk_be() -> None:
     """At 2.8 km/h the measured capture point stays within 0.07 m of the reference's (the
     touchdowns included): the source does not judge a plain walk."""
     assert _run("walk", 2.8, 12.0, True)["suspended"] is False
+
+
+def test_non_finite_encoders_are_the_sensor_sources_not_a_crash_of_the_capture_point() -> None:
+    result = _run("walk", 1.35, 7.0, True, fault="joint_nan", fault_at=5.0)
+    assert result["trigger"] == "sensor" and not result["fell"]

@@ -138,6 +138,16 @@ class MotionSuspensionUnit:
             self.system.gate = suspension.gate
         self.suspension_config = suspension
 
+    def _capture_point_error(self, ref: References, sensors: SensorReading) -> float:
+        """The capture-point source's input: 0 while the source is off (no kinematics spent
+        on it) or the encoders or the attitude are not finite (the sensor source's case)."""
+        if not self.system.judge.config.capture_point_source:
+            return 0.0
+        angle = self.kalman.angle
+        if not (np.all(np.isfinite(sensors.joint_pos)) and np.all(np.isfinite(angle))):
+            return 0.0
+        return self.capture_point_error(self.system.judged_reference(ref), sensors.joint_pos)
+
     def capture_point_error(self, ref: References, joints: np.ndarray) -> float:
         """|xi - xi_ref| (m, x and y): the capture point of the CoM estimated from the encoders
         and the judge's attitude (anchored on the reference's support feet) against the
@@ -243,8 +253,7 @@ class MotionSuspensionUnit:
             sensor_fault=fault,
             operator_request=False,
             reference_lost=lost,
-            capture_point_error=self.capture_point_error(self.system.judged_reference(ref),
-                                                         sensors.joint_pos),
+            capture_point_error=self._capture_point_error(ref, sensors),
         )
         out, state = self.system.step(ref, inputs)
         self._body_acc = out.body_acc

@@ -307,6 +307,48 @@ def cmd_suspend(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def cmd_envelope(args: argparse.Namespace) -> int:
+    from . import envelope
+
+    try:
+        speeds = envelope.parse_range(args.speeds)
+        strategies = [tuple(m.split("/")) for m in args.modes.split(",")]
+        disturbances = []
+        for item in args.disturbances.split(","):
+            kind, _, rest = item.partition(":")
+            magnitude, _, direction = rest.partition("@")
+            default = {"operator": 0.0, "obstacle": 0.01, "push": 20.0}.get(kind)
+            if default is None:
+                raise ValueError(f"unknown disturbance {kind!r} "
+                                 f"({', '.join(envelope.DISTURBANCES)})")
+            disturbances.append((kind, float(magnitude) if magnitude else default,
+                                 float(direction) if direction else 0.0))
+        cells = envelope.grid(speeds, disturbances, args.instants, strategies)  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    from .core.suspension import GATES, STRATEGIES
+
+    for strategy, gate in strategies:
+        if strategy not in STRATEGIES or gate not in GATES:
+            raise UsageError(f"--modes: {strategy}/{gate}: strategy one of {STRATEGIES}, "
+                             f"gate one of {GATES}")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    out = Path(args.json)
+    rows = envelope.sweep(cells, out.with_suffix(".cells.jsonl"), args.workers, args.cluster,
+                          progress=True)
+    result = {"cells": rows, "summary": envelope.summary(rows)}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    if args.plot:
+        envelope.plot(rows, Path(args.plot))
+    for mode, s in result["summary"].items():
+        print(f"{mode}: {s['held']}/{s['cells']} cells held; every cell held up to "
+              f"{s['every_cell_held_up_to_kmh']} km/h; worst t_s - t_judge "
+              f"{s['worst_t_s_minus_t_judge_s']}")
+    return 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from .bags.report import write_report
 
@@ -483,6 +525,25 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--start", type=float, default=0.0, help="skip the first S seconds")
     rep.add_argument("--loop", action="store_true", help="play again and again")
     rep.set_defaults(func=cmd_replay)
+
+    env = sub.add_parser("envelope", help="the stop envelope: speeds x disturbances x instants "
+                         "in the gait cycle x strategies, in parallel, resumable")
+    env.add_argument("--speeds", default="1.0:3.0:0.2", help="LO:HI:STEP or a list, km/h")
+    env.add_argument("--disturbances", default="operator,obstacle:0.01",
+                     help="operator, obstacle[:HEIGHT m], push[:IMPULSE N s[@DIRECTION deg]], "
+                          "comma-separated")
+    env.add_argument("--instants", type=int, default=8, help="instants over a gait cycle")
+    env.add_argument("--modes", default="linear_deceleration/aflag,capture_point/immediate",
+                     help="STRATEGY/GATE pairs, comma-separated")
+    env.add_argument("--workers", type=int, default=None,
+                     help="worker processes (default: this machine's cores)")
+    env.add_argument("--cluster", metavar="ADDRESS", default=None,
+                     help="run the cells on this Dask cluster (e.g. tcp://127.0.0.1:8786)")
+    env.add_argument("--json", default="out/envelope.json",
+                     help="the result; the cells also go, one by one, to *.cells.jsonl "
+                          "(an interrupted sweep resumes from it)")
+    env.add_argument("--plot", metavar="PATH", default=None, help="the envelope picture (PNG)")
+    env.set_defaults(func=cmd_envelope)
 
     rpt = sub.add_parser("report", help="result record and pictures from a bag alone")
     rpt.add_argument("bag", help="MCAP file")

@@ -223,14 +223,13 @@ def sweep(cells: list[Cell], jsonl: Path, workers: int | None = None,
             try:
                 row = json.loads(line)
             except json.JSONDecodeError:
-                if n == len(lines):  # the last line, cut by an interruption: run it again
-                    break
-                raise Hrp2Error(f"{jsonl}:{n}: not a cell row; remove the file to start "
-                                "over") from None
+                if n != len(lines):
+                    raise Hrp2Error(f"{jsonl}:{n}: not a cell row; remove the file to start "
+                                    "over") from None
+                # the last line, cut by an interruption: dropped, its cell runs again
+                jsonl.write_text("".join(x + "\n" for x in lines[:-1]))
+                break
             done[row["key"]] = row
-        if lines and not jsonl.read_text().endswith("\n"):
-            with open(jsonl, "a") as out:  # the cut line ends here; new rows start on their own
-                out.write("\n")
     wanted = {c.key for c in cells}
     todo = [c for c in cells if c.key not in done]
     bar = Progress(len(cells), len(cells) - len(todo)) if progress else None

@@ -153,8 +153,7 @@ def plan_capture(com: np.ndarray, vel: np.ndarray, xi: np.ndarray, inside: np.nd
         # not capturable here: the pendulum's own stop would need its ZMP at xi, beyond the
         # feet (the stabilizer can only clip it): the reference stays that motion, continuous,
         # and the result shows whether the robot kept up
-        return CapturePlan(x_f=xi.copy(), d=np.zeros(2), c0=com.copy(), k=0.0, omega=omega,
-                           settle=SETTLE_OMEGAS / omega)
+        return _hold_at(xi, com, omega)
     d = xi - centre
     # the largest s with centre + s d inside: p(0) = centre + d (1 + k / omega) must be there
     lo, hi = 1.0, 1.0 + MAX_K_OMEGAS
@@ -165,11 +164,16 @@ def plan_capture(com: np.ndarray, vel: np.ndarray, xi: np.ndarray, inside: np.nd
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if signed_distance(centre + mid * d, inside) >= 0.0 else (lo, mid)
     k = (lo - 1.0) * omega
-    settle = max(SETTLE_OMEGAS / omega, 4.0 / k) if k > 1e-9 else SETTLE_OMEGAS / omega
     if k <= 1e-9:
-        return CapturePlan(x_f=xi.copy(), d=np.zeros(2), c0=com.copy(), k=0.0, omega=omega,
-                           settle=settle)
-    return CapturePlan(x_f=centre, d=d, c0=com.copy(), k=k, omega=omega, settle=settle)
+        return _hold_at(xi, com, omega)
+    return CapturePlan(x_f=centre, d=d, c0=com.copy(), k=k, omega=omega,
+                       settle=max(SETTLE_OMEGAS / omega, 4.0 / k))
+
+
+def _hold_at(xi: np.ndarray, com: np.ndarray, omega: float) -> CapturePlan:
+    """The capture point held where it is (k = 0): the CoM comes to rest on it."""
+    return CapturePlan(x_f=xi.copy(), d=np.zeros(2), c0=com.copy(), k=0.0, omega=omega,
+                       settle=SETTLE_OMEGAS / omega)
 
 
 class CapturePointStop:
@@ -237,7 +241,7 @@ class CapturePointStop:
             m = replace(m, completion=replace(c, target=target))
             t_hold = m.t_s + c.duration
         self.memorised = m
-        soles, _ = landing_soles(m, math.inf, self.t_e)  # both down once the hold begins
+        soles, _ = landing_soles(m, math.inf, STEP_TIME)  # both down once the hold begins
         com = (pos + m.com_offset)[:2]
         xi = capture_point(com, vel, self.z_c)
         inside = self._polygon(soles, m, self.margin)
@@ -254,7 +258,7 @@ class CapturePointStop:
         hold began (negative: outside, not stoppable by the ZMP alone)."""
         if self.xi_start is None or self.memorised is None or self._hold is None:
             return None
-        soles, _ = landing_soles(self.memorised, math.inf, self.t_e)
+        soles, _ = landing_soles(self.memorised, math.inf, STEP_TIME)
         return float(signed_distance(self.xi_start, self._polygon(soles, self.memorised, 0.0)))
 
     def body(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -276,7 +280,8 @@ class CapturePointStop:
         m = self.memorised
         assert m is not None, "start() first"
         pos, vel, acc = self.body(t)
-        soles, support = landing_soles(m, t, self.t_e)
+        # a lifted foot with no step to finish lands where it is in STEP_TIME
+        soles, support = landing_soles(m, t, STEP_TIME)
         return stop_references(self.robot, m, self.z_c, t, template, pos, vel, acc, soles,
                                support)
 

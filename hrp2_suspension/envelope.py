@@ -6,8 +6,9 @@ object under a landing foot, a push on the waist) of some magnitude, at one of `
 instants spread over a gait cycle (two steps) from 5.3 s, with one strategy and gate. For the
 operator and the push the instant is when they act; for the object, which acts when a foot
 lands on it, it is where along that landing it lies (from 0.1 m behind to 0.1 m ahead of the
-sole's centre: heel strike to toe). A cell **holds** when the robot is suspended, does not fall
-and lands at most one step after the judgement.
+sole's centre: heel strike to toe). A cell **holds** when the robot is suspended (not before the
+disturbance came: a walk too fast to go unjudged is "judged first"), does not fall and lands at
+most one step after the judgement.
 
 Cells run in parallel in worker processes (this machine's cores by default) or, with
 ``cluster``, on a Dask cluster (``dask.distributed``, an address such as tcp://host:8786). Each
@@ -125,17 +126,21 @@ def run_cell(cell: Cell) -> dict:
                    trace=traceback.format_exc(limit=3) if kind == "crashed" else None)
         row["wall_s"] = time.perf_counter() - start
         return row
-    for key in ("suspended", "trigger", "fell", "fall_reason", "t_judge", "t_start",
-                "steps_after_judge", "stop_distance_m", "t_stopped", "zmp_margin_min_m"):
+    for key in ("suspended", "trigger", "fell", "fall_reason", "t_disturbance", "t_judge",
+                "t_start", "steps_after_judge", "stop_distance_m", "t_stopped",
+                "zmp_margin_min_m"):
         row[key] = result.get(key)
     wait = (result["t_start"] - result["t_judge"]
             if result.get("t_start") is not None and result.get("t_judge") is not None else None)
     row["t_s_minus_t_judge_s"] = wait
-    holds = bool(result["suspended"]) and not result["fell"] and (
+    # a walk judged before its disturbance came (too fast to walk unjudged) tests no stop of it
+    early = bool(result["suspended"]) and (
+        result.get("t_disturbance") is None or result["t_judge"] < result["t_disturbance"] - 1e-6)
+    holds = bool(result["suspended"]) and not early and not result["fell"] and (
         result["steps_after_judge"] is not None and result["steps_after_judge"] <= 1)
     row["holds"] = holds
-    row["outcome"] = ("fell" if result["fell"] else "held" if holds else
-                      "not judged" if not result["suspended"] else "steps")
+    row["outcome"] = ("fell" if result["fell"] else "judged first" if early else
+                      "held" if holds else "not judged" if not result["suspended"] else "steps")
     row["wall_s"] = time.perf_counter() - start
     return row
 
@@ -280,7 +285,8 @@ def summary(rows: list[dict]) -> dict:
 
 
 OUTCOME_COLOURS = {"held": "#2ca02c", "steps": "#ffbb33", "not judged": "#bbbbbb",
-                   "fell": "#d62728", "refused": "#555555", "crashed": "#7b3294"}
+                   "judged first": "#9ecae1", "fell": "#d62728", "refused": "#555555",
+                   "crashed": "#7b3294"}
 
 
 def plot(rows: list[dict], path: Path) -> None:

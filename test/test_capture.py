@@ -67,14 +67,17 @@ def test_a_landing_is_within_reach_and_never_on_the_support_foot(xi_x, planned_x
     assert land[2] == support[2]
 
 
-def test_a_landing_keeps_the_plan_when_the_capture_point_is_covered() -> None:
+def test_a_landing_centres_the_double_support_on_the_capture_point() -> None:
     support = np.array([0.0, 0.09, 0.0])
     planned = np.array([0.25, -0.09, 0.0])
-    assert np.array_equal(choose_landing(support, planned, np.array([0.2, 0.0]), 0.1, HL, HW),
-                          planned)
-    # a capture point beyond the planned sole: the landing moves just enough to cover it
-    far = choose_landing(support, planned, np.array([0.40, 0.0]), 0.25, HL, HW, margin=0.02)
-    assert far[0] == pytest.approx(0.40 - (HL - 0.02))
+    land = choose_landing(support, planned, np.array([0.12, 0.0]), 0.1, HL, HW)
+    assert land[0] == pytest.approx(0.24) and land[1] == planned[1]  # (0 + 0.24) / 2 = 0.12
+    # a capture point far ahead: as far as a step goes
+    far = choose_landing(support, planned, np.array([0.60, 0.0]), 0.5, HL, HW)
+    assert far[0] == pytest.approx(MAX_STEP)
+    # pushed towards the swing side: the landing moves out to cover it
+    wide = choose_landing(support, planned, np.array([0.12, -0.25]), 0.1, HL, HW, margin=0.02)
+    assert wide[1] == pytest.approx(-0.25 + (HW - 0.02))
 
 
 @settings(max_examples=60, deadline=None)

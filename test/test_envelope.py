@@ -34,6 +34,12 @@ def test_a_cell_holds_or_keeps_why_not() -> None:
                                               "immediate"))
     assert not refused["holds"] and refused["outcome"] == "refused"
     assert "beyond reach" in refused["error"]  # a speed this robot cannot walk
+    # 3.1 km/h: the walk itself is judged by posture within its first steps, before the
+    # operator asks: no stop of the operator's request was tested
+    early = envelope.run_cell(envelope.Cell(3.1, "operator", 0.0, 0, 8, "linear_deceleration",
+                                            "aflag"))
+    assert early["outcome"] == "judged first" and not early["holds"]
+    assert early["t_judge"] < early["t_disturbance"]
 
 
 def _fake(cell: envelope.Cell) -> dict:

@@ -15,8 +15,8 @@ its T_e and stops at most about 2.6 km/h.
   the result says so).
 - Single support at t_s: the step is finished (the CoM swings about the support foot's ZMP while
   the swing foot lands, as :class:`~hrp2_suspension.core.suspension.StepCompletion` says); the
-  landing is chosen so that the capture point at the landing lies inside the new double support
-  polygon: where the step was going when that holds, else moved just far enough, within
+  landing is chosen so that the capture point at the landing lies in the middle of the new
+  double support along the walk (the soles centred on it) and inside it across, within
   ``max_step`` of the support sole and ``reach`` of the body there, never overlapping the
   support sole (Koolen et al. 2012's
   one-step capturability, as auto_stabilizer and Morisawa et al. 2005 choose landings); the
@@ -79,18 +79,15 @@ def choose_landing(support_sole: np.ndarray, planned: np.ndarray, xi: np.ndarray
                    margin: float = CP_MARGIN, max_step: float = MAX_STEP,
                    reach: float = STEP_REACH) -> np.ndarray:
     """Where the swing sole lands (x, y, z; m) so that the capture point ``xi`` at the landing
-    lies, ``margin`` inside, in the new double support: the planned landing when it does, else
-    the nearest x that does (the sole's far edge beyond xi), within ``max_step`` of the support
-    sole and ``reach`` of the body (``body_x``); across likewise on the swing foot's side (a
+    lies, ``margin`` inside, in the new double support: along x the soles centred on it, within
+    ``max_step`` of the support sole and ``reach`` of the body (``body_x``); across, the planned
+    y, moved to cover a capture point beyond the support sole on the swing foot's side (a
     capture point beyond the support sole on its other side cannot be covered by one step:
     the crossing step is not taken), then moved out to a sole's width (2 ``half_width``) from
     the support sole where the soles would overlap; at the support sole's height."""
-    x = float(planned[0])
-    edge = half_length - margin
-    if xi[0] > support_sole[0] + edge:  # ahead of the support sole: the landing must cover it
-        x = max(x, float(xi[0]) - edge)
-    elif xi[0] < support_sole[0] - edge:  # behind it
-        x = min(x, float(xi[0]) + edge)
+    # along x: the two soles centred on the capture point (the double support then holds it
+    # with the most margin both ways; the planned walking step would put it near one end)
+    x = 2.0 * float(xi[0]) - float(support_sole[0])
     x = float(np.clip(x, support_sole[0] - max_step, support_sole[0] + max_step))
     x = float(np.clip(x, body_x - reach, body_x + reach))
     y = float(planned[1])

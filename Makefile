@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo demo-walk test lint bench sweep faults clean distclean
+.PHONY: install demo demo-walk test lint bench sweep envelope faults clean distclean
 
 install: $(STAMP)
 
@@ -41,6 +41,13 @@ bench: install
 # long sweeps (about 5 minutes on 2 cores): the README's results table
 sweep: install
 	$(BIN)/python bench/sweep_suspension.py --json out/sweep.json
+
+envelope: install  # the stop envelope of README (about 8 minutes on 2 cores, resumable)
+	$(BIN)/hrp2-suspension envelope --speeds 1.0:3.6:0.2 --disturbances operator,obstacle:0.01 \
+	    --json out/envelope.json --plot out/envelope.png
+	$(BIN)/hrp2-suspension envelope --speeds 1.35 --disturbances \
+	    push:10@0,push:20@0,push:30@0,push:40@0,push:10@90,push:20@90,push:30@90,push:40@90 \
+	    --json out/envelope_push.json --plot out/envelope_push.png
 
 # every injected fault at 1.35 and 2.8 km/h on the node graph (about 4 minutes): the README's
 # fault matrix; exits 1 when a row fails

@@ -40,6 +40,7 @@ def judge_summary(system: MotionSuspensionSystem) -> dict:
         "t_start": js.t_s,
         "state": system.state.value,
         "t_e_s": system.strategy.t_e,
+        "stop_strategy": system.strategy.name,
     }
     if system.eq13 is not None:
         out.update(eq13_lhs_m=system.eq13.lhs, eq13_rhs_m=system.eq13.rhs,

@@ -251,3 +251,27 @@ def test_the_capture_point_source_lets_a_fast_walk_be() -> None:
 def test_non_finite_encoders_are_the_sensor_sources_not_a_crash_of_the_capture_point() -> None:
     result = _run("walk", 1.35, 7.0, True, fault="joint_nan", fault_at=5.0)
     assert result["trigger"] == "sensor" and not result["fell"]
+
+
+def test_the_node_graph_carries_the_strategy_the_gate_and_the_source() -> None:
+    """The graph's motion_suspension takes the new parameters from its node parameters and
+    gives the one-process run's stop (lockstep)."""
+    from hrp2_suspension.graph import run_graph
+    from hrp2_suspension.loop import ClosedLoop
+    from hrp2_suspension.params import settings_from_config
+    from hrp2_suspension.sim.scenarios import ScenarioOptions
+    from hrp2_suspension.spec import RunSpec
+
+    spec = RunSpec(scenario="push", speed_kmh=1.35, duration=7.0,
+                   options=ScenarioOptions(push_impulse=40.0))
+    settings = settings_from_config()
+    settings.suspension = replace(settings.suspension, strategy="capture_point",
+                                  gate="immediate")
+    settings.judge = replace(settings.judge, capture_point_source=True)
+    alone = ClosedLoop(spec, settings).run()
+    graph = run_graph(spec, "lockstep", node_params={"motion_suspension": {
+        "suspension.strategy": "capture_point", "suspension.gate": "immediate",
+        "judge.capture_point_source": "true"}})
+    assert graph["trigger"] == alone["trigger"] == "capture_point"
+    for key in ("t_judge", "t_start", "steps_after_judge", "fell", "stop_strategy"):
+        assert graph[key] == alone[key], key

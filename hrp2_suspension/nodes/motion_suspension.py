@@ -176,6 +176,7 @@ class MotionSuspensionNode(ControllerNode):
         extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}
         extra["references_missed"] = str(self.unit.references_missed)
         extra["t_e_s"] = repr(self.unit.system.strategy.t_e)  # the T_e in use (eqs 10-11)
+        extra["stop_strategy"] = self.unit.system.strategy.name
         for key, value in self.changed_parameters.items():  # set on the running node
             extra[f"param.{key}"] = str(value)
         self.ticks += 1

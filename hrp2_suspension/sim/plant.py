@@ -180,7 +180,7 @@ class RunRecorder:
             # the judge's T_e in use: a number even where the parameter says 0 (eq 13's
             # choice) or was set on the running node
             "t_e_s": judge.get("t_e_s") or self.settings.suspension.t_e,
-            "stop_strategy": self.settings.suspension.strategy,
+            "stop_strategy": judge.get("stop_strategy") or self.settings.suspension.strategy,
             "mode": mode,
         }
         if judge.get("eq13_v_y_mps") is not None:

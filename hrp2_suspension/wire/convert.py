@@ -338,6 +338,8 @@ def judge_summary_from_status(values: dict[str, str]) -> dict:
     }
     if "t_e_s" in values:  # the T_e in use (a recording made before it was carried has none)
         out["t_e_s"] = opt("t_e_s")
+    if values.get("stop_strategy"):  # the strategy in use (a live change shows)
+        out["stop_strategy"] = values["stop_strategy"]
     if "eq13_lhs_m" in values:
         out.update(eq13_lhs_m=opt("eq13_lhs_m"), eq13_rhs_m=opt("eq13_rhs_m"),
                    eq13_v_y_mps=opt("eq13_v_y_mps"),

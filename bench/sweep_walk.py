@@ -1,6 +1,7 @@
 """Walking at several speeds and seeds (one process, 2 workers): the README's walking table.
 
-Run: ``.venv/bin/python bench/sweep_walk.py [--json out/walk_sweep.json]``. Reports distance
+Run: ``.venv/bin/python bench/sweep_walk.py [--json out/walk_sweep.json]``; faster walks with
+``--speeds 3.0 3.3 3.6 [--seeds 0 1 2] [--duration 10]``. Reports distance
 against commanded speed x walking time, ZMP inside ratio, tilt and false suspensions.
 """
 
@@ -28,9 +29,15 @@ def run_one(job: tuple[float, float, int]) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--json", default="out/walk_sweep.json")
+    parser.add_argument("--speeds", type=float, nargs="+", default=None,
+                        help="instead of the README's runs: these speeds, km/h")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--duration", type=float, default=10.0)
     args = parser.parse_args()
+    runs = RUNS if args.speeds is None else [(v, args.duration, s) for v in args.speeds
+                                             for s in args.seeds]
     with mp.get_context("spawn").Pool(2) as pool:
-        results = pool.map(run_one, RUNS, chunksize=1)
+        results = pool.map(run_one, runs, chunksize=1)
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
     print("| km/h | s | seed | fell | distance / commanded | ZMP inside | max tilt | steps | "

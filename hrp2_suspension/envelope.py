@@ -133,16 +133,24 @@ def run_cell(cell: Cell) -> dict:
     wait = (result["t_start"] - result["t_judge"]
             if result.get("t_start") is not None and result.get("t_judge") is not None else None)
     row["t_s_minus_t_judge_s"] = wait
-    # a walk judged before its disturbance came (too fast to walk unjudged) tests no stop of it
-    early = bool(result["suspended"]) and (
-        result.get("t_disturbance") is None or result["t_judge"] < result["t_disturbance"] - 1e-6)
-    holds = bool(result["suspended"]) and not early and not result["fell"] and (
-        result["steps_after_judge"] is not None and result["steps_after_judge"] <= 1)
-    row["holds"] = holds
-    row["outcome"] = ("fell" if result["fell"] else "judged first" if early else
-                      "held" if holds else "not judged" if not result["suspended"] else "steps")
+    row["holds"], row["outcome"] = classify(result)
     row["wall_s"] = time.perf_counter() - start
     return row
+
+
+def classify(result: dict) -> tuple[bool, str]:
+    """(holds, outcome) of a run's result record: ``held``; ``fell``; ``judged first`` (the
+    walk was judged before its disturbance came: too fast to walk unjudged, no stop of the
+    disturbance was tested); ``not judged``; ``steps`` (more than one step after the
+    judgement)."""
+    suspended = bool(result["suspended"])
+    early = suspended and (result.get("t_disturbance") is None
+                           or result["t_judge"] < result["t_disturbance"] - 1e-6)
+    holds = suspended and not early and not result["fell"] and (
+        result["steps_after_judge"] is not None and result["steps_after_judge"] <= 1)
+    outcome = ("fell" if result["fell"] else "judged first" if early else "held" if holds
+               else "not judged" if not suspended else "steps")
+    return holds, outcome
 
 
 # ---------------------------------------------------------------------------------- running

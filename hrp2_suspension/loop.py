@@ -81,7 +81,7 @@ class ClosedLoop:
             raise ScenarioError(f"fault {setup.fault.kind} kills a node process: run it with "
                                 "--graph")
         self.gait = setup.gait
-        self.pattern = PatternGenerator(self.robot, self.gait, s.pattern)
+        self.pattern = PatternGenerator(self.robot, self.gait, setup.settings.pattern)
         self.plant = Plant(setup, self.robot)
         self.hw = self.plant.hw
         self.scenario = self.plant.scenario

@@ -9,11 +9,11 @@ gains are solved): a node that needs only the plan or the first pose builds no g
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .core.gait import GaitParameters, GaitPlan, default_gait
+from .core.gait import GaitParameters, GaitPlan, default_gait, fast_gait
 from .core.pattern import initial_configuration
 from .core.robot import RobotModel
 from .sim.faults import FaultSpec
@@ -25,6 +25,7 @@ def gait_parameters(spec: RunSpec) -> GaitParameters:
     """The walk of a run: the spec's values, the step period and double-support share from
     the speed where the spec leaves them automatic."""
     period, ds_ratio = default_gait(spec.speed_kmh)
+    start_steps, _ = fast_gait(spec.speed_kmh)
     return GaitParameters(
         speed=spec.speed_kmh / 3.6,
         step_period=spec.step_period or period,
@@ -34,7 +35,18 @@ def gait_parameters(spec: RunSpec) -> GaitParameters:
         step_height=spec.step_height,
         swing_margin=spec.swing_margin,
         zmp_offset_x=spec.zmp_offset_x,
+        start_steps=start_steps,
     )
+
+
+def walking_settings(spec: RunSpec, settings: Settings) -> Settings:
+    """``settings`` with the waist height of the run's speed: the pattern's ``body_height``,
+    lowered above FAST_KMH (:func:`~hrp2_suspension.core.gait.fast_gait`)."""
+    _, drop = fast_gait(spec.speed_kmh)
+    if drop == 0.0:
+        return settings
+    return replace(settings, pattern=replace(settings.pattern,
+                                             body_height=settings.pattern.body_height - drop))
 
 
 @dataclass(frozen=True)
@@ -43,7 +55,8 @@ class RunSetup:
 
     Attributes:
         spec: What was asked for.
-        settings: Every block's configuration.
+        settings: Every block's configuration (the pattern's waist height that of the speed:
+            :func:`walking_settings`).
         gait: The walk (speed in m/s, step period, double-support share...).
         plan: Its footsteps and phases.
         initial: The Pattern Generator's first configuration (Pinocchio q): where the plant
@@ -68,7 +81,7 @@ class RunSetup:
                   robot: RobotModel | None = None) -> RunSetup:
         """Raises ParameterError (gait values) or ScenarioError (scenario, fault) naming the
         value that cannot run."""
-        settings = settings or Settings()
+        settings = walking_settings(spec, settings or Settings())
         robot = robot or RobotModel()
         gait = gait_parameters(spec)
         plan = GaitPlan(gait)

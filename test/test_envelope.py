@@ -34,12 +34,19 @@ def test_a_cell_holds_or_keeps_why_not() -> None:
                                               "immediate"))
     assert not refused["holds"] and refused["outcome"] == "refused"
     assert "beyond reach" in refused["error"]  # a speed this robot cannot walk
-    # 3.1 km/h: the walk itself is judged by posture within its first steps, before the
-    # operator asks: no stop of the operator's request was tested
-    early = envelope.run_cell(envelope.Cell(3.1, "operator", 0.0, 0, 8, "linear_deceleration",
-                                            "aflag"))
-    assert early["outcome"] == "judged first" and not early["holds"]
-    assert early["t_judge"] < early["t_disturbance"]
+
+
+def test_the_outcome_of_a_run() -> None:
+    base = {"suspended": True, "fell": False, "t_judge": 5.3, "t_disturbance": 5.3,
+            "steps_after_judge": 1}
+    assert envelope.classify(base) == (True, "held")
+    assert envelope.classify({**base, "steps_after_judge": 2}) == (False, "steps")
+    assert envelope.classify({**base, "fell": True}) == (False, "fell")
+    # judged by the walk itself before the disturbance came: no stop of it was tested
+    assert envelope.classify({**base, "t_judge": 3.7}) == (False, "judged first")
+    assert envelope.classify({**base, "t_disturbance": None}) == (False, "judged first")
+    assert envelope.classify({**base, "suspended": False, "t_judge": None}) == (
+        False, "not judged")
 
 
 def _fake(cell: envelope.Cell) -> dict:

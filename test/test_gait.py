@@ -247,3 +247,29 @@ def test_gait_parameters_reject(kwargs) -> None:
 def test_gait_parameters_accept_limits() -> None:
     assert GaitParameters(0.0, 0.8, 0.05).speed == 0.0
     assert GaitParameters(5.0 / 3.6, 0.45, 0.6).speed == pytest.approx(5.0 / 3.6)
+
+
+def test_a_fast_walk_starts_gently_on_a_lower_waist() -> None:
+    """Above 2.8 km/h the stride grows over the first three steps and the waist is lower (so
+    that 3.3 km/h is within the legs' reach); up to 2.8 km/h nothing changes."""
+    from hrp2_suspension.core.gait import fast_gait
+    from hrp2_suspension.params import settings_from_config
+    from hrp2_suspension.run_setup import RunSetup
+    from hrp2_suspension.spec import RunSpec
+
+    assert fast_gait(2.8) == (0, 0.0)
+    settings = settings_from_config()
+    slow = RunSetup.from_spec(RunSpec(scenario="walk", speed_kmh=2.8, duration=8.0), settings)
+    fast = RunSetup.from_spec(RunSpec(scenario="walk", speed_kmh=3.3, duration=8.0), settings)
+    assert slow.settings.pattern.body_height == settings.pattern.body_height
+    assert fast.settings.pattern.body_height == pytest.approx(
+        settings.pattern.body_height - 0.025)
+    assert fast.z_c < slow.z_c
+    def advances(setup: RunSetup) -> list[float]:
+        """How far each landing is ahead of the other foot, m."""
+        xs = [0.0] + [float(step.position[0]) for step in setup.plan.steps[:6]]
+        return [b - a for a, b in zip(xs, xs[1:], strict=False)]
+
+    full = fast.gait.step_length
+    assert advances(fast) == pytest.approx([full / 4, full / 2, 3 * full / 4, full, full, full])
+    assert advances(slow) == pytest.approx([slow.gait.step_length] * 6)

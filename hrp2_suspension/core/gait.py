@@ -42,6 +42,7 @@ class GaitParameters:
     zmp_offset_x: float = bounded(-0.015, -0.1, 0.1)  # ZMP ahead of the sole centre, m
     stand_time: float = bounded(3.0, 0.0, 60.0)  # >= both preview horizons of PatternConfig
     walk_until: float = math.inf
+    start_steps: int = bounded(0, 0, 20)  # the first steps grow to the full length over these
 
     def __post_init__(self) -> None:
         check_fields(self, "gait")
@@ -58,6 +59,19 @@ class GaitParameters:
     @property
     def t_ss(self) -> float:
         return self.step_period - self.t_ds
+
+
+FAST_KMH = 2.8  # above this speed the walk starts gently and the waist is lower
+
+
+def fast_gait(speed_kmh: float) -> tuple[int, float]:
+    """(start steps, waist lowering m) for a speed: none up to FAST_KMH; above it the stride
+    grows over the first 3 steps (from standing straight to full length, the first step of a
+    3 km/h walk was judged by posture) and the waist is 5 cm per km/h lower (the longer steps
+    need the reach: at 3.3 km/h a leg target was 0.6016 m of 0.6000 m), at most 6 cm."""
+    if speed_kmh <= FAST_KMH:
+        return 0, 0.0
+    return 3, min(0.06, 0.05 * (speed_kmh - FAST_KMH))
 
 
 def default_gait(speed_kmh: float) -> tuple[float, float]:
@@ -125,8 +139,9 @@ class GaitPlan:
             target = feet[side].copy()
             if last:
                 target[0] = feet[other][0]  # bring the feet together
-            else:
-                target[0] = feet[other][0] + p.step_length
+            else:  # a start that grows the stride (fast walks) ends at the full length
+                grow = min(1.0, (n + 1) / (p.start_steps + 1))
+                target[0] = feet[other][0] + p.step_length * grow
             step = Footstep(side, target, t + p.t_ds, t + p.step_period, feet[side].copy())
             self.steps.append(step)
             feet[side] = target

@@ -30,7 +30,7 @@ class PatternGeneratorNode(ControllerNode):
         super().__init__("pattern_generator", **kwargs)
         robot = RobotModel()  # one model for the setup and the generator, as the loop has
         setup = RunSetup.from_spec(self.spec, self.settings, robot)
-        self.pattern = PatternGenerator(robot, setup.gait, self.settings.pattern)
+        self.pattern = PatternGenerator(robot, setup.gait, setup.settings.pattern)
         self.dt_ns = to_ns(self.settings.pattern.dt)
         # realtime: references made further ahead leave room for the latency of a process
         # boundary (a reference 1 tick ahead that crossed one came after the judge had given

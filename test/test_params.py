@@ -48,7 +48,10 @@ def test_table_covers_every_dataclass_field() -> None:
     kalman = {f"kalman.{f.name}" for f in dataclasses.fields(KalmanConfig)}
     assert kalman <= names["stabilizer"] and kalman <= names["motion_suspension"]
     assert {f"noise.{f.name}" for f in dataclasses.fields(SensorNoise)} <= names["mujoco_bridge"]
-    gait = {f.name for f in dataclasses.fields(GaitParameters)} - {"speed", "walk_until"}
+    # speed_kmh is the parameter; walk_until follows from the duration, start_steps from the
+    # speed (core.gait.fast_gait)
+    gait = {f.name for f in dataclasses.fields(GaitParameters)} - {"speed", "walk_until",
+                                                                   "start_steps"}
     assert gait <= names["pattern_generator"]
     assert set(P.GAIT_FIELDS) <= names["pattern_generator"]
 

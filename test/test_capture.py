@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from test_judge import inputs
 
 from hrp2_suspension.core.capture import (
+    CP_REACH,
     MAX_STEP,
     CapturePointStop,
     capture_point,
@@ -24,7 +25,6 @@ from hrp2_suspension.core.geometry import signed_distance
 from hrp2_suspension.core.judge import JudgeOfSuspension
 from hrp2_suspension.core.robot import GRAVITY, SIDES, RobotModel
 from hrp2_suspension.core.suspension import (
-    STEP_REACH,
     Memorised,
     MotionSuspensionSystem,
     StepCompletion,
@@ -60,7 +60,7 @@ def test_a_landing_is_within_reach_and_never_on_the_support_foot(xi_x, planned_x
     land = choose_landing(support, np.array([planned_x, planned_y, 0.0]), xi, body_x, HL, HW)
     assert abs(land[0] - support[0]) <= MAX_STEP + 1e-12
     at_max = abs(land[0] - support[0]) >= MAX_STEP - 1e-12
-    assert abs(land[0] - body_x) <= STEP_REACH + 1e-12 or at_max
+    assert abs(land[0] - body_x) <= CP_REACH + 1e-12 or at_max
     apart_x = abs(land[0] - support[0]) >= 2 * HL - 1e-12
     apart_y = abs(land[1] - support[1]) >= 2 * HW - 1e-12
     assert apart_x or apart_y  # the two sole rectangles do not overlap

@@ -40,7 +40,6 @@ import numpy as np
 from .geometry import clip_to_polygon, convex_hull, signed_distance, sole_corners
 from .robot import GRAVITY, SIDES, RobotModel
 from .suspension import (
-    STEP_REACH,
     Eq13,
     Memorised,
     StepCompletion,
@@ -54,6 +53,15 @@ from .types import References
 
 CP_MARGIN = 0.02  # m, the capture point is held this far inside the support polygon
 MAX_STEP = 0.40  # m, longest landing ahead of (or behind) the support sole
+# m, farthest landing ahead of (or behind) the body: the leg reaches about 0.38 m forward of the
+# hip at the walking waist height; 0.2 m (the finishing step of a lost pattern) left the capture
+# point uncovered after 4 of 8 operator requests at 3.4 km/h, 0.28-0.35 m after none (measured)
+CP_REACH = 0.30
+# m: a swing foot this close to the floor at t_s lands where it is when the capture point is
+# covered from there (it may touch down before its reference does; moved on, it would make a
+# second step: measured at 1.35 km/h, 5 mm up at t_s, touching down at once; limiting the
+# retargeting by the time left instead, at 1 m/s, made the fast stops fall)
+NEAR_FLOOR = 0.01
 STEP_TIME = 0.45  # s, a capture step from double support (about a walking single support)
 STEP_K_OMEGAS = 0.25  # double support: a step when the capture point can come back slower
 SETTLE_OMEGAS = 5.0  # the stop is over after 5 / omega s (the CoM speed down to e^-5)
@@ -77,17 +85,22 @@ def support_polygon(soles: dict[str, np.ndarray], yaw: dict[str, float], sides: 
 def choose_landing(support_sole: np.ndarray, planned: np.ndarray, xi: np.ndarray,
                    body_x: float, half_length: float, half_width: float,
                    margin: float = CP_MARGIN, max_step: float = MAX_STEP,
-                   reach: float = STEP_REACH) -> np.ndarray:
+                   reach: float = CP_REACH, max_shift: float = math.inf,
+                   swing_x: float | None = None) -> np.ndarray:
     """Where the swing sole lands (x, y, z; m) so that the capture point ``xi`` at the landing
     lies, ``margin`` inside, in the new double support: along x the soles centred on it, within
-    ``max_step`` of the support sole and ``reach`` of the body (``body_x``); across, the planned
-    y, moved to cover a capture point beyond the support sole on the swing foot's side (a
+    ``max_step`` of the support sole, ``reach`` of the body (``body_x``) and ``max_shift`` of
+    the swing foot's x now (``swing_x``; the planned x when None); across, the planned y,
+    moved to cover a capture point beyond the support
+    sole on the swing foot's side (a
     capture point beyond the support sole on its other side cannot be covered by one step:
     the crossing step is not taken), then moved out to a sole's width (2 ``half_width``) from
     the support sole where the soles would overlap; at the support sole's height."""
     # along x: the two soles centred on the capture point (the double support then holds it
     # with the most margin both ways; the planned walking step would put it near one end)
     x = 2.0 * float(xi[0]) - float(support_sole[0])
+    here = float(planned[0]) if swing_x is None else swing_x
+    x = float(np.clip(x, here - max_shift, here + max_shift))
     x = float(np.clip(x, support_sole[0] - max_step, support_sole[0] + max_step))
     x = float(np.clip(x, body_x - reach, body_x + reach))
     y = float(planned[1])
@@ -233,8 +246,15 @@ class CapturePointStop:
             assert support is not None, "a step to finish needs a lifted foot"
             xi = capture_point(pos + m.com_offset, vel, self.z_c)
             g = self.robot.geometry
-            target = choose_landing(m.soles[support], c.target, xi, float(pos[0]),
-                                    g.sole_half_length, g.sole_half_width, self.margin)
+            swing = c.foot or ("left" if support == "right" else "right")
+            here = np.array([m.soles[swing][0], m.soles[swing][1], m.soles[support][2]])
+            covered = signed_distance(xi, self._polygon({support: m.soles[support],
+                                                         swing: here}, m, self.margin)) >= 0
+            landing = m.soles[swing][2] - m.soles[support][2] < NEAR_FLOOR and covered
+            target = choose_landing(
+                m.soles[support], c.target, xi, float(pos[0]), g.sole_half_length,
+                g.sole_half_width, self.margin, max_shift=0.0 if landing else math.inf,
+                swing_x=float(m.soles[swing][0]))
             m = replace(m, completion=replace(c, target=target))
             t_hold = m.t_s + c.duration
         self.memorised = m

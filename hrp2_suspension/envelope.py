@@ -210,13 +210,18 @@ def _local_map(fn: Callable[[Cell], dict], cells: list[Cell], workers: int) -> I
             raise
 
 
-def _dask_map(fn: Callable[[Cell], dict], cells: list[Cell], address: str) -> Iterator[dict]:
+def _dask_map(fn: Callable[[Cell], dict], cells: list[Cell], address: str,
+              timeout_s: float = 20.0) -> Iterator[dict]:
     try:
         from distributed import Client, as_completed
     except ImportError as exc:
         raise Hrp2Error(f"--cluster {address}: dask.distributed is not installed "
                         "(pip install 'dask[distributed]')") from exc
-    with Client(address, timeout="20s") as client:
+    try:
+        client = Client(address, timeout=f"{timeout_s}s")
+    except (OSError, ValueError, TypeError) as exc:  # unreachable, or not an address
+        raise Hrp2Error(f"--cluster {address}: no Dask scheduler there ({exc})") from None
+    with client:
         futures = client.map(fn, cells, pure=False)
         for future in as_completed(futures):
             yield future.result()
@@ -224,7 +229,7 @@ def _dask_map(fn: Callable[[Cell], dict], cells: list[Cell], address: str) -> It
 
 def sweep(cells: list[Cell], jsonl: Path, workers: int | None = None,
           cluster: str | None = None, progress: bool = True,
-          fn: Callable[[Cell], dict] = run_cell) -> list[dict]:
+          fn: Callable[[Cell], dict] = run_cell, cluster_timeout_s: float = 20.0) -> list[dict]:
     """Every cell's row: those already in ``jsonl`` (an earlier, interrupted sweep) and the rest,
     run now and appended there one by one."""
     done: dict[str, dict] = {}
@@ -248,7 +253,7 @@ def sweep(cells: list[Cell], jsonl: Path, workers: int | None = None,
     bar = Progress(len(cells), len(cells) - len(todo)) if progress else None
     jsonl.parent.mkdir(parents=True, exist_ok=True)
     with open(jsonl, "a") as out:
-        rows = (_dask_map(fn, todo, cluster) if cluster else
+        rows = (_dask_map(fn, todo, cluster, cluster_timeout_s) if cluster else
                 _local_map(fn, todo, workers or os.cpu_count() or 1))
         for row in rows:
             out.write(json.dumps(row) + "\n")

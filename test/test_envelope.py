@@ -100,3 +100,12 @@ def test_a_local_dask_cluster_on_loopback_runs_the_cells(tmp_path: Path) -> None
                               cluster=cluster.scheduler_address, progress=False)
     assert [r["key"] for r in rows] == [c.key for c in cells]
     assert all(r["outcome"] == "refused" for r in rows)
+
+
+def test_no_scheduler_at_the_cluster_address_is_a_clear_error(tmp_path: Path) -> None:
+    from hrp2_suspension.core.errors import Hrp2Error
+
+    cells = envelope.grid([4.5], [("operator", 0.0, 0.0)], 1, envelope.STRATEGIES[:1])
+    with pytest.raises(Hrp2Error, match="no Dask scheduler"):
+        envelope.sweep(cells, tmp_path / "x.cells.jsonl", cluster="tcp://127.0.0.1:9",
+                       progress=False, cluster_timeout_s=1.0)

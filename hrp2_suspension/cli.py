@@ -312,7 +312,12 @@ def cmd_envelope(args: argparse.Namespace) -> int:
 
     try:
         speeds = envelope.parse_range(args.speeds)
-        strategies = [tuple(m.split("/")) for m in args.modes.split(",")]
+        strategies: list[tuple[str, str]] = []
+        for mode in args.modes.split(","):
+            strategy, slash, gate = mode.partition("/")
+            if not slash:
+                raise ValueError(f"--modes: {mode!r} is not STRATEGY/GATE")
+            strategies.append((strategy, gate))
         disturbances = []
         for item in args.disturbances.split(","):
             kind, _, rest = item.partition(":")
@@ -323,7 +328,7 @@ def cmd_envelope(args: argparse.Namespace) -> int:
                                  f"({', '.join(envelope.DISTURBANCES)})")
             disturbances.append((kind, float(magnitude) if magnitude else default,
                                  float(direction) if direction else 0.0))
-        cells = envelope.grid(speeds, disturbances, args.instants, strategies)  # type: ignore[arg-type]
+        cells = envelope.grid(speeds, disturbances, args.instants, strategies)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     from .core.suspension import GATES, STRATEGIES

@@ -11,7 +11,7 @@ in :mod:`hrp2_suspension.wire.markers`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import mujoco
 import numpy as np
@@ -74,7 +74,7 @@ def scene_shapes(model: mujoco.MjModel) -> tuple[Shape, ...]:
         else:
             raise ModelError(f"geom {name!r}: MuJoCo geom type {g(kind).name} has no marker "
                              "shape (box, sphere, ellipsoid, cylinder, capsule)")
-        shapes += [Shape(name, i, kind_, geom, scale, rgba, offset)  # type: ignore[arg-type]
+        shapes += [Shape(name, i, cast(ShapeKind, kind_), geom, scale, rgba, offset)
                    for i, (kind_, scale, offset) in enumerate(parts)]
     return tuple(shapes)
 

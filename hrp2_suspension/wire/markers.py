@@ -148,15 +148,14 @@ def suspension_markers_msg(o: SuspensionOverlay,
     """``viz/suspension`` for one tick; ``zmp_measured``: (its tick's time s, (x, y) m), None
     while no foot is loaded (its marker is then deleted)."""
     t, z = o.t, o.floor_z + 0.002  # just above the floor: drawn over the grid and soles
+    com = (float(o.com[0]), float(o.com[1]), float(o.com[2]))
     state_rgba = (*o.colour, 1.0)
     line_rgba = state_rgba if o.held else WALKING_LINE_RGBA
     markers = [
         _marker(t, "zmp_reference", 0, Marker.SPHERE, (0.04,) * 3, ZMP_REFERENCE_RGBA,
                 (float(o.zmp_reference[0]), float(o.zmp_reference[1]), z)),
-        _marker(t, "com", 0, Marker.SPHERE, (0.06,) * 3, COM_RGBA,
-                tuple(float(v) for v in o.com)),  # type: ignore[arg-type]
-        _line(t, "com", 1, [tuple(float(v) for v in o.com),  # its shadow on the floor
-                            (float(o.com[0]), float(o.com[1]), z)], COM_RGBA, 0.004),
+        _marker(t, "com", 0, Marker.SPHERE, (0.06,) * 3, COM_RGBA, com),
+        _line(t, "com", 1, [com, (com[0], com[1], z)], COM_RGBA, 0.004),  # its floor shadow
         _marker(t, "capture_point", 0, Marker.CYLINDER, (0.05, 0.05, 0.004), CAPTURE_POINT_RGBA,
                 (float(o.capture_point[0]), float(o.capture_point[1]), z)),
         _line(t, "support_polygon", 0, _closed(o.support_polygon, z), state_rgba, 0.012),

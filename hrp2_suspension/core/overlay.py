@@ -6,14 +6,14 @@ state. ROS-free: the message is built by
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import convex_hull, sole_corners
+from .capture import capture_point, support_polygon
+from .geometry import sole_corners
 from .judge import JudgeState
-from .robot import GRAVITY, SIDES, LegGeometry
+from .robot import SIDES, LegGeometry
 from .types import References
 
 # the judge's state as a colour (r, g, b): walking green, judged yellow, suspending orange,
@@ -62,16 +62,13 @@ def suspension_overlay(out: References, state: JudgeState, system_state: str,
                        geometry: LegGeometry, z_c: float) -> SuspensionOverlay:
     """The overlay of one tick: ``out`` the Motion Suspension System's output references,
     ``state`` the judge after the tick, ``z_c`` the pendulum height (m)."""
-    if not z_c > 0.0:
-        raise ValueError(f"z_c {z_c} m: the pendulum height must be positive")
+    capture = capture_point(out.com, out.com_vel, z_c)  # ValueError for z_c <= 0
     hl, hw = geometry.sole_half_length, geometry.sole_half_width
-    footprints = {s: (sole_corners(out.soles[s], float(out.sole_rpy[s][2]), hl, hw),
-                      float(out.soles[s][2])) for s in SIDES}
+    yaw = {s: float(out.sole_rpy[s][2]) for s in SIDES}
+    footprints = {s: (sole_corners(out.soles[s], yaw[s], hl, hw), float(out.soles[s][2]))
+                  for s in SIDES}
     standing = [out.support] if out.support is not None else list(SIDES)
-    polygon = (footprints[standing[0]][0] if len(standing) == 1
-               else convex_hull(np.vstack([footprints[s][0] for s in standing])))
-    omega = math.sqrt(GRAVITY / z_c)
-    capture = out.com[:2] + out.com_vel[:2] / omega
+    polygon = support_polygon(out.soles, yaw, standing, hl, hw)
     label = system_state
     if state.trigger is not None and state.t_judge is not None:
         label += f" ({state.trigger.value} at {state.t_judge:.2f} s)"

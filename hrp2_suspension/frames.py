@@ -18,6 +18,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import math  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -38,6 +39,13 @@ class SideCamera:
     elevation: float = -8.0  # deg, slightly from above
     lookat_y: float = 0.0  # m
     lookat_z: float = 0.62  # m, about the waist height of the robot
+
+    def camera(self) -> mujoco.MjvCamera:
+        """A free MuJoCo camera set up so (its look-at point is each frame's)."""
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.distance, cam.azimuth, cam.elevation = self.distance, self.azimuth, self.elevation
+        return cam
 
 
 def frame_times(result: dict, frame_dt: float, t_end: float) -> list[float]:
@@ -97,6 +105,33 @@ def _renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer
         ) from exc
 
 
+def _write_strip(path: Path, model: mujoco.MjModel, n: int, width: int, height: int,
+                 caption: int, font_size: int,
+                 frame: Callable[[int, mujoco.Renderer], tuple[np.ndarray, list[str]]]) -> None:
+    """``n`` frames side by side, each ``frame(k, renderer)`` -> (its image, its caption
+    lines), the lines centred under it in a band of ``caption`` px, written as one PNG."""
+    font = _font(font_size)
+    strip = Image.new("RGB", (width * n, height + caption), "white")
+    draw = ImageDraw.Draw(strip)
+    renderer = _renderer(model, width, height)
+    try:
+        for k in range(n):
+            image, lines = frame(k, renderer)
+            x0 = k * width
+            strip.paste(Image.fromarray(image), (x0, 0))
+            if k:
+                draw.line([(x0, 0), (x0, height + caption)], fill=(90, 90, 90), width=1)
+            for line, text in enumerate(lines):
+                box = draw.textbbox((0, 0), text, font=font)
+                draw.text((x0 + max(2, (width - (box[2] - box[0])) / 2), height + 4 + 22 * line),
+                          text, fill="black", font=font)
+    finally:
+        renderer.close()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    strip.save(path)
+
+
 def render_strip(
     model: mujoco.MjModel,
     qpos_log: list[np.ndarray],
@@ -128,40 +163,23 @@ def render_strip(
     except KeyError:
         waist = 1  # the floating base: first body after the world
     data = mujoco.MjData(model)
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.distance = cam_cfg.distance
-    cam.azimuth = cam_cfg.azimuth
-    cam.elevation = cam_cfg.elevation
-    font = _font(18)
-    strip = Image.new("RGB", (width * len(times), height + CAPTION_HEIGHT), "white")
-    draw = ImageDraw.Draw(strip)
-    renderer = _renderer(model, width, height)
-    try:
-        for k, time in enumerate(times):
-            i = int(np.clip(np.searchsorted(t_arr, time - 1e-9), 0, n_log - 1))
-            if i > 0 and abs(t_arr[i - 1] - time) < abs(t_arr[i] - time):
-                i -= 1
-            data.qpos[:] = qpos_log[i]
-            mujoco.mj_forward(model, data)
-            cam.lookat[:] = [float(data.xpos[waist][0]), cam_cfg.lookat_y, cam_cfg.lookat_z]
-            renderer.update_scene(data, camera=cam)
-            frame = Image.fromarray(renderer.render())
-            x0 = k * width
-            strip.paste(frame, (x0, 0))
-            if k:
-                draw.line([(x0, 0), (x0, height + CAPTION_HEIGHT)], fill=(90, 90, 90), width=1)
-            text = f"t = {round(float(t_arr[i]), 3):g} s"
-            if labels and labels[k]:
-                text += f"  {labels[k]}"
-            box = draw.textbbox((0, 0), text, font=font)
-            draw.text((x0 + (width - (box[2] - box[0])) / 2, height + 4), text, fill="black",
-                      font=font)
-    finally:
-        renderer.close()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    strip.save(path)
+    cam = cam_cfg.camera()
+
+    def frame(k: int, renderer: mujoco.Renderer) -> tuple[np.ndarray, list[str]]:
+        time = times[k]
+        i = int(np.clip(np.searchsorted(t_arr, time - 1e-9), 0, n_log - 1))
+        if i > 0 and abs(t_arr[i - 1] - time) < abs(t_arr[i] - time):
+            i -= 1
+        data.qpos[:] = qpos_log[i]
+        mujoco.mj_forward(model, data)
+        cam.lookat[:] = [float(data.xpos[waist][0]), cam_cfg.lookat_y, cam_cfg.lookat_z]
+        renderer.update_scene(data, camera=cam)
+        text = f"t = {round(float(t_arr[i]), 3):g} s"
+        if labels and labels[k]:
+            text += f"  {labels[k]}"
+        return renderer.render(), [text]
+
+    _write_strip(path, model, len(times), width, height, CAPTION_HEIGHT, 18, frame)
 
 
 # ---------------------------------------------------------------------------------- markers
@@ -253,34 +271,17 @@ def render_marker_strip(frames: list[tuple[float, list, list]], path: Path, widt
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     cam_cfg = camera or SideCamera(distance=2.6, elevation=-28.0, lookat_z=0.5)  # floor in sight
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.distance, cam.azimuth, cam.elevation = (cam_cfg.distance, cam_cfg.azimuth,
-                                                cam_cfg.elevation)
-    font = _font(15)
-    caption = 2 * CAPTION_HEIGHT - 8  # the time, then the judge's text
-    strip = Image.new("RGB", (width * len(frames), height + caption), "white")
-    draw = ImageDraw.Draw(strip)
-    renderer = _renderer(model, width, height)
-    try:
-        for k, (t, robot, overlay) in enumerate(frames):
-            lead = [m for m in robot if m.ns == follow]
-            x = float(lead[0].pose.position.x) if lead else 0.0
-            cam.lookat[:] = [x, cam_cfg.lookat_y, cam_cfg.lookat_z]
-            renderer.update_scene(data, camera=cam)
-            texts = add_markers(renderer.scene, robot, robot_alpha)
-            texts += add_markers(renderer.scene, overlay)
-            frame = Image.fromarray(renderer.render())
-            x0 = k * width
-            strip.paste(frame, (x0, 0))
-            if k:
-                draw.line([(x0, 0), (x0, height + caption)], fill=(90, 90, 90), width=1)
-            for line, text in enumerate([f"t = {round(t, 3):g} s", "  ".join(texts)]):
-                box = draw.textbbox((0, 0), text, font=font)
-                draw.text((x0 + max(2, (width - (box[2] - box[0])) / 2), height + 4 + 22 * line),
-                          text, fill="black", font=font)
-    finally:
-        renderer.close()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    strip.save(path)
+    cam = cam_cfg.camera()
+
+    def frame(k: int, renderer: mujoco.Renderer) -> tuple[np.ndarray, list[str]]:
+        t, robot, overlay = frames[k]
+        lead = [m for m in robot if m.ns == follow]
+        x = float(lead[0].pose.position.x) if lead else 0.0
+        cam.lookat[:] = [x, cam_cfg.lookat_y, cam_cfg.lookat_z]
+        renderer.update_scene(data, camera=cam)
+        texts = add_markers(renderer.scene, robot, robot_alpha)
+        texts += add_markers(renderer.scene, overlay)
+        return renderer.render(), [f"t = {round(t, 3):g} s", "  ".join(texts)]
+
+    # the time, then the judge's text
+    _write_strip(path, model, len(frames), width, height, 2 * CAPTION_HEIGHT - 8, 15, frame)

@@ -12,6 +12,8 @@ motion_suspension:
       bias_walk: 1.0e-05
       # Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad; > 0.0; read-only
       accel_angle_noise: 0.3
+      # Kalman: the accelerometer's tilt as direction or gravity (the angle of the specific force, or its horizontal part over g: unbiased in the mean); read-only
+      tilt_measurement: gravity
     judge:
       # phi_threshold of eq 2: body-posture error that sets Eflag_phi, rad; > 0.0
       posture_threshold: 0.035

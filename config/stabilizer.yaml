@@ -35,6 +35,8 @@ stabilizer:
       bias_walk: 1.0e-05
       # Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad; > 0.0; read-only
       accel_angle_noise: 0.03
+      # Kalman: the accelerometer's tilt as direction or gravity (the angle of the specific force, or its horizontal part over g: unbiased in the mean); read-only
+      tilt_measurement: direction
     watchdog:
       # lockstep: wall seconds to wait for a sensor sample of a tick before going on with the latest; [0.01, 60.0]; read-only
       lockstep_patience: 0.5

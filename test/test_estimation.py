@@ -110,6 +110,42 @@ def test_removes_commanded_body_acceleration() -> None:
     assert np.max(np.abs(raw.angle - [0.05, 0.08])) > 0.05
 
 
+def _heel_strikes(k: int) -> np.ndarray:
+    """A zero-mean world acceleration the pattern did not command, its forward and vertical parts
+    correlated as at a heel strike (braking while pushed up): 3 m/s^2 back and up for 40 ms
+    of every 400, the rest of the period the opposite at a ninth of it."""
+    a = 3.0 if k % 400 < 40 else -3.0 / 9.0
+    return np.array([-a, 0.0, a])
+
+
+@pytest.mark.parametrize(
+    ("model", "unbiased"), [("gravity", True), ("direction", False)],
+)
+def test_tilt_measurement_bias_under_correlated_accelerations(model: str, unbiased: bool) -> None:
+    """The unmodelled acceleration adds to the specific force: ``gravity`` (linear in it) keeps
+    the mean tilt, ``direction`` (the vector's angle) is biased by the forward-vertical
+    correlation."""
+    roll, pitch = 0.02, 0.01
+    kf = AttitudeKalmanFilter(KalmanConfig(accel_angle_noise=0.03, tilt_measurement=model))
+    kf.reset(np.array([roll, pitch]))
+    errors = []
+    for k in range(20000):
+        kf.update(np.zeros(3), _specific_force(roll, pitch, _heel_strikes(k)) + _dither(k), DT)
+        if k >= 10000:
+            errors.append(kf.angle - [roll, pitch])
+    bias = np.mean(errors, axis=0)
+    if unbiased:
+        assert np.max(np.abs(bias)) < 5e-4
+    else:
+        assert bias[1] < -5e-3  # pitch: about E[dx dz] / g^2 = -1.0 / 96
+    assert abs(bias[0]) < 5e-4  # roll: nothing lateral here, either model
+
+
+def test_unknown_tilt_measurement_is_refused() -> None:
+    with pytest.raises(ValueError, match="kalman.tilt_measurement"):
+        KalmanConfig(tilt_measurement="atan")
+
+
 @pytest.mark.parametrize(
     ("gyro", "accel", "dt"),
     [

@@ -110,3 +110,16 @@ def test_same_seed_same_run() -> None:
     np.testing.assert_array_equal(first, second)
     # the seed matters (the noise reaches the plant through the controllers)
     assert not np.array_equal(first, _com_log(SEED + 1))
+
+
+def test_judge_estimate_does_not_drift_over_a_long_fast_walk() -> None:
+    """A 40 s walk at 2.8 km/h is not judged: the judge's slow attitude filter (time constant
+    about 30 s) keeps its posture error flat. With the accelerometer's tilt taken as the angle of
+    the specific force it drifted (phi_err 0.036 rad in the 30-35 s window, judged at 34.9 s)."""
+    loop = ClosedLoop(RunSpec(speed_kmh=2.8, duration=40.0, seed=0))
+    result = loop.run()
+    assert result["fell"] is False and result["suspended"] is False
+    phi_err = np.abs(np.array(loop.log.value["posture"]))
+    ticks = round(1.0 / loop.settings.pattern.dt)  # per simulated second
+    late = float(np.max(phi_err[25 * ticks:]))
+    assert late < 0.03 < loop.settings.judge.posture_threshold

@@ -6,6 +6,17 @@ posture calculated in our Kalman filter from a 3-axis angular velocity sensor an
 acceleration sensor" (§4.1). The accelerometer measures gravity plus the body's own acceleration;
 the commanded body acceleration of the pattern is removed first, without which the walking
 estimate is several times worse.
+
+What is left of the accelerometer while walking is gravity plus the acceleration the pattern did
+not command (landing impacts, the waist's bounce), and that rest is additive in the specific force.
+Two measurement models of the tilt (``KalmanConfig.tilt_measurement``):
+
+- ``direction``: the angle of the specific-force vector, ``atan2(-a_x, |(a_y, a_z)|)``. Its mean
+  is biased wherever the forward and the vertical rests are correlated (heel strike: braking and
+  pushing up at once): at 2.8 km/h by -0.014 rad, which a slow filter converges to.
+- ``gravity``: the horizontal specific force over g, ``-a_x / g = sin(pitch)`` (``a_y / (g cos
+  pitch) = sin(roll)``), linear in the rest and so unbiased in the mean; the filter's innovation
+  is taken through ``sin`` (an extended Kalman filter with ``H = cos(angle)``).
 """
 
 from __future__ import annotations
@@ -15,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ModelError
-from .robot import SIDES, RobotModel, rpy_to_matrix
+from .errors import ModelError, ParameterError
+from .robot import GRAVITY, SIDES, RobotModel, rpy_to_matrix
 from .types import References
 
 
@@ -31,11 +42,22 @@ class KalmanConfig:
     gyro_noise: float = 0.01  # rad/s, white noise on the gyro
     bias_walk: float = 1e-5  # rad/s per sqrt(s), gyro bias random walk
     accel_angle_noise: float = 0.03  # rad, accelerometer tilt after removing the commanded accel
+    tilt_measurement: str = "direction"  # or "gravity": see the module's docstring
+
+    def __post_init__(self) -> None:
+        if self.tilt_measurement not in TILT_MEASUREMENTS:
+            raise ParameterError(f"kalman.tilt_measurement: unknown model "
+                                 f"'{self.tilt_measurement}' ({', '.join(TILT_MEASUREMENTS)})")
 
 
-# the judge's own filter trusts the gyro longer: walking accelerations must not look like a
-# posture error (the stabilizer's filter is tuned for feedback instead)
-JUDGE_KALMAN = KalmanConfig(accel_angle_noise=0.3)
+TILT_MEASUREMENTS = ("direction", "gravity")
+
+# the judge's own filter trusts the gyro longer (a time constant of about 30 s): walking
+# accelerations must not look like a posture error, and over 30 s only an unbiased tilt keeps the
+# estimate on the true posture (with ``direction``, a 2.8 km/h walk was judged by posture after
+# 33-35 s on a drift of the estimate alone). The stabilizer's filter is a feedback filter, tuned
+# with ``direction``.
+JUDGE_KALMAN = KalmanConfig(accel_angle_noise=0.3, tilt_measurement="gravity")
 
 
 class AttitudeKalmanFilter:
@@ -53,6 +75,7 @@ class AttitudeKalmanFilter:
         self.repeated = 0  # samples ignored because they repeated the previous one
         self._noise_dt: float | None = None  # dt of the cached (Q_angle, Q_bias, R)
         self._noise: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._linear_tilt = self.config.tilt_measurement == "gravity"
 
     def reset(self, roll_pitch: np.ndarray, variance: float = 1e-8) -> None:
         """Start from a known attitude (rad) with the given angle variance (rad^2)."""
@@ -101,6 +124,9 @@ class AttitudeKalmanFilter:
             self.reset(np.array(measured), 1e-4)
             roll, pitch = measured
             cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        if self._linear_tilt:
+            # sin(roll) cos(pitch) = a_y / g and sin(pitch) = -a_x / g (see the docstring)
+            sines = (ay / (GRAVITY * cp), -ax / GRAVITY)
         # Euler-angle rates from the body rates (roll-pitch rows of E^-1 w)
         tp = sp / cp
         rates = (gx + sr * tp * gy + cr * tp * gz, cr * gy - sr * gz)
@@ -122,7 +148,10 @@ class AttitudeKalmanFilter:
             # update with the accelerometer tilt
             s = p00 + r
             k0, k1 = p00 / s, p01 / s
-            innovation = measured[i] - angle
+            if self._linear_tilt:
+                innovation = (sines[i] - math.sin(angle)) / math.cos(angle)
+            else:
+                innovation = measured[i] - angle
             angles[i] = angle + k0 * innovation
             biases[i] += k1 * innovation
             self._p[i] = (p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01)

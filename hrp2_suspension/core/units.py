@@ -88,7 +88,9 @@ class MotionSuspensionUnit:
         dt: float,
     ) -> None:
         self.kalman = AttitudeKalmanFilter(kalman)
-        self.kalman.reset(np.zeros(2))  # the robot is initialised standing upright
+        # no reset to upright: the filter starts from the first sample's tilt (the robot stands
+        # still at the start, its body 0.4-1 deg off upright once it has settled), which this
+        # slow filter would otherwise take some 30 s to forget
         self.monitor = SensorMonitor(judge.stale_ticks)
         self.slip = SlipObserver(robot, dt, judge.slip_min_force)
         self.com = CoMEstimator(robot, steady_anchors=True)  # the measured capture point

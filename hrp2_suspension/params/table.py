@@ -18,7 +18,7 @@ import dataclasses
 from typing import Any
 
 from ..core.bounds import bounds_of
-from ..core.estimation import JUDGE_KALMAN, KalmanConfig
+from ..core.estimation import JUDGE_KALMAN, TILT_MEASUREMENTS, KalmanConfig
 from ..core.gait import MAX_SPEED_KMH, GaitParameters
 from ..core.judge import JudgeConfig
 from ..core.pattern import PatternConfig
@@ -74,6 +74,13 @@ def _kalman_params(k: KalmanConfig = _KALMAN) -> tuple[ParamSpec, ...]:
             "Kalman: std of the accelerometer tilt (commanded body acceleration removed), rad",
             minimum=0.0,
             exclusive_minimum=True,
+        ),
+        ParamSpec(
+            "kalman.tilt_measurement",
+            "str",
+            k.tilt_measurement,
+            f"Kalman: the accelerometer's tilt as {' or '.join(TILT_MEASUREMENTS)} (the angle "
+            "of the specific force, or its horizontal part over g: unbiased in the mean)",
         ),
     )
 

@@ -713,6 +713,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
     from std_srvs.srv import Trigger
 
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
+    pending = list(requests)  # the stamps of the requests not made yet
 
     def operator_request() -> None:
         """In the player's thread, at the request's bag time: call the service and wait for
@@ -720,6 +721,10 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         of its input whatever the load (a call made when this process saw the replayed /clock
         pass landed up to eight ticks late)."""
         give_up = time.monotonic() + 10.0
+        # the request came after the tick of its stamp: that tick first, as it was live
+        while seen["stamp"] < pending[0] and time.monotonic() < give_up:
+            time.sleep(0.001)
+        pending.pop(0)
         while not client.service_is_ready() and time.monotonic() < give_up:
             time.sleep(0.01)
         future = client.call_async(Trigger.Request())
@@ -735,7 +740,9 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         proc = child.process
         stop.hold()  # a flag while spinning, checked on each turn (see StopSignals.hold)
         player = BagPlayer(bag, rate=rate, topics=list(JUDGE_INPUTS), context=context)
-        player.holds = [(t_ns, operator_request) for t_ns in requests]
+        # held before the first message after the stamp: the tick of the stamp gets all of
+        # its inputs, the next none
+        player.holds = [(t_ns + 1, operator_request) for t_ns in requests]
         executor.add_node(player)
         deadline = time.monotonic() + timeout
         # every input matched before the first message (a volatile writer drops what it sends

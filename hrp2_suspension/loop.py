@@ -115,8 +115,9 @@ class ClosedLoop:
     def _on_event(self, event: Event) -> None:
         if event.kind == "operator_stop":
             self._operator_request = True
-            if self.bag is not None:
-                self.bag.event(self.hw.time, "suspend (scenario operator request)")
+            if self.bag is not None:  # stamped as the graph does: the last tick run
+                last = self.reference.t if self.reference is not None else 0.0
+                self.bag.event(last, "suspend (scenario operator request)")
         elif event.kind == "servo_weak":
             self.servo.set_torque_limit(
                 event.joint, event.fraction * self.servo.config.torque_limit[event.joint]

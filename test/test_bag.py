@@ -280,6 +280,25 @@ def test_bad_files_name_file_and_problem(tmp_path: Path) -> None:
         assert problems[name] in str(err.value), (name, str(err.value))
 
 
+def test_a_damaged_message_index_is_refused(tmp_path: Path) -> None:
+    """Message index records carry no CRC and reading by the chunks never looks at them; a
+    reader that seeks by them would get garbage, so opening checks each entry."""
+    import struct
+
+    good = _good_bag(tmp_path / 'good.mcap')
+    data = bytearray(good.read_bytes())
+    pos = 8  # after the magic: records are opcode (1 byte), length (uint64), body
+    while data[pos] != 0x07:  # MessageIndex
+        pos += 9 + struct.unpack_from('<Q', data, pos + 1)[0]
+    # body: channel id (uint16), entries' byte length (uint32), then (log time, offset) pairs
+    data[pos + 9 + 6:pos + 9 + 6 + 16] = b'\xff' * 16
+    bad = tmp_path / 'bad_index.mcap'
+    bad.write_bytes(bytes(data))
+    with pytest.raises(BagError, match='message index of channel .* points outside its chunk'):
+        BagReader(bad)
+    BagReader(good).close()
+
+
 def _raw_mcap(path: Path, profile: str, schema: tuple[str, str, bytes], topic: str,
               encoding: str, message: bytes | None) -> Path:
     """An MCAP file written by hand (not by BagWriter): one schema (name, encoding, data), one
@@ -347,17 +366,18 @@ def test_record_and_replay_round_trip(
     from geometry_msgs.msg import PointStamped
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import String
+    from std_msgs.msg import Header
 
     from hrp2_suspension.bags.recorder import BagRecorder, qos_for_topic
     from hrp2_suspension.bags.replay import BagPlayer
+    from hrp2_suspension.wire.convert import suspend_event_msg
     from hrp2_suspension.wire.topics import SUSPEND_EVENTS
 
     n = 20
     path = tmp_path / 'rec.mcap'
     recorder = BagRecorder(
         path, {T.CLOCK: 'rosgraph_msgs/msg/Clock', T.JOINT_STATES: 'sensor_msgs/msg/JointState',
-               T.ZMP: 'geometry_msgs/msg/PointStamped', SUSPEND_EVENTS: 'std_msgs/msg/String'},
+               T.ZMP: 'geometry_msgs/msg/PointStamped', SUSPEND_EVENTS: 'std_msgs/msg/Header'},
         use_sim_time=True, progress=True, context=ros.context,
     )
     ros.executor.add_node(recorder)
@@ -369,7 +389,7 @@ def test_record_and_replay_round_trip(
         T.ZMP: src.create_publisher(PointStamped, T.ZMP, qos_for_topic(T.ZMP)),
     }
     assert wait_for(lambda: all(p.get_subscription_count() for p in pubs.values()))
-    events = src.create_publisher(String, SUSPEND_EVENTS, qos_for_topic(SUSPEND_EVENTS))
+    events = src.create_publisher(Header, SUSPEND_EVENTS, qos_for_topic(SUSPEND_EVENTS))
     assert wait_for(lambda: events.get_subscription_count() == 1)
     for i in range(1, n + 1):
         clock = Clock()
@@ -383,7 +403,9 @@ def test_record_and_replay_round_trip(
             pubs[topic].publish(msg)
         time.sleep(0.002)
     assert wait_for(lambda: recorder.message_count == 3 * n)
-    events.publish(sample('std_msgs/msg/String', 1))
+    # an operator request the sender received at 7 ms, heard after the 20th /clock: logged at
+    # its stamp, where a replay must call the stop service, not at the recorder's latest /clock
+    events.publish(suspend_event_msg(0.007, 'suspend new=True state=walking'))
     assert wait_for(lambda: recorder.message_count == 3 * n + 1)
     recorder.close()
     with BagReader(path) as bag:
@@ -392,6 +414,8 @@ def test_record_and_replay_round_trip(
         assert bag.start_ns == 1_000_000 and bag.end_ns == n * 1_000_000
         times = [t for topic, _, t, _ in bag.messages() if topic == '/zmp']
         assert times == [i * 1_000_000 for i in range(1, n + 1)]
+        assert [t for topic, _, t, _ in bag.messages() if topic == '/' + SUSPEND_EVENTS] == [
+            7_000_000]
     assert f'[record] {path}: {3 * n + 1} messages, sim time 0.020 s' in capsys.readouterr().err
     from rosbags.highlevel import AnyReader
 

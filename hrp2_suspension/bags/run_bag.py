@@ -28,6 +28,7 @@ from ..wire.convert import (
     stamp,
     stamp_ns,
     status_msg,
+    suspend_event_msg,
     to_ns,
     wrench_msg,
     zmp_msg,
@@ -109,7 +110,7 @@ class RunBag:
             self.write(topics.SUSPENSION_MARKERS, t, suspension_markers_msg(overlay, measured))
 
     def event(self, t: float, text: str) -> None:
-        self.write(topics.SUSPEND_EVENTS, t, String(data=text))
+        self.write(topics.SUSPEND_EVENTS, t, suspend_event_msg(t, text))
 
     def close(self) -> None:
         self.writer.close()

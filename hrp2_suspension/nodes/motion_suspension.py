@@ -12,7 +12,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -31,6 +31,7 @@ from ..wire.convert import (
     stamp_ns,
     status_fields,
     status_msg_of,
+    suspend_event_msg,
     to_ns,
 )
 from ..wire.markers import MARKER_PERIOD_S, suspension_markers_msg
@@ -62,7 +63,7 @@ class MotionSuspensionNode(ControllerNode):
         self.pubs = {part: publisher(self, t, f"{topics.SUSPENSION}/{part}")
                      for part, t in part_types().items()}
         self.status_pub = publisher(self, DiagnosticArray, topics.STATUS)
-        self.events_pub = publisher(self, String, topics.SUSPEND_EVENTS)
+        self.events_pub = publisher(self, Header, topics.SUSPEND_EVENTS)
         self.create_service(Trigger, topics.SUSPEND_SERVICE, self.on_suspend)
         # viz/suspension: the measured ZMP is the stabilizer's (its latest, by its own stamp)
         self.markers_pub = publisher(self, MarkerArray, topics.SUSPENSION_MARKERS)
@@ -70,6 +71,7 @@ class MotionSuspensionNode(ControllerNode):
         self.measured_zmp: bytes | tuple[float, np.ndarray] | None = None
         self.zmp_sub = subscription(self, PointStamped, topics.ZMP, self.on_zmp, raw=True)
         self.ticks = 0
+        self.last_tick_ns = 0  # the tick time (ns) of the last tick run
         self._sensor_rejects_seen = 0
         self.servo_absent = False  # no servo/error in time (lockstep): not waited for
         self.servo_seen = False  # a servo that never spoke is starting, not failed
@@ -133,7 +135,10 @@ class MotionSuspensionNode(ControllerNode):
             f"{'new stop request' if new else 'already latched, nothing changed'}; "
             f"state {state}; first source {trigger.value if trigger else '-'}"
         )
-        self.events_pub.publish(String(data=f"suspend new={new} state={state}"))
+        # stamped with the last tick this node ran (the request acts from the next): where a
+        # replay must call (a recorder's /clock may lag the graph by a second in lockstep)
+        self.events_pub.publish(suspend_event_msg(self.last_tick_ns / 1e9,
+                                                  f"suspend new={new} state={state}"))
         return response
 
     # ------------------------------------------------------------------ the 5 ms tick
@@ -171,6 +176,7 @@ class MotionSuspensionNode(ControllerNode):
                 del self.servo_errors[old]
         out, state = self.unit.tick(ref, reading, *servo, t=t_ns / 1e9,
                                     rejected_inputs=self._sensor_rejects())
+        self.last_tick_ns = t_ns
         if self.hand_to is not None:  # first: the stabilizer's command is what the robot waits for
             self.hand_to(out)
         extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}

@@ -197,6 +197,13 @@ def joint_command_msg(t: float, q_cmd: np.ndarray) -> JointState:
                       position=[float(v) for v in q_cmd])
 
 
+def suspend_event_msg(t: float, text: str) -> Header:
+    """``motion_suspension/suspend_events``: an operator request received after the tick of
+    time t, s (the stamp; it acts from the next tick: a bag logs it at t and a replay calls the
+    service once the judge has run that tick), described in frame_id."""
+    return header(t, text)
+
+
 def zmp_msg(t: float, zmp: np.ndarray) -> PointStamped:
     """``zmp``: the measured ZMP (x, y) at reference time t, m."""
     return PointStamped(header=header(t, "world"),

@@ -25,7 +25,8 @@ where the torque saturated, 0.0 elsewhere; published the step before each 5 ms t
 The simulator also publishes what only it knows, for scoring and bags: ``sim/ground_truth``
 (JointState whose ``name`` lists channels and ``position`` their values: waist pose, CoM, sole
 poses, contact flags, the MuJoCo qpos; every 5 ms) and ``sim/run_spec`` (String, JSON, once,
-transient-local). ``motion_suspension/suspend_events`` (String) marks each operator request.
+transient-local). ``motion_suspension/suspend_events`` (Header: the sim time, a description in
+frame_id) marks each operator request.
 For viewers (RViz, Foxglove; :mod:`hrp2_suspension.wire.markers`): ``viz/robot`` (MarkerArray,
 from the bridge: the robot's bodies and the terrain) and ``viz/suspension`` (MarkerArray, from
 ``motion_suspension``: ZMP reference and measured, CoM, capture point, support polygon,
@@ -48,7 +49,7 @@ SUSPEND_SERVICE = "motion_suspension/suspend"
 CLOCK = "/clock"
 GROUND_TRUTH = "sim/ground_truth"  # JointState of named channels, see convert.ground_truth_msg
 RUN_SPEC = "sim/run_spec"  # std_msgs/String: the run's RunSpec as JSON (transient-local)
-SUSPEND_EVENTS = "motion_suspension/suspend_events"  # std_msgs/String per operator request
+SUSPEND_EVENTS = "motion_suspension/suspend_events"  # std_msgs/Header per operator request
 ROBOT_MARKERS = "viz/robot"
 SUSPENSION_MARKERS = "viz/suspension"
 REFERENCE_PARTS = ("joint_reference", "zmp_reference", "body", "feet", "phase")
@@ -69,7 +70,7 @@ TOPIC_TYPES: dict[str, str] = {
     STATUS: "diagnostic_msgs/msg/DiagnosticArray",
     GROUND_TRUTH: "sensor_msgs/msg/JointState",
     RUN_SPEC: "std_msgs/msg/String",
-    SUSPEND_EVENTS: "std_msgs/msg/String",
+    SUSPEND_EVENTS: "std_msgs/msg/Header",
     ROBOT_MARKERS: "visualization_msgs/msg/MarkerArray",
     SUSPENSION_MARKERS: "visualization_msgs/msg/MarkerArray",
 }

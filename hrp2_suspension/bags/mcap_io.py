@@ -25,7 +25,8 @@ from types import TracebackType
 from typing import Any
 
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Schema
+from mcap.records import Channel, Chunk, MessageIndex, Schema
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from ..core.errors import BagError
@@ -352,6 +353,34 @@ class BagReader(_ClosingContext):
                     f'corrupt MCAP: {topic} has {count} messages,'
                     f' summary says {expected.get(cid, 0)}'
                 )
+        self._validate_message_indexes()
+
+    def _validate_message_indexes(self) -> None:
+        """Every chunk's message index entries within its chunk (times and offsets): readers
+        that seek by them (rosbag2, Foxglove) would otherwise read garbage where the reading
+        above, which goes by the chunks, saw none."""
+        self._stream.seek(0)
+        chunk: Chunk | None = None
+        try:
+            for record in StreamReader(self._stream, emit_chunks=True).records:
+                if isinstance(record, Chunk):
+                    chunk = record
+                elif isinstance(record, MessageIndex):
+                    for log_time, offset in record.records:
+                        if (chunk is None or offset >= chunk.uncompressed_size
+                                or not chunk.message_start_time <= log_time
+                                <= chunk.message_end_time):
+                            raise self._fail(
+                                f'corrupt MCAP: message index of channel {record.channel_id} '
+                                f'points outside its chunk (log time {log_time}, offset '
+                                f'{offset})'
+                            )
+        except BagError:
+            raise
+        except _READ_ERRORS as exc:
+            raise self._fail(f'corrupt MCAP record structure: {_why(exc)}') from None
+        finally:
+            self._stream.seek(0)
 
     def close(self) -> None:
         """Close the file."""

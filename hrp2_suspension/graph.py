@@ -722,7 +722,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         pass landed up to eight ticks late)."""
         give_up = time.monotonic() + 10.0
         # the request came after the tick of its stamp: that tick first, as it was live
-        while seen["stamp"] < pending[0] and time.monotonic() < give_up:
+        while pending[0] > 0 and seen["stamp"] < pending[0] and time.monotonic() < give_up:
             time.sleep(0.001)
         pending.pop(0)
         while not client.service_is_ready() and time.monotonic() < give_up:

@@ -90,11 +90,14 @@ def test_worker_processes_and_the_command(tmp_path: Path, capsys) -> None:
 
 
 def test_a_local_dask_cluster_on_loopback_runs_the_cells(tmp_path: Path) -> None:
+    import dask
     from distributed import LocalCluster
 
     cells = envelope.grid([4.5], [("operator", 0.0, 0.0)], 2, envelope.STRATEGIES)
-    with LocalCluster(n_workers=1, processes=False, protocol="tcp://", host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+    # its scratch space (lock files) in the test's own folder, not left in the temp directory
+    with dask.config.set({"temporary-directory": str(tmp_path)}), LocalCluster(
+            n_workers=1, processes=False, protocol="tcp://", host="127.0.0.1",
+            dashboard_address=None) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
         rows = envelope.sweep(cells, tmp_path / "d.cells.jsonl",
                               cluster=cluster.scheduler_address, progress=False)

@@ -13,6 +13,7 @@ the temp directory unless the caller asked to keep the logs.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import pickle
@@ -713,18 +714,16 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
     from std_srvs.srv import Trigger
 
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
-    pending = list(requests)  # the stamps of the requests not made yet
 
-    def operator_request() -> None:
-        """In the player's thread, at the request's bag time: call the service and wait for
+    def operator_request(stamp: int) -> None:
+        """In the player's thread, at the request's bag time (``stamp``, ns: the tick it came
+        after, which the node runs first, as it did live): call the service and wait for
         its answer before the bag goes on, so that the node gets the request at the same point
         of its input whatever the load (a call made when this process saw the replayed /clock
         pass landed up to eight ticks late)."""
         give_up = time.monotonic() + 10.0
-        # the request came after the tick of its stamp: that tick first, as it was live
-        while pending[0] > 0 and seen["stamp"] < pending[0] and time.monotonic() < give_up:
+        while stamp > 0 and seen["stamp"] < stamp and time.monotonic() < give_up:
             time.sleep(0.001)
-        pending.pop(0)
         while not client.service_is_ready() and time.monotonic() < give_up:
             time.sleep(0.01)
         future = client.call_async(Trigger.Request())
@@ -742,7 +741,8 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         player = BagPlayer(bag, rate=rate, topics=list(JUDGE_INPUTS), context=context)
         # held before the first message after the stamp: the tick of the stamp gets all of
         # its inputs, the next none
-        player.holds = [(t_ns + 1, operator_request) for t_ns in requests]
+        player.holds = [(t_ns + 1, functools.partial(operator_request, t_ns))
+                        for t_ns in requests]
         executor.add_node(player)
         deadline = time.monotonic() + timeout
         # every input matched before the first message (a volatile writer drops what it sends

@@ -60,6 +60,11 @@ TILT_MEASUREMENTS = ("direction", "gravity")
 JUDGE_KALMAN = KalmanConfig(accel_angle_noise=0.3, tilt_measurement="gravity")
 
 
+def _tilt_direction(ax: float, ay: float, az: float) -> tuple[float, float]:
+    """(roll, pitch) of the specific force's direction, rad (exact for a body at rest)."""
+    return math.atan2(ay, az), math.atan2(-ax, math.hypot(ay, az))
+
+
 class AttitudeKalmanFilter:
     """Roll and pitch from gyro + accelerometer: two 2-state Kalman filters (angle, bias)."""
 
@@ -119,14 +124,15 @@ class AttitudeKalmanFilter:
             ax -= cp * bx - sp * bz
             ay -= sp * sr * bx + cr * by + cp * sr * bz
             az -= sp * cr * bx - sr * by + cp * cr * bz
-        measured = (math.atan2(ay, az), math.atan2(-ax, math.hypot(ay, az)))
         if not self.initialised:
-            self.reset(np.array(measured), 1e-4)
-            roll, pitch = measured
+            roll, pitch = _tilt_direction(ax, ay, az)
+            self.reset(np.array([roll, pitch]), 1e-4)
             cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
         if self._linear_tilt:
             # sin(roll) cos(pitch) = a_y / g and sin(pitch) = -a_x / g (see the docstring)
             sines = (ay / (GRAVITY * cp), -ax / GRAVITY)
+        else:
+            measured = _tilt_direction(ax, ay, az)
         # Euler-angle rates from the body rates (roll-pitch rows of E^-1 w)
         tp = sp / cp
         rates = (gx + sr * tp * gy + cr * tp * gz, cr * gy - sr * gz)

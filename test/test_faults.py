@@ -3,6 +3,8 @@ the reference source and the landing stop, the fault matrix's checks."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -21,7 +23,7 @@ from hrp2_suspension.loop import ClosedLoop
 from hrp2_suspension.run_setup import gait_parameters
 from hrp2_suspension.sim.faults import FAULTS, FaultError, FaultSpec, SensorFaults
 from hrp2_suspension.sim.scenarios import ScenarioError, ScenarioOptions
-from hrp2_suspension.spec import RunSpec
+from hrp2_suspension.spec import RunSpec, Settings
 
 DT = 0.005
 
@@ -163,6 +165,37 @@ def test_stabilizer_command_stays_finite_whatever_the_sensors(robot, walking_ref
         assert "imu" in unit.monitor.faults
     if defect in ("wrench_nan", "ft_dead", "all"):
         assert "foot/right/wrench" in unit.monitor.faults
+
+
+def test_a_stand_in_wrench_has_no_centre_of_pressure_to_feed_back(robot, walking_refs) -> None:
+    """A dead F/T sensor's stand-in is a load, not a measurement: the ankle damping of that
+    foot is not driven by its made-up centre of pressure (it stays at rest here, where it was
+    driven to its limit before), and no measured ZMP is fed back while it stands in."""
+    unit = StabilizerUnit(robot, StabilizerConfig(), KalmanConfig(), 4)
+    rng = np.random.default_rng(4)
+    for ref in walking_refs[600:800]:
+        r = reading(ref, rng)
+        r.wrenches["right"] = FootWrench(np.zeros(3), np.zeros(3))
+        unit.on_imu(r.gyro, r.accel, DT)
+        unit.tick(ref, r)
+    assert "foot/right/wrench" in unit.monitor.faults
+    assert np.all(unit.stabilizer.ankle["right"] == 0.0)
+    assert np.any(unit.stabilizer.ankle["left"] != 0.0)  # the live foot is still controlled
+    assert unit.stabilizer.act_zmp is None
+
+
+@pytest.mark.parametrize("fault_at", [5.300, 6.087])
+def test_a_dead_ft_sensor_at_2_8_kmh_is_stopped_by_the_capture_point_stop(fault_at) -> None:
+    """Two of the eight instants over a gait cycle at which the stop fell 2 s later, while the
+    stand-in wrench's centre of pressure drove the dead foot's ankle to its limit."""
+    settings = Settings()
+    settings.suspension = replace(settings.suspension, strategy="capture_point",
+                                  gate="immediate")
+    spec = RunSpec(speed_kmh=2.8, duration=fault_at + 3.0,
+                   options=ScenarioOptions(fault="ft_dead", fault_at=fault_at))
+    result = ClosedLoop(spec, settings).run()
+    assert result["fell"] is False and result["trigger"] == "sensor"
+    assert result["steps_after_judge"] <= 1
 
 
 def _lose_pattern_in_single_support(robot, refs, history: int):

@@ -13,6 +13,7 @@ by foot-force-difference control (foot height offsets). The body keeps its refer
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,11 +100,14 @@ class Stabilizer:
         attitude: np.ndarray | None,
         joints: np.ndarray,
         wrenches: dict[str, FootWrench],
+        stand_in: Collection[str] = (),
     ) -> np.ndarray:
         """Joint command (12, rad) from references, body (roll, pitch), encoders and F/T.
 
         ``attitude`` None means the IMU is not to be trusted (stale or invalid): the body
         attitude is then taken from the encoders, assuming the more loaded sole is flat.
+        ``stand_in``: the feet whose wrench is a stand-in for a faulty sensor's (a load, no
+        centre of pressure): their ankle damping fades out and no measured ZMP is fed back.
         """
         c = self.config
         robot = self.robot
@@ -125,12 +129,12 @@ class Stabilizer:
         for s in SIDES:
             pos, rot = soles_b[s]
             w = wrenches[s]
-            cop = foot_cop(w.force, w.torque, h)
+            cop = None if s in stand_in else foot_cop(w.force, w.torque, h)
             local_cop[s] = cop
             f_world = rot @ w.force
             fz[s] = float(f_world[2])
             cops[s] = None if cop is None else (pos + shift + rot @ np.array([cop[0], cop[1], 0]))
-        act_zmp = self.act_zmp = zmp_from_feet(cops, fz)
+        act_zmp = self.act_zmp = None if stand_in else zmp_from_feet(cops, fz)
         # --- the ZMP law (plain floats, the same operations as on the 2-vectors) ------------
         zmp_x, zmp_y = ref.zmp[:2].tolist()
         ref_x, ref_y = ref.com[:2].tolist()

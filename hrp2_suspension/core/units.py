@@ -265,7 +265,8 @@ class MotionSuspensionUnit:
 class StabilizerUnit:
     """The Stabilizer with its Kalman filter and a sensor monitor. A stale or invalid IMU is not
     fed back (the stabilizer then takes the attitude of the loaded sole from the encoders); a
-    stale or invalid foot F/T sensor is replaced by the weight the other foot does not carry; a
+    stale or invalid foot F/T sensor is replaced by the weight the other foot does not carry, a
+    load without a centre of pressure (no ankle damping on that foot, no measured ZMP); a
     non-finite encoder reading by that joint's last valid one carried on at its speed. Whatever
     the sensors do, the joint command stays finite."""
 
@@ -313,4 +314,4 @@ class StabilizerUnit:
             joints = np.where(np.isfinite(joints), joints, guess)
         self._last_joints = joints.copy()
         self._body_acc = ref.body_acc
-        return self.stabilizer.step(ref, attitude, joints, wrenches)
+        return self.stabilizer.step(ref, attitude, joints, wrenches, bad)

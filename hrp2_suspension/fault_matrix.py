@@ -20,7 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .sim.faults import FAULTS, KILL_FAULTS
-from .spec import RunSpec
+from .spec import RunSpec, Settings
 
 SPEEDS_KMH = (1.35, 2.8)
 DURATION_S = 8.0  # the fault at 5.3 s (2.3 s into the walk) leaves 2.7 s to stop and rest
@@ -103,10 +103,15 @@ def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: flo
 
 
 def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
-            seed: int = 0, fault_at: float | None = None, mode: str = "lockstep") -> dict:
+            seed: int = 0, fault_at: float | None = None, mode: str = "lockstep",
+            settings: Settings | None = None) -> dict:
     """Run the walk with fault ``kind`` at ``speed`` km/h (at ``fault_at`` s, default the
-    scenario's): ``graph`` (the five nodes, in ``mode``) or ``in-process`` (not for kill_*)."""
+    scenario's): ``graph`` (the five nodes, in ``mode``) or ``in-process`` (not for kill_*).
+    ``settings`` (default: config/*.yaml's) only for the in-process wiring."""
     from .sim.scenarios import ScenarioOptions
+
+    if settings is not None and (wiring == "graph" or kind in KILL_FAULTS):
+        raise ValueError(f"{kind}: settings other than the YAML's only for the in-process wiring")
 
     spec = RunSpec(scenario="walk", speed_kmh=speed, duration=duration, seed=seed,
                    options=ScenarioOptions(fault=kind, fault_at=fault_at))
@@ -120,7 +125,7 @@ def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
         else:
             from .loop import ClosedLoop
 
-            result = ClosedLoop(spec).run()
+            result = ClosedLoop(spec, settings).run()
             result.update(killed=None, watchdog=None, exit_codes=None)
     except Exception as exc:  # a failed row is recorded, not hidden; the command fails
         row = outcome(kind, speed, wiring, None, time.monotonic() - wall0,

@@ -18,7 +18,7 @@ from hrp2_suspension.core.stabilizer import StabilizerConfig
 from hrp2_suspension.core.suspension import SuspensionConfig, SuspensionState
 from hrp2_suspension.core.types import FootWrench, References, SensorReading
 from hrp2_suspension.core.units import MotionSuspensionUnit, StabilizerUnit
-from hrp2_suspension.fault_matrix import check_row, markdown, outcome
+from hrp2_suspension.fault_matrix import check_row, markdown, outcome, run_one
 from hrp2_suspension.loop import ClosedLoop
 from hrp2_suspension.run_setup import gait_parameters
 from hrp2_suspension.sim.faults import FAULTS, FaultError, FaultSpec, SensorFaults
@@ -191,11 +191,12 @@ def test_a_dead_ft_sensor_at_2_8_kmh_is_stopped_by_the_capture_point_stop(fault_
     settings = Settings()
     settings.suspension = replace(settings.suspension, strategy="capture_point",
                                   gate="immediate")
-    spec = RunSpec(speed_kmh=2.8, duration=fault_at + 3.0,
-                   options=ScenarioOptions(fault="ft_dead", fault_at=fault_at))
-    result = ClosedLoop(spec, settings).run()
-    assert result["fell"] is False and result["trigger"] == "sensor"
-    assert result["steps_after_judge"] <= 1
+    row = run_one("ft_dead", 2.8, "in-process", duration=fault_at + 3.0, fault_at=fault_at,
+                  settings=settings)
+    assert row["ok"], row["problems"]  # no fall, judged by the sensor source, <= 1 step
+    assert row["fell"] is False and row["trigger"] == "sensor"
+    with pytest.raises(ValueError, match="only for the in-process wiring"):
+        run_one("ft_dead", 2.8, "graph", settings=settings)
 
 
 def _lose_pattern_in_single_support(robot, refs, history: int):

@@ -18,10 +18,9 @@ from hrp2_suspension.core.capture import (
     capture_point,
     choose_landing,
     plan_capture,
-    support_polygon,
 )
 from hrp2_suspension.core.errors import ParameterError
-from hrp2_suspension.core.geometry import signed_distance
+from hrp2_suspension.core.geometry import signed_distance, support_polygon
 from hrp2_suspension.core.judge import JudgeOfSuspension
 from hrp2_suspension.core.robot import GRAVITY, SIDES, RobotModel
 from hrp2_suspension.core.suspension import (

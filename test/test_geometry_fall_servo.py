@@ -15,6 +15,7 @@ from hrp2_suspension.core.geometry import (
     inside_rectangle,
     signed_distance,
     sole_corners,
+    support_polygon,
 )
 from hrp2_suspension.core.robot import N_JOINTS, rot_x, rot_y
 from hrp2_suspension.core.servo import JointServo, ServoConfig, ServoError
@@ -63,6 +64,27 @@ def test_sole_corners() -> None:
     yawed = sole_corners(np.zeros(2), math.pi / 2, 0.12, 0.07)
     np.testing.assert_allclose(yawed[0], [-0.07, 0.12], atol=1e-12)
     assert _signed_area(yawed) > 0
+
+
+def test_support_polygon_is_the_hull_of_the_sole_corners() -> None:
+    """The plain-float support polygon is the numpy hull of the same corners: exactly for flat
+    unyawed soles (the pattern's, whose control must not change), to 1e-15 m when yawed."""
+    rng = np.random.default_rng(3)
+    for k in range(200):
+        soles = {"right": rng.normal(size=3), "left": rng.normal(size=3) * 0.2}
+        yaw = ({"right": 0.0, "left": 0.0} if k % 2 else
+               {"right": float(rng.normal(0, 0.3)), "left": float(rng.normal(0, 0.3))})
+        for sides in (["right"], ["left"], ["right", "left"]):
+            inset = 0.02 * (k % 3)
+            corners = [sole_corners(soles[s], yaw[s], 0.12, 0.07, inset) for s in sides]
+            hull = corners[0] if len(sides) == 1 else convex_hull(np.vstack(corners))
+            polygon = support_polygon(soles, yaw, sides, 0.12, 0.07, inset)
+            assert polygon.shape == hull.shape
+            if k % 2:
+                np.testing.assert_array_equal(polygon, hull)
+            else:
+                np.testing.assert_allclose(polygon, hull, rtol=0, atol=1e-15)
+            assert _signed_area(polygon) > 0  # counter-clockwise
 
 
 @pytest.mark.parametrize(

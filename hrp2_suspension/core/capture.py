@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .geometry import clip_to_polygon, convex_hull, signed_distance, sole_corners
+from .geometry import clip_to_polygon, signed_distance, sole_corners, support_polygon
 from .robot import GRAVITY, SIDES, RobotModel
 from .suspension import (
     Eq13,
@@ -73,13 +73,6 @@ def capture_point(com: np.ndarray, com_vel: np.ndarray, z_c: float) -> np.ndarra
         raise ValueError(f"z_c {z_c} m: the pendulum height must be positive")
     omega = math.sqrt(GRAVITY / z_c)
     return np.asarray(com[:2], dtype=float) + np.asarray(com_vel[:2], dtype=float) / omega
-
-
-def support_polygon(soles: dict[str, np.ndarray], yaw: dict[str, float], sides: list[str],
-                    half_length: float, half_width: float, inset: float = 0.0) -> np.ndarray:
-    """The convex hull (k, 2) of the sole rectangles of ``sides``, each inset by ``inset``."""
-    corners = [sole_corners(soles[s], yaw[s], half_length, half_width, inset) for s in sides]
-    return corners[0] if len(corners) == 1 else convex_hull(np.vstack(corners))
 
 
 def choose_landing(support_sole: np.ndarray, planned: np.ndarray, xi: np.ndarray,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -18,11 +19,36 @@ def sole_corners(
     return np.asarray(center)[:2] + local @ rot.T
 
 
+def support_polygon(soles: Mapping[str, np.ndarray], yaw: Mapping[str, float],
+                    sides: Sequence[str], half_length: float, half_width: float,
+                    inset: float = 0.0) -> np.ndarray:
+    """The convex hull (k, 2), counter-clockwise, of the sole rectangles of ``sides`` (centres
+    ``soles``, yaw rad), each inset by ``inset`` m: the support polygon of those feet."""
+    corners = []
+    for s in sides:
+        corners += _corner_list(soles[s], yaw[s], half_length - inset, half_width - inset)
+    return np.array(corners if len(sides) == 1 else _hull(corners))
+
+
+def _corner_list(center: np.ndarray, yaw: float, hl: float, hw: float
+                 ) -> list[tuple[float, float]]:
+    """:func:`sole_corners` as a list of (x, y) on plain floats (the same operations)."""
+    cx, cy = float(center[0]), float(center[1])
+    c, s = float(np.cos(yaw)), float(np.sin(yaw))
+    return [(cx + (lx * c + ly * -s), cy + (lx * s + ly * c))
+            for lx, ly in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))]
+
+
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull of 2-D points (Andrew's monotone chain)."""
-    pts = sorted({(x, y) for x, y in np.asarray(points, dtype=float).tolist()})
+    return np.array(_hull(np.asarray(points, dtype=float).tolist()))
+
+
+def _hull(points: Iterable[Sequence[float]]) -> list[tuple[float, float]]:
+    """:func:`convex_hull` of a list of (x, y) as a list."""
+    pts = sorted({(x, y) for x, y in points})
     if len(pts) <= 2:
-        return np.array(pts)
+        return pts
 
     def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
@@ -37,7 +63,7 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    return lower[:-1] + upper[:-1]
 
 
 def signed_distance(point: np.ndarray, polygon: np.ndarray) -> float:

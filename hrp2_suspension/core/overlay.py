@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .capture import capture_point, support_polygon
-from .geometry import sole_corners
+from .capture import capture_point
+from .geometry import sole_corners, support_polygon
 from .judge import JudgeState
 from .robot import SIDES, LegGeometry
 from .types import References

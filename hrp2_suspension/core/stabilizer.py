@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .estimation import CoMEstimator, foot_cop, zmp_from_feet
-from .geometry import clip_to_polygon, convex_hull, inside_rectangle, sole_corners
+from .geometry import clip_to_polygon, inside_rectangle, support_polygon
 from .robot import SIDES, RobotModel, _is_identity, matrix_to_rpy, rot_x, rot_y, rpy_to_matrix
 from .types import FootWrench, References
 
@@ -86,12 +86,9 @@ class Stabilizer:
         # inside one sole is inside the polygon: no hull in the common case
         if any(inside_rectangle(p, ref.soles[s], ref.sole_rpy[s][2], hl, hw) for s in sides):
             return p
-        corners = [
-            sole_corners(ref.soles[s], ref.sole_rpy[s][2], g.sole_half_length, g.sole_half_width,
-                         inset)
-            for s in sides
-        ]
-        polygon = corners[0] if len(corners) == 1 else convex_hull(np.vstack(corners))
+        yaw = {s: float(ref.sole_rpy[s][2]) for s in sides}
+        polygon = support_polygon(ref.soles, yaw, sides, g.sole_half_length, g.sole_half_width,
+                                  inset)
         return clip_to_polygon(p, polygon)
 
     def step(

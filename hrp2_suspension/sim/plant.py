@@ -7,6 +7,7 @@ wirings simulate, disturb and score a run the same way.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -17,7 +18,7 @@ from ..core.errors import ParameterError
 from ..core.estimation import foot_cop, zmp_from_feet
 from ..core.fall import FallState, fall_reason, tilt_of
 from ..core.gait import GaitParameters
-from ..core.geometry import convex_hull, signed_distance, sole_corners
+from ..core.geometry import signed_distance, support_polygon
 from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
 from ..core.types import SensorReading
@@ -100,13 +101,13 @@ class RunRecorder:
         if zmp is None:
             zmp = np.full(2, np.nan)
         elif soles_in_contact:
-            corners = []
+            yaw = {}
             for side in soles_in_contact:
-                pos, rot = poses[side]
-                yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
-                corners.append(sole_corners(pos, yaw, hl, hw))
-            polygon = corners[0] if len(corners) == 1 else convex_hull(np.vstack(corners))
-            margin = signed_distance(zmp, polygon)
+                rot = poses[side][1]
+                yaw[side] = math.atan2(float(rot[1, 0]), float(rot[0, 0]))
+            centres = {side: poses[side][0] for side in soles_in_contact}
+            margin = signed_distance(zmp, support_polygon(centres, yaw, list(soles_in_contact),
+                                                          hl, hw))
         # steps from ground-truth contact: a sole off the floor >= 50 ms that lands >= 5 cm
         # from where it lifted (a rear foot that only rocks up and down in place is no step)
         for side in SIDES:

@@ -43,7 +43,7 @@ sweep: install
 	$(BIN)/python bench/sweep_suspension.py --json out/sweep.json
 
 envelope: install  # the stop envelope of README (about 8 minutes on 2 cores, resumable)
-	$(BIN)/hrp2-suspension envelope --speeds 1.0:3.6:0.2 --disturbances operator,obstacle:0.01 \
+	$(BIN)/hrp2-suspension envelope --speeds 1.0:4.0:0.2 --disturbances operator,obstacle:0.01 \
 	    --json out/envelope.json --plot out/envelope.png
 	$(BIN)/hrp2-suspension envelope --speeds 1.35 --disturbances \
 	    push:10@0,push:20@0,push:30@0,push:40@0,push:10@90,push:20@90,push:30@90,push:40@90 \

@@ -18,7 +18,7 @@ pattern_generator:
     second_stage_gain: 1.0
     # fixed-point steps placing the body under the planned CoM; [0, 20]; read-only
     com_iterations: 1
-    # walking speed, km/h; (0.0, 5.0]; read-only
+    # walking speed, km/h; (0.0, 4.0]; read-only
     speed_kmh: 1.35
     # step period, s (0: automatic from the speed, else >= 0.2); [0.0, 3.0]; read-only
     step_period: 0.0

@@ -13,7 +13,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .core.gait import GaitParameters, GaitPlan, default_gait, fast_gait
+from .core.errors import ParameterError
+from .core.gait import MAX_SPEED_KMH, GaitParameters, GaitPlan, default_gait, fast_gait
 from .core.pattern import initial_configuration
 from .core.robot import RobotModel
 from .sim.faults import FaultSpec
@@ -23,7 +24,12 @@ from .spec import RunSpec, Settings
 
 def gait_parameters(spec: RunSpec) -> GaitParameters:
     """The walk of a run: the spec's values, the step period and double-support share from
-    the speed where the spec leaves them automatic."""
+    the speed where the spec leaves them automatic. Raises ParameterError for a speed above
+    the fastest gait measured to walk the model."""
+    if spec.speed_kmh > MAX_SPEED_KMH:
+        raise ParameterError(f"speed_kmh: {spec.speed_kmh:g} km/h is above the maximum "
+                             f"{MAX_SPEED_KMH:g} km/h, the fastest gait measured to walk this "
+                             "model (core/gait.py FAST_GAITS)")
     period, ds_ratio = default_gait(spec.speed_kmh)
     start_steps, _ = fast_gait(spec.speed_kmh)
     return GaitParameters(

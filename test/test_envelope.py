@@ -33,7 +33,7 @@ def test_a_cell_holds_or_keeps_why_not() -> None:
     refused = envelope.run_cell(envelope.Cell(4.5, "operator", 0.0, 0, 8, "capture_point",
                                               "immediate"))
     assert not refused["holds"] and refused["outcome"] == "refused"
-    assert "beyond reach" in refused["error"]  # a speed this robot cannot walk
+    assert "4.5 km/h is above the maximum 4 km/h" in refused["error"]  # no gait that fast
 
 
 def test_the_outcome_of_a_run() -> None:

@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from hrp2_suspension.core.gait import (
+    FAST_GAITS,
+    MAX_SPEED_KMH,
     GaitParameters,
     GaitPlan,
     Phase,
@@ -219,15 +221,22 @@ def test_default_gait_interpolation() -> None:
     assert period * 2.075 / 3.6 == pytest.approx(0.325)
     # clamped outside the measured range
     assert default_gait(0.0) == (0.8, 0.1875)
-    assert default_gait(5.0)[0] == pytest.approx(0.45)
     assert default_gait(0.5)[0] == pytest.approx(1.2)
+    # above 2.8 km/h: the measured fast gaits, continuous at 2.8 km/h
+    assert default_gait(2.8 + 1e-9) == pytest.approx(default_gait(2.8))
+    assert default_gait(3.6) == pytest.approx((0.43, 0.06))
+    assert default_gait(4.0) == pytest.approx((0.41, 0.07))
+    assert FAST_GAITS[-1][0] == MAX_SPEED_KMH  # no run asks for a speed without a gait
+    periods = [default_gait(v)[0] for v in np.linspace(2.8, 4.0, 13)]
+    assert all(b < a for a, b in zip(periods, periods[1:], strict=False))  # quicker steps
+    assert 0.02 < 0.43 * 0.06 < 0.03  # a double support of 26 ms at 3.6 km/h
 
 
 @pytest.mark.parametrize(
     "kwargs",
     [
         {"speed": -0.1},
-        {"speed": 5.01 / 3.6},
+        {"speed": 4.01 / 3.6},
         {"speed": 6.0 / 3.6},
         {"ds_ratio": 0.0},
         {"ds_ratio": 0.04},
@@ -246,7 +255,7 @@ def test_gait_parameters_reject(kwargs) -> None:
 
 def test_gait_parameters_accept_limits() -> None:
     assert GaitParameters(0.0, 0.8, 0.05).speed == 0.0
-    assert GaitParameters(5.0 / 3.6, 0.45, 0.6).speed == pytest.approx(5.0 / 3.6)
+    assert GaitParameters(4.0 / 3.6, 0.45, 0.6).speed == pytest.approx(4.0 / 3.6)
 
 
 def test_a_fast_walk_starts_gently_on_a_lower_waist() -> None:

@@ -123,3 +123,15 @@ def test_judge_estimate_does_not_drift_over_a_long_fast_walk() -> None:
     ticks = round(1.0 / loop.settings.pattern.dt)  # per simulated second
     late = float(np.max(phi_err[25 * ticks:]))
     assert late < 0.03 < loop.settings.judge.posture_threshold
+
+
+@pytest.mark.parametrize(("speed_kmh", "inside"), [(3.6, 0.99), (4.0, 0.95)])
+def test_human_walking_speed_walks_unjudged(speed_kmh: float, inside: float) -> None:
+    """Beyond the paper's 3.0 km/h: 1 m/s (and 4.0 km/h, the fastest gait measured) walks 10 s
+    without a fall or a judgement, the measured ZMP inside the soles in >= 99 % (95 %) of the
+    ticks. With the 2.8 km/h gait's period and double support at 3.6 km/h it was 92.6 %, and
+    4.0 km/h ran out of the leg's reach."""
+    result = ClosedLoop(RunSpec(speed_kmh=speed_kmh, duration=10.0, seed=1)).run()
+    assert result["fell"] is False and result["suspended"] is False
+    assert result["zmp_inside_ratio"] >= inside
+    assert result["steps"] >= 15

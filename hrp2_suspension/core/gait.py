@@ -17,7 +17,7 @@ import numpy as np
 
 from .bounds import bounded, check_fields
 
-MAX_SPEED_KMH = 5.0  # the fastest walk a run may ask for, km/h
+MAX_SPEED_KMH = 4.0  # the fastest walk a run may ask for, km/h: the fastest of FAST_GAITS
 
 
 class Phase(StrEnum):
@@ -74,10 +74,25 @@ def fast_gait(speed_kmh: float) -> tuple[int, float]:
     return 3, min(0.06, 0.05 * (speed_kmh - FAST_KMH))
 
 
+# gaits measured to walk this model above FAST_KMH (bench/sweep_walk.py, 3 seeds): (km/h,
+# step period s, double-support share). Faster steps with a shorter double support (0.026 s at
+# 3.6 km/h): with the 2.8 km/h gait's 0.45 s and 0.10 s the measured ZMP was inside the soles
+# 92.6 % of the ticks at 3.6 km/h, the support sole rocking onto its toe late in single support
+# and slapping back with up to 800 N, the impact source's threshold
+FAST_GAITS = ((FAST_KMH, 0.45, 0.10 / 0.45), (3.6, 0.43, 0.06), (4.0, 0.41, 0.07))
+
+
 def default_gait(speed_kmh: float) -> tuple[float, float]:
-    """Step period (s) and double-support ratio for a speed, interpolated between the two gaits
+    """Step period (s) and double-support ratio for a speed, interpolated between the gaits
     measured to walk this model: 1.35 km/h (0.30 m, 0.65 + 0.15 s) and 2.8 km/h (0.35 m,
-    0.35 + 0.10 s). The step length is interpolated and the period follows from it."""
+    0.35 + 0.10 s), where the step length is interpolated and the period follows from it;
+    above 2.8 km/h between the :data:`FAST_GAITS` (period and share interpolated)."""
+    if speed_kmh > FAST_KMH:
+        for (v0, p0, r0), (v1, p1, r1) in zip(FAST_GAITS, FAST_GAITS[1:], strict=False):
+            if speed_kmh <= v1:
+                w = (speed_kmh - v0) / (v1 - v0)
+                return p0 + w * (p1 - p0), r0 + w * (r1 - r0)
+        return FAST_GAITS[-1][1], FAST_GAITS[-1][2]  # (no run asks for more: MAX_SPEED_KMH)
     v = speed_kmh / 3.6
     w = min(max((speed_kmh - 1.35) / (2.8 - 1.35), 0.0), 1.0)
     length = 0.30 + w * 0.05

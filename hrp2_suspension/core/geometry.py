@@ -32,7 +32,8 @@ def support_polygon(soles: Mapping[str, np.ndarray], yaw: Mapping[str, float],
 
 def _corner_list(center: np.ndarray, yaw: float, hl: float, hw: float
                  ) -> list[tuple[float, float]]:
-    """:func:`sole_corners` as a list of (x, y) on plain floats (the same operations)."""
+    """:func:`sole_corners` as a list of (x, y) on plain floats: the same corners, exactly for
+    yaw 0 and within 1e-15 m otherwise (numpy's matrix product rounds in its own order)."""
     cx, cy = float(center[0]), float(center[1])
     c, s = float(np.cos(yaw)), float(np.sin(yaw))
     return [(cx + (lx * c + ly * -s), cy + (lx * s + ly * c))

@@ -137,6 +137,31 @@ def test_double_support_with_the_capture_point_at_the_toes_takes_one_step(robot)
     assert slow.memorised.completion is None  # held in this double support
 
 
+def test_a_foot_touching_down_with_the_capture_point_at_its_toe_lets_the_other_step(
+        robot) -> None:
+    """The walking foot is 5 mm from the floor, 0.06 s from its landing, at 1.04 m/s (as at
+    3.6 km/h): set down where it is, the capture point would sit at its toe, so the rear foot
+    takes the one step; at a walking speed the foot just lands and the stop holds there."""
+    def touching_down(vel: float) -> Memorised:
+        soles = {"right": np.array([0.0, -0.06, 0.0]), "left": np.array([0.43, 0.06, 0.005])}
+        return Memorised(
+            t_s=1.0, soles=soles, sole_rpy={s: np.zeros(3) for s in SIDES},
+            body_pos=np.array([0.11, 0.0, 0.66]), body_vel=np.array([vel, 0.0, 0.0]),
+            body_rpy=np.zeros(3), com_offset=np.array([0.02, 0.0, 0.0]),
+            completion=StepCompletion(duration=0.06, target=np.array([0.43, 0.06, 0.0]),
+                                      zmp=np.array([0.0, -0.06])))
+    fast = CapturePointStop(robot, Z_C, 0.12)
+    fast.start(touching_down(1.04))
+    c = fast.memorised.completion
+    assert c is not None and c.foot == "right"  # the rear foot steps, once
+    assert fast.memorised.soles["left"][2] == 0.0  # the front foot set down where it was
+    assert fast.capture_margin is not None and fast.capture_margin > 0.02
+    slow = CapturePointStop(robot, Z_C, 0.12)
+    slow.start(touching_down(0.5))
+    assert slow.memorised.completion.foot is None  # the walking step just lands
+    assert slow.memorised.completion.target[0] == pytest.approx(0.43)
+
+
 def _template(robot: RobotModel):
     from hrp2_suspension.core.gait import GaitParameters
     from hrp2_suspension.core.pattern import PatternConfig, PatternGenerator

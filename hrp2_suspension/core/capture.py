@@ -20,7 +20,8 @@ its T_e and stops at most about 2.6 km/h.
   ``max_step`` of the support sole and ``reach`` of the body there, never overlapping the
   support sole (Koolen et al. 2012's
   one-step capturability, as auto_stabilizer and Morisawa et al. 2005 choose landings); the
-  double-support stop above follows.
+  double-support stop above follows. A walking foot already touching down, with the capture
+  point then too near its edge to be held, is set down at once and the other foot steps.
 
 The stop is planned from the references at t_s, as the paper's is. Planning it from the judge's
 measured capture point instead (the reference keeping its CoM position and taking the velocity
@@ -220,19 +221,24 @@ class CapturePointStop:
         target = np.array([xi_end[0], m.soles[foot][1], m.soles[support][2]])
         return StepCompletion(duration=STEP_TIME, target=target, zmp=p, foot=foot)
 
+    def _step_if_needed(self, m: Memorised) -> Memorised:
+        """Double support: ``m`` with a capture step to take when, held where it is, the
+        capture point would leave too little margin (or is outside already)."""
+        com = (m.body_pos + m.com_offset)[:2]
+        xi = capture_point(com, m.body_vel, self.z_c)
+        plan = plan_capture(com, np.asarray(m.body_vel[:2], dtype=float), xi,
+                            self._polygon(m.soles, m, self.margin), self.omega)
+        if plan.k < STEP_K_OMEGAS * self.omega:
+            return replace(m, completion=self._capture_step(m, xi))
+        return m
+
     def start(self, memorised: Memorised) -> Eq13:
         m = memorised
         if m.completion is None and m.support is None:
-            # double support: held where it is, the capture point would leave too little margin
-            # (or is outside already): one step first
-            com = (m.body_pos + m.com_offset)[:2]
-            xi = capture_point(com, m.body_vel, self.z_c)
-            plan = plan_capture(com, np.asarray(m.body_vel[:2], dtype=float), xi,
-                                self._polygon(m.soles, m, self.margin), self.omega)
-            if plan.k < STEP_K_OMEGAS * self.omega:
-                m = replace(m, completion=self._capture_step(m, xi))
+            m = self._step_if_needed(m)
         c = m.completion
         t_hold, pos, vel = m.t_s, m.body_pos, m.body_vel
+        touching_down = False
         if c is not None:  # single support: land where the capture point will be
             pos, vel, _ = pendulum_state(m, self.z_c, c.duration)
             support = m.support
@@ -244,10 +250,15 @@ class CapturePointStop:
             covered = signed_distance(xi, self._polygon({support: m.soles[support],
                                                          swing: here}, m, self.margin)) >= 0
             landing = m.soles[swing][2] - m.soles[support][2] < NEAR_FLOOR and covered
+            # a walking step to finish may land as far as the walk planned it (0.43 m at
+            # 3.6 km/h): pulled back to MAX_STEP, the capture point was left at the new toe
+            walked = (abs(float(c.target[0]) - float(m.soles[support][0])) if c.foot is None
+                      else 0.0)
             target = choose_landing(
                 m.soles[support], c.target, xi, float(pos[0]), g.sole_half_length,
-                g.sole_half_width, self.margin, max_shift=0.0 if landing else math.inf,
-                swing_x=float(m.soles[swing][0]))
+                g.sole_half_width, self.margin, max_step=max(MAX_STEP, walked),
+                max_shift=0.0 if landing else math.inf, swing_x=float(m.soles[swing][0]))
+            touching_down = landing and c.foot is None
             m = replace(m, completion=replace(c, target=target))
             t_hold = m.t_s + c.duration
         self.memorised = m
@@ -257,6 +268,15 @@ class CapturePointStop:
         inside = self._polygon(soles, m, self.margin)
         self.xi_start = xi
         self.plan = plan_capture(com, np.asarray(vel[:2], dtype=float), xi, inside, self.omega)
+        if c is not None and touching_down and self.plan.k < STEP_K_OMEGAS * self.omega:
+            # the walking foot touches down where it is with the capture point too near its
+            # edge to be held there (at 3.6 km/h: at the front toe, and the robot tipped over
+            # it): set down now, the other foot takes the one step
+            down = {s: memorised.soles[s].copy() for s in SIDES}
+            down[swing][2] = memorised.soles[support][2]
+            m = replace(memorised, soles=down, completion=None)
+            xi_s = capture_point((m.body_pos + m.com_offset)[:2], m.body_vel, self.z_c)
+            return self.start(replace(m, completion=self._capture_step(m, xi_s)))
         self.t_e = self.plan.settle
         self._hold = t_hold
         return eq13(replace(m, soles=soles, body_vel=vel), best_t_e(self.z_c), self.z_c,

@@ -299,3 +299,16 @@ def test_the_node_graph_carries_the_strategy_the_gate_and_the_source() -> None:
     assert graph["trigger"] == alone["trigger"] == "capture_point"
     for key in ("t_judge", "t_start", "steps_after_judge", "fell", "stop_strategy"):
         assert graph[key] == alone[key], key
+
+
+@pytest.mark.parametrize("instant", [2, 3])
+def test_the_capture_point_stop_holds_at_1_m_per_s(instant: int) -> None:
+    """Operator requests at 3.6 km/h: 0.065 s before a landing (the foot touching down, the
+    capture point at its toe: the other foot steps) and just after one (a capture step from
+    double support, over STEP_TIME); both fell before (tipped over the front toe)."""
+    from hrp2_suspension import envelope
+
+    cell = envelope.run_cell(envelope.Cell(3.6, "operator", 0.0, instant, 8, "capture_point",
+                                           "immediate"))
+    assert cell["holds"] and cell["outcome"] == "held", cell
+    assert cell["steps_after_judge"] <= 1 and cell["fell"] is False

@@ -63,7 +63,9 @@ CP_REACH = 0.30
 # second step: measured at 1.35 km/h, 5 mm up at t_s, touching down at once; limiting the
 # retargeting by the time left instead, at 1 m/s, made the fast stops fall)
 NEAR_FLOOR = 0.01
-STEP_TIME = 0.45  # s, a capture step from double support (about a walking single support)
+# s, a capture step from double support (about a walking single support: 0.40 s at 3.6 km/h,
+# where 0.45 s let the capture point run beyond the step at 2 of 8 operator requests)
+STEP_TIME = 0.38
 STEP_K_OMEGAS = 0.25  # double support: a step when the capture point can come back slower
 SETTLE_OMEGAS = 5.0  # the stop is over after 5 / omega s (the CoM speed down to e^-5)
 

@@ -53,7 +53,10 @@ from .suspension import (
 from .types import References
 
 CP_MARGIN = 0.02  # m, the capture point is held this far inside the support polygon
-MAX_STEP = 0.40  # m, longest landing ahead of (or behind) the support sole
+# m, longest landing ahead of (or behind) the support sole: about the longest walking step
+# (0.43 m at 3.6 km/h); 0.40 m left the capture point at the toe of a landing after a 1 cm
+# object at 3.6 km/h, the body pitched forward by it (3 of 8 fell, measured)
+MAX_STEP = 0.45
 # m, farthest landing ahead of (or behind) the body: the leg reaches about 0.38 m forward of the
 # hip at the walking waist height; 0.2 m (the finishing step of a lost pattern) left the capture
 # point uncovered after 4 of 8 operator requests at 3.4 km/h, 0.28-0.35 m after none (measured)

@@ -301,17 +301,20 @@ def test_the_node_graph_carries_the_strategy_the_gate_and_the_source() -> None:
         assert graph[key] == alone[key], key
 
 
-@pytest.mark.parametrize(("disturbance", "instant"),
-                         [("operator", 2), ("operator", 3), ("obstacle", 2)])
-def test_the_capture_point_stop_holds_at_1_m_per_s(disturbance: str, instant: int) -> None:
+@pytest.mark.parametrize(("speed", "disturbance", "instant"),
+                         [(3.6, "operator", 2), (3.6, "operator", 3), (3.6, "obstacle", 2),
+                          (3.8, "operator", 2)])
+def test_the_capture_point_stop_holds_at_1_m_per_s(speed: float, disturbance: str,
+                                                   instant: int) -> None:
     """At 3.6 km/h: an operator request 0.065 s before a landing (the foot touching down, the
     capture point at its toe: the other foot steps) and one just after a landing (a capture
     step from double support, over STEP_TIME); a 1 cm object that pitches the body forward
-    (the landing after it up to MAX_STEP ahead). All three fell before, tipped over a toe."""
+    (the landing after it up to MAX_STEP ahead); at 3.8 km/h the other foot's capture step
+    must really step (it was held on the floor). All four fell before, tipped over a toe."""
     from hrp2_suspension import envelope
 
     height = 0.01 if disturbance == "obstacle" else 0.0
-    cell = envelope.run_cell(envelope.Cell(3.6, disturbance, height, instant, 8,
+    cell = envelope.run_cell(envelope.Cell(speed, disturbance, height, instant, 8,
                                            "capture_point", "immediate"))
     assert cell["holds"] and cell["outcome"] == "held", cell
     assert cell["steps_after_judge"] <= 1 and cell["fell"] is False

@@ -254,7 +254,9 @@ class CapturePointStop:
             here = np.array([m.soles[swing][0], m.soles[swing][1], m.soles[support][2]])
             covered = signed_distance(xi, self._polygon({support: m.soles[support],
                                                          swing: here}, m, self.margin)) >= 0
-            landing = m.soles[swing][2] - m.soles[support][2] < NEAR_FLOOR and covered
+            # (a capture step's foot is on the floor because it has not lifted yet)
+            landing = (c.foot is None and covered
+                       and m.soles[swing][2] - m.soles[support][2] < NEAR_FLOOR)
             # a walking step to finish may land as far as the walk planned it (0.43 m at
             # 3.6 km/h): pulled back to MAX_STEP, the capture point was left at the new toe
             walked = (abs(float(c.target[0]) - float(m.soles[support][0])) if c.foot is None
@@ -263,7 +265,7 @@ class CapturePointStop:
                 m.soles[support], c.target, xi, float(pos[0]), g.sole_half_length,
                 g.sole_half_width, self.margin, max_step=max(MAX_STEP, walked),
                 max_shift=0.0 if landing else math.inf, swing_x=float(m.soles[swing][0]))
-            touching_down = landing and c.foot is None
+            touching_down = landing
             m = replace(m, completion=replace(c, target=target))
             t_hold = m.t_s + c.duration
         self.memorised = m

@@ -243,7 +243,7 @@ class CapturePointStop:
             m = self._step_if_needed(m)
         c = m.completion
         t_hold, pos, vel = m.t_s, m.body_pos, m.body_vel
-        touching_down = False
+        landing = False  # a walking foot touching down where it is
         if c is not None:  # single support: land where the capture point will be
             pos, vel, _ = pendulum_state(m, self.z_c, c.duration)
             support = m.support
@@ -265,7 +265,6 @@ class CapturePointStop:
                 m.soles[support], c.target, xi, float(pos[0]), g.sole_half_length,
                 g.sole_half_width, self.margin, max_step=max(MAX_STEP, walked),
                 max_shift=0.0 if landing else math.inf, swing_x=float(m.soles[swing][0]))
-            touching_down = landing
             m = replace(m, completion=replace(c, target=target))
             t_hold = m.t_s + c.duration
         self.memorised = m
@@ -275,7 +274,7 @@ class CapturePointStop:
         inside = self._polygon(soles, m, self.margin)
         self.xi_start = xi
         self.plan = plan_capture(com, np.asarray(vel[:2], dtype=float), xi, inside, self.omega)
-        if c is not None and touching_down and self.plan.k < STEP_K_OMEGAS * self.omega:
+        if landing and self.plan.k < STEP_K_OMEGAS * self.omega:
             # the walking foot touches down where it is with the capture point too near its
             # edge to be held there (at 3.6 km/h: at the front toe, and the robot tipped over
             # it): set down now, the other foot takes the one step

@@ -42,7 +42,7 @@ bench: install
 sweep: install
 	$(BIN)/python bench/sweep_suspension.py --json out/sweep.json
 
-envelope: install  # the stop envelope of README (about 8 minutes on 2 cores, resumable)
+envelope: install  # the stop envelope of README (512 + 128 cells: 12-30 minutes on 2 cores, resumable)
 	$(BIN)/hrp2-suspension envelope --speeds 1.0:4.0:0.2 --disturbances operator,obstacle:0.01 \
 	    --json out/envelope.json --plot out/envelope.png
 	$(BIN)/hrp2-suspension envelope --speeds 1.35 --disturbances \

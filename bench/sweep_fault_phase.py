@@ -21,15 +21,14 @@ from hrp2_suspension.core.gait import default_gait
 from hrp2_suspension.core.suspension import GATES, STRATEGIES
 from hrp2_suspension.params import settings_from_config
 from hrp2_suspension.sim.faults import REFERENCE_FAULTS, SENSOR_FAULTS
+from hrp2_suspension.spec import Settings
 
 INSTANTS = 8  # fault times per gait cycle (two steps)
 FAULTS_SWEPT = SENSOR_FAULTS + REFERENCE_FAULTS
 
 
-def run_one(job: tuple[str, float, float, dict[str, str]]) -> dict:
-    kind, speed, t, stop = job
-    settings = settings_from_config()
-    settings.suspension = replace(settings.suspension, **stop)
+def run_one(job: tuple[str, float, float, Settings]) -> dict:
+    kind, speed, t, settings = job
     return fault_matrix.run_one(kind, speed, "in-process", duration=t + 3.0, fault_at=t,
                                 settings=settings)
 
@@ -43,12 +42,14 @@ def main() -> None:
     parser.add_argument("--json", default="out/fault_phase.json")
     args = parser.parse_args()
     stop = {k: v for k, v in (("strategy", args.strategy), ("gate", args.gate)) if v}
+    settings = settings_from_config()  # read once, not per run
+    settings.suspension = replace(settings.suspension, **stop)
     jobs = []
     for speed in args.speeds:
         period, _ = default_gait(speed)
         cycle = 2.0 * period
         times = [round(5.3 + cycle * k / INSTANTS, 3) for k in range(INSTANTS)]
-        jobs += [(kind, speed, t, stop) for kind in args.faults for t in times]
+        jobs += [(kind, speed, t, settings) for kind in args.faults for t in times]
     with mp.Pool(2) as pool:
         rows = pool.map(run_one, jobs)
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)

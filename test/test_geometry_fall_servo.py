@@ -67,8 +67,8 @@ def test_sole_corners() -> None:
 
 
 def test_support_polygon_is_the_hull_of_the_sole_corners() -> None:
-    """The plain-float support polygon is the numpy hull of the same corners: exactly for flat
-    unyawed soles (the pattern's, whose control must not change), to 1e-15 m when yawed."""
+    """The plain-float support polygon is the hull of the sole corners by :func:`convex_hull`:
+    exactly for unyawed soles (the pattern's), to 1e-15 m at least when yawed."""
     rng = np.random.default_rng(3)
     for k in range(200):
         soles = {"right": rng.normal(size=3), "left": rng.normal(size=3) * 0.2}

@@ -226,11 +226,15 @@ class CapturePointStop:
         target = np.array([xi_end[0], m.soles[foot][1], m.soles[support][2]])
         return StepCompletion(duration=STEP_TIME, target=target, zmp=p, foot=foot)
 
+    def _at_t_s(self, m: Memorised) -> tuple[np.ndarray, np.ndarray]:
+        """The memorised CoM (x, y; m) and its capture point at t_s."""
+        com = (m.body_pos + m.com_offset)[:2]
+        return com, capture_point(com, m.body_vel, self.z_c)
+
     def _step_if_needed(self, m: Memorised) -> Memorised:
         """Double support: ``m`` with a capture step to take when, held where it is, the
         capture point would leave too little margin (or is outside already)."""
-        com = (m.body_pos + m.com_offset)[:2]
-        xi = capture_point(com, m.body_vel, self.z_c)
+        com, xi = self._at_t_s(m)
         plan = plan_capture(com, np.asarray(m.body_vel[:2], dtype=float), xi,
                             self._polygon(m.soles, m, self.margin), self.omega)
         if plan.k < STEP_K_OMEGAS * self.omega:
@@ -281,8 +285,7 @@ class CapturePointStop:
             down = {s: memorised.soles[s].copy() for s in SIDES}
             down[swing][2] = memorised.soles[support][2]
             m = replace(memorised, soles=down, completion=None)
-            xi_s = capture_point((m.body_pos + m.com_offset)[:2], m.body_vel, self.z_c)
-            return self.start(replace(m, completion=self._capture_step(m, xi_s)))
+            return self.start(replace(m, completion=self._capture_step(m, self._at_t_s(m)[1])))
         self.t_e = self.plan.settle
         self._hold = t_hold
         return eq13(replace(m, soles=soles, body_vel=vel), best_t_e(self.z_c), self.z_c,

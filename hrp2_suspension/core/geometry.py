@@ -12,11 +12,7 @@ def sole_corners(
     center: np.ndarray, yaw: float, half_length: float, half_width: float, inset: float = 0.0
 ) -> np.ndarray:
     """The four corners (4, 2) of a sole rectangle, counter-clockwise, optionally inset."""
-    hl, hw = half_length - inset, half_width - inset
-    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-    c, s = np.cos(yaw), np.sin(yaw)
-    rot = np.array([[c, -s], [s, c]])
-    return np.asarray(center)[:2] + local @ rot.T
+    return np.array(_corner_list(center, yaw, half_length - inset, half_width - inset))
 
 
 def support_polygon(soles: Mapping[str, np.ndarray], yaw: Mapping[str, float],
@@ -32,8 +28,8 @@ def support_polygon(soles: Mapping[str, np.ndarray], yaw: Mapping[str, float],
 
 def _corner_list(center: np.ndarray, yaw: float, hl: float, hw: float
                  ) -> list[tuple[float, float]]:
-    """:func:`sole_corners` as a list of (x, y) on plain floats: the same corners, exactly for
-    yaw 0 and within 1e-15 m otherwise (numpy's matrix product rounds in its own order)."""
+    """The corners of :func:`sole_corners` as a list of (x, y), on plain floats (a matrix
+    product of numpy arrays costs more than the arithmetic)."""
     cx, cy = float(center[0]), float(center[1])
     c, s = float(np.cos(yaw)), float(np.sin(yaw))
     return [(cx + (lx * c + ly * -s), cy + (lx * s + ly * c))

@@ -103,6 +103,14 @@ def main() -> None:
     print(f"| realtime: sim time / wall time | {min(ratios):.3f} - {max(ratios):.3f} | "
           "1.00 +- 0.01 |")
     print(f"| realtime: re-syncs (> 0.1 s behind) | {sum(r['resyncs'] for _, r in runs)} | 0 |")
+    stolen = sum(r.get("cpu_steal_s", 0.0) for _, r in runs)
+    secs = sum(r.get("seconds_measured", 0) for _, r in runs)
+    with_steal = sum(r.get("seconds_with_cpu_steal", 0) for _, r in runs)
+    late_in = sum(r.get("late_start_steps_in_seconds_with_steal", 0) for _, r in runs)
+    late_all = sum(r["late_start_steps"] for _, r in runs)
+    print(f"| realtime: CPU time stolen by the hypervisor (both cores) | {stolen:.1f} s in "
+          f"{with_steal} of {secs} s; {late_in} of the {late_all} late starts in those seconds"
+          " | |")
     for layout, r in lock.items():
         print(f"| lockstep real-time factor, {args.lockstep_s:.0f} s walk ({layout}) | "
               f"{r['real_time_factor']:.2f} | >= 1.0 |")

@@ -106,6 +106,11 @@ def test_realtime_mode_walks_and_counts_deadlines() -> None:
     assert result["zero_torque_steps"] == 0
     if not result["fell"]:
         assert result["sim_time_s"] == pytest.approx(2.0, abs=0.01)
+        # the hypervisor's stolen time, second by second (this kernel reports it)
+        assert result["seconds_measured"] == 2
+    assert 0 <= result["seconds_with_cpu_steal"] <= result["seconds_measured"]
+    assert result["cpu_steal_s"] >= 0.0
+    assert 0 <= result["late_start_steps_in_seconds_with_steal"] <= result["late_start_steps"]
 
 
 def start_bringup(domain: str, log: Path, *options: str) -> subprocess.Popen:

@@ -882,3 +882,18 @@ def test_a_missing_stream_does_not_make_the_others_look_stale(ros) -> None:
     assert "imu" in monitor.faults  # the IMU, and only it, is stale
     ns = 7 * 5_000_000
     assert not cache.reached(ns + 5_000_000)  # nothing is there yet: nothing to give up on
+
+
+def test_the_steal_meter_puts_late_steps_beside_the_seconds_the_hypervisor_took(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from hrp2_suspension.nodes.common import StealMeter
+
+    readings = iter([1000, 1000, 1040, 1040])  # steal ticks: none, 40 (0.4 s at 100 Hz), none
+    monkeypatch.setattr(StealMeter, "_read", staticmethod(lambda: next(readings)))
+    meter = StealMeter()
+    meter.hz = 100
+    for late in (0, 30, 31):
+        meter.second(late)
+    assert meter.figures() == {"cpu_steal_s": 0.4, "seconds_with_cpu_steal": 1,
+                               "seconds_measured": 3,
+                               "late_start_steps_in_seconds_with_steal": 30}

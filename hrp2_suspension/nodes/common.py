@@ -106,6 +106,45 @@ def heard(pub: Publisher) -> bool:
     return pub.get_subscription_count() > 0
 
 
+class StealMeter:
+    """CPU time the hypervisor took from this machine (``steal`` of ``/proc/stat``), per second
+    of a realtime run, beside the steps started late in that second: a virtual machine's stolen
+    time stalls the loop where no profile of the process can see it. Inert where the kernel does
+    not report it."""
+
+    def __init__(self) -> None:
+        self.hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+        self.seconds: list[tuple[int, int]] = []  # (stolen ticks, late steps) per second
+        self._last = self._read()
+        self._late = 0
+
+    @staticmethod
+    def _read() -> int | None:
+        try:
+            with open("/proc/stat", "rb") as f:
+                return int(f.readline().split()[8])  # the machine's cpu line: steal, USER_HZ
+        except (OSError, IndexError, ValueError):
+            return None
+
+    def second(self, late_starts: int) -> None:
+        """One more second run, ``late_starts`` the run's count of late steps so far."""
+        now = self._read()
+        if now is not None and self._last is not None:
+            self.seconds.append((now - self._last, late_starts - self._late))
+        self._last, self._late = now, late_starts
+
+    def figures(self) -> dict[str, float | int]:
+        """For the result record: stolen CPU time (s, all cores) and the late steps of the
+        seconds with and without any."""
+        stolen = [s for s in self.seconds if s[0] > 0]
+        return {
+            "cpu_steal_s": sum(t for t, _ in self.seconds) / self.hz,
+            "seconds_with_cpu_steal": len(stolen),
+            "seconds_measured": len(self.seconds),
+            "late_start_steps_in_seconds_with_steal": sum(n for _, n in stolen),
+        }
+
+
 COMMS_PRIORITY = 30  # SCHED_FIFO of a realtime process's other threads (set_realtime_priority)
 
 

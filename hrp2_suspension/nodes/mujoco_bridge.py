@@ -69,6 +69,7 @@ from .common import (
     MODE,
     REALTIME_PRIORITY,
     RUN_SPEC,
+    StealMeter,
     declare_node_parameters,
     exit_process,
     heard,
@@ -230,6 +231,9 @@ class MujocoBridgeNode(Node):
         self.deadline_missed = 0  # realtime: steps late or without the servo's torque
         self.late_starts = 0  # realtime: steps started > 1 ms after their wall-clock instant
         self.resyncs = 0  # realtime: times it fell > 0.1 s behind and re-synced
+        self.steal = StealMeter()  # realtime: the hypervisor's stolen time, per second
+        self._steps_per_s = int(round(1.0 / self.settings.physics_dt))
+        self._steal_step = self._steps_per_s  # the step that ends the next second
         self._ready_since: float | None = None
         self.wait_timer = self.create_timer(0.05, self._wait_for_graph)
         self.step_timer = None  # lockstep: the watchdog's
@@ -297,6 +301,7 @@ class MujocoBridgeNode(Node):
             # period from now: counted from before the first sensors went out, every step
             # would start that much late, half the 1 ms of slack gone before any jitter
             self.wall0 = time.perf_counter() + self.settings.physics_dt
+            self.steal = StealMeter()  # counted from the first step
         else:
             self.step_timer = self.create_timer(0.05, self._watchdog)
 
@@ -450,7 +455,15 @@ class MujocoBridgeNode(Node):
             self.late_starts += late
             missing = self._realtime_step()
             self.deadline_missed += late or missing
+        self._count_steal()
         self._use_slack()
+
+    def _count_steal(self) -> None:
+        """Realtime: at each whole second of steps, the hypervisor's stolen time beside the
+        late starts of that second."""
+        if self.step_index >= self._steal_step:
+            self._steal_step += self._steps_per_s
+            self.steal.second(self.late_starts)
 
     def _realtime_step(self) -> bool:
         """One step on the latest torque; True when the servo's torque for it was missing."""
@@ -551,6 +564,9 @@ class MujocoBridgeNode(Node):
         result["torque_missing_steps"] = self.missed
         result["late_start_steps"] = self.late_starts
         result["resyncs"] = self.resyncs
+        if self.mode == "realtime":
+            self._count_steal()  # the last second ends in its step
+            result.update(self.steal.figures())
         result["scheduling"] = self.scheduling
         result["deadline_misses"] = self.deadline_missed
         result["deadline_miss_ratio"] = self.deadline_missed / steps

@@ -89,8 +89,7 @@ def _check_run_args(args: argparse.Namespace) -> None:
             SuspensionConfig(t_e=args.t_e)
         except ParameterError as exc:
             raise UsageError(f"--t-e: {exc}") from None
-    if not math.isfinite(args.frame_dt) or args.frame_dt <= 0:
-        raise UsageError(f"--frame-dt must be a positive number, got {args.frame_dt}")
+    _positive("frame-dt", args.frame_dt)
 
 
 def _stop_options(args: argparse.Namespace) -> dict[str, object]:
@@ -142,52 +141,26 @@ def summary(result: dict) -> str:
 
 def cmd_run(args: argparse.Namespace) -> int:
     _check_run_args(args)
-    from dataclasses import replace
+    from dataclasses import fields, replace
 
     from .loop import ClosedLoop, RunSpec
     from .params import settings_from_config
     from .run_setup import RunSetup
     from .sim.scenarios import ScenarioOptions
 
-    options = ScenarioOptions(
-        obstacle_x=args.obstacle_x,
-        obstacle_height=args.obstacle_height,
-        drop_height=args.drop_height,
-        rise_height=args.rise_height,
-        drop_x=args.drop_x,
-        stop_at=args.stop_at,
-        push_at=args.push_at,
-        push_impulse=args.push_impulse,
-        push_direction=args.push_direction,
-        slip_x=args.slip_x,
-        friction=args.friction,
-        fault_at=args.fault_at,
-        fault_joint=args.fault_joint,
-        fault_fraction=args.fault_fraction,
-        fault=args.fault,
-        fault_duration=args.fault_duration,
-        fault_delay=args.fault_delay,
-    )
-    spec = RunSpec(
-        scenario=args.scenario,
-        speed_kmh=args.speed_kmh,
-        duration=args.duration,
-        seed=args.seed,
-        noise=not args.no_noise,
-        step_period=args.step_period,
-        ds_ratio=args.ds_ratio,
-        options=options,
-    )
+    # every scenario knob is a `run` option of the same name
+    options = ScenarioOptions(**{f.name: getattr(args, f.name) for f in fields(ScenarioOptions)})
+    spec = RunSpec(scenario=args.scenario, speed_kmh=args.speed_kmh, duration=args.duration,
+                   seed=args.seed, noise=not args.no_noise, step_period=args.step_period,
+                   ds_ratio=args.ds_ratio, options=options)
     settings = settings_from_config(Path(args.config) if args.config else None)
     settings.suspension = replace(settings.suspension, **_stop_options(args))
     if args.capture_point_source:
         settings.judge = replace(settings.judge, capture_point_source=True)
     if args.graph:
         RunSetup.from_spec(spec, settings)  # the one-process run's checks, before any process
-    else:
-        loop = ClosedLoop(spec, settings, Path(args.bag) if args.bag else None)
-    if args.graph:
         return _run_graph(args, spec, settings)
+    loop = ClosedLoop(spec, settings, Path(args.bag) if args.bag else None)
     result = loop.run()
     return _write_outputs(args, result, loop.log, loop.hw.model, loop.settings)
 
@@ -241,12 +214,11 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
         if keep is not None:
             print(f"hrp2-suspension: the nodes' logs are in {keep}", file=sys.stderr)
         return 1
-    log = result.log
     model = None
     if args.frames:  # the world of the run, for rendering only
         robot = RobotModel()
         model = Plant(RunSetup.from_spec(spec, settings, robot), robot).hw.model
-    return _write_outputs(args, result, log, model, settings)
+    return _write_outputs(args, result, result.log, model, settings)
 
 
 def cmd_faults(args: argparse.Namespace) -> int:

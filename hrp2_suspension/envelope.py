@@ -346,13 +346,12 @@ def plot(rows: list[dict], path: Path) -> None:
                           [f"{x}/{instants}" for x in range(instants)], fontsize=6)
             name = {"operator": "operator", "obstacle": f"object {100 * mag:g} cm",
                     "push": f"push {mag:g} N s at {direction:g} deg"}[kind]
-            held = sum(1 for r in rows if (r["disturbance"], r["magnitude"], r["push_direction"],
-                                           r["strategy"], r["gate"]) ==
-                       (kind, mag, direction, strategy, gate) and r["holds"])
-            total = sum(1 for r in rows if (r["disturbance"], r["magnitude"],
-                                            r["push_direction"], r["strategy"], r["gate"]) ==
-                        (kind, mag, direction, strategy, gate))
-            ax.set_title(f"{name}\n{strategy}, gate {gate}: {held}/{total} held", fontsize=7)
+            mine = [r for r in rows if (r["disturbance"], r["magnitude"], r["push_direction"],
+                                        r["strategy"], r["gate"]) ==
+                    (kind, mag, direction, strategy, gate)]
+            held = sum(1 for r in mine if r["holds"])
+            ax.set_title(f"{name}\n{strategy}, gate {gate}: {held}/{len(mine)} held",
+                         fontsize=7)
             if j == 0:
                 ax.set_ylabel("km/h", fontsize=7)
             if i == len(kinds) - 1:

@@ -93,10 +93,9 @@ def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: flo
         "exit_codes": r.get("exit_codes"), "servo_held": servo_held(r),
         "wall_s": round(wall, 1), "error": error,
     }
-    if row["t_judge"] is not None and row["fault_at_s"] is not None:
-        row["judge_delay_s"] = round(row["t_judge"] - row["fault_at_s"], 4)
-    else:
-        row["judge_delay_s"] = None
+    row["judge_delay_s"] = (round(row["t_judge"] - row["fault_at_s"], 4)
+                            if row["t_judge"] is not None and row["fault_at_s"] is not None
+                            else None)
     row["problems"] = check_row(row)
     row["ok"] = not row["problems"]
     return row

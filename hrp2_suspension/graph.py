@@ -13,6 +13,7 @@ the temp directory unless the caller asked to keep the logs.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -24,6 +25,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -250,18 +252,22 @@ def _sim_time_watch(node: object, sim: dict[str, float]) -> None:
     subscription(node, JointState, topics.GROUND_TRUTH, on_truth, raw=True)
 
 
-def _work_dir(prefix: str, keep: Path | None) -> Path:
-    """``keep`` (created if need be) when the user keeps the logs, else a fresh temp folder
-    that the caller removes (:func:`_remove_work`)."""
-    if keep is not None:
-        keep.mkdir(parents=True, exist_ok=True)
-        return keep
-    return Path(tempfile.mkdtemp(prefix=prefix))
-
-
-def _remove_work(work: Path, keep: Path | None) -> None:
-    if keep is None:
-        shutil.rmtree(work, ignore_errors=True)
+@contextlib.contextmanager
+def _work_folder(prefix: str, keep: Path | None
+                 ) -> Iterator[tuple[lifecycle.StopSignals, Path]]:
+    """Our SIGINT/SIGTERM handlers and the work folder: ``keep`` (created if need be) when the
+    user keeps the logs, else a fresh temp folder, removed at the end, whatever the end."""
+    with stop_signals() as stop:
+        work = None
+        try:
+            if keep is not None:
+                keep.mkdir(parents=True, exist_ok=True)
+            work = keep if keep is not None else Path(tempfile.mkdtemp(prefix=prefix))
+            yield stop, work
+        finally:
+            stop.hold()
+            if work is not None and keep is None:
+                shutil.rmtree(work, ignore_errors=True)
 
 
 def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
@@ -286,16 +292,9 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
     (``graph_log_dir`` in the result). SIGINT and SIGTERM stop every child and then raise
     :class:`~hrp2_suspension.lifecycle.StopRequested` (a KeyboardInterrupt).
     """
-    with stop_signals() as stop:
-        work = None
-        try:
-            work = _work_dir("hrp2_run_", keep_logs)
-            return _run_graph_in(work, keep_logs is not None, stop, spec, mode, configs,
-                                 timeout, progress, node_params, bag, layout)
-        finally:
-            stop.hold()
-            if work is not None:
-                _remove_work(work, keep_logs)
+    with _work_folder("hrp2_run_", keep_logs) as (stop, work):
+        return _run_graph_in(work, keep_logs is not None, stop, spec, mode, configs, timeout,
+                             progress, node_params, bag, layout)
 
 
 def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSpec,
@@ -391,9 +390,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
         if recorder is not None:
             recorder.close()
             recorder.destroy_node()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+        _close_session(rclpy, context, node, executor)
     bridge_process = graph.children[0].name
     if codes.get(bridge_process) != 0 or not result_path.is_file():
         raise GraphError(f"{bridge_process} exited with {codes.get(bridge_process)} and no "
@@ -436,6 +433,13 @@ def _ros_session(env: dict[str, str], name: str):
     return rclpy, context, node, executor
 
 
+def _close_session(rclpy, context, node, executor) -> None:
+    """The end of a :func:`_ros_session`."""
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
 def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
             connect_timeout: float = 60.0, keep_logs: Path | None = None,
             layout: str = "single", params_file: Path | None = None) -> int:
@@ -443,19 +447,13 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
     or SIGTERM or when the run ends. Returns the exit code (0, or 1 when a node died or exited
     non-zero). The nodes' output goes to ``keep_logs`` if given, else to a temp folder removed
     at the end (a dead node's last lines are printed either way)."""
-    with stop_signals() as stop:
-        work = None
-        try:
-            work = _work_dir("hrp2_bringup_", keep_logs)
+    try:
+        with _work_folder("hrp2_bringup_", keep_logs) as (stop, work):
             return _bringup_in(work, keep_logs is not None, stop, spec, mode, configs,
                                connect_timeout, layout, params_file)
-        except StopRequested as exc:  # before anything started: nothing to stop
-            print(f"[bringup] {exc.name}: stopped", flush=True)
-            return 0
-        finally:
-            stop.hold()
-            if work is not None:
-                _remove_work(work, keep_logs)
+    except StopRequested as exc:  # before anything started: nothing to stop
+        print(f"[bringup] {exc.name}: stopped", flush=True)
+        return 0
 
 
 def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSpec, mode: str,
@@ -532,10 +530,7 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
         stop.hold()  # every child is stopped, whatever arrives now
         codes = graph.stop(STOP_GRACE_S if stopped or code else END_GRACE_S)
         if session is not None:
-            rclpy, context, node, executor = session
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.shutdown(context=context)
+            _close_session(*session)
     # after a stop by signal, a child that got SIGTERM before its interpreter had installed the
     # nodes' handler (its first split second) was stopped all the same
     bad = {n: c for n, c in codes.items()
@@ -570,9 +565,7 @@ def suspend(timeout: float = 10.0) -> tuple[bool, str]:
         response = future.result()
         return bool(response.success), str(response.message)
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+        _close_session(rclpy, context, node, executor)
 
 
 def record(output: Path, topic_names: list[str] | None = None, realtime: bool = False) -> int:
@@ -617,9 +610,7 @@ def _record_in(output: Path, topic_names: list[str] | None, realtime: bool) -> i
         recorder.close()
         print(f"[record] {recorder.message_count} messages in {output}", flush=True)
         recorder.destroy_node()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+        _close_session(rclpy, context, node, executor)
     return 0
 
 
@@ -654,9 +645,7 @@ def _replay_in(bag: Path, rate: float, topic_names: list[str] | None, start: flo
         lifecycle.hold()
         if player is not None:
             player.destroy_node()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+        _close_session(rclpy, context, node, executor)
     return 0
 
 
@@ -672,15 +661,8 @@ def rejudge(bag: Path, rate: float = 1.0, configs: Path | None = None,
     recorded data. Raises BagError for an unusable bag, GraphError when the node fails. The
     node's output goes to a temp folder, removed at the end; SIGINT/SIGTERM stop the node and
     raise StopRequested."""
-    with stop_signals() as stop:
-        work = None
-        try:
-            work = _work_dir("hrp2_rejudge_", None)
-            return _rejudge_in(work, stop, bag, rate, configs, timeout)
-        finally:
-            stop.hold()
-            if work is not None:
-                _remove_work(work, None)
+    with _work_folder("hrp2_rejudge_", None) as (stop, work):
+        return _rejudge_in(work, stop, bag, rate, configs, timeout)
 
 
 def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
@@ -763,8 +745,6 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         while time.monotonic() < end:
             stop.check()
             executor.spin_once(timeout_sec=0.05)
-        import threading
-
         thread = threading.Thread(target=player.play, daemon=True)
         thread.start()
         while thread.is_alive():
@@ -787,9 +767,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         if player is not None:
             player.stop()  # a playing thread (stopped by a signal) publishes no more
             player.destroy_node()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+        _close_session(rclpy, context, node, executor)
     if not latest:
         raise GraphError(f"the fresh motion_suspension published no status:\n{child.tail()}")
     return judge_summary_from_status(latest)

@@ -193,10 +193,7 @@ def _window(t: np.ndarray, result: dict) -> tuple[float, float]:
 def _draw_walk(top, ax_x, ax_y, log, result: dict, sole_half: tuple[float, float]) -> None:
     """Fig 6(a) on three axes: the top view (footprints, ZMP reference, measured ZMP, CoM) and
     the x and y coordinates against time, with the suspension's events marked."""
-    t = np.asarray(log.t)
-    com = np.asarray(log.com)
-    zmp_ref = np.asarray(log.zmp_ref)
-    zmp = np.asarray(log.zmp)
+    t, com, zmp_ref, zmp = (np.asarray(v) for v in (log.t, log.com, log.zmp_ref, log.zmp))
     if log.soles:  # the feet the robot starts on (no touchdown of their own)
         for side, pos in log.soles[0].items():
             _footprint(top, pos, sole_half, side, lw=0.8, ls="--")
@@ -371,10 +368,7 @@ def _draw_stop(ax, legend_ax, text_ax, log, result: dict,
     """Fig 6(b): the last footprints, the feet held at t_s (bold) and their double-support
     polygon, ZMP reference, measured ZMP and CoM around the stop, the y' axis joining the held
     soles. Legend on ``legend_ax``, the stop's numbers on ``text_ax``. Returns the view limits."""
-    t = np.asarray(log.t)
-    com = np.asarray(log.com)
-    zmp_ref = np.asarray(log.zmp_ref)
-    zmp = np.asarray(log.zmp)
+    t, com, zmp_ref, zmp = (np.asarray(v) for v in (log.t, log.com, log.zmp_ref, log.zmp))
     t_s = result.get("t_start")
     suspended = t_s is not None
     t_ref = t_s if suspended else (result.get("t_judge") or float(t[-1]))
@@ -593,12 +587,9 @@ def plot_fault_matrix(rows: list[dict], path: Path) -> None:
     ax.set_xticks([j + 0.48 for j in range(len(speeds))], [f"{s:g} km/h" for s in speeds])
     ax.set_yticks([i + 0.45 for i in range(len(faults))], faults, fontsize=8)
     ax.tick_params(length=0)
-    for spine in ax.spines.values():
-        spine.set_visible(False)
+    ax.spines[:].set_visible(False)
     held = sum(r["ok"] for r in rows)
     ax.set_title(f"Fault matrix: {held} of {len(rows)} rows hold (no fall, no zero torque, "
                  "expected source, <= 1 step)", fontsize=9)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)

@@ -21,7 +21,6 @@ from __future__ import annotations
 import struct
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 from mcap.reader import SeekingReader
@@ -81,12 +80,7 @@ class _ClosingContext:
     def __enter__(self) -> Any:
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exc_info: object) -> None:
         self.close()
 
 
@@ -344,8 +338,7 @@ class BagReader(_ClosingContext):
             raise self._fail(
                 f'corrupt MCAP: summary says {self.message_count} messages, chunks hold {n}'
             )
-        stats = self._summary.statistics
-        expected = stats.channel_message_counts if stats is not None else {}
+        expected = self._summary.statistics.channel_message_counts  # _open checked it is there
         for cid, count in counts.items():
             if expected.get(cid, 0) != count:
                 topic = self._channels[cid].topic
@@ -435,10 +428,7 @@ class BagReader(_ClosingContext):
                 topics=wanted, starting_at=start_ns, ending_before=end_ns, log_time_order=True
             ):
                 name = schema.name if schema is not None else ''
-                data = message.data
-                yield channel.topic, name, message.log_time, (
-                    data if isinstance(data, bytes) else bytes(data)
-                )
+                yield channel.topic, name, message.log_time, bytes(message.data)
         except _READ_ERRORS as exc:
             raise self._fail(f'corrupt MCAP data: {_why(exc)}') from None
 
@@ -477,8 +467,9 @@ class BagReader(_ClosingContext):
             raise self._fail(f'cannot deserialize a {msgtype}: {exc}') from None
 
 
-def require_topics(reader: BagReader, needed: Iterable[str]) -> None:
-    """Make sure the bag has every topic in ``needed`` and that their types are importable.
+def require_topics(reader: BagReader, needed: Iterable[str], check_types: bool = True) -> None:
+    """Make sure the bag has every topic in ``needed`` and (``check_types``) that their types
+    are importable.
 
     Raises:
         BagError: naming the file and listing every missing topic (or unknown type).
@@ -491,7 +482,8 @@ def require_topics(reader: BagReader, needed: Iterable[str]) -> None:
             f'{reader.path}: missing topic(s) {", ".join(missing)}'
             f' (the bag has {", ".join(sorted(have)) or "no topics"})'
         )
-    reader.check_types(needed)
+    if check_types:
+        reader.check_types(needed)
 
 
 def decode_clock_ns(data: bytes) -> int:

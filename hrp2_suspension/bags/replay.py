@@ -22,7 +22,7 @@ from typing import Any
 
 from rclpy.node import Node
 
-from hrp2_suspension.bags.mcap_io import BagError, BagReader, get_message_class
+from hrp2_suspension.bags.mcap_io import BagError, BagReader, get_message_class, require_topics
 from hrp2_suspension.wire import topics as T
 from hrp2_suspension.wire.qos import qos_for
 from hrp2_suspension.wire.topics import normalize_topic
@@ -81,12 +81,7 @@ class BagPlayer(Node):
                 selected = sorted(have)
             else:
                 selected = sorted({normalize_topic(t) for t in topics})
-                missing = [t for t in selected if t not in have]
-                if missing:
-                    raise BagError(
-                        f'{self.path}: missing topic(s) {", ".join(missing)}'
-                        f' (the bag has {", ".join(sorted(have)) or "no topics"})'
-                    )
+                require_topics(reader, selected, check_types=False)
             self._clock_topic = normalize_topic(T.CLOCK)
             self.bag_has_clock = self._clock_topic in have and have[self._clock_topic][1] > 0
             if clock and self.bag_has_clock and self._clock_topic not in selected:

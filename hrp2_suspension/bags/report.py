@@ -67,9 +67,9 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
         wrenches: dict[int, dict[str, object]] = {}
         truths: list[tuple[int, object]] = []
         status: dict[int, dict[str, str]] = {}
-        zmp: dict[int, object] = {}
-        body: dict[int, object] = {}
-        phase: dict[int, object] = {}
+        # the suspension's outputs by stamp, in complete_log's order (zmp, body, phase)
+        kept: dict[str, dict[int, object]] = {
+            f"{topics.SUSPENSION}/{part}": {} for part in ("zmp_reference", "body", "phase")}
         last_status: dict[str, str] = {}
         for topic, msgtype, _, data in reader.messages():
             name = topic.lstrip("/")
@@ -89,15 +89,9 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
                 except MessageError as exc:
                     raise BagError(f"{path}: bad status message: {exc}") from exc
                 status[stamp_ns(msg.header.stamp)] = last_status
-            elif name == f"{topics.SUSPENSION}/zmp_reference":
+            elif name in kept:  # phase is a bare Header, the others carry one
                 msg = reader.decode(msgtype, data)
-                zmp[stamp_ns(msg.header.stamp)] = msg
-            elif name == f"{topics.SUSPENSION}/body":
-                msg = reader.decode(msgtype, data)
-                body[stamp_ns(msg.header.stamp)] = msg
-            elif name == f"{topics.SUSPENSION}/phase":
-                msg = reader.decode(msgtype, data)
-                phase[stamp_ns(msg.stamp)] = msg
+                kept[name][stamp_ns(getattr(msg, "header", msg).stamp)] = msg
     if spec is None or not truths:
         raise BagError(f"{path}: no run specification or no ground truth in the bag")
     settings = settings_from_config()
@@ -119,7 +113,7 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
         recorder.add(ground_truth_from_msg(msg), sensors)
     if scenario.events and recorder.t_disturbance is None:
         recorder.t_disturbance = scenario.events[0].t
-    complete_log(recorder.log, status, zmp, body, phase, to_ns(settings.pattern.dt))
+    complete_log(recorder.log, status, *kept.values(), to_ns(settings.pattern.dt))
     result = recorder.result(judge_summary_from_status(last_status), 0.0, "bag")
     result["bag"] = str(path)
     return result, recorder.log, spec

@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .capture import CapturePointStop
+from .capture import CapturePointStop, capture_point
 from .errors import ParameterError
 from .estimation import (
     AttitudeKalmanFilter,
@@ -95,7 +95,6 @@ class MotionSuspensionUnit:
         self.slip = SlipObserver(robot, dt, judge.slip_min_force)
         self.com = CoMEstimator(robot, steady_anchors=True)  # the measured capture point
         self._dt = dt
-        self._omega = math.sqrt(GRAVITY / z_c)
         self._z_c = z_c
         self._robot = robot
         self.suspension_config = suspension
@@ -155,10 +154,9 @@ class MotionSuspensionUnit:
         and the judge's attitude (anchored on the reference's support feet) against the
         reference's own, xi = c + c_dot / omega."""
         com, _, _ = self.com.update(ref, self.kalman.angle, joints, self._dt, CP_VEL_CUTOFF)
-        vel = self.com.velocity.tolist()
-        w = self._omega
-        return math.hypot(com[0] + vel[0] / w - (ref.com[0] + ref.com_vel[0] / w),
-                          com[1] + vel[1] / w - (ref.com[1] + ref.com_vel[1] / w))
+        dx, dy = (capture_point(com, self.com.velocity, self._z_c)
+                  - capture_point(ref.com, ref.com_vel, self._z_c)).tolist()
+        return math.hypot(dx, dy)
 
     def request_stop(self) -> bool:
         """The operator terminal's request; True if it was new."""

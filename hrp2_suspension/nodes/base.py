@@ -14,21 +14,26 @@ import array
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Header
 
+from ..core.errors import ParameterError
 from ..core.robot import SIDES
 from ..core.types import References, SensorReading
+from ..params import NODE_PARAMS, settings_from_config, with_node_values
+from ..spec import Settings, run_spec_from_json
 from ..wire import topics
 from ..wire.cdr import as_cdr, imu_from_cdr, joints_from_cdr, wrench_from_cdr
-from ..wire.convert import MessageError, references_from_msgs, stamp_ns
+from ..wire.convert import MessageError, references_from_msgs, stamp_ns, to_ns
 from ..wire.qos import subscription
-
-if TYPE_CHECKING:
-    from ..spec import Settings
+from .common import MODE, REALTIME_PRIORITY, RUN_SPEC, declare_node_parameters
 
 
 class Patience:
@@ -50,8 +55,6 @@ class Patience:
 
 def steady_timer(node: Node, period: float, callback: Callable[[], None]) -> object:
     """A timer on the wall clock, also under ``use_sim_time`` (a stalled graph has no /clock)."""
-    from rclpy.clock import Clock, ClockType
-
     return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
@@ -77,10 +80,6 @@ def _decode(topic: str, data: bytes) -> tuple[int, str, object]:
 
 def part_types() -> dict[str, type]:
     """Message class of each reference part (see topics.py)."""
-    from geometry_msgs.msg import PointStamped, PoseArray
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Header
-
     return {"joint_reference": JointState, "zmp_reference": PointStamped, "body": PoseArray,
             "feet": PoseArray, "phase": Header}
 
@@ -139,9 +138,6 @@ class SensorCache:
     def __init__(self, node: Node, on_imu: Callable[[float, object, object], None] | None,
                  on_any: Callable[[], None], on_reject: Callable[[str, Exception], None],
                  immediate: bool = False) -> None:
-        from geometry_msgs.msg import WrenchStamped
-        from sensor_msgs.msg import Imu, JointState
-
         # ordered: dropping the oldest of a dict that was never resized rescans its deleted
         # slots each time, an OrderedDict unlinks it
         self.history: dict[str, OrderedDict[int, object]] = {
@@ -318,10 +314,6 @@ class ControllerNode(Node):
 
     def __init__(self, name: str, **kwargs: object) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
-        from ..params import settings_from_config
-        from ..spec import run_spec_from_json
-        from .common import MODE, REALTIME_PRIORITY, RUN_SPEC, declare_node_parameters
-
         super().__init__(name, **kwargs)
         extra = (RUN_SPEC, MODE, REALTIME_PRIORITY)
         values = declare_node_parameters(self, name, extra)
@@ -348,8 +340,6 @@ class ControllerNode(Node):
         parameter takes effect from the next tick, checked by the same rules as at start-up
         (its range, the node's own rules, the core's settings); a read-only or invalid value
         is refused with the reason, and nothing changes."""
-        from ..params import NODE_PARAMS, ParameterError, with_node_values
-
         name = self.get_name()
         own = {s.name for s in NODE_PARAMS[name]}
         changes = {p.name: list(p.value) if isinstance(p.value, array.array) else p.value
@@ -372,14 +362,10 @@ class ControllerNode(Node):
     def apply_settings(self, settings: Settings) -> None:
         """Hand the core the live parameters of ``settings`` (a set on the running node); raise
         ParameterError to refuse it. A node without live parameters never gets here."""
-        from ..params import ParameterError
-
         raise ParameterError(f"{self.get_name()}: no parameter of this node is live")
 
     def listen(self, stage: str) -> None:
         """Subscribe the sensors and the ``stage``'s references (the 5 ms nodes)."""
-        from ..wire.convert import to_ns
-
         self.dt_ns = to_ns(self.settings.pattern.dt)
         self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject,
                                    immediate=not self.lockstep)
@@ -402,8 +388,6 @@ class ControllerNode(Node):
     def on_references(self, refs: list[References]) -> None:
         """References in stamp order, queued together before any tick is tried (a tick tried
         between them would find the next one missing)."""
-        from ..wire.convert import to_ns
-
         for ref in refs:
             if self.last_t_ns is not None and to_ns(ref.t) <= self.last_t_ns:
                 # its tick ran without it (counted with the rejects, published in the status)
@@ -414,8 +398,6 @@ class ControllerNode(Node):
 
     def tick_ns(self, ref: References) -> int:
         """Stamp of the samples the tick of ``ref`` uses (one period before it)."""
-        from ..wire.convert import to_ns
-
         return to_ns(ref.t) - self.dt_ns
 
     def _sensors_ready(self, ns: int) -> bool:
@@ -437,9 +419,6 @@ class ControllerNode(Node):
         self.get_logger().error(f"no {', '.join(missing)} sample for {ns / 1e9:.3f} s within "
                                 f"{self.patience.seconds} s: going on without")
         return True
-
-    def _ready(self, ref: References) -> bool:
-        return self._sensors_ready(self.tick_ns(ref))
 
     def _reference_overdue(self) -> bool:
         """The next tick's reference has not come and its tick should run without it."""
@@ -470,7 +449,7 @@ class ControllerNode(Node):
     def _try_tick(self) -> None:
         while True:
             if self.pending:
-                if not self._ready(self.pending[0]):
+                if not self._sensors_ready(self.tick_ns(self.pending[0])):
                     return
                 ref = self.pending.pop(0)
                 self.reference_lost = False

@@ -60,20 +60,16 @@ def link(nodes: list[Node]) -> None:
     - all five: also the stabilizer's commands to the servo and the servo's errors to the
       judge, and in realtime the bridge's sensor samples to the controllers (one loop).
     """
-    from .joint_servo import JointServoNode
-    from .motion_suspension import MotionSuspensionNode
-    from .mujoco_bridge import MujocoBridgeNode
-    from .pattern_generator import PatternGeneratorNode
-    from .stabilizer import StabilizerNode
+    classes = _node_classes()
 
-    def find(cls: type[Node]) -> Node | None:
-        return next((n for n in nodes if isinstance(n, cls)), None)
+    def find(name: str) -> Node | None:
+        return next((n for n in nodes if isinstance(n, classes[name])), None)
 
-    bridge, servo = find(MujocoBridgeNode), find(JointServoNode)
+    bridge, servo = find("mujoco_bridge"), find("joint_servo")
     if bridge is not None and servo is not None:
         bridge.attach_servo(servo)
-    pattern, suspension, stabilizer = (find(PatternGeneratorNode), find(MotionSuspensionNode),
-                                       find(StabilizerNode))
+    pattern, suspension, stabilizer = (find("pattern_generator"), find("motion_suspension"),
+                                       find("stabilizer"))
     listeners = [n for n in (suspension, stabilizer) if n is not None]
     for other in listeners[1:]:
         listeners[0].sensors.share(other.sensors)

@@ -154,8 +154,7 @@ class JointServoNode(ControllerNode):
             return True
         # lockstep waits; patience only once commands have flowed (the first tick of a graph
         # that is still warming up can take longer than any patience)
-        if self.lockstep and not self.holding and (self.last_command_ns == 0
-                                                   or not self.patience.expired(key)):
+        if not self.holding and (self.last_command_ns == 0 or not self.patience.expired(key)):
             return False
         newest = max((k for k in self.commands if k <= key), default=None)
         if newest is not None:

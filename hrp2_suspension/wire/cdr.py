@@ -183,10 +183,6 @@ def _sane(values: tuple[float, ...]) -> bool:
 
 def message_from_cdr(data: bytes, cls: type) -> object:
     """The ``cls`` message in ``data``; MessageError for bytes that are no such message."""
-    return _deserialize(data, cls)
-
-
-def _deserialize(data: bytes, cls: type) -> object:
     try:
         return deserialize_message(data, cls)
     except Exception as exc:  # bytes that are no such message: refused, never a crash
@@ -217,7 +213,7 @@ def joints_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
                     return ns, np.array(pos), np.array(vel)
     except struct.error:
         pass  # truncated: the slow path says what is wrong
-    msg = _deserialize(data, JointState)
+    msg = message_from_cdr(data, JointState)
     _, pos, vel = joints_from_msg(msg, allow_nan=True)
     return _stamp_ns(msg), pos, vel
 
@@ -233,7 +229,7 @@ def imu_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
                 return ns, np.array(gyro), np.array(accel)
     except struct.error:
         pass
-    msg = _deserialize(data, Imu)
+    msg = message_from_cdr(data, Imu)
     _, gyro, accel = imu_from_msg(msg)
     return _stamp_ns(msg), gyro, accel
 
@@ -248,6 +244,6 @@ def wrench_from_cdr(data: bytes) -> tuple[int, FootWrench]:
                 return ns, FootWrench(np.array(v[:3]), np.array(v[3:]))
     except struct.error:
         pass
-    msg = _deserialize(data, WrenchStamped)
+    msg = message_from_cdr(data, WrenchStamped)
     _, w = wrench_from_msg(msg)
     return _stamp_ns(msg), w

@@ -193,8 +193,7 @@ def effort_msg(t: float, torque: np.ndarray) -> JointState:
 
 def joint_command_msg(t: float, q_cmd: np.ndarray) -> JointState:
     """``stabilizer/joint_command``: the joint angles for reference time t, rad."""
-    return JointState(header=header(t, "base"), name=list(JOINT_NAMES),
-                      position=[float(v) for v in q_cmd])
+    return joint_state_msg(t, q_cmd)
 
 
 def suspend_event_msg(t: float, text: str) -> Header:

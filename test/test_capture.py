@@ -162,6 +162,25 @@ def test_a_foot_touching_down_with_the_capture_point_at_its_toe_lets_the_other_s
     assert slow.memorised.completion.target[0] == pytest.approx(0.43)
 
 
+def test_a_foot_touching_down_that_no_landing_lets_cover_lets_the_other_step(robot) -> None:
+    """At 1.11 m/s (4.0 km/h) the walking foot, 4 mm from the floor, lands at the longest step
+    (0.455 m): no landing within reach covers the capture point (it would sit at the toe, and
+    the robot tipped over it), so the foot is set down where it is and the rear foot steps."""
+    soles = {"right": np.array([0.0, -0.06, 0.0]), "left": np.array([0.455, 0.06, 0.004])}
+    m = Memorised(
+        t_s=1.0, soles=soles, sole_rpy={s: np.zeros(3) for s in SIDES},
+        body_pos=np.array([0.14, 0.0, 0.66]), body_vel=np.array([1.11, 0.0, 0.0]),
+        body_rpy=np.zeros(3), com_offset=np.array([0.02, 0.0, 0.0]),
+        completion=StepCompletion(duration=0.055, target=np.array([0.455, 0.06, 0.0]),
+                                  zmp=np.array([0.0, -0.06])))
+    stop = CapturePointStop(robot, Z_C, 0.12)
+    stop.start(m)
+    c = stop.memorised.completion
+    assert c is not None and c.foot == "right"
+    assert stop.memorised.soles["left"][2] == 0.0
+    assert stop.capture_margin is not None and stop.capture_margin > 0.02
+
+
 def _template(robot: RobotModel):
     from hrp2_suspension.core.gait import GaitParameters
     from hrp2_suspension.core.pattern import PatternConfig, PatternGenerator
@@ -303,14 +322,16 @@ def test_the_node_graph_carries_the_strategy_the_gate_and_the_source() -> None:
 
 @pytest.mark.parametrize(("speed", "disturbance", "instant"),
                          [(3.6, "operator", 2), (3.6, "operator", 3), (3.6, "obstacle", 2),
-                          (3.8, "operator", 2)])
+                          (3.8, "operator", 2), (4.0, "operator", 1)])
 def test_the_capture_point_stop_holds_at_1_m_per_s(speed: float, disturbance: str,
                                                    instant: int) -> None:
     """At 3.6 km/h: an operator request 0.065 s before a landing (the foot touching down, the
     capture point at its toe: the other foot steps) and one just after a landing (a capture
     step from double support, over STEP_TIME); a 1 cm object that pitches the body forward
     (the landing after it up to MAX_STEP ahead); at 3.8 km/h the other foot's capture step
-    must really step (it was held on the floor). All four fell before, tipped over a toe."""
+    must really step (it was held on the floor); at 4.0 km/h a request 0.06 s before a landing
+    that no landing within reach lets cover (the rear foot steps). All five fell before, tipped
+    over a toe."""
     from hrp2_suspension import envelope
 
     height = 0.01 if disturbance == "obstacle" else 0.0

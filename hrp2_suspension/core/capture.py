@@ -259,8 +259,9 @@ class CapturePointStop:
             covered = signed_distance(xi, self._polygon({support: m.soles[support],
                                                          swing: here}, m, self.margin)) >= 0
             # (a capture step's foot is on the floor because it has not lifted yet)
-            landing = (c.foot is None and covered
-                       and m.soles[swing][2] - m.soles[support][2] < NEAR_FLOOR)
+            touching = (c.foot is None
+                        and m.soles[swing][2] - m.soles[support][2] < NEAR_FLOOR)
+            landing = touching and covered
             # a walking step to finish may land as far as the walk planned it (0.43 m at
             # 3.6 km/h): pulled back to MAX_STEP, the capture point was left at the new toe
             walked = (abs(float(c.target[0]) - float(m.soles[support][0])) if c.foot is None
@@ -278,10 +279,11 @@ class CapturePointStop:
         inside = self._polygon(soles, m, self.margin)
         self.xi_start = xi
         self.plan = plan_capture(com, np.asarray(vel[:2], dtype=float), xi, inside, self.omega)
-        if landing and self.plan.k < STEP_K_OMEGAS * self.omega:
-            # the walking foot touches down where it is with the capture point too near its
-            # edge to be held there (at 3.6 km/h: at the front toe, and the robot tipped over
-            # it): set down now, the other foot takes the one step
+        if c is not None and touching and self.plan.k < STEP_K_OMEGAS * self.omega:
+            # the walking foot touches down (where it is, or where it was going when that did
+            # not cover the capture point either) with the capture point too near its edge to
+            # be held there (3.6 km/h: at the front toe, and the robot tipped over it; 4.0
+            # km/h: beyond the longest step): set down now, the other foot takes the one step
             down = {s: memorised.soles[s].copy() for s in SIDES}
             down[swing][2] = memorised.soles[support][2]
             m = replace(memorised, soles=down, completion=None)

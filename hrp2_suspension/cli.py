@@ -320,9 +320,12 @@ def cmd_envelope(args: argparse.Namespace) -> int:
     if args.plot:
         envelope.plot(rows, Path(args.plot))
     for mode, s in result["summary"].items():
-        print(f"{mode}: {s['held']}/{s['cells']} cells held; every cell held up to "
-              f"{s['every_cell_held_up_to_kmh']} km/h; worst t_s - t_judge "
-              f"{s['worst_t_s_minus_t_judge_s']}")
+        up_to = s["every_cell_held_up_to_kmh"]
+        wait = s["worst_t_s_minus_t_judge_s"]
+        print(f"{mode}: {s['held']}/{s['cells']} cells held; "
+              + (f"every cell held up to {up_to:g} km/h" if up_to is not None
+                 else "not every cell held at the lowest speed")
+              + ("" if wait is None else f"; worst t_s - t_judge {wait:.3f} s"))
     return 0
 
 

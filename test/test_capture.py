@@ -74,9 +74,32 @@ def test_a_landing_centres_the_double_support_on_the_capture_point() -> None:
     # a capture point far ahead: as far as a step goes
     far = choose_landing(support, planned, np.array([0.60, 0.0]), 0.5, HL, HW)
     assert far[0] == pytest.approx(MAX_STEP)
-    # pushed towards the swing side: the landing moves out to cover it
+    # pushed towards the swing side: the landing moves out under it, the sole centred on it
     wide = choose_landing(support, planned, np.array([0.12, -0.25]), 0.1, HL, HW, margin=0.02)
-    assert wide[1] == pytest.approx(-0.25 + (HW - 0.02))
+    assert wide[1] == pytest.approx(-0.25)
+
+
+def test_a_sideways_push_measured_at_t_s_moves_the_capture_step_out(robot) -> None:
+    """Standing in double support, the references still; the capture-point source measured the
+    body 0.4 m/s to the left of them: the left foot steps out under the capture point (the right
+    one, farther from it, could only cross in front of it), which ends inside the new double
+    support; no step without the measurement."""
+    def standing(lateral: float) -> Memorised:
+        soles = {"right": np.array([0.0, -0.06, 0.0]), "left": np.array([0.0, 0.06, 0.0])}
+        return Memorised(
+            t_s=1.0, soles=soles, sole_rpy={s: np.zeros(3) for s in SIDES},
+            body_pos=np.array([-0.02, 0.0, 0.66]), body_vel=np.zeros(3), body_rpy=np.zeros(3),
+            com_offset=np.array([0.02, 0.0, 0.0]), measured_lateral_velocity=lateral)
+    pushed = CapturePointStop(robot, Z_C, 0.12)
+    pushed.start(standing(0.4))
+    c = pushed.memorised.completion
+    assert c is not None and c.foot == "left"
+    assert c.target[1] > 0.06 + 0.05  # out to the left, beyond the planned width
+    assert pushed.memorised.body_vel[1] == pytest.approx(0.4)
+    assert pushed.capture_margin is not None and pushed.capture_margin >= 0.0
+    still = CapturePointStop(robot, Z_C, 0.12)
+    still.start(standing(0.0))
+    assert still.memorised.completion is None
 
 
 @settings(max_examples=60, deadline=None)

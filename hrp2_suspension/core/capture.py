@@ -27,8 +27,9 @@ The stop is planned from the references at t_s, as the paper's is. Planning it f
 measured capture point instead (the reference keeping its CoM position and taking the velocity
 that gives it the measured capture point) held fewer runs: 5 of 11 against 8 of 11 (pushes of
 20 and 40 N s three ways at 1.35 km/h, operator and obstacle at 1.35 and 2.8 km/h, impact at
-2.8 km/h; measured here), so it is not done. The body height and posture are held and the legs
-follow by the same inverse kinematics as eq 12.
+2.8 km/h; measured here), so it is not done; only the lateral velocity is taken from it, where
+the capture-point source measures it (a sideways push). The body height and posture are held
+and the legs follow by the same inverse kinematics as eq 12.
 """
 
 from __future__ import annotations
@@ -90,8 +91,8 @@ def choose_landing(support_sole: np.ndarray, planned: np.ndarray, xi: np.ndarray
     lies, ``margin`` inside, in the new double support: along x the soles centred on it, within
     ``max_step`` of the support sole, ``reach`` of the body (``body_x``) and ``max_shift`` of
     the swing foot's x now (``swing_x``; the planned x when None); across, the planned y,
-    moved to cover a capture point beyond the support
-    sole on the swing foot's side (a
+    moved under a capture point beyond the support sole on the swing foot's side (the sole
+    centred on it: at its edge, 20 N s sideways pushes fell over it; a
     capture point beyond the support sole on its other side cannot be covered by one step:
     the crossing step is not taken), then moved out to a sole's width (2 ``half_width``) from
     the support sole where the soles would overlap; at the support sole's height."""
@@ -106,7 +107,7 @@ def choose_landing(support_sole: np.ndarray, planned: np.ndarray, xi: np.ndarray
     side = 1.0 if y >= support_sole[1] else -1.0  # the swing foot's side of the support sole
     across = half_width - margin
     if side * (xi[1] - support_sole[1]) > across:  # pushed towards the swing side: cover it
-        y = max(y, float(xi[1]) - across) if side > 0 else min(y, float(xi[1]) + across)
+        y = max(y, float(xi[1])) if side > 0 else min(y, float(xi[1]))
     y = float(np.clip(y, support_sole[1] - max_step, support_sole[1] + max_step))
     # the soles must not overlap: beside each other (closer than a sole's length along x),
     # at least a sole's width apart across
@@ -213,11 +214,21 @@ class CapturePointStop:
 
     def _capture_step(self, m: Memorised, xi: np.ndarray) -> StepCompletion:
         """A step from double support: the foot farther from the capture point ``xi`` steps
-        over STEP_TIME s while the ZMP stays as near the capture point as the other sole
-        allows (the capture point runs away from it the least); it is aimed at where the
-        capture point will be then (:func:`choose_landing` settles the landing)."""
+        (the one beside it when it lies out beside a sole) over STEP_TIME s while the ZMP
+        stays as near the capture point as the other sole allows (the capture point runs away
+        from it the least); it is aimed at where the capture point will be then
+        (:func:`choose_landing` settles the landing)."""
         g = self.robot.geometry
         foot = max(SIDES, key=lambda s: float(np.hypot(*(m.soles[s][:2] - xi))))
+        # a capture point out beside a sole (a sideways push): that foot steps out under it,
+        # the other one could only cross in front of it
+        across = g.sole_half_width - self.margin
+        outer = max(SIDES, key=lambda s: float(m.soles[s][1]))  # the left one, walking along x
+        inner = min(SIDES, key=lambda s: float(m.soles[s][1]))
+        if xi[1] > m.soles[outer][1] + across:
+            foot = outer
+        elif xi[1] < m.soles[inner][1] - across:
+            foot = inner
         support = "left" if foot == "right" else "right"
         sole = sole_corners(m.soles[support], float(m.sole_rpy[support][2]),
                             g.sole_half_length, g.sole_half_width, self.margin)
@@ -243,6 +254,13 @@ class CapturePointStop:
 
     def start(self, memorised: Memorised) -> Eq13:
         m = memorised
+        if m.measured_lateral_velocity:
+            # pushed sideways: the references know nothing of it, the measured capture point
+            # does; across the walk the stop plans for the measured velocity (measured along it
+            # too, the stop held fewer runs: see the module's docstring)
+            vel = m.body_vel.copy()
+            vel[1] += m.measured_lateral_velocity
+            m = memorised = replace(m, body_vel=vel, measured_lateral_velocity=0.0)
         if m.completion is None and m.support is None:
             m = self._step_if_needed(m)
         c = m.completion

@@ -156,6 +156,8 @@ class MotionSuspensionUnit:
         com, _, _ = self.com.update(ref, self.kalman.angle, joints, self._dt, CP_VEL_CUTOFF)
         dx, dy = (capture_point(com, self.com.velocity, self._z_c)
                   - capture_point(ref.com, ref.com_vel, self._z_c)).tolist()
+        # the lateral excess as a velocity (xi = c + c_dot / omega, c held), for the stop
+        self.system.measured_lateral_velocity = dy * math.sqrt(GRAVITY / self._z_c)
         return math.hypot(dx, dy)
 
     def request_stop(self) -> bool:

@@ -142,6 +142,7 @@ class MotionSuspensionUnit:
     def _capture_point_error(self, ref: References, sensors: SensorReading) -> float:
         """The capture-point source's input: 0 while the source is off (no kinematics spent
         on it) or the encoders or the attitude are not finite (the sensor source's case)."""
+        self.system.measured_lateral_velocity = 0.0  # nothing measured: the references' alone
         if not self.system.judge.config.capture_point_source:
             return 0.0
         angle = self.kalman.angle

@@ -83,7 +83,7 @@ def test_a_sideways_push_measured_at_t_s_moves_the_capture_step_out(robot) -> No
     """Standing in double support, the references still; the capture-point source measured the
     body 0.4 m/s to the left of them: the left foot steps out under the capture point (the right
     one, farther from it, could only cross in front of it), which ends inside the new double
-    support; no step without the measurement."""
+    support; no step without the measurement, nor for one a sole absorbs."""
     def standing(lateral: float) -> Memorised:
         soles = {"right": np.array([0.0, -0.06, 0.0]), "left": np.array([0.0, 0.06, 0.0])}
         return Memorised(
@@ -97,9 +97,11 @@ def test_a_sideways_push_measured_at_t_s_moves_the_capture_step_out(robot) -> No
     assert c.target[1] > 0.06 + 0.05  # out to the left, beyond the planned width
     assert pushed.memorised.body_vel[1] == pytest.approx(0.4)
     assert pushed.capture_margin is not None and pushed.capture_margin >= 0.0
-    still = CapturePointStop(robot, Z_C, 0.12)
-    still.start(standing(0.0))
-    assert still.memorised.completion is None
+    for lateral in (0.0, 0.1, float("nan")):  # nothing, what a sole absorbs, no estimate
+        still = CapturePointStop(robot, Z_C, 0.12)
+        still.start(standing(lateral))
+        assert still.memorised.completion is None
+        assert still.memorised.body_vel[1] == 0.0
 
 
 @settings(max_examples=60, deadline=None)

@@ -84,3 +84,14 @@ def test_console_script_reports_without_traceback() -> None:
     assert "Traceback" not in proc.stderr
     assert "--speed-kmh" in proc.stderr
     assert "9" in proc.stderr
+
+
+def test_every_scenario_knob_is_a_run_option() -> None:
+    # cmd_run builds ScenarioOptions from the options of the same names
+    from dataclasses import fields
+
+    from hrp2_suspension.cli import build_parser
+    from hrp2_suspension.sim.scenarios import ScenarioOptions
+
+    args = vars(build_parser().parse_args(["run", "walk"]))
+    assert {f.name for f in fields(ScenarioOptions)} <= set(args)

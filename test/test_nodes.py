@@ -897,3 +897,9 @@ def test_the_steal_meter_puts_late_steps_beside_the_seconds_the_hypervisor_took(
     assert meter.figures() == {"cpu_steal_s": 0.4, "seconds_with_cpu_steal": 1,
                                "seconds_measured": 3,
                                "late_start_steps_in_seconds_with_steal": 30}
+    # a kernel that stops reporting it: those seconds are not counted, nothing raises
+    readings = iter([1000, None, 1010])
+    meter = StealMeter()
+    for late in (5, 9):
+        meter.second(late)
+    assert meter.figures()["seconds_measured"] == 0

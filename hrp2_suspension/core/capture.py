@@ -223,7 +223,8 @@ class CapturePointStop:
         # a capture point out beside a sole (a sideways push): that foot steps out under it,
         # the other one could only cross in front of it
         across = g.sole_half_width - self.margin
-        outer = max(SIDES, key=lambda s: float(m.soles[s][1]))  # the left one, walking along x
+        # (across in world y: the walks here go along x)
+        outer = max(SIDES, key=lambda s: float(m.soles[s][1]))  # the left one
         inner = min(SIDES, key=lambda s: float(m.soles[s][1]))
         if xi[1] > m.soles[outer][1] + across:
             foot = outer
@@ -254,10 +255,13 @@ class CapturePointStop:
 
     def start(self, memorised: Memorised) -> Eq13:
         m = memorised
-        if m.measured_lateral_velocity:
-            # pushed sideways: the references know nothing of it, the measured capture point
-            # does; across the walk the stop plans for the measured velocity (measured along it
-            # too, the stop held fewer runs: see the module's docstring)
+        lateral = m.measured_lateral_velocity
+        if (math.isfinite(lateral)
+                and abs(lateral) / self.omega > self.robot.geometry.sole_half_width - self.margin):
+            # pushed sideways, the capture point off by more than a sole absorbs: the references
+            # know nothing of it, the measured capture point does; across the walk the stop
+            # plans for the measured velocity (measured along it too, the stop held fewer
+            # runs: see the module's docstring)
             vel = m.body_vel.copy()
             vel[1] += m.measured_lateral_velocity
             m = memorised = replace(m, body_vel=vel, measured_lateral_velocity=0.0)
@@ -266,6 +270,7 @@ class CapturePointStop:
         c = m.completion
         t_hold, pos, vel = m.t_s, m.body_pos, m.body_vel
         landing = False  # a walking foot touching down where it is
+        touching = False  # a walking foot about to touch down (where it is or not)
         if c is not None:  # single support: land where the capture point will be
             pos, vel, _ = pendulum_state(m, self.z_c, c.duration)
             support = m.support

@@ -128,8 +128,9 @@ class Memorised:
     body_rpy: np.ndarray
     com_offset: np.ndarray  # CoM - body at t_s (the CoM moves with the body)
     completion: StepCompletion | None = None  # single support at t_s: finish the step first
-    # m/s: the measured lateral CoM velocity's excess over the reference's at t_s (a push the
-    # references know nothing of), where the capture-point source measures it; 0 otherwise
+    # m/s: the measured capture point's lateral excess over the reference's at t_s as a body
+    # velocity (omega dxi_y, the CoM held: a push the references know nothing of), where the
+    # capture-point source measures it; 0 otherwise
     measured_lateral_velocity: float = 0.0
 
     @property

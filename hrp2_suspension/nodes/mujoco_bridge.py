@@ -453,8 +453,9 @@ class MujocoBridgeNode(Node):
                 return
             late = time.perf_counter() - (self.wall0 + self.step_index * dt) > LATE_START_S
             self.late_starts += late
+            self.deadline_missed += late  # before the step: the last one writes the record
             missing = self._realtime_step()
-            self.deadline_missed += late or missing
+            self.deadline_missed += missing and not late
         self._count_steal()
         self._use_slack()
 

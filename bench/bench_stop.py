@@ -1,8 +1,9 @@
 """Stopping stops everything: N bringups, each stopped at a random instant by SIGINT or SIGTERM.
 
-Run: ``.venv/bin/python bench/bench_stop.py [--runs 20] [--latest 20] [--seed 0]``. Each run
-starts ``hrp2-suspension bringup`` (lockstep, its own ROS domain, SIGINT restored to its default
-in the child whatever this shell passed on), waits a random 0.2 s to ``--latest`` s (from
+Run: ``.venv/bin/python bench/bench_stop.py [--runs 20] [--latest 20] [--seed 0]
+[--processes separate]``. Each run starts ``hrp2-suspension bringup`` (lockstep, in
+``--processes``' layout, its own ROS domain, SIGINT restored to its default in the child
+whatever this shell passed on), waits a random 0.2 s to ``--latest`` s (from
 inside the node imports to walking), sends the signal and measures until bringup has exited
 *and* no node process of its domain is left. Prints one row per run and the worst time; the
 goal is every child gone within 5 s, every time. Not a test: it asserts nothing.
@@ -25,11 +26,13 @@ from hrp2_suspension.ros_env import default_ros_env
 GOAL_S = 5.0
 
 
-def one_run(i: int, delay: float, sig: signal.Signals, domain: int, log: Path) -> dict:
+def one_run(i: int, delay: float, sig: signal.Signals, domain: int, log: Path,
+            processes: str) -> dict:
     env = default_ros_env(domain_id=domain)
     with open(log, "wb") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "hrp2_suspension.cli", "bringup", "--duration", "120"],
+            [sys.executable, "-m", "hrp2_suspension.cli", "bringup", "--duration", "120",
+             "--processes", processes],
             env=env, stdout=out, stderr=subprocess.STDOUT,
             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(delay)
@@ -59,6 +62,8 @@ def main() -> None:
                         help="latest instant of the signal after the start, s")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--domain", type=int, default=61)
+    parser.add_argument("--processes", default="single",
+                        help="bringup's process layout (single, composed, separate: five)")
     args = parser.parse_args()
     rng = random.Random(args.seed)
     rows = []
@@ -66,7 +71,8 @@ def main() -> None:
         for i in range(args.runs):
             sig = rng.choice((signal.SIGINT, signal.SIGTERM))
             delay = rng.uniform(0.2, args.latest)
-            row = one_run(i, delay, sig, args.domain, Path(tmp) / f"run{i}.log")
+            row = one_run(i, delay, sig, args.domain, Path(tmp) / f"run{i}.log",
+                          args.processes)
             rows.append(row)
             print(f"[{i + 1}/{args.runs}] {row['signal']} after {row['after_s']:.1f} s "
                   f"({row['stage']}, {row['nodes']} node processes): all gone in "

@@ -89,7 +89,8 @@ def test_a_sideways_push_measured_at_t_s_moves_the_capture_step_out(robot) -> No
         return Memorised(
             t_s=1.0, soles=soles, sole_rpy={s: np.zeros(3) for s in SIDES},
             body_pos=np.array([-0.02, 0.0, 0.66]), body_vel=np.zeros(3), body_rpy=np.zeros(3),
-            com_offset=np.array([0.02, 0.0, 0.0]), measured_lateral_velocity=lateral)
+            com_offset=np.array([0.02, 0.0, 0.0]),
+            measured_lateral_xi=lateral / OMEGA)  # the lateral speed as a capture point
     pushed = CapturePointStop(robot, Z_C, 0.12)
     pushed.start(standing(0.4))
     c = pushed.memorised.completion

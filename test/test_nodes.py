@@ -897,6 +897,13 @@ def test_the_steal_meter_puts_late_steps_beside_the_seconds_the_hypervisor_took(
     assert meter.figures() == {"cpu_steal_s": 0.4, "seconds_with_cpu_steal": 1,
                                "seconds_measured": 3,
                                "late_start_steps_in_seconds_with_steal": 30}
+    # counted at each whole second of physics steps, also when a call covers several steps
+    readings = iter([1000, 1003, 1003])
+    meter = StealMeter(1000)
+    meter.hz = 100
+    for step, late in ((999, 1), (1000, 2), (1500, 4), (2003, 7)):
+        meter.at_step(step, late)
+    assert meter.seconds == [(3, 2), (0, 5)]
     # a kernel that stops reporting it: those seconds are not counted, nothing raises
     readings = iter([1000, None, 1010])
     meter = StealMeter()

@@ -255,16 +255,16 @@ class CapturePointStop:
 
     def start(self, memorised: Memorised) -> Eq13:
         m = memorised
-        lateral = m.measured_lateral_velocity
-        if (math.isfinite(lateral)
-                and abs(lateral) / self.omega > self.robot.geometry.sole_half_width - self.margin):
+        beside = m.measured_lateral_xi
+        absorbed = self.robot.geometry.sole_half_width - self.margin
+        if math.isfinite(beside) and abs(beside) > absorbed:
             # pushed sideways, the capture point off by more than a sole absorbs: the references
             # know nothing of it, the measured capture point does; across the walk the stop
-            # plans for the measured velocity (measured along it too, the stop held fewer
-            # runs: see the module's docstring)
+            # plans for the velocity that puts the capture point there, the CoM held (measured
+            # along it too, the stop held fewer runs: see the module's docstring)
             vel = m.body_vel.copy()
-            vel[1] += m.measured_lateral_velocity
-            m = memorised = replace(m, body_vel=vel, measured_lateral_velocity=0.0)
+            vel[1] += self.omega * beside
+            m = memorised = replace(m, body_vel=vel, measured_lateral_xi=0.0)
         if m.completion is None and m.support is None:
             m = self._step_if_needed(m)
         c = m.completion
@@ -302,7 +302,7 @@ class CapturePointStop:
         inside = self._polygon(soles, m, self.margin)
         self.xi_start = xi
         self.plan = plan_capture(com, np.asarray(vel[:2], dtype=float), xi, inside, self.omega)
-        if c is not None and touching and self.plan.k < STEP_K_OMEGAS * self.omega:
+        if touching and self.plan.k < STEP_K_OMEGAS * self.omega:
             # the walking foot touches down (where it is, or where it was going when that did
             # not cover the capture point either) with the capture point too near its edge to
             # be held there (3.6 km/h: at the front toe, and the robot tipped over it; 4.0

@@ -128,10 +128,9 @@ class Memorised:
     body_rpy: np.ndarray
     com_offset: np.ndarray  # CoM - body at t_s (the CoM moves with the body)
     completion: StepCompletion | None = None  # single support at t_s: finish the step first
-    # m/s: the measured capture point's lateral excess over the reference's at t_s as a body
-    # velocity (omega dxi_y, the CoM held: a push the references know nothing of), where the
-    # capture-point source measures it; 0 otherwise
-    measured_lateral_velocity: float = 0.0
+    # m: how far the measured capture point lies beside the reference's at t_s (a push the
+    # references know nothing of), where the capture-point source measures it; 0 otherwise
+    measured_lateral_xi: float = 0.0
 
     @property
     def support(self) -> str | None:
@@ -330,7 +329,7 @@ class MotionSuspensionSystem:
         # set by the caller while the pattern is lost in single support: how to finish the step
         self.completion: StepCompletion | None = None
         # set by the caller with the capture-point source on (Memorised's field of that name)
-        self.measured_lateral_velocity = 0.0
+        self.measured_lateral_xi = 0.0
 
     @property
     def state(self) -> SuspensionState:
@@ -365,7 +364,7 @@ class MotionSuspensionSystem:
                     body_vel=ref.body_vel.copy(),
                     body_rpy=ref.body_rpy.copy(),
                     com_offset=np.array([ref.com[0], ref.com[1], 0.0]) - ref.body_pos * [1, 1, 0],
-                    measured_lateral_velocity=self.measured_lateral_velocity,
+                    measured_lateral_xi=self.measured_lateral_xi,
                 )
                 if self.completion is not None and self.memorised.support is not None:
                     self.memorised = replace(self.memorised, completion=self.completion)

@@ -142,7 +142,7 @@ class MotionSuspensionUnit:
     def _capture_point_error(self, ref: References, sensors: SensorReading) -> float:
         """The capture-point source's input: 0 while the source is off (no kinematics spent
         on it) or the encoders or the attitude are not finite (the sensor source's case)."""
-        self.system.measured_lateral_velocity = 0.0  # nothing measured: the references' alone
+        self.system.measured_lateral_xi = 0.0  # nothing measured: the references' alone
         if not self.system.judge.config.capture_point_source:
             return 0.0
         angle = self.kalman.angle
@@ -157,8 +157,7 @@ class MotionSuspensionUnit:
         com, _, _ = self.com.update(ref, self.kalman.angle, joints, self._dt, CP_VEL_CUTOFF)
         dx, dy = (capture_point(com, self.com.velocity, self._z_c)
                   - capture_point(ref.com, ref.com_vel, self._z_c)).tolist()
-        # the lateral excess as a velocity (xi = c + c_dot / omega, c held), for the stop
-        self.system.measured_lateral_velocity = dy * math.sqrt(GRAVITY / self._z_c)
+        self.system.measured_lateral_xi = dy  # for the stop
         return math.hypot(dx, dy)
 
     def request_stop(self) -> bool:

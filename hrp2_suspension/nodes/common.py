@@ -112,11 +112,13 @@ class StealMeter:
     time stalls the loop where no profile of the process can see it. Inert where the kernel does
     not report it."""
 
-    def __init__(self) -> None:
+    def __init__(self, steps_per_second: int = 1000) -> None:
         self.hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
         self.seconds: list[tuple[int, int]] = []  # (stolen ticks, late steps) per second
         self._last = self._read()
         self._late = 0
+        self.steps_per_second = steps_per_second
+        self._next_step = steps_per_second  # the step that ends the next second
 
     @staticmethod
     def _read() -> int | None:
@@ -125,6 +127,13 @@ class StealMeter:
                 return int(f.readline().split()[8])  # the machine's cpu line: steal, USER_HZ
         except (OSError, IndexError, ValueError):
             return None
+
+    def at_step(self, step_index: int, late_starts: int) -> None:
+        """After a run's step ``step_index``: a second is counted at each whole second of
+        steps (physics steps, so a re-sync does not make a second longer)."""
+        if step_index >= self._next_step:
+            self._next_step += self.steps_per_second
+            self.second(late_starts)
 
     def second(self, late_starts: int) -> None:
         """One more second run, ``late_starts`` the run's count of late steps so far."""

@@ -231,9 +231,8 @@ class MujocoBridgeNode(Node):
         self.deadline_missed = 0  # realtime: steps late or without the servo's torque
         self.late_starts = 0  # realtime: steps started > 1 ms after their wall-clock instant
         self.resyncs = 0  # realtime: times it fell > 0.1 s behind and re-synced
-        self.steal = StealMeter()  # realtime: the hypervisor's stolen time, per second
-        self._steps_per_s = int(round(1.0 / self.settings.physics_dt))
-        self._steal_step = self._steps_per_s  # the step that ends the next second
+        # realtime: the hypervisor's stolen time, per second of steps
+        self.steal = StealMeter(int(round(1.0 / self.settings.physics_dt)))
         self._ready_since: float | None = None
         self.wait_timer = self.create_timer(0.05, self._wait_for_graph)
         self.step_timer = None  # lockstep: the watchdog's
@@ -301,7 +300,7 @@ class MujocoBridgeNode(Node):
             # period from now: counted from before the first sensors went out, every step
             # would start that much late, half the 1 ms of slack gone before any jitter
             self.wall0 = time.perf_counter() + self.settings.physics_dt
-            self.steal = StealMeter()  # counted from the first step
+            self.steal = StealMeter(self.steal.steps_per_second)  # from the first step
         else:
             self.step_timer = self.create_timer(0.05, self._watchdog)
 
@@ -456,15 +455,8 @@ class MujocoBridgeNode(Node):
             self.deadline_missed += late  # before the step: the last one writes the record
             missing = self._realtime_step()
             self.deadline_missed += missing and not late
-        self._count_steal()
+        self.steal.at_step(self.step_index, self.late_starts)
         self._use_slack()
-
-    def _count_steal(self) -> None:
-        """Realtime: at each whole second of steps, the hypervisor's stolen time beside the
-        late starts of that second."""
-        if self.step_index >= self._steal_step:
-            self._steal_step += self._steps_per_s
-            self.steal.second(self.late_starts)
 
     def _realtime_step(self) -> bool:
         """One step on the latest torque; True when the servo's torque for it was missing."""
@@ -566,7 +558,7 @@ class MujocoBridgeNode(Node):
         result["late_start_steps"] = self.late_starts
         result["resyncs"] = self.resyncs
         if self.mode == "realtime":
-            self._count_steal()  # the last second ends in its step
+            self.steal.at_step(self.step_index, self.late_starts)  # the last second's end
             result.update(self.steal.figures())
         result["scheduling"] = self.scheduling
         result["deadline_misses"] = self.deadline_missed

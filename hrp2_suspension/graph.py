@@ -654,6 +654,18 @@ JUDGE_INPUTS = ("/clock", "imu/data_raw", "joint_states", "foot/right/wrench",
                 "pattern/zmp_reference", "pattern/body", "pattern/feet", "pattern/phase")
 
 
+# Replaying a bag into a fresh motion_suspension (rejudge) on a busy machine. The player never
+# runs more than REPLAY_LEAD_S of bag time ahead of the node's last tick: a node process stalled
+# for ~0.1 s while the bag played on filled its shared-memory port, the samples dropped there
+# came again only with DDS's repair, seconds later and out of order, and the node, out of
+# patience, judged a lost reference. And the node waits REPLAY_PATIENCE_S (wall) for an input:
+# the bag holds every input a tick needs, so a wait is the player stalled by the machine, not a
+# producer gone (a bag that lacks an input still gets judged, its tick this much later).
+REPLAY_LEAD_S = 0.03
+REPLAY_PATIENCE_S = 10.0
+PACE_GIVE_UP_S = 10.0  # wall seconds the player waits for a node that makes no progress
+
+
 def rejudge(bag: Path, rate: float = 1.0, configs: Path | None = None,
             timeout: float = 120.0) -> dict:
     """Feed a bag's sensor and pattern topics to a fresh ``motion_suspension`` process and return
@@ -672,7 +684,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
     from .bags.mcap_io import BagReader, require_topics
     from .bags.replay import BagPlayer
     from .wire import topics
-    from .wire.convert import judge_summary_from_status, stamp_ns, status_values
+    from .wire.convert import judge_summary_from_status, stamp_ns, status_values, to_ns
     from .wire.qos import subscription
 
     with BagReader(bag) as reader:
@@ -711,8 +723,19 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         future = client.call_async(Trigger.Request())
         while not future.done() and time.monotonic() < give_up:
             time.sleep(0.001)
+    def keep_up(t_ns: int) -> None:
+        """In the player's thread, before the message at bag time ``t_ns``: wait while the
+        node's last tick is more than REPLAY_LEAD_S behind it (not for one that stopped)."""
+        give_up = time.monotonic() + PACE_GIVE_UP_S
+        while seen["stamp"] < t_ns - lead_ns and time.monotonic() < give_up:
+            last = seen["stamp"]
+            time.sleep(0.0005)
+            if seen["stamp"] != last:
+                give_up = time.monotonic() + PACE_GIVE_UP_S
+    lead_ns = to_ns(REPLAY_LEAD_S)
     cmd = process_command(("motion_suspension",), {"motion_suspension": node_args(
-        "motion_suspension", RunSpec(), "lockstep", config_dir(configs))})
+        "motion_suspension", RunSpec(), "lockstep", config_dir(configs),
+        {"watchdog.lockstep_patience": str(REPLAY_PATIENCE_S)})})
     child = None
     player = None
     try:
@@ -725,6 +748,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         # its inputs, the next none
         player.holds = [(t_ns + 1, functools.partial(operator_request, t_ns))
                         for t_ns in requests]
+        player.pace = keep_up
         executor.add_node(player)
         deadline = time.monotonic() + timeout
         # every input matched before the first message (a volatile writer drops what it sends

@@ -4,8 +4,13 @@ their decisions."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import shutil
+import signal
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -161,6 +166,56 @@ def test_reference_bag_decisions_are_reproduced(bag: Path) -> None:
     fresh = rejudge(bag, rate=1.0)
     assert fresh["trigger"] == recorded_result["trigger"]
     assert fresh["suspended"] is True
+    assert fresh["t_judge"] == pytest.approx(recorded_result["t_judge"], abs=TICK + 1e-9)
+    assert fresh["t_start"] == pytest.approx(recorded_result["t_start"], abs=TICK + 1e-9)
+
+
+def _child_running(module: str) -> int | None:
+    """The pid of a child of this process running ``python -m <module>``, if any."""
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes()
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == os.getpid() and module.encode() in cmdline:
+            return int(entry.name)
+    return None
+
+
+def test_a_replay_survives_the_node_being_stalled() -> None:
+    """A busy machine deschedules the node the bag is replayed into: here it is stopped
+    (SIGSTOP) for 0.8 s three times during the walk. The decisions are still the recorded ones
+    (before the player was paced by the node's ticks, the samples sent meanwhile came again
+    only with DDS's repair, seconds later, and the node judged a lost reference)."""
+    bag = BAGS / "obstacle_1.35kmh.mcap"
+    recorded_result, _, _ = report(bag)
+    done = threading.Event()
+
+    def stall() -> None:
+        pid = None
+        while pid is None and not done.is_set():
+            pid = _child_running("hrp2_suspension.nodes.motion_suspension")
+            time.sleep(0.05)
+        if done.wait(4.0) or pid is None:  # into the walk
+            return
+        for _ in range(3):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGSTOP)
+                time.sleep(0.8)
+                os.kill(pid, signal.SIGCONT)
+            time.sleep(0.5)
+
+    staller = threading.Thread(target=stall, daemon=True)
+    staller.start()
+    try:
+        fresh = rejudge(bag, rate=1.0)
+    finally:
+        done.set()
+        staller.join()
+    assert fresh["trigger"] == recorded_result["trigger"] == "posture"
     assert fresh["t_judge"] == pytest.approx(recorded_result["t_judge"], abs=TICK + 1e-9)
     assert fresh["t_start"] == pytest.approx(recorded_result["t_start"], abs=TICK + 1e-9)
 

@@ -884,6 +884,28 @@ def test_a_missing_stream_does_not_make_the_others_look_stale(ros) -> None:
     assert not cache.reached(ns + 5_000_000)  # nothing is there yet: nothing to give up on
 
 
+def test_imu_samples_dropped_from_the_history_before_a_tick_are_counted_not_a_crash(
+        ros, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Lockstep, ticks held up while the sensors stream on (a bag played into a node waiting for
+    a reference): the IMU samples the history dropped before the filters got to them are
+    rejected by name, and the filters step once over the gap (the node used to die of a
+    KeyError)."""
+    from hrp2_suspension.nodes.base import SensorCache
+    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+
+    monkeypatch.setattr(SensorCache, "HISTORY", 10)
+    node = ros.add(StabilizerNode(context=ros.ctx))
+    cache = node.sensors
+    steps: list[float] = []
+    cache._on_imu = lambda dt, gyro, accel: steps.append(dt)
+    for k in range(25):  # 25 ms of IMU samples, no tick
+        cache.take(topics.IMU, convert.imu_msg(k * 0.001, np.zeros(3), np.array([0, 0, 9.8])))
+    cache.advance_filters(24_000_000)
+    assert node.rejected[topics.IMU] == 15  # samples 0-14 ms gone, none filtered
+    assert steps == pytest.approx([0.001] * 9)  # 15 ms starts the clock, then 16 ... 24 ms
+    assert cache.filtered_ns == 24_000_000
+
+
 def test_the_steal_meter_puts_late_steps_beside_the_seconds_the_hypervisor_took(
         monkeypatch: pytest.MonkeyPatch) -> None:
     from hrp2_suspension.nodes.common import StealMeter

@@ -7,7 +7,7 @@ topic, sleeping ``(log time difference) / rate`` of wall time between messages, 
 ``/clock``: from the bag's own ``/clock`` messages when it has them, otherwise synthesised from the
 log times every ``clock_period_s``.
 
-Publishers are reliable (keep-last 1000; the status topic transient-local depth 1): a reliable
+Publishers have each topic's lockstep QoS (``wire.qos``: reliable, transient-local): a reliable
 publisher matches both reliable and best-effort subscriptions.
 """
 
@@ -114,6 +114,9 @@ class BagPlayer(Node):
         # (bag time ns, call): play() makes the call, in its thread, before it publishes the
         # first message at or after that time (rejudge: the operator's request, answered)
         self.holds: list[tuple[int, Callable[[], None]]] = []
+        # called with each message's bag time (ns) before it is published, after the rate's
+        # wait: it may block to keep a reader from falling behind (rejudge: the node's ticks)
+        self.pace: Callable[[int], None] | None = None
         self.published = 0
         super().__init__(node_name, **node_kwargs)
         self._publishers_by_topic = {}
@@ -192,6 +195,8 @@ class BagPlayer(Node):
                     self._sleep_until(wall0 + (t_ns - t0) * 1e-9 / self.rate)
                 while self.holds and t_ns >= self.holds[0][0] and not self._stop.is_set():
                     self.holds.pop(0)[1]()
+                if self.pace is not None:
+                    self.pace(t_ns)
                 if self._stop.is_set():
                     break
                 self._publishers_by_topic[topic].publish(data)

@@ -243,7 +243,14 @@ class SensorCache:
         self._imu_queue.sort()
         while self._imu_queue and self._imu_queue[0] <= up_to_ns:
             ns = self._imu_queue.pop(0)
-            gyro, accel = self.history["imu"][ns]
+            sample = self.history["imu"].get(ns)
+            if sample is None:
+                # dropped from the history before a tick got to it (ticks held up while more
+                # than HISTORY samples came): the filters' next step spans the gap
+                self._on_reject(topics.IMU, MessageError(
+                    f"sample {ns / 1e9:.3f} s dropped before it was filtered"))
+                continue
+            gyro, accel = sample
             if self.filtered_ns >= 0 and self._on_imu is not None:
                 self._on_imu((ns - self.filtered_ns) / 1e9, gyro, accel)
             self.filtered_ns = ns

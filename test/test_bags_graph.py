@@ -11,6 +11,7 @@ import shutil
 import signal
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -160,16 +161,6 @@ def test_report_command_writes_json_and_plot(recorded, tmp_path: Path) -> None:
     assert png.stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("bag", REFERENCE, ids=[b.stem for b in REFERENCE])
-def test_reference_bag_decisions_are_reproduced(bag: Path) -> None:
-    recorded_result, _, _ = report(bag)
-    fresh = rejudge(bag, rate=1.0)
-    assert fresh["trigger"] == recorded_result["trigger"]
-    assert fresh["suspended"] is True
-    assert fresh["t_judge"] == pytest.approx(recorded_result["t_judge"], abs=TICK + 1e-9)
-    assert fresh["t_start"] == pytest.approx(recorded_result["t_start"], abs=TICK + 1e-9)
-
-
 def _child_running(module: str) -> int | None:
     """The pid of a child of this process running ``python -m <module>``, if any."""
     for entry in Path("/proc").iterdir():
@@ -185,37 +176,50 @@ def _child_running(module: str) -> int | None:
     return None
 
 
-def test_a_replay_survives_the_node_being_stalled() -> None:
-    """A busy machine deschedules the node the bag is replayed into: here it is stopped
-    (SIGSTOP) for 0.8 s three times during the walk. The decisions are still the recorded ones
-    (before the player was paced by the node's ticks, the samples sent meanwhile came again
-    only with DDS's repair, seconds later, and the node judged a lost reference)."""
-    bag = BAGS / "obstacle_1.35kmh.mcap"
-    recorded_result, _, _ = report(bag)
+@contextlib.contextmanager
+def _stalled(module: str, after_s: float = 4.0, times: int = 3,
+             seconds: float = 0.8) -> Iterator[None]:
+    """While the body runs: ``after_s`` after the child running ``module`` appears, stop it
+    (SIGSTOP) for ``seconds``, ``times`` times, 0.5 s apart: a busy machine descheduling it."""
     done = threading.Event()
 
     def stall() -> None:
         pid = None
         while pid is None and not done.is_set():
-            pid = _child_running("hrp2_suspension.nodes.motion_suspension")
+            pid = _child_running(module)
             time.sleep(0.05)
-        if done.wait(4.0) or pid is None:  # into the walk
+        if done.wait(after_s) or pid is None:
             return
-        for _ in range(3):
+        for _ in range(times):
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGSTOP)
-                time.sleep(0.8)
+                time.sleep(seconds)
                 os.kill(pid, signal.SIGCONT)
             time.sleep(0.5)
 
     staller = threading.Thread(target=stall, daemon=True)
     staller.start()
     try:
-        fresh = rejudge(bag, rate=1.0)
+        yield
     finally:
         done.set()
         staller.join()
-    assert fresh["trigger"] == recorded_result["trigger"] == "posture"
+
+
+@pytest.mark.parametrize("bag", REFERENCE, ids=[b.stem for b in REFERENCE])
+def test_reference_bag_decisions_are_reproduced(bag: Path) -> None:
+    """Each reference bag replayed at its rate into a fresh motion_suspension. The obstacle
+    bag's node is stopped 3 x 0.8 s mid-walk, as a busy machine deschedules it: the decisions
+    are still the recorded ones (before the player was paced by the node's ticks, what was sent
+    meanwhile came again only with DDS's repair, seconds later, and the node judged a lost
+    reference)."""
+    recorded_result, _, _ = report(bag)
+    stall = (_stalled("hrp2_suspension.nodes.motion_suspension")
+             if bag.stem.startswith("obstacle") else contextlib.nullcontext())
+    with stall:
+        fresh = rejudge(bag, rate=1.0)
+    assert fresh["trigger"] == recorded_result["trigger"]
+    assert fresh["suspended"] is True
     assert fresh["t_judge"] == pytest.approx(recorded_result["t_judge"], abs=TICK + 1e-9)
     assert fresh["t_start"] == pytest.approx(recorded_result["t_start"], abs=TICK + 1e-9)
 

@@ -26,6 +26,11 @@
     <transport_descriptor>
       <transport_id>hrp2_shm</transport_id>
       <type>SHM</type>
+      <!-- a reader that its machine deschedules takes nothing from its port meanwhile: a full
+           port drops what comes (the default 512 messages hold ~75 ms of this graph's traffic),
+           and a reliable sample dropped there comes again only with the next heartbeat -->
+      <segment_size>4194304</segment_size>
+      <port_queue_capacity>4096</port_queue_capacity>
     </transport_descriptor>
   </transport_descriptors>
 
@@ -54,4 +59,15 @@
       </builtin>
     </rtps>
   </participant>
+
+  <!-- reliable writers announce what they sent every 50 ms (Fast DDS default: 3 s), so a
+       dropped sample is repaired within about that, not seconds later -->
+  <data_writer profile_name="hrp2_loopback_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod>
+        <sec>0</sec>
+        <nanosec>50000000</nanosec>
+      </heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>

@@ -884,6 +884,30 @@ def test_a_missing_stream_does_not_make_the_others_look_stale(ros) -> None:
     assert not cache.reached(ns + 5_000_000)  # nothing is there yet: nothing to give up on
 
 
+def test_a_realtime_pattern_generator_sends_its_first_references_before_the_first_step(
+        ros) -> None:
+    """Realtime, another process to feed: the first 0.1 s of references go out once the node
+    spins, with no /clock yet (the hardware has not stepped), and a reader that subscribes
+    afterwards still gets them (transient-local); the first /clock then makes no more until
+    time has caught up with the lead."""
+    from hrp2_suspension.nodes.pattern_generator import PatternGeneratorNode
+
+    node = ros.add(PatternGeneratorNode(
+        context=ros.ctx, parameter_overrides=[Parameter("mode", value="realtime"),
+                                              Parameter("run_spec", value=RUN_SPEC)]))
+    assert ros.spin_until(lambda: node.next_ns > 0, timeout=5.0)
+    made = node.next_ns
+    assert made >= 100_000_000  # 0.1 s of them
+    stamps: list[int] = []
+    listener = ros.add(rclpy.create_node("listener", context=ros.ctx))
+    subscription(listener, Header, f"{topics.PATTERN}/phase",
+                 lambda m: stamps.append(convert.stamp_ns(m.stamp)))
+    assert ros.spin_until(lambda: len(stamps) >= made // 5_000_000, timeout=10.0)
+    assert stamps[0] == 5_000_000 and stamps == sorted(stamps)
+    node.on_time(0)  # the first /clock
+    assert node.next_ns == made
+
+
 def test_imu_samples_dropped_from_the_history_before_a_tick_are_counted_not_a_crash(
         ros, monkeypatch: pytest.MonkeyPatch) -> None:
     """Lockstep, ticks held up while the sensors stream on (a bag played into a node waiting for

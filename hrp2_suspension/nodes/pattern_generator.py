@@ -17,7 +17,7 @@ from ..sim.faults import REFERENCE_FAULTS
 from ..wire import topics
 from ..wire.convert import references_to_msgs, stamp_ns, to_ns
 from ..wire.qos import publisher, subscription
-from .base import ControllerNode, SensorCache, part_types
+from .base import ControllerNode, SensorCache, part_types, steady_timer
 from .common import exit_process, heard, run_node
 
 MAX_CLOCK_JUMP_NS = 1_000_000_000
@@ -54,6 +54,18 @@ class PatternGeneratorNode(ControllerNode):
         self.clock_rejected = 0
         self.clock_sub = subscription(self, Clock, topics.CLOCK, self.on_clock,
                                       realtime=not self.lockstep)
+        if not self.lockstep:
+            self.start_timer = steady_timer(self, 0.01, self._send_start_lead)
+
+    def _send_start_lead(self) -> None:
+        """Realtime, references for another process: the first REALTIME_START_LEAD of them
+        go out once the node spins, before the hardware's first step (transient-local: a
+        reader that matches later still gets them). Made at the first /clock instead, the
+        first one came too late across processes on a busy machine: the judge gave up on it
+        15 ms into the run. A node in this process gets them by call, as it did."""
+        self.destroy_timer(self.start_timer)
+        if self.hand_to is None and self.next_ns == 0:
+            self.on_time(0)
 
     def follow(self, sensors: SensorCache,
                hand_to: Callable[[list[References]], None]) -> None:

@@ -654,13 +654,13 @@ JUDGE_INPUTS = ("/clock", "imu/data_raw", "joint_states", "foot/right/wrench",
                 "pattern/zmp_reference", "pattern/body", "pattern/feet", "pattern/phase")
 
 
-# Replaying a bag into a fresh motion_suspension (rejudge) on a busy machine. The player never
-# runs more than REPLAY_LEAD_S of bag time ahead of the node's last tick: a node process stalled
-# for ~0.1 s while the bag played on filled its shared-memory port, the samples dropped there
-# came again only with DDS's repair, seconds later and out of order, and the node, out of
-# patience, judged a lost reference. And the node waits REPLAY_PATIENCE_S (wall) for an input:
-# the bag holds every input a tick needs, so a wait is the player stalled by the machine, not a
-# producer gone (a bag that lacks an input still gets judged, its tick this much later).
+# Replaying a bag into a fresh motion_suspension (rejudge) on a busy machine: a node process
+# descheduled while the bag played on ran out of lockstep patience (its wall clock went on) and
+# judged a lost reference, and the samples its full shared-memory port dropped came only with
+# DDS's repair, seconds later. So the node waits REPLAY_PATIENCE_S (wall) for an input (the bag
+# holds every input a tick needs: a wait is the machine stalling, not a producer gone; a bag
+# that lacks one still gets judged, that tick this much later), and the player never runs more
+# than REPLAY_LEAD_S of bag time ahead of the node's last tick.
 REPLAY_LEAD_S = 0.03
 REPLAY_PATIENCE_S = 10.0
 PACE_GIVE_UP_S = 10.0  # wall seconds the player waits for a node that makes no progress
@@ -723,6 +723,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         future = client.call_async(Trigger.Request())
         while not future.done() and time.monotonic() < give_up:
             time.sleep(0.001)
+
     def keep_up(t_ns: int) -> None:
         """In the player's thread, before the message at bag time ``t_ns``: wait while the
         node's last tick is more than REPLAY_LEAD_S behind it (not for one that stopped)."""

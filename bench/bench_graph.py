@@ -111,6 +111,10 @@ def main() -> None:
     print(f"| realtime: CPU time stolen by the hypervisor (both cores) | {stolen:.1f} s in "
           f"{with_steal} of {secs} s; {late_in} of the {late_all} late starts in those seconds"
           " | |")
+    # the goal as far as this program, not the host, decides it (a "second" is 1000 steps)
+    calm = (secs - with_steal) * 1000
+    print(f"| realtime: steps started > 1 ms late in the seconds it took none | "
+          f"{pct(late_all - late_in, calm)} ({late_all - late_in} of {calm}) | < 0.1 % |")
     for layout, r in lock.items():
         print(f"| lockstep real-time factor, {args.lockstep_s:.0f} s walk ({layout}) | "
               f"{r['real_time_factor']:.2f} | >= 1.0 |")

@@ -40,7 +40,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .geometry import clip_to_polygon, signed_distance, sole_corners, support_polygon
-from .robot import GRAVITY, SIDES, RobotModel
+from .robot import GRAVITY, SIDES, RobotModel, other_side
 from .suspension import (
     Eq13,
     Memorised,
@@ -230,7 +230,7 @@ class CapturePointStop:
             foot = outer
         elif xi[1] < m.soles[inner][1] - across:
             foot = inner
-        support = "left" if foot == "right" else "right"
+        support = other_side(foot)
         sole = sole_corners(m.soles[support], float(m.sole_rpy[support][2]),
                             g.sole_half_length, g.sole_half_width, self.margin)
         p = xi.copy() if signed_distance(xi, sole) >= 0.0 else clip_to_polygon(xi, sole)
@@ -277,7 +277,7 @@ class CapturePointStop:
             assert support is not None, "a step to finish needs a lifted foot"
             xi = capture_point(pos + m.com_offset, vel, self.z_c)
             g = self.robot.geometry
-            swing = c.foot or ("left" if support == "right" else "right")
+            swing = c.foot or other_side(support)
             here = np.array([m.soles[swing][0], m.soles[swing][1], m.soles[support][2]])
             covered = signed_distance(xi, self._polygon({support: m.soles[support],
                                                          swing: here}, m, self.margin)) >= 0

@@ -16,6 +16,7 @@ from enum import StrEnum
 import numpy as np
 
 from .bounds import bounded, check_fields
+from .robot import other_side
 
 MAX_SPEED_KMH = 4.0  # the fastest walk a run may ask for, km/h: the fastest of FAST_GAITS
 
@@ -150,7 +151,7 @@ class GaitPlan:
         n = 0
         while True:
             last = t + p.step_period > p.walk_until
-            other = "left" if side == "right" else "right"
+            other = other_side(side)
             target = feet[side].copy()
             if last:
                 target[0] = feet[other][0]  # bring the feet together
@@ -192,7 +193,7 @@ class GaitPlan:
             return 0.5 * (feet["right"][:2] + feet["left"][:2])
         step = self.steps[i]
         feet = self._feet_before(i)
-        support = "left" if step.side == "right" else "right"
+        support = other_side(step.side)
         p_support = feet[support][:2] + self._zmp_offset
         if i == 0:
             p_prev = 0.5 * (feet["right"][:2] + feet["left"][:2])
@@ -232,7 +233,7 @@ class GaitPlan:
         )
         feet[step.side] = pos
         vel[step.side] = dpos
-        support = "left" if step.side == "right" else "right"
+        support = other_side(step.side)
         phase = Phase.LEFT if support == "left" else Phase.RIGHT
         return GaitState(phase, zmp, feet, vel, i + 1, support)
 

@@ -33,6 +33,12 @@ JOINT_NAMES: tuple[str, ...] = tuple(f"RLEG_{j}" for j in LEG_JOINTS) + tuple(
 N_JOINTS = len(JOINT_NAMES)
 SIDES: tuple[str, str] = ("right", "left")
 
+
+def other_side(side: str) -> str:
+    """The other foot: "left" for "right", "right" for "left"."""
+    return "left" if side == "right" else "right"
+
+
 GRAVITY = 9.81
 
 _EYE_BYTES = np.eye(3).tobytes()

@@ -30,7 +30,7 @@ from .bounds import bounded, bounds_of, check_fields
 from .errors import ParameterError
 from .gait import Phase
 from .judge import JudgeInputs, JudgeOfSuspension, JudgeState
-from .robot import GRAVITY, SIDES, RobotModel, rpy_to_matrix
+from .robot import GRAVITY, SIDES, RobotModel, other_side, rpy_to_matrix
 from .types import References
 
 STRATEGIES = ("linear_deceleration", "capture_point")  # the paper's (eqs 10-12); core/capture.py
@@ -136,7 +136,7 @@ class Memorised:
     def support(self) -> str | None:
         """The foot on the floor while the other is lifted at t_s or steps (None: both down)."""
         if self.completion is not None and self.completion.foot is not None:
-            return "left" if self.completion.foot == "right" else "right"
+            return other_side(self.completion.foot)
         z = {s: float(self.soles[s][2]) for s in SIDES}
         low = min(SIDES, key=lambda s: z[s])
         high = max(SIDES, key=lambda s: z[s])
@@ -195,7 +195,7 @@ def landing_soles(m: Memorised, t: float, t_e: float) -> tuple[dict[str, np.ndar
     support = m.support
     if support is None:
         return soles, None
-    lifted = "left" if support == "right" else "right"
+    lifted = other_side(support)
     c = m.completion
     span = c.duration if c is not None else t_e
     target = c.target if c is not None else np.array(

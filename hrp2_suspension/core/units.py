@@ -24,7 +24,7 @@ from .estimation import (
     SlipObserver,
 )
 from .judge import JudgeConfig, JudgeInputs, JudgeOfSuspension, JudgeState
-from .robot import GRAVITY, SIDES, RobotModel
+from .robot import GRAVITY, SIDES, RobotModel, other_side
 from .stabilizer import Stabilizer, StabilizerConfig
 from .suspension import (
     LinearDecelerationStop,
@@ -172,7 +172,7 @@ class MotionSuspensionUnit:
             self._ss_duration = ref.t - self._ss_start
         if ref.support is not None:
             self._ss_start = ref.t
-            lifted = "left" if ref.support == "right" else "right"
+            lifted = other_side(ref.support)
             self._lift = ref.soles[lifted].copy()
         self._support = ref.support
 

@@ -46,7 +46,8 @@ def test_fast_dds_reads_the_whole_profile() -> None:
     import subprocess
     import sys
 
-    env = default_ros_env(domain_id=197)
+    # should the file be dropped, ROS's own setting keeps this participant on the host
+    env = {**default_ros_env(domain_id=197), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
     code = "import rclpy; rclpy.init(); n = rclpy.create_node('x'); n.destroy_node(); " \
            "rclpy.shutdown()"
     out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,

@@ -908,6 +908,34 @@ def test_a_realtime_pattern_generator_sends_its_first_references_before_the_firs
     assert node.next_ns == made
 
 
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> None:
+    """The hardware's process of kill_pattern_generator (bridge, servo, motion_suspension,
+    stabilizer): the command and the servo's error go by calls, and in realtime the sensors too
+    (each tick inside its step; as topic callbacks they cost that process most of its time and
+    58 % of its steps started late); what another process waits for is not deferred."""
+    from hrp2_suspension.nodes.compose import _node_classes, link
+
+    layout = "mujoco_bridge+joint_servo+motion_suspension+stabilizer pattern_generator"
+    classes = _node_classes()
+    nodes = [ros.add(classes[name](context=ros.ctx, parameter_overrides=[
+        Parameter("mode", value=mode), Parameter("run_spec", value=RUN_SPEC),
+        *([Parameter("process_layout", value=layout)] if name == "mujoco_bridge" else [])]))
+        for name in ("mujoco_bridge", "joint_servo", "motion_suspension", "stabilizer")]
+    bridge, servo, suspension, stabilizer = nodes
+    link(nodes)
+    assert stabilizer.command_to == servo.take_command
+    assert servo.error_to == suspension.take_servo_error
+    assert bridge._wanted_subscribers[topics.JOINT_COMMAND] == 0
+    assert bridge._wanted_subscribers[topics.SERVO_ERROR] == 0
+    assert bridge._wanted_subscribers[f"{topics.PATTERN}/phase"] == 1  # from the other process
+    if mode == "realtime":
+        assert bridge.sensor_link is suspension.sensors
+        assert all(n.defer == bridge.defer for n in (suspension, stabilizer, servo))
+    else:
+        assert bridge.sensor_link is None
+
+
 def test_imu_samples_dropped_from_the_history_before_a_tick_are_counted_not_a_crash(
         ros, monkeypatch: pytest.MonkeyPatch) -> None:
     """Lockstep, ticks held up while the sensors stream on (a bag played into a node waiting for

@@ -57,8 +57,9 @@ def link(nodes: list[Node]) -> None:
       shared with the others); the pattern generator keeps time by those joint samples
       instead of /clock and hands each reference to the motion suspension node, which hands
       its output to the stabilizer, which hands back the measured ZMP (for the markers);
-    - all five: also the stabilizer's commands to the servo and the servo's errors to the
-      judge, and in realtime the bridge's sensor samples to the controllers (one loop).
+    - the stabilizer's commands to the servo and the servo's errors to the judge;
+    - realtime, the bridge beside 5 ms nodes: its sensor samples to them (one loop);
+    - all five: the judge's outputs to the bridge (for the run log).
     """
     classes = _node_classes()
 
@@ -81,23 +82,31 @@ def link(nodes: list[Node]) -> None:
         suspension.hand_to = stabilizer.on_reference
         suspension.destroy_subscription(suspension.zmp_sub)  # the measured ZMP, for markers
         stabilizer.zmp_to = suspension.take_zmp
-    if None not in (bridge, servo, pattern, suspension, stabilizer):
-        # all five: the commands and servo errors by calls too; realtime, the sensors as well,
-        # so each tick runs inside its step: the command takes effect at the step of its
-        # sensors, as in lockstep (no latency to absorb); lockstep keeps the sensors on topics
-        # (the bridge's steps then come back to the executor at every tick). With a node in
-        # another process the ticks stay executor callbacks (with them inside the steps the
-        # realtime kill rows held no more often: 8 of 20 either way)
+    if servo is not None and stabilizer is not None:
         servo.destroy_subscription(servo.command_sub)
         stabilizer.command_to = servo.take_command
+    if servo is not None and suspension is not None:
         suspension.destroy_subscription(suspension.servo_sub)
         servo.error_to = suspension.take_servo_error
+    if None not in (bridge, servo, pattern, suspension, stabilizer):
+        # all five: the bridge keeps the judge's outputs by calls; a command takes effect at
+        # the step of its sensors, as in lockstep (no latency to absorb)
         bridge.attach_controllers()
         suspension.keep_to = bridge.keep
         servo.command_delay_ns = 0
-        if bridge.mode == "realtime":  # what is only for others waits for the bridge's slack
-            bridge.hand_sensors_to(suspension.sensors)
-            for node in (suspension, stabilizer, servo):
+    if bridge is not None and listeners and bridge.mode == "realtime":
+        # realtime: the sensors by calls too, so each tick runs inside its step (lockstep
+        # keeps them on topics: the bridge's steps then come back to the executor at every
+        # tick); what only others wait for goes out in the bridge's slack. With a node in
+        # another process (the kill rows) these four deliveries per step were the hardware
+        # process's largest cost. What another process sends comes between steps
+        bridge.hand_sensors_to(listeners[0].sensors)
+        # (their output for the next node, when that is beside them)
+        handed = {suspension: getattr(suspension, "hand_to", None),
+                  stabilizer: getattr(stabilizer, "command_to", None),
+                  servo: getattr(servo, "error_to", None)}
+        for node, by_call in handed.items():
+            if node is not None and by_call is not None:
                 node.defer = bridge.defer
 
 

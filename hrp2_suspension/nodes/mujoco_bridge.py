@@ -108,7 +108,11 @@ def wanted_subscribers(layout: str) -> dict[str, int]:
               # the pattern generator keeps time by the joint samples of a motion_suspension
               # node beside it, else by /clock
               topics.CLOCK: 0 if together("pattern_generator", "motion_suspension") else 1,
-              topics.EFFORT_COMMAND: 1, topics.SERVO_ERROR: 1, topics.JOINT_COMMAND: 1,
+              topics.EFFORT_COMMAND: 1,
+              # the servo takes the stabilizer's commands, the judge its errors, by a call
+              # when they share a process
+              topics.SERVO_ERROR: int(not together("joint_servo", "motion_suspension")),
+              topics.JOINT_COMMAND: int(not together("stabilizer", "joint_servo")),
               topics.STATUS: 1, topics.GROUND_TRUTH: 0, topics.RUN_SPEC: 0, topics.ZMP: 0,
               topics.ROBOT_MARKERS: 0, topics.SUSPENSION_MARKERS: 0}
     for part in topics.REFERENCE_PARTS:  # each stage hands its references to the next beside

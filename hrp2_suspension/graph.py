@@ -724,6 +724,8 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         while not future.done() and time.monotonic() < give_up:
             time.sleep(0.001)
 
+    lead_ns = to_ns(REPLAY_LEAD_S)
+
     def keep_up(t_ns: int) -> None:
         """In the player's thread, before the message at bag time ``t_ns``: wait while the
         node's last tick is more than REPLAY_LEAD_S behind it (not for one that stopped)."""
@@ -733,7 +735,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
             time.sleep(0.0005)
             if seen["stamp"] != last:
                 give_up = time.monotonic() + PACE_GIVE_UP_S
-    lead_ns = to_ns(REPLAY_LEAD_S)
+
     cmd = process_command(("motion_suspension",), {"motion_suspension": node_args(
         "motion_suspension", RunSpec(), "lockstep", config_dir(configs),
         {"watchdog.lockstep_patience": str(REPLAY_PATIENCE_S)})})

@@ -22,6 +22,7 @@ from hrp2_suspension.bags.mcap_io import BagReader
 from hrp2_suspension.bags.report import report
 from hrp2_suspension.cli import main
 from hrp2_suspension.graph import rejudge, run_graph
+from hrp2_suspension.lifecycle import node_pids
 from hrp2_suspension.spec import RunSpec
 
 BAGS = Path(__file__).resolve().parent.parent / "bags"
@@ -161,32 +162,17 @@ def test_report_command_writes_json_and_plot(recorded, tmp_path: Path) -> None:
     assert png.stat().st_size > 10_000
 
 
-def _child_running(module: str) -> int | None:
-    """The pid of a child of this process running ``python -m <module>``, if any."""
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes()
-            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, ValueError, IndexError):
-            continue
-        if ppid == os.getpid() and module.encode() in cmdline:
-            return int(entry.name)
-    return None
-
-
 @contextlib.contextmanager
-def _stalled(module: str, after_s: float = 4.0, times: int = 3,
-             seconds: float = 0.8) -> Iterator[None]:
-    """While the body runs: ``after_s`` after the child running ``module`` appears, stop it
-    (SIGSTOP) for ``seconds``, ``times`` times, 0.5 s apart: a busy machine descheduling it."""
+def _stalled(after_s: float = 4.0, times: int = 3, seconds: float = 0.8) -> Iterator[None]:
+    """While the body runs: ``after_s`` after a node process appears on this session's domain
+    (rejudge's only one), stop it (SIGSTOP) for ``seconds``, ``times`` times, 0.5 s apart: a
+    busy machine descheduling it."""
     done = threading.Event()
 
     def stall() -> None:
         pid = None
         while pid is None and not done.is_set():
-            pid = _child_running(module)
+            pid = next(iter(node_pids(os.environ["ROS_DOMAIN_ID"])), None)
             time.sleep(0.05)
         if done.wait(after_s) or pid is None:
             return
@@ -214,8 +200,7 @@ def test_reference_bag_decisions_are_reproduced(bag: Path) -> None:
     meanwhile came again only with DDS's repair, seconds later, and the node judged a lost
     reference)."""
     recorded_result, _, _ = report(bag)
-    stall = (_stalled("hrp2_suspension.nodes.motion_suspension")
-             if bag.stem.startswith("obstacle") else contextlib.nullcontext())
+    stall = _stalled() if bag.stem.startswith("obstacle") else contextlib.nullcontext()
     with stall:
         fresh = rejudge(bag, rate=1.0)
     assert fresh["trigger"] == recorded_result["trigger"]

@@ -163,27 +163,33 @@ def test_double_support_with_the_capture_point_at_the_toes_takes_one_step(robot)
     assert slow.memorised.completion is None  # held in this double support
 
 
+def _touching_down(front_x: float, lift: float, body_x: float, vel: float,
+                   duration: float) -> Memorised:
+    """The left (walking) foot ``lift`` m above the floor at ``front_x``, ``duration`` s from
+    its landing there; the right one on the floor at 0; the body at ``body_x`` moving at
+    ``vel`` m/s."""
+    soles = {"right": np.array([0.0, -0.06, 0.0]), "left": np.array([front_x, 0.06, lift])}
+    return Memorised(
+        t_s=1.0, soles=soles, sole_rpy={s: np.zeros(3) for s in SIDES},
+        body_pos=np.array([body_x, 0.0, 0.66]), body_vel=np.array([vel, 0.0, 0.0]),
+        body_rpy=np.zeros(3), com_offset=np.array([0.02, 0.0, 0.0]),
+        completion=StepCompletion(duration=duration, target=np.array([front_x, 0.06, 0.0]),
+                                  zmp=np.array([0.0, -0.06])))
+
+
 def test_a_foot_touching_down_with_the_capture_point_at_its_toe_lets_the_other_step(
         robot) -> None:
     """The walking foot is 5 mm from the floor, 0.06 s from its landing, at 1.04 m/s (as at
     3.6 km/h): set down where it is, the capture point would sit at its toe, so the rear foot
     takes the one step; at a walking speed the foot just lands and the stop holds there."""
-    def touching_down(vel: float) -> Memorised:
-        soles = {"right": np.array([0.0, -0.06, 0.0]), "left": np.array([0.43, 0.06, 0.005])}
-        return Memorised(
-            t_s=1.0, soles=soles, sole_rpy={s: np.zeros(3) for s in SIDES},
-            body_pos=np.array([0.11, 0.0, 0.66]), body_vel=np.array([vel, 0.0, 0.0]),
-            body_rpy=np.zeros(3), com_offset=np.array([0.02, 0.0, 0.0]),
-            completion=StepCompletion(duration=0.06, target=np.array([0.43, 0.06, 0.0]),
-                                      zmp=np.array([0.0, -0.06])))
     fast = CapturePointStop(robot, Z_C, 0.12)
-    fast.start(touching_down(1.04))
+    fast.start(_touching_down(0.43, 0.005, 0.11, 1.04, 0.06))
     c = fast.memorised.completion
     assert c is not None and c.foot == "right"  # the rear foot steps, once
     assert fast.memorised.soles["left"][2] == 0.0  # the front foot set down where it was
     assert fast.capture_margin is not None and fast.capture_margin > 0.02
     slow = CapturePointStop(robot, Z_C, 0.12)
-    slow.start(touching_down(0.5))
+    slow.start(_touching_down(0.43, 0.005, 0.11, 0.5, 0.06))
     assert slow.memorised.completion.foot is None  # the walking step just lands
     assert slow.memorised.completion.target[0] == pytest.approx(0.43)
 
@@ -192,15 +198,8 @@ def test_a_foot_touching_down_that_no_landing_lets_cover_lets_the_other_step(rob
     """At 1.11 m/s (4.0 km/h) the walking foot, 4 mm from the floor, lands at the longest step
     (0.455 m): no landing within reach covers the capture point (it would sit at the toe, and
     the robot tipped over it), so the foot is set down where it is and the rear foot steps."""
-    soles = {"right": np.array([0.0, -0.06, 0.0]), "left": np.array([0.455, 0.06, 0.004])}
-    m = Memorised(
-        t_s=1.0, soles=soles, sole_rpy={s: np.zeros(3) for s in SIDES},
-        body_pos=np.array([0.14, 0.0, 0.66]), body_vel=np.array([1.11, 0.0, 0.0]),
-        body_rpy=np.zeros(3), com_offset=np.array([0.02, 0.0, 0.0]),
-        completion=StepCompletion(duration=0.055, target=np.array([0.455, 0.06, 0.0]),
-                                  zmp=np.array([0.0, -0.06])))
     stop = CapturePointStop(robot, Z_C, 0.12)
-    stop.start(m)
+    stop.start(_touching_down(0.455, 0.004, 0.14, 1.11, 0.055))
     c = stop.memorised.completion
     assert c is not None and c.foot == "right"
     assert stop.memorised.soles["left"][2] == 0.0

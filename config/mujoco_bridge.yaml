@@ -26,9 +26,9 @@ mujoco_bridge:
       # joint velocity white-noise std, rad/s (0 disables); [0.0, 1.0]; read-only
       encoder_velocity: 0.002
     watchdog:
-      # lockstep: wall seconds to wait for the servo's torque command before the damped hold takes over; [0.01, 60.0]; read-only
+      # lockstep: wall seconds to wait for the servo's torque (or setpoint) for a step; then the damped hold takes over; [0.01, 60.0]; read-only
       lockstep_patience: 3.0
-      # realtime: sim seconds without a servo torque command before the damped hold; [0.002, 10.0]; read-only
+      # realtime: sim seconds without word from the servo (its torque; apart, its setpoint of each tick) before the damped hold; [0.002, 10.0]; read-only
       servo_timeout: 0.05
       # damped hold: the servo's kd times this, the servo's kp, about the joint angles when the hold began; [0.0, 100.0]; read-only
       hold_damping: 2.0

@@ -51,9 +51,11 @@ NODE_IO: dict[str, NodeIO] = {
     "mujoco_bridge": NodeIO(
         publish=(topics.CLOCK, *_SENSORS, topics.GROUND_TRUTH, topics.RUN_SPEC,
                  topics.ROBOT_MARKERS),
-        # the servo's torque; the judge's status and the stop's references for the result record
-        subscribe=(topics.EFFORT_COMMAND, topics.STATUS, f"{topics.SUSPENSION}/zmp_reference",
-                   f"{topics.SUSPENSION}/body", f"{topics.SUSPENSION}/phase")),
+        # the servo's setpoints and law (its driver); the judge's status and the stop's
+        # references for the result record
+        subscribe=(topics.SERVO_SETPOINT, topics.SERVO_LAW, topics.STATUS,
+                   f"{topics.SUSPENSION}/zmp_reference", f"{topics.SUSPENSION}/body",
+                   f"{topics.SUSPENSION}/phase")),
     "pattern_generator": NodeIO(publish=_parts(topics.PATTERN), subscribe=(topics.CLOCK,)),
     "motion_suspension": NodeIO(
         publish=(*_parts(topics.SUSPENSION), topics.STATUS, topics.SUSPEND_EVENTS,
@@ -63,7 +65,8 @@ NODE_IO: dict[str, NodeIO] = {
         reply=(topics.SUSPEND_SERVICE,)),
     "stabilizer": NodeIO(publish=(topics.JOINT_COMMAND, topics.ZMP),
                          subscribe=(topics.CLOCK, *_SENSORS, *_parts(topics.SUSPENSION))),
-    "joint_servo": NodeIO(publish=(topics.EFFORT_COMMAND, topics.SERVO_ERROR),
+    "joint_servo": NodeIO(publish=(topics.SERVO_SETPOINT, topics.SERVO_LAW, topics.EFFORT_COMMAND,
+                                   topics.SERVO_ERROR),
                           subscribe=(topics.CLOCK, topics.JOINT_STATES, topics.JOINT_COMMAND)),
     # the operator terminal (hrp2-suspension suspend, ros2 service call): the stop, nothing else
     OPERATOR: NodeIO(request=(topics.SUSPEND_SERVICE,)),

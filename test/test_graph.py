@@ -115,6 +115,20 @@ def test_realtime_mode_walks_and_counts_deadlines() -> None:
     assert 0 <= result["late_start_steps_in_seconds_with_steal"] <= result["late_start_steps"]
 
 
+def test_realtime_with_the_servo_apart_never_steps_without_its_torque() -> None:
+    """One process per node on the wall clock: the bridge evaluates the servo's law from its
+    setpoints on every step, so no step goes without the servo's torque (before, 637 of the
+    first 735 steps did and the robot fell at 0.7 s); the ticks' commands are counted."""
+    result = run_graph(RunSpec(scenario="walk", speed_kmh=1.35, duration=2.0), "realtime",
+                       layout="separate")
+    assert len(result["exit_codes"]) == 5 and set(result["exit_codes"].values()) == {0}
+    assert result["physics_steps"] == 2000 or result["fell"]
+    assert result["torque_missing_steps"] == 0
+    assert result["zero_torque_steps"] == 0
+    assert 0 <= result["late_command_ticks"] <= 400
+    assert 0 <= result["commands_after_their_step"] <= 400
+
+
 def start_bringup(domain: str, log: Path, *options: str) -> subprocess.Popen:
     with open(log, "wb") as out:
         return subprocess.Popen(CLI + ["bringup", "--duration", "60", *options],

@@ -513,6 +513,28 @@ def test_joint_decoders_reject_names_lengths_nan() -> None:
     assert convert.servo_error_from_msg(err) == (2.0, pytest.approx(0.2), True)
 
 
+def test_servo_setpoint_and_law_round_trip_and_reject_what_a_driver_cannot_use() -> None:
+    q = np.linspace(-0.5, 0.5, 12)
+    assert convert.setpoint_from_msg(convert.setpoint_msg(0.125, None)) == (125_000_000, None)
+    t_ns, back = convert.setpoint_from_msg(convert.setpoint_msg(0.125, q))
+    assert t_ns == 125_000_000
+    np.testing.assert_array_equal(back, q)
+    kp, kd, limit = np.full(12, 5000.0), np.full(12, 30.0), np.full(12, 200.0)
+    for got, sent in zip(convert.servo_law_from_msg(convert.servo_law_msg(0.0, kp, kd, limit)),
+                         (kp, kd, limit), strict=True):
+        np.testing.assert_array_equal(got, sent)
+    for bad in (convert.setpoint_msg(0.1, np.where(np.arange(12) == 3, np.nan, q)),
+                convert.setpoint_msg(0.1, q[:11]),
+                JointState(name=list(reversed(JOINT_NAMES)))):
+        with pytest.raises(MessageError):
+            convert.setpoint_from_msg(bad)
+    for bad in (convert.servo_law_msg(0.0, -kp, kd, limit),
+                convert.servo_law_msg(0.0, kp, np.full(12, np.inf), limit),
+                convert.joint_state_msg(0.0, kp, kd)):  # no torque limits
+        with pytest.raises(MessageError):
+            convert.servo_law_from_msg(bad)
+
+
 def test_sensor_messages_round_trip() -> None:
     t, gyro, accel = convert.imu_from_msg(convert.imu_msg(0.25, np.array([0.1, -0.2, 0.3]),
                                                           np.array([0.4, 0.5, 9.6])))
@@ -757,7 +779,8 @@ def test_fuzz_every_node_callback_rejects_and_never_raises(fuzz_nodes, inputs) -
         elif kind == "servo":
             n["motion_suspension"].on_servo(msg)
             n["joint_servo"].on_command(msg)
-            n["mujoco_bridge"].on_effort(msg)
+            n["mujoco_bridge"].on_setpoint(msg)
+            n["mujoco_bridge"].on_servo_law(msg)
         elif kind == "status":
             n["mujoco_bridge"].on_status(msg)
         else:
@@ -771,7 +794,8 @@ def test_fuzz_every_node_callback_rejects_and_never_raises(fuzz_nodes, inputs) -
 def test_joint_servo_holds_its_last_command_when_commands_stop(ros) -> None:
     """Lockstep: commands stop, none for the tick within the patience -> the servo goes on
     holding the last command (not zero torque), and waits for commands again once one comes in
-    time."""
+    time. Apart from the bridge it answers each tick with a setpoint for its motor driver: the
+    command it took, or a hold (no positions)."""
     from hrp2_suspension.nodes.joint_servo import JointServoNode
 
     node = ros.add(JointServoNode(context=ros.ctx, parameter_overrides=[
@@ -781,6 +805,9 @@ def test_joint_servo_holds_its_last_command_when_commands_stop(ros) -> None:
     commands = publisher(peer, JointState, topics.JOINT_COMMAND)
     efforts: list[JointState] = []
     subscription(peer, JointState, topics.EFFORT_COMMAND, efforts.append)
+    setpoints: list[tuple[int, np.ndarray | None]] = []
+    subscription(peer, JointState, topics.SERVO_SETPOINT,
+                 lambda m: setpoints.append(convert.setpoint_from_msg(m)))
     assert ros.spin_until(lambda: joints.get_subscription_count() > 0
                           and commands.get_subscription_count() > 0
                           and peer.count_subscribers(topics.EFFORT_COMMAND) > 0
@@ -820,6 +847,11 @@ def test_joint_servo_holds_its_last_command_when_commands_stop(ros) -> None:
     joints.publish(convert.joint_state_msg(0.010, q, np.zeros(12)))
     assert ros.spin_until(lambda: len(efforts) >= 11)
     assert not node.holding and node.last_command_ns == 15_000_000
+    assert ros.spin_until(lambda: len(setpoints) == 3)
+    assert [t for t, _ in setpoints] == [0, 5_000_000, 10_000_000]
+    assert setpoints[1][1] is None  # the hold
+    for _, sent in (setpoints[0], setpoints[2]):
+        np.testing.assert_array_equal(sent, q_cmd)
 
 
 

@@ -169,7 +169,8 @@ def test_a_users_best_effort_volatile_subscriber_hears_every_stream(tmp_path: Pa
     heard: dict[str, int] = {}
     user = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
-    once = {topics.RUN_SPEC, topics.SUSPEND_EVENTS}  # sent once / per operator request
+    # sent once (or when changed; transient-local) / per operator request
+    once = {topics.RUN_SPEC, topics.SERVO_LAW, topics.SUSPEND_EVENTS}
     for topic, msgtype in topics.TOPIC_TYPES.items():
         if topic in once:
             continue
@@ -178,9 +179,9 @@ def test_a_users_best_effort_volatile_subscriber_hears_every_stream(tmp_path: Pa
                                  user, raw=True)
     late = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    node.create_subscription(get_message_class(topics.TOPIC_TYPES[topics.RUN_SPEC]),
-                             topics.RUN_SPEC, lambda _: heard.__setitem__(topics.RUN_SPEC, 1),
-                             late, raw=True)
+    for topic in (topics.RUN_SPEC, topics.SERVO_LAW):
+        node.create_subscription(get_message_class(topics.TOPIC_TYPES[topic]), topic,
+                                 lambda _, t=topic: heard.__setitem__(t, 1), late, raw=True)
     wanted = set(topics.TOPIC_TYPES) - {topics.SUSPEND_EVENTS}
     try:
         wait_for(proc, log, lambda text: "graph connected" in text, 90)

@@ -17,7 +17,8 @@
             <topic>rosout</topic>
           </topics>
           <topics subscribe="ALLOW">
-            <topic>servo/effort_command</topic>
+            <topic>servo/setpoint</topic>
+            <topic>servo/law</topic>
             <topic>motion_suspension/status</topic>
             <topic>suspension/zmp_reference</topic>
             <topic>suspension/body</topic>
@@ -152,6 +153,8 @@
       <profiles>
         <profile ns="/" node="joint_servo">
           <topics publish="ALLOW">
+            <topic>servo/setpoint</topic>
+            <topic>servo/law</topic>
             <topic>servo/effort_command</topic>
             <topic>servo/error</topic>
             <topic>rosout</topic>

@@ -87,12 +87,24 @@ class JointServo:
         self._delta = self._to - self._from
         self._dq_cmd = self._delta / self.config.command_period
 
+    @property
+    def target(self) -> np.ndarray:
+        """The joint command being moved to (the last ``set_command``'s), rad."""
+        return self._to
+
     def set_gains(self, kp: tuple[float, ...], kd: tuple[float, ...]) -> None:
         """New PD gains (N m/rad, N m s/rad per joint) from the next step on (a live
         parameter change)."""
         self.config = replace(self.config, kp=tuple(kp), kd=tuple(kd))
         self.kp = np.asarray(kp, dtype=float)
         self.kd = np.asarray(kd, dtype=float)
+
+    def set_law(self, kp: np.ndarray, kd: np.ndarray, limit: np.ndarray) -> None:
+        """Gains and torque limits of another copy of this law (a motor driver following the
+        servo's ``servo/law``), from the next step on."""
+        self.set_gains(tuple(float(v) for v in kp), tuple(float(v) for v in kd))
+        self.limit = np.array(limit, dtype=float)
+        self._neg_limit = -self.limit
 
     def set_torque_limit(self, index: int, limit: float) -> None:
         """Change one joint's torque limit (fault injection: a weakened motor)."""

@@ -1,25 +1,38 @@
 """``joint_servo`` node: the 1 kHz PD servo on ``stabilizer/joint_command``, stepping on every
-``joint_states`` sample; publishes ``servo/effort_command`` and ``servo/error``.
+``joint_states`` sample; publishes ``servo/setpoint``, ``servo/law``, ``servo/error`` (and
+``servo/effort_command`` for whoever listens).
 
-In one process with the bridge (:mod:`hrp2_suspension.nodes.compose`, the default of the
-graph) the bridge hands each step's joint sample to :meth:`JointServoNode.push` and gets the
-torque back by a call (:meth:`attach`), as a motor driver shares memory with its servo loop:
-the same law, the same waits, no 1 kHz round trip through DDS.
+In one process with the bridge (:mod:`hrp2_suspension.nodes.compose`, the graph's default) the
+bridge hands each step's joint sample to :meth:`JointServoNode.push` and gets the torque back by
+a call (:meth:`attach`), as a motor driver shares memory with its servo loop. In a process of
+its own, the law is evaluated where the motors are, as legged robots with a high-rate driver do
+(a per-joint position target, gains and limits sent down; the PD at every driver step): the
+servo sends each joint command it takes as a setpoint (``servo/setpoint``, stamped with the step
+it takes effect at) and its gains and limits (``servo/law``), and the bridge runs the same law,
+:class:`~hrp2_suspension.core.servo.JointServo`, on every step from them. A late command then
+holds the target a little longer, never the step. The servo still owns the law: its
+parameters, its waits and watchdog, and the error and saturation flags, which it computes by
+stepping its own copy on the same joint samples (the two copies take the same commands at the
+same steps, so they agree).
 
 Lockstep applies each tick's command from the step of the sensors it was made from, as the
-one-process loop does. Realtime cannot (the command is computed after those sensors went out):
-a command takes effect ``realtime.command_delay`` (4 ms) after that instant, whenever it came
-before; a constant latency, because one that varies from tick to tick (1 or 2 steps, as the
-controllers' work varies) drives the servo with setpoints held for uneven times, which shook a
-2.8 km/h walk into a posture suspension where a constant 2 to 5 steps did not. With the
-stabilizer in this process (all five nodes, :func:`~.compose.link`) the delay is 0: its tick
-runs inside the step of its sensors.
+one-process loop does; apart from the bridge the servo answers every tick with a setpoint, a
+hold (no positions) when it has no command to give, so the bridge knows when to step on.
+Realtime cannot (the command is computed after those sensors went out): a command takes effect
+``realtime.command_delay`` (4 ms) after that instant, whenever it came before; a constant
+latency, because one that varies from tick to tick (1 or 2 steps, as the controllers' work
+varies) drives the servo with setpoints held for uneven times, which shook a 2.8 km/h walk into
+a posture suspension where a constant 2 to 5 steps did not. Apart from the bridge each command
+goes out as it comes, stamped with that step. With the stabilizer in this process (all five
+nodes, :func:`~.compose.link`) the delay is 0: its tick runs inside the step of its sensors.
 
 Watchdog on the command's age: when the stabilizer (or what feeds it) is gone the servo holds
 its last command instead of passing zero torque. Lockstep notices after
 ``watchdog.lockstep_patience`` wall seconds without the tick's command (once commands have
 flowed) and then stops waiting for commands until one comes again; realtime reports holding once
-the newest command is ``watchdog.command_timeout`` sim seconds old.
+the newest command is ``watchdog.command_timeout`` sim seconds old. Apart from the bridge, a tick
+without a new command is answered by a hold in either mode, so the bridge's watchdog sees a live
+servo.
 """
 
 from __future__ import annotations
@@ -34,11 +47,13 @@ from ..core.servo import JointServo, ServoConfig
 from ..run_setup import RunSetup
 from ..spec import Settings
 from ..wire import topics
-from ..wire.cdr import effort_cdr
+from ..wire.cdr import as_cdr, effort_cdr, joints_from_cdr, leading_stamp_ns
 from ..wire.convert import (
     MessageError,
     joints_from_msg,
     servo_error_msg,
+    servo_law_msg,
+    setpoint_msg,
     stamp_ns,
     to_ns,
 )
@@ -74,19 +89,39 @@ class JointServoNode(ControllerNode):
         self.command_delay_ns = to_ns(float(self.params["realtime.command_delay"]))
         self.late_commands = 0  # realtime: commands that took effect after their step
         self.patience_timer = steady_timer(self, 0.05, self._drain)
+        # as bytes: a 1 kHz message read in place, not built field by field (wire.cdr)
         self.joints_sub = subscription(self, JointState, topics.JOINT_STATES, self.on_joints,
-                                       realtime=not self.lockstep)
+                                       realtime=not self.lockstep, raw=True)
         self.command_sub = subscription(self, JointState, topics.JOINT_COMMAND, self.on_command)
         # the motion suspension node in this process takes servo/error by a call (compose):
         # error_to(stamp ns, max |error| rad, any joint saturated)
         self.error_to: Callable[[int, float, bool], None] | None = None
         self.effort_pub = publisher(self, JointState, topics.EFFORT_COMMAND)
         self.error_pub = publisher(self, JointState, topics.SERVO_ERROR)
+        self.setpoint_pub = publisher(self, JointState, topics.SERVO_SETPOINT)
+        self.law_pub = publisher(self, JointState, topics.SERVO_LAW)
+        self.last_step_ns = 0  # the step of the last joint sample stepped on
+        self._sent_in_tick = False  # realtime: a command went out as a setpoint this tick
+        self._publish_law()
 
     def apply_settings(self, settings: Settings) -> None:
         """Live: the PD gains kp and kd (the torque limits are the plant's to weaken)."""
         self.config = settings.servo
         self.servo.set_gains(settings.servo.kp, settings.servo.kd)
+        self._publish_law()
+
+    def _publish_law(self) -> None:
+        """``servo/law``: the gains and limits in force, for a motor driver that evaluates
+        this law (latched: the latest only)."""
+        servo = self.servo
+        self.law_pub.publish(servo_law_msg(self.last_step_ns / 1e9, servo.kp, servo.kd,
+                                           servo.limit))
+
+    def _send_setpoint(self, t_ns: int, q: np.ndarray | None) -> None:
+        """``servo/setpoint``: ``q`` takes effect at the step at ``t_ns`` (None: a hold). For
+        the bridge when it is in another process; otherwise only for whoever listens."""
+        if self.deliver is None or heard(self.setpoint_pub):
+            self.setpoint_pub.publish(setpoint_msg(t_ns / 1e9, q))
 
     def attach(self, deliver: Callable[[int, np.ndarray], None]) -> None:
         """In the bridge's process: joint samples come by :meth:`push` instead of
@@ -112,19 +147,25 @@ class JointServoNode(ControllerNode):
             self.rejected += 1  # late or repeated: its tick has gone
             return
         self.commands[t_ns] = q  # realtime: takes effect at its step (_apply_due)
+        if not self.lockstep:  # the driver applies it at the same step
+            self._send_setpoint(t_ns - self.tick_ns + self.command_delay_ns, q)
+            self._sent_in_tick = True
         self._drain()
 
-    def on_joints(self, msg: JointState) -> None:
+    def on_joints(self, data: bytes | JointState) -> None:
         try:
             # NaN/Inf in a joint is the servo's to handle (it dead-reckons that joint)
-            _, q, dq = joints_from_msg(msg, allow_nan=True)
+            t_ns, q, dq = joints_from_cdr(as_cdr(data))
         except MessageError as exc:
             # no usable measurement (wrong names or lengths): the step holds the last torque
             # rather than guess (the judge sees the rejected joint states itself)
             self.rejected += 1
             self.get_logger().warning(f"rejected joint_states: {exc}", throttle_duration_sec=1.0)
-            q = dq = None
-        self.push(stamp_ns(msg.header.stamp), q, dq)
+            stamp = leading_stamp_ns(as_cdr(data))
+            if stamp is None:
+                return  # not even a stamp: no step to hold the torque at
+            t_ns, q, dq = stamp, None, None
+        self.push(t_ns, q, dq)
 
     def push(self, t_ns: int, q: np.ndarray | None, dq: np.ndarray | None) -> None:
         """The joint sample of the physics step at ``t_ns`` (rad, rad/s)."""
@@ -140,15 +181,29 @@ class JointServoNode(ControllerNode):
             self._step(t_ns, q, dq)
 
     def _take_command(self, key: int) -> bool:
-        """Set the command for the tick ending at ``key`` (ns); False: wait for it."""
-        self.ticks += 1
+        """Set the command for the tick ending at ``key`` (ns); False: wait for it. Lockstep:
+        every tick answered is also a setpoint for its step (a hold when no command)."""
         if not self.lockstep:
+            self.ticks += 1
             # realtime: each command takes effect at its own step (_apply_due); the previous
             # tick's should be in use by now, else it is more than one tick late
             self.late_ticks += self.last_command_ns < key - self.tick_ns
             if not self.holding and key - self.last_command_ns > self.command_timeout_ns:
                 self._start_holding(key)
+            if not self._sent_in_tick:  # no new command this tick: the servo lives, and holds
+                self._send_setpoint(key - self.tick_ns, None)
+            self._sent_in_tick = False
             return True
+        before = self.last_command_ns
+        if not self._lockstep_command(key):
+            return False
+        self.ticks += 1
+        new = self.last_command_ns != before
+        self._send_setpoint(key - self.tick_ns, self.servo.target if new else None)
+        return True
+
+    def _lockstep_command(self, key: int) -> bool:
+        """Lockstep: :meth:`_take_command`'s choice of command."""
         if key in self.commands:
             self._use(key)
             return True
@@ -198,6 +253,7 @@ class JointServoNode(ControllerNode):
         if not self.lockstep:
             self._apply_due(t_ns)
         t = t_ns / 1e9
+        self.last_step_ns = t_ns
         while self.events and self.events[0].t <= t + 1e-9:
             e = self.events.pop(0)
             self.servo.set_torque_limit(e.joint, e.fraction * self.config.torque_limit[e.joint])
@@ -210,9 +266,10 @@ class JointServoNode(ControllerNode):
                 # the message may be built later (defer): this step's values, copied
                 args = (t, error.copy(), np.array(torque), saturated.copy())
                 self.defer(lambda: self.error_pub.publish(servo_error_msg(*args)))
-        # 1 kHz, its bytes packed directly; with the torque handed over by a call, the topic is
-        # for whoever else listens (a bag, a tool) and skipped when no one does
-        if self.deliver is None or heard(self.effort_pub):
+        # 1 kHz, its bytes packed directly; the motors get the torque by a call or from their
+        # driver's copy of the law (setpoints): the topic is for whoever else listens (a bag, a
+        # tool) and skipped when no one does
+        if heard(self.effort_pub):
             self.effort_pub.publish(effort_cdr(t, torque))
         # last: a bridge in this process may step on at once (and push the next sample)
         if self.deliver is not None:

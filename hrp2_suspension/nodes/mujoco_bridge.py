@@ -1,16 +1,21 @@
 """``mujoco_bridge`` node: the simulated hardware. Publishes /clock and the sensors every 1 ms
-step, applies ``servo/effort_command``; scores the run (ground truth) and writes the result.
-
-lockstep: a step is taken when the servo's command for it has arrived (deterministic, as the
-one-process loop). realtime: steps on the wall clock with the latest command, catching up
-when a step started late (the result counts the steps started more than 1 ms late and those
-whose servo torque was missing: ``deadline_misses``; more than 0.1 s behind, it re-syncs to the
-wall clock and counts it in ``resyncs``).
+step and applies the servo's torque; scores the run (ground truth) and writes the result.
 
 With the servo in this process (:meth:`MujocoBridgeNode.attach_servo`) each step's joint
-sample goes to the servo and its torque comes back by a call: no 1 kHz DDS round trip.
+sample goes to the servo and its torque comes back by a call. With the servo in another process
+the bridge is also its motor driver: it evaluates the servo's law
+(:class:`~hrp2_suspension.core.servo.JointServo`, with the gains and limits of ``servo/law``) on
+every step from the latest ``servo/setpoint``, so no step waits for a 1 kHz round trip through
+DDS and a late setpoint only holds the target longer (:mod:`hrp2_suspension.nodes.joint_servo`).
 
-Watchdog: when the servo's commands stop (lockstep: ``watchdog.lockstep_patience`` wall seconds;
+lockstep: a step is taken when the servo's torque for it (servo beside) or its setpoint for the
+tick (servo apart) has arrived: deterministic, as the one-process loop. realtime: steps on the
+wall clock with the latest command, catching up when a step started late (the result counts the
+steps started more than 1 ms late and those whose servo torque was missing:
+``deadline_misses``; more than 0.1 s behind, it re-syncs to the wall clock and counts it in
+``resyncs``).
+
+Watchdog: when the servo falls silent (lockstep: ``watchdog.lockstep_patience`` wall seconds;
 realtime: ``watchdog.servo_timeout`` sim seconds) the bridge, as a motor driver would, switches
 for the rest of the run to a damped hold about the joint angles of that instant and reports it
 in the result record (``watchdog``). It never applies zero torque to every joint: the result
@@ -56,10 +61,10 @@ from ..wire.cdr import (
 )
 from ..wire.convert import (
     MessageError,
-    effort_from_msg,
     ground_truth_msg,
     judge_summary_from_status,
-    stamp_ns,
+    servo_law_from_msg,
+    setpoint_from_msg,
     status_values,
     to_ns,
 )
@@ -108,7 +113,6 @@ def wanted_subscribers(layout: str) -> dict[str, int]:
               # the pattern generator keeps time by the joint samples of a motion_suspension
               # node beside it, else by /clock
               topics.CLOCK: 0 if together("pattern_generator", "motion_suspension") else 1,
-              topics.EFFORT_COMMAND: 1,
               # the servo takes the stabilizer's commands, the judge its errors, by a call
               # when they share a process
               topics.SERVO_ERROR: int(not together("joint_servo", "motion_suspension")),
@@ -129,7 +133,7 @@ RESYNC_STEPS = 100  # realtime: this far behind (0.1 s) the bridge re-syncs to t
 # unless more than LATER_MAX jobs wait (some 50 ticks of outputs: they must not fall ever behind)
 LATER_SLACK_S = 0.0003
 LATER_MAX = 200
-_PUBLISHERS = {topics.EFFORT_COMMAND: 1, topics.JOINT_COMMAND: 1,
+_PUBLISHERS = {topics.SERVO_SETPOINT: 1, topics.JOINT_COMMAND: 1,
                f"{topics.PATTERN}/phase": 1, f"{topics.SUSPENSION}/phase": 1}
 
 
@@ -179,8 +183,8 @@ class MujocoBridgeNode(Node):
         self.hold: JointServo | None = None  # the damped hold, once it is on
         self.watchdog: dict | None = None  # what the watchdog did (result record)
         self.zero_torque_steps = 0
-        self.last_effort_ns = 0
-        self.effort_seen = False  # the watchdog guards a servo that has started, not a slow start
+        self.last_servo_ns = 0  # stamp of the servo's newest torque or setpoint
+        self.servo_seen = False  # the watchdog guards a servo that has started, not a slow start
         self.dt_ns = to_ns(settings.physics_dt)
         self.tick_ns = to_ns(settings.pattern.dt)
         self.n_steps = int(round(spec.duration / settings.physics_dt))
@@ -190,7 +194,8 @@ class MujocoBridgeNode(Node):
         self.effort: np.ndarray = settle_servo.torque.copy()
         self.efforts: dict[int, np.ndarray] = {}
         self.missed = 0
-        self.round_trips: list[float] = []  # wall s from sensors out to the step's command in
+        # lockstep, servo apart: wall s from a tick's sensors out to its setpoint in
+        self.round_trips: list[float] = []
         self._sent_at = 0.0
         self.rejected = 0
         self.finished = False
@@ -211,7 +216,17 @@ class MujocoBridgeNode(Node):
         self.markers_encoder = RobotMarkersEncoder(self.poser.shapes)
         self.marker_ns = to_ns(MARKER_PERIOD_S)
         self.pub_spec.publish(String(data=run_spec_to_json(spec)))
-        self.effort_sub = subscription(self, JointState, topics.EFFORT_COMMAND, self.on_effort)
+        # the servo in another process: its law, run here on every step (attach_servo drops it
+        # when the servo is beside), from its setpoints (step ns: joint command, None a hold)
+        self.driver: JointServo | None = JointServo(settings.servo, setup.initial_joints)
+        self.setpoints: dict[int, np.ndarray | None] = {}
+        self.command_step_ns = 0  # the step at which the driver's newest command took effect
+        self.setpoint_ticks = 0  # realtime: ticks stepped by the driver
+        self.late_setpoint_ticks = 0  # ... more than one tick after the last command's step
+        self.late_setpoints = 0  # realtime: setpoints taken after their step
+        self.driver_subs = [
+            subscription(self, JointState, topics.SERVO_SETPOINT, self.on_setpoint),
+            subscription(self, JointState, topics.SERVO_LAW, self.on_servo_law)]
         # what the controllers did, kept by stamp as it came (CDR bytes; a message when handed
         # over by a call) and read when the run ends, to complete the run's log (plots,
         # report): a decode at 200 Hz here would take its time from the 1 kHz steps
@@ -246,9 +261,11 @@ class MujocoBridgeNode(Node):
         ``servo.push`` and its torque comes back through :meth:`_on_torque`."""
         self.servo_link = servo
         servo.attach(self._on_torque)
-        self.destroy_subscription(self.effort_sub)  # the torque comes by the call
+        for sub in self.driver_subs:  # the torque comes by the call
+            self.destroy_subscription(sub)
+        self.driver_subs = []
+        self.driver = None
         self._wanted_subscribers[topics.JOINT_STATES] -= 1
-        del self._wanted_subscribers[topics.EFFORT_COMMAND]
 
     def attach_controllers(self) -> None:
         """Every node runs in this process: their commands and servo errors pass by calls
@@ -297,7 +314,7 @@ class MujocoBridgeNode(Node):
         self.wait_timer.cancel()
         self.get_logger().info(f"graph connected; {self.mode} run of {self.spec.duration} s")
         self.wall0 = time.perf_counter()
-        self.last_effort_wall = time.monotonic()
+        self.last_servo_wall = time.monotonic()
         self._begin_step()
         if self.mode == "realtime":
             # stepped by the spin loop at each step's instant (next_deadline), the first one
@@ -313,7 +330,7 @@ class MujocoBridgeNode(Node):
         """Sensors of the current step out: events, record, publish."""
         plant, s = self.plant, self.sensors
         if plant.has_events:
-            plant.apply_events(s)
+            plant.apply_events(s, self._on_event)
         t_ns = self.step_index * self.dt_ns
         t = t_ns / 1e9
         if t_ns % self.tick_ns == 0:
@@ -388,46 +405,108 @@ class MujocoBridgeNode(Node):
             self.last_progress = now
             self.get_logger().info(f"sim time {self.step_index * self.dt_ns * 1e-9:.2f} s")
 
-    def on_effort(self, msg: JointState) -> None:
-        if self.finished:
-            return
-        try:
-            _, torque = effort_from_msg(msg, "servo/effort_command")
-        except MessageError as exc:
-            self.rejected += 1
-            self.get_logger().warning(f"rejected effort command: {exc}")
-            return
-        self._on_torque(stamp_ns(msg.header.stamp), torque)
+    def _on_event(self, event: Any) -> None:
+        """A scenario event the plant leaves to its caller: a weakened motor is the driver's
+        (the servo weakens its own copy of the law at the same step)."""
+        if event.kind == "servo_weak" and self.driver is not None:
+            self.driver.set_torque_limit(
+                event.joint, event.fraction * self.settings.servo.torque_limit[event.joint])
+
+    def _heard_servo(self, t_ns: int) -> bool:
+        """The servo spoke (a torque or a setpoint for ``t_ns``): feeds the watchdog. False
+        once the run is over or the hold is on (a servo that comes back is not trusted)."""
+        if self.finished or self.hold is not None:
+            return False
+        self.last_servo_wall = time.monotonic()
+        self.last_servo_ns = max(self.last_servo_ns, t_ns)
+        self.servo_seen = True
+        return True
 
     def _on_torque(self, t_ns: int, torque: np.ndarray) -> None:
-        """The servo's torque for the step at ``t_ns`` (by DDS or by a call)."""
-        if self.finished:
+        """The torque of the servo in this process for the step at ``t_ns`` (by a call)."""
+        if not self._heard_servo(t_ns):
             return
-        if self.hold is not None:
-            return  # the hold, once on, stays on: a servo that comes back is not trusted
-        self.last_effort_wall = time.monotonic()
-        self.last_effort_ns = max(self.last_effort_ns, t_ns)
-        self.effort_seen = True
-        if self.mode == "realtime":
-            self.efforts[t_ns] = torque
-            return
-        if t_ns != self.step_index * self.dt_ns:
+        if self.mode == "lockstep" and t_ns != self.step_index * self.dt_ns:
             self.rejected += 1  # a stale or duplicate command: not for this step
             return
-        if self.servo_link is None:
-            self.round_trips.append(time.perf_counter() - self._sent_at)
         self.efforts[t_ns] = torque
+        if self.mode == "lockstep":
+            self._run_lockstep()
+
+    def on_setpoint(self, msg: JointState) -> None:
+        try:
+            t_ns, q = setpoint_from_msg(msg)
+        except MessageError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected servo setpoint: {exc}", throttle_duration_sec=1.0)
+            return
+        self.take_setpoint(t_ns, q)
+
+    def take_setpoint(self, t_ns: int, q: np.ndarray | None) -> None:
+        """The servo's setpoint for the step at ``t_ns``: the joint command its law moves to from
+        then on (rad), or None, a hold (the last command stays)."""
+        if self.driver is None or not self._heard_servo(t_ns):
+            return
+        if self.mode == "realtime":
+            if q is not None:  # a hold only says that the servo lives
+                self.setpoints[t_ns] = q
+            return
+        if t_ns < self.step_index * self.dt_ns or t_ns % self.tick_ns:
+            self.rejected += 1  # lockstep: one per tick, for a step still to come
+            return
+        if t_ns == self.step_index * self.dt_ns:
+            self.round_trips.append(time.perf_counter() - self._sent_at)
+        self.setpoints[t_ns] = q
         self._run_lockstep()
+
+    def on_servo_law(self, msg: JointState) -> None:
+        """``servo/law``: the servo's gains and limits, for the driver's copy of its law."""
+        try:
+            kp, kd, limit = servo_law_from_msg(msg)
+        except MessageError as exc:
+            self.rejected += 1
+            self.get_logger().error(f"rejected servo law: {exc}")
+            return
+        if self.driver is not None:
+            self.driver.set_law(kp, kd, limit)
+
+    def _driver_torque(self, t_ns: int) -> np.ndarray | None:
+        """The driver's torque for the step at ``t_ns``: its law on this step's joint sample,
+        after the setpoint of this step (lockstep: None while the tick's has not come) or the
+        newest due one (realtime)."""
+        driver = self.driver
+        if self.mode == "lockstep":
+            if t_ns % self.tick_ns == 0:
+                if t_ns not in self.setpoints:
+                    return None
+                q = self.setpoints.pop(t_ns)
+                if q is not None:
+                    driver.set_command(q)
+        else:
+            due = [k for k in self.setpoints if k <= t_ns]
+            if due:
+                key = max(due)
+                driver.set_command(self.setpoints[key])
+                self.late_setpoints += key < t_ns
+                self.command_step_ns = t_ns
+                self.setpoints = {k: v for k, v in self.setpoints.items() if k > key}
+            if t_ns % self.tick_ns == 0:
+                self.setpoint_ticks += 1
+                self.late_setpoint_ticks += t_ns - self.command_step_ns > self.tick_ns
+        return driver.step(self.sensors.joint_pos, self.sensors.joint_vel)
 
     def _run_lockstep(self) -> None:
         """Step while the torque of the step is there. One loop, not a call per step: a servo
-        in this process hands the next torque back from inside :meth:`_advance`."""
+        in this process hands the next torque back from inside :meth:`_advance`, a driver
+        here steps on until the next tick's setpoint."""
         if self._stepping:
             return
         self._stepping = True
         try:
             while not self.finished and self.hold is None:
-                torque = self.efforts.pop(self.step_index * self.dt_ns, None)
+                t_ns = self.step_index * self.dt_ns
+                torque = (self.efforts.pop(t_ns, None) if self.driver is None
+                          else self._driver_torque(t_ns))
                 if torque is None:
                     return  # the servo waits for its command of this tick
                 self._advance(torque)
@@ -465,12 +544,15 @@ class MujocoBridgeNode(Node):
     def _realtime_step(self) -> bool:
         """One step on the latest torque; True when the servo's torque for it was missing."""
         t_ns = self.step_index * self.dt_ns
-        if (self.hold is None and self.effort_seen
-                and t_ns - self.last_effort_ns > self.servo_timeout_ns):
-            self._start_hold(f"no servo/effort_command for {self.servo_timeout_ns / 1e6:.0f} ms "
+        if (self.hold is None and self.servo_seen
+                and t_ns - self.last_servo_ns > self.servo_timeout_ns):
+            self._start_hold(f"nothing from the servo for {self.servo_timeout_ns / 1e6:.0f} ms "
                              "of sim time")
         if self.hold is not None:
             self._advance(self._hold_torque())
+            return False
+        if self.driver is not None:  # the law evaluated here: never without its torque
+            self._advance(self._driver_torque(t_ns))
             return False
         torque = self.efforts.pop(t_ns, None)
         missing = torque is None
@@ -484,8 +566,8 @@ class MujocoBridgeNode(Node):
     def _watchdog(self) -> None:
         if self.finished or self.hold is not None:
             return
-        if self.effort_seen and time.monotonic() - self.last_effort_wall > self.patience:
-            self._start_hold(f"no servo/effort_command for step "
+        if self.servo_seen and time.monotonic() - self.last_servo_wall > self.patience:
+            self._start_hold(f"nothing from the servo for step "
                              f"{self.step_index * self.dt_ns * 1e-9:.3f} s in {self.patience} s")
             self.hold_timer = self.create_timer(0.001, self._hold_steps)
 
@@ -572,16 +654,17 @@ class MujocoBridgeNode(Node):
             result["late_command_ratio"] = self.servo_link.late_ticks / max(
                 1, self.servo_link.ticks)
             result["commands_after_their_step"] = self.servo_link.late_commands
+        elif self.mode == "realtime":  # the driver's view of the same
+            result["late_command_ticks"] = self.late_setpoint_ticks
+            result["late_command_ratio"] = self.late_setpoint_ticks / max(1, self.setpoint_ticks)
+            result["commands_after_their_step"] = self.late_setpoints
         result["rejected_messages"] = self.rejected
         result["watchdog"] = self.watchdog
         result["zero_torque_steps"] = self.zero_torque_steps
         if self.round_trips:
             rt = np.asarray(self.round_trips) * 1e3
-            result["bridge_servo_bridge_ms"] = {
-                "median": float(np.median(rt)), "p99": float(np.percentile(rt, 99)),
-                "tick_median": float(np.median(rt[::5])), "tick_p99":
-                float(np.percentile(rt[::5], 99)),
-            }
+            result["tick_round_trip_ms"] = {  # sensors out -> controllers -> servo -> here
+                "median": float(np.median(rt)), "p99": float(np.percentile(rt, 99))}
         from ..bags.report import complete_log
 
         complete_log(self.plant.log, kept["status"], kept["zmp"], kept["body"], kept["phase"],

@@ -136,9 +136,11 @@ _BRIDGE: tuple[ParamSpec, ...] = (
               "encoder angle white-noise std, rad (0 disables)", minimum=0.0, maximum=0.1),
     ParamSpec("noise.encoder_velocity", "float", _NOISE.encoder_velocity,
               "joint velocity white-noise std, rad/s (0 disables)", minimum=0.0, maximum=1.0),
-    _patience(3.0, "the servo's torque command; then the damped hold takes over"),
+    _patience(3.0, "the servo's torque (or setpoint) for a step; then the damped hold takes "
+              "over"),
     ParamSpec("watchdog.servo_timeout", "float", 0.05,
-              "realtime: sim seconds without a servo torque command before the damped hold",
+              "realtime: sim seconds without word from the servo (its torque; apart, its "
+              "setpoint of each tick) before the damped hold",
               minimum=0.002, maximum=10.0),
     ParamSpec("watchdog.hold_damping", "float", 2.0,
               "damped hold: the servo's kd times this, the servo's kp, about the joint angles "

@@ -191,6 +191,39 @@ def effort_msg(t: float, torque: np.ndarray) -> JointState:
     return joint_state_msg(t, np.zeros(len(torque)), None, torque)
 
 
+def setpoint_msg(t: float, q_cmd: np.ndarray | None) -> JointState:
+    """``servo/setpoint``: from the step at t the motor driver's PD law moves to ``q_cmd`` (rad)
+    over one command period, as the servo's own law does; None (no positions): the servo holds
+    its last command (lockstep: its answer for the tick at t)."""
+    if q_cmd is None:
+        return JointState(header=header(t, "base"), name=list(JOINT_NAMES))
+    return joint_state_msg(t, q_cmd)
+
+
+def setpoint_from_msg(msg: JointState) -> tuple[int, np.ndarray | None]:
+    """(stamp ns, joint command rad or None for a hold) of a ``servo/setpoint``."""
+    if tuple(msg.name) != JOINT_NAMES:
+        raise MessageError("servo/setpoint: joint names are not the 12 leg joints in order")
+    q = _joint_vector(msg, "position", "servo/setpoint") if len(msg.position) else None
+    return stamp_ns(msg.header.stamp), q
+
+
+def servo_law_msg(t: float, kp: np.ndarray, kd: np.ndarray, limit: np.ndarray) -> JointState:
+    """``servo/law``: the servo's PD gains (position = kp, N m/rad; velocity = kd, N m s/rad)
+    and torque limits (effort, N m) per joint, in force from sim time t."""
+    return joint_state_msg(t, kp, kd, limit)
+
+
+def servo_law_from_msg(msg: JointState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(kp, kd, torque limit) of a ``servo/law``; MessageError unless all are finite and
+    non-negative."""
+    values = tuple(_joint_vector(msg, field, "servo/law")
+                   for field in ("position", "velocity", "effort"))
+    if any(np.any(v < 0.0) for v in values):
+        raise MessageError("servo/law: negative gain or torque limit")
+    return values
+
+
 def joint_command_msg(t: float, q_cmd: np.ndarray) -> JointState:
     """``stabilizer/joint_command``: the joint angles for reference time t, rad."""
     return joint_state_msg(t, q_cmd)

@@ -24,6 +24,7 @@ from .topics import (
     IMU,
     JOINT_STATES,
     ROBOT_MARKERS,
+    SERVO_LAW,
     STATUS,
     SUSPENSION_MARKERS,
     WRENCH,
@@ -34,13 +35,14 @@ STREAM_DEPTH = 5000  # 5 s of a 1 kHz stream: a slow listener such as a recorder
 STATUS_DEPTH = 200  # the judge's status: a late subscriber gets the latest state, a recorder all
 SENSOR_DEPTH = 5  # realtime sensor streams (rclpy's qos_profile_sensor_data)
 MARKER_DEPTH = 250  # 5 s of 50 Hz marker arrays (5.5 kB each): a viewer joining late sees the robot
+LAW_DEPTH = 1  # the servo's gains and limits: a reader joining late gets the ones in force
 # best-effort in realtime (normalized names)
 REALTIME_STREAMS = frozenset(normalize_topic(t) for t in (CLOCK, IMU, JOINT_STATES,
                                                          *WRENCH.values()))
 
 
 _DEPTHS = {normalize_topic(STATUS): STATUS_DEPTH, normalize_topic(ROBOT_MARKERS): MARKER_DEPTH,
-           normalize_topic(SUSPENSION_MARKERS): MARKER_DEPTH}
+           normalize_topic(SUSPENSION_MARKERS): MARKER_DEPTH, normalize_topic(SERVO_LAW): LAW_DEPTH}
 
 
 def qos_for(topic: str, depth: int | None = None, realtime: bool = False) -> QoSProfile:

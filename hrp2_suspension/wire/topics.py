@@ -18,6 +18,10 @@ Sensors (from ``mujoco_bridge``, stamped with sim time, every 1 ms physics step)
 linear_acceleration, orientation_covariance[0] = -1: no orientation), ``foot/right/wrench`` and
 ``foot/left/wrench`` (WrenchStamped: what the ground applies to the foot at the ankle F/T sensor,
 foot frame). ``servo/effort_command`` (JointState: effort, stamped with the step it is for),
+``servo/setpoint`` (JointState: position = the joint command the motor driver's PD law moves to
+over one command period from the step of the stamp; no positions: the servo holds its last
+command, see :mod:`hrp2_suspension.nodes.joint_servo`), ``servo/law`` (JointState: position =
+kp, velocity = kd, effort = torque limit per joint; transient-local, the latest only),
 ``servo/error`` (JointState: position = tracking error q_cmd - q, effort = torque, velocity = 1.0
 where the torque saturated, 0.0 elsewhere; published the step before each 5 ms tick),
 ``stabilizer/joint_command`` (JointState: position, stamped with the reference time),
@@ -41,6 +45,8 @@ JOINT_STATES = "joint_states"
 IMU = "imu/data_raw"
 WRENCH = {"right": "foot/right/wrench", "left": "foot/left/wrench"}
 EFFORT_COMMAND = "servo/effort_command"
+SERVO_SETPOINT = "servo/setpoint"
+SERVO_LAW = "servo/law"
 SERVO_ERROR = "servo/error"
 JOINT_COMMAND = "stabilizer/joint_command"
 ZMP = "zmp"
@@ -64,6 +70,8 @@ TOPIC_TYPES: dict[str, str] = {
     WRENCH["right"]: "geometry_msgs/msg/WrenchStamped",
     WRENCH["left"]: "geometry_msgs/msg/WrenchStamped",
     EFFORT_COMMAND: "sensor_msgs/msg/JointState",
+    SERVO_SETPOINT: "sensor_msgs/msg/JointState",
+    SERVO_LAW: "sensor_msgs/msg/JointState",
     SERVO_ERROR: "sensor_msgs/msg/JointState",
     JOINT_COMMAND: "sensor_msgs/msg/JointState",
     ZMP: "geometry_msgs/msg/PointStamped",

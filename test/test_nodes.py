@@ -968,6 +968,30 @@ def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> N
         assert bridge.sensor_link is None
 
 
+def test_a_pattern_generator_beside_the_bridge_without_the_judge_keeps_time_by_its_steps(
+        ros) -> None:
+    """kill_motion_suspension's hardware process: the pattern generator takes the bridge's
+    step instants by a call (no /clock through DDS back into the process); its references
+    still go out on topics, to the judge apart."""
+    from hrp2_suspension.nodes.compose import _node_classes, link
+
+    layout = "mujoco_bridge+joint_servo+pattern_generator+stabilizer motion_suspension"
+    classes = _node_classes()
+    nodes = [ros.add(classes[name](context=ros.ctx, parameter_overrides=[
+        Parameter("run_spec", value=RUN_SPEC),
+        *([Parameter("process_layout", value=layout)] if name == "mujoco_bridge" else [])]))
+        for name in ("mujoco_bridge", "joint_servo", "pattern_generator", "stabilizer")]
+    bridge, _, pattern, _ = nodes
+    link(nodes)
+    assert pattern.clock_sub not in pattern.subscriptions
+    assert bridge._wanted_subscribers[topics.CLOCK] == 0
+    assert bridge._wanted_subscribers[f"{topics.PATTERN}/phase"] == 1  # the judge's reader
+    assert pattern.hand_to is None and pattern.next_ns == 0
+    (listener,) = bridge.step_listeners
+    listener(0)  # the first step's sensors going out: the references of the first tick
+    assert pattern.next_ns == 2 * pattern.dt_ns  # lockstep: a tick ahead
+
+
 def test_imu_samples_dropped_from_the_history_before_a_tick_are_counted_not_a_crash(
         ros, monkeypatch: pytest.MonkeyPatch) -> None:
     """Lockstep, ticks held up while the sensors stream on (a bag played into a node waiting for

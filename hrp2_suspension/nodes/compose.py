@@ -57,6 +57,7 @@ def link(nodes: list[Node]) -> None:
       shared with the others); the pattern generator keeps time by those joint samples
       instead of /clock and hands each reference to the motion suspension node, which hands
       its output to the stabilizer, which hands back the measured ZMP (for the markers);
+      without the motion suspension node, beside the bridge it keeps time by its steps;
     - the stabilizer's commands to the servo and the servo's errors to the judge;
     - realtime, the bridge beside 5 ms nodes: its sensor samples to them (one loop);
     - all five: the judge's outputs to the bridge (for the run log).
@@ -77,6 +78,8 @@ def link(nodes: list[Node]) -> None:
     if pattern is not None and suspension is not None:
         suspension.refs.close()
         pattern.follow(suspension.sensors, suspension.on_references)
+    elif pattern is not None and bridge is not None:
+        pattern.keep_time_by(bridge)
     if suspension is not None and stabilizer is not None:
         stabilizer.refs.close()
         suspension.hand_to = stabilizer.on_reference

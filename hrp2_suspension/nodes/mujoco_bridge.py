@@ -111,8 +111,9 @@ def wanted_subscribers(layout: str) -> dict[str, int]:
     wanted = {topics.JOINT_STATES: readers + 1, topics.IMU: readers,
               topics.WRENCH["right"]: readers, topics.WRENCH["left"]: readers,
               # the pattern generator keeps time by the joint samples of a motion_suspension
-              # node beside it, else by /clock
-              topics.CLOCK: 0 if together("pattern_generator", "motion_suspension") else 1,
+              # node beside it, or by the steps of a bridge beside it, else by /clock
+              topics.CLOCK: 0 if (together("pattern_generator", "motion_suspension")
+                                  or together("pattern_generator", "mujoco_bridge")) else 1,
               # the servo takes the stabilizer's commands, the judge its errors, by a call
               # when they share a process
               topics.SERVO_ERROR: int(not together("joint_servo", "motion_suspension")),
@@ -242,6 +243,8 @@ class MujocoBridgeNode(Node):
         self.sensors = self.plant.read_sensors()
         self.servo_link: Any = None  # the JointServoNode of this process (attach_servo)
         self.sensor_link: Any = None  # the controllers' SensorCache here (hand_sensors_to)
+        # called with each step's instant (ns) as its sensors go out, as /clock carries it
+        self.step_listeners: list[Callable[[int], None]] = []
         # realtime, one loop: work that can wait for the slack between steps (defer)
         self.later: deque[Callable[[], None]] = deque()
         self._wanted_subscribers = wanted_subscribers(values["process_layout"])
@@ -342,6 +345,8 @@ class MujocoBridgeNode(Node):
                 self.defer(lambda: self._publish_markers(t, truth.qpos))
         if heard(self.pub_clock):  # 1 kHz: not made for no one
             self.pub_clock.publish(clock_cdr(t))
+        for listener in self.step_listeners:
+            listener(t_ns)
         # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly);
         # joint states last: a step's joint sample says that the step's sensors are out
         out = [] if "imu" in plant.sensor_faults.dropped else [

@@ -53,6 +53,7 @@ from hrp2_suspension.ros_env import default_ros_env
 from hrp2_suspension.run_setup import gait_parameters
 from hrp2_suspension.spec import RunSpec
 from hrp2_suspension.wire import convert, topics
+from hrp2_suspension.wire.cdr import as_cdr, references_from_cdr
 from hrp2_suspension.wire.convert import MessageError
 from hrp2_suspension.wire.qos import publisher, qos_for, subscription
 
@@ -443,6 +444,8 @@ def test_references_round_trip(first_reference, phase) -> None:
               for k, m in msgs.items()}
     assert stamps == {convert.to_ns(ref.t)}
     _assert_same(ref, convert.references_from_msgs(msgs))
+    # the bytes on the wire, unpacked in place: the same reference
+    _assert_same(ref, references_from_cdr({k: as_cdr(m) for k, m in msgs.items()}))
 
 
 def test_pattern_reference_round_trip(first_reference) -> None:
@@ -481,8 +484,13 @@ REFERENCE_DEFECTS = {
 
 @pytest.mark.parametrize("defect", list(REFERENCE_DEFECTS))
 def test_bad_reference_is_a_message_error(first_reference, defect) -> None:
-    with pytest.raises(MessageError):
-        convert.references_from_msgs(_broken(REFERENCE_DEFECTS[defect], first_reference))
+    """From the messages or from their bytes alike (the same error)."""
+    msgs = _broken(REFERENCE_DEFECTS[defect], first_reference)
+    with pytest.raises(MessageError) as from_msgs:
+        convert.references_from_msgs(msgs)
+    with pytest.raises(MessageError) as from_cdr:
+        references_from_cdr({k: as_cdr(m) for k, m in msgs.items()})
+    assert str(from_cdr.value) == str(from_msgs.value)
 
 
 def test_joint_decoders_reject_names_lengths_nan() -> None:

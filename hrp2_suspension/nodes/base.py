@@ -30,8 +30,15 @@ from ..core.types import References, SensorReading
 from ..params import NODE_PARAMS, settings_from_config, with_node_values
 from ..spec import Settings, run_spec_from_json
 from ..wire import topics
-from ..wire.cdr import as_cdr, imu_from_cdr, joints_from_cdr, wrench_from_cdr
-from ..wire.convert import MessageError, references_from_msgs, stamp_ns, to_ns
+from ..wire.cdr import (
+    as_cdr,
+    imu_from_cdr,
+    joints_from_cdr,
+    leading_stamp_ns,
+    references_from_cdr,
+    wrench_from_cdr,
+)
+from ..wire.convert import MessageError, to_ns
 from ..wire.qos import subscription
 from .common import MODE, REALTIME_PRIORITY, RUN_SPEC, declare_node_parameters
 
@@ -95,9 +102,10 @@ class ReferenceAssembler:
         self._on_reject = on_reject
         self._node = node
         self.subscriptions = []
+        # as bytes, decoded once a stamp's five are in (wire.cdr.references_from_cdr)
         for part, msg_type in part_types().items():
             self.subscriptions.append(subscription(node, msg_type, f"{stage}/{part}",
-                lambda msg, part=part: self._add(part, msg)))
+                lambda msg, part=part: self._add(part, msg), raw=True))
 
     def close(self) -> None:
         """Unsubscribe: the references come by a call from a node in this process."""
@@ -105,21 +113,25 @@ class ReferenceAssembler:
 
     MAX_PENDING = 64  # stamps with parts waiting for the rest (bounded: garbage stamps)
 
-    def _add(self, part: str, msg: object) -> None:
-        st = msg.stamp if part == "phase" else msg.header.stamp
-        key = stamp_ns(st)
+    def _add(self, part: str, msg: bytes | object) -> None:
+        """One part, as bytes (a message is serialized first)."""
+        data = as_cdr(msg)
+        key = leading_stamp_ns(data)  # each part starts with its header's stamp
+        if key is None:
+            self._on_reject(f"reference {part}", MessageError("no usable stamp"))
+            return
         if key not in self._parts and len(self._parts) >= self.MAX_PENDING:
             oldest = min(self._parts)
             del self._parts[oldest]
             self._on_reject(f"reference {oldest}", MessageError("never completed"))
         parts = self._parts.setdefault(key, {})
-        parts[part] = msg
+        parts[part] = data
         if len(parts) == len(topics.REFERENCE_PARTS):
             del self._parts[key]
             for old in [k for k in self._parts if k < key]:  # incomplete older ones: lost
                 del self._parts[old]
             try:
-                ref = references_from_msgs(parts)
+                ref = references_from_cdr(parts)
             except MessageError as exc:
                 self._on_reject(f"reference {key}", exc)
                 return

@@ -16,21 +16,25 @@ import math
 import struct
 
 import numpy as np
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Header
 
 from ..core.errors import MessageError
 from ..core.robot import JOINT_NAMES
-from ..core.types import FootWrench
+from ..core.types import FootWrench, References
 from .convert import (
     IMPLAUSIBLE,
     imu_from_msg,
     joints_from_msg,
+    references_from_msgs,
+    references_from_values,
     stamp_ns,
     to_ns,
     wrench_from_msg,
 )
+from .topics import REFERENCE_PARTS
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
 _N = len(JOINT_NAMES)
@@ -216,6 +220,56 @@ def joints_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
     msg = message_from_cdr(data, JointState)
     _, pos, vel = joints_from_msg(msg, allow_nan=True)
     return _stamp_ns(msg), pos, vel
+
+
+_PART_CLASSES = {"joint_reference": JointState, "zmp_reference": PointStamped, "body": PoseArray,
+                 "feet": PoseArray, "phase": Header}
+_POSE = struct.Struct("<7d")
+_POINT_XY = struct.Struct("<2d")
+
+
+def _poses(data: bytes, off: int) -> list[tuple[float, ...]]:
+    """The poses of a PoseArray whose sequence starts at ``off`` (after its header)."""
+    off = _aligned(off, 4)
+    count, = struct.unpack_from("<I", data, off)
+    if count > 16:
+        raise struct.error("more poses than a reference has")
+    off = _aligned(off + 4, 8)
+    return [_POSE.unpack_from(data, off + 56 * i) for i in range(count)]
+
+
+def references_from_cdr(parts: dict[str, bytes]) -> References:
+    """A reference from the serialized messages of its five parts, as
+    ``convert.references_from_msgs`` makes it from the messages (the same values, the same
+    MessageError): unpacked in place when they are laid out as our nodes write them, else
+    through rclpy's deserializer. Five of them every tick, and as messages they were the
+    largest cost of a process that takes another's references."""
+    try:
+        joints, zmp, body, feet, phase = (parts[p] for p in REFERENCE_PARTS)
+    except KeyError:
+        joints = None  # the slow path names the missing part
+    try:
+        if joints is not None and all(p[:2] == _ENCAPSULATION[:2]
+                                      for p in (joints, zmp, body, feet, phase)):
+            ns, off = _after_header(joints)
+            off = _aligned(off, 4)
+            if all(joints[off + rel:off + rel + len(part)] == part for rel, part in _NAME_PARTS):
+                off = _aligned(off + len(_NAMES), 4)
+                n_pos, = struct.unpack_from("<I", joints, off)
+                q = _DOUBLES.unpack_from(joints, _aligned(off + 4, 8))
+                _, z_off = _after_header(zmp)
+                length, = struct.unpack_from("<I", phase, 12)
+                if n_pos == _N and _sane(q) and length >= 1:
+                    return references_from_values(
+                        ns, np.array(q), _POINT_XY.unpack_from(zmp, _aligned(z_off, 8)),
+                        _poses(body, _after_header(body)[1]),
+                        _poses(feet, _after_header(feet)[1]),
+                        phase[16:16 + length - 1].decode())
+    except (struct.error, UnicodeDecodeError):
+        pass  # truncated or garbled: the slow path says what is wrong
+    msgs = {part: message_from_cdr(data, _PART_CLASSES[part]) for part, data in parts.items()
+            if part in _PART_CLASSES}
+    return references_from_msgs(msgs)
 
 
 def imu_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:

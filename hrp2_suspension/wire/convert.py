@@ -51,9 +51,18 @@ def header(t: float, frame: str = "world") -> Header:
 IMPLAUSIBLE = 1e6
 
 
+def _fine(arr: np.ndarray) -> bool:
+    """Every value finite and none beyond :data:`IMPLAUSIBLE`, on plain floats (a sum is finite
+    only when every term is; numpy's reductions cost more than that on these short vectors)."""
+    values = arr.ravel().tolist()
+    return math.isfinite(sum(values)) and max(map(abs, values), default=0.0) <= IMPLAUSIBLE
+
+
 def _plausible(arr: np.ndarray, what: str) -> np.ndarray:
     """MessageError for a finite value beyond :data:`IMPLAUSIBLE` (NaN/Inf pass: the caller
     decides about those)."""
+    if _fine(arr):
+        return arr
     finite = arr[np.isfinite(arr)]
     if finite.size and float(np.max(np.abs(finite))) > IMPLAUSIBLE:
         raise MessageError(f"{what}: implausible value {float(np.max(np.abs(finite))):.3g}")
@@ -62,6 +71,8 @@ def _plausible(arr: np.ndarray, what: str) -> np.ndarray:
 
 def _finite(values: np.ndarray, what: str) -> np.ndarray:
     arr = np.asarray(values, dtype=float)
+    if _fine(arr):
+        return arr
     if not np.all(np.isfinite(arr)):
         raise MessageError(f"{what}: non-finite value")
     return _plausible(arr, what)
@@ -80,10 +91,6 @@ def _joint_vector(msg: JointState, field: str, what: str, allow_nan: bool = Fals
     return _plausible(arr, f"{what}: {field}")
 
 
-def _vec(p: Point) -> np.ndarray:
-    return np.array([p.x, p.y, p.z], dtype=float)
-
-
 def _point(v: np.ndarray) -> Point:
     return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
@@ -99,9 +106,15 @@ def _pose(pos: np.ndarray, rpy: np.ndarray) -> Pose:
     return pose
 
 
-def _pose_rpy(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
-    o = pose.orientation
-    x, y, z, w = float(o.x), float(o.y), float(o.z), float(o.w)
+def pose_values(pose: Pose) -> tuple[float, ...]:
+    """(x, y, z, qx, qy, qz, qw) of a pose."""
+    p, o = pose.position, pose.orientation
+    return (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
+
+
+def _pose_rpy(values: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(position, roll-pitch-yaw) of a pose's :func:`pose_values`."""
+    x, y, z, w = (float(v) for v in values[3:7])
     n = math.sqrt(x * x + y * y + z * z + w * w)
     if not math.isfinite(n) or n < 1e-6:
         raise MessageError("pose: invalid quaternion")
@@ -113,7 +126,7 @@ def _pose_rpy(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
         ]
     )
-    return _finite(_vec(pose.position), "pose position"), matrix_to_rpy(rot)
+    return _finite(np.array(values[:3], dtype=float), "pose position"), matrix_to_rpy(rot)
 
 
 # ---------------------------------------------------------------------------------- references
@@ -149,24 +162,37 @@ def references_from_msgs(parts: dict[str, object]) -> References:
         phase_msg = parts["phase"]
     except KeyError as exc:
         raise MessageError(f"reference part {exc} missing") from exc
-    t = seconds(stamp_ns(joints_msg.header.stamp))
-    joints = _joint_vector(joints_msg, "position", "joint_reference")
-    if len(body_msg.poses) != 5:
-        raise MessageError(f"body: {len(body_msg.poses)} poses, expected 5")
-    if len(feet_msg.poses) != 2:
-        raise MessageError(f"feet: {len(feet_msg.poses)} poses, expected 2")
-    body_pos, body_rpy = _pose_rpy(body_msg.poses[0])
+    return references_from_values(
+        stamp_ns(joints_msg.header.stamp),
+        _joint_vector(joints_msg, "position", "joint_reference"),
+        (zmp_msg.point.x, zmp_msg.point.y),
+        [pose_values(p) for p in body_msg.poses], [pose_values(p) for p in feet_msg.poses],
+        phase_msg.frame_id)
+
+
+def references_from_values(t_ns: int, joints: np.ndarray, zmp_xy: tuple[float, float],
+                           body: list[tuple[float, ...]], feet: list[tuple[float, ...]],
+                           frame_id: str) -> References:
+    """A reference from the numbers of its five messages (the joints already checked; a
+    pose as its :func:`pose_values`): :func:`references_from_msgs` and the CDR decoder of
+    :mod:`.cdr` both end here, so they check and compute alike."""
+    t = seconds(t_ns)
+    if len(body) != 5:
+        raise MessageError(f"body: {len(body)} poses, expected 5")
+    if len(feet) != 2:
+        raise MessageError(f"feet: {len(feet)} poses, expected 2")
+    body_pos, body_rpy = _pose_rpy(body[0])
     vel, acc, com, com_vel = (
-        _finite(_vec(p.position), "body") for p in body_msg.poses[1:5]
+        _finite(np.array(p[:3], dtype=float), "body") for p in body[1:5]
     )
     soles, sole_rpy = {}, {}
-    for side, pose in zip(SIDES, feet_msg.poses, strict=True):
+    for side, pose in zip(SIDES, feet, strict=True):
         soles[side], sole_rpy[side] = _pose_rpy(pose)
     try:
-        phase = Phase(phase_msg.frame_id)
+        phase = Phase(frame_id)
     except ValueError as exc:
-        raise MessageError(f"phase: unknown '{phase_msg.frame_id}'") from exc
-    zmp = _finite(np.array([zmp_msg.point.x, zmp_msg.point.y]), "zmp_reference")
+        raise MessageError(f"phase: unknown '{frame_id}'") from exc
+    zmp = _finite(np.array(zmp_xy, dtype=float), "zmp_reference")
     return References(
         t=t, joints=joints, body_pos=body_pos, body_vel=vel, body_acc=acc, body_rpy=body_rpy,
         soles=soles, sole_rpy=sole_rpy, zmp=zmp, com=com, com_vel=com_vel, phase=phase,

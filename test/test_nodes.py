@@ -972,8 +972,28 @@ def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> N
     if mode == "realtime":
         assert bridge.sensor_link is suspension.sensors
         assert all(n.defer == bridge.defer for n in (suspension, stabilizer, servo))
+        assert suspension.slack == bridge.defer  # its status and markers: no node waits
     else:
         assert bridge.sensor_link is None
+
+
+def test_the_judge_beside_the_bridge_sends_its_references_at_once_its_status_later(ros) -> None:
+    """kill_stabilizer's hardware process in realtime: the stabilizer apart waits for the
+    judge's references, so they go out within the step; the status, which no node waits for,
+    goes into the bridge's slack (it was built and sent inside the tick's step)."""
+    from hrp2_suspension.nodes.base import _at_once
+    from hrp2_suspension.nodes.compose import _node_classes, link
+
+    layout = "mujoco_bridge+joint_servo+pattern_generator+motion_suspension stabilizer"
+    classes = _node_classes()
+    nodes = [ros.add(classes[name](context=ros.ctx, parameter_overrides=[
+        Parameter("mode", value="realtime"), Parameter("run_spec", value=RUN_SPEC),
+        *([Parameter("process_layout", value=layout)] if name == "mujoco_bridge" else [])]))
+        for name in ("mujoco_bridge", "joint_servo", "pattern_generator", "motion_suspension")]
+    bridge, _, _, suspension = nodes
+    link(nodes)
+    assert suspension.hand_to is None and suspension.defer is _at_once
+    assert suspension.slack == bridge.defer
 
 
 def test_a_pattern_generator_beside_the_bridge_without_the_judge_keeps_time_by_its_steps(

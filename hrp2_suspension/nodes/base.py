@@ -353,6 +353,9 @@ class ControllerNode(Node):
         # work after the tick's command that others may wait for a little (publishing, the
         # status): at once, or in one realtime loop the bridge's slack (compose.link)
         self.defer: Callable[[Callable[[], None]], None] = _at_once
+        # work that no node waits for (the judge's status and markers): the same, but into the
+        # bridge's slack also when the node's output goes to another process
+        self.slack: Callable[[Callable[[], None]], None] = _at_once
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """A set on the running node (``ros2 param set``, a parameter client). A live

@@ -111,6 +111,8 @@ def link(nodes: list[Node]) -> None:
         for node, by_call in handed.items():
             if node is not None and by_call is not None:
                 node.defer = bridge.defer
+        if suspension is not None:  # its status and markers: no node waits for them
+            suspension.slack = bridge.defer
 
 
 def main(argv: list[str] | None = None) -> None:

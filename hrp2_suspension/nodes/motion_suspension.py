@@ -190,28 +190,34 @@ class MotionSuspensionNode(ControllerNode):
         # is built)
         fields = status_fields(state, self.unit.system.state.value, self.unit.system.eq13,
                                extra)
-        self.defer(lambda: self._send(out, status_msg_of(out.t, fields)))
+        msgs: dict[str, object] = {}
+        self.defer(lambda: self._send(out, msgs))
+        self.slack(lambda: self._send_status(msgs, status_msg_of(out.t, fields)))
         if t_ns % self.marker_ns == 0 and heard(self.markers_pub):
             overlay = suspension_overlay(out, state, fields["state"], self.geometry, self.z_c)
             zmp = self.measured_zmp
-            self.defer(lambda: self._send_markers(overlay, zmp))
+            self.slack(lambda: self._send_markers(overlay, zmp))
 
     def _send_markers(self, overlay: SuspensionOverlay,
                       zmp: bytes | tuple[float, np.ndarray] | None) -> None:
         self.markers_pub.publish(suspension_markers_msg(overlay, self._measured_zmp(zmp)))
 
-    def _send(self, out: References, status: DiagnosticArray) -> None:
-        # handed to the stabilizer by a call, the parts are for whoever else listens; the
-        # status always goes out (a late subscriber gets the judge's latest state)
+    def _send(self, out: References, msgs: dict[str, object]) -> None:
+        """The tick's references (into ``msgs``, for :meth:`_send_status`): handed to the
+        stabilizer by a call, the parts are for whoever else listens."""
         send = [part for part, pub in self.pubs.items() if self.hand_to is None or heard(pub)]
         kept = KEPT_PARTS if self.keep_to is not None else {}
-        msgs = references_to_msgs(out, parts={*send, *kept})
+        msgs.update(references_to_msgs(out, parts={*send, *kept}))
         for part in send:
             self.pubs[part].publish(msgs[part])
+
+    def _send_status(self, msgs: dict[str, object], status: DiagnosticArray) -> None:
+        """The status always goes out (a late subscriber gets the judge's latest state); after
+        :meth:`_send` of the same tick (the slack runs later jobs after earlier ones)."""
         self.status_pub.publish(status)
         if self.keep_to is not None:  # the bridge in this process keeps them for the run log
             self.keep_to("status", status)
-            for part, key in kept.items():
+            for part, key in KEPT_PARTS.items():
                 self.keep_to(key, msgs[part])
 
 

@@ -45,7 +45,6 @@ from hrp2_suspension.core.pattern import PatternConfig, PatternGenerator
 from hrp2_suspension.core.robot import JOINT_NAMES, SIDES, RobotModel
 from hrp2_suspension.core.suspension import Eq13
 from hrp2_suspension.core.types import FootWrench, References
-from hrp2_suspension.nodes.base import part_types as _part_types
 from hrp2_suspension.nodes.motion_suspension import MotionSuspensionNode
 from hrp2_suspension.nodes.mujoco_bridge import _check_status
 from hrp2_suspension.params import ParameterError
@@ -55,6 +54,7 @@ from hrp2_suspension.spec import RunSpec
 from hrp2_suspension.wire import convert, topics
 from hrp2_suspension.wire.cdr import as_cdr, references_from_cdr
 from hrp2_suspension.wire.convert import MessageError
+from hrp2_suspension.wire.convert import part_types as _part_types
 from hrp2_suspension.wire.qos import publisher, qos_for, subscription
 
 REPO = Path(__file__).resolve().parent.parent

@@ -16,13 +16,12 @@ from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from typing import Any
 
-from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Header
 
 from ..core.errors import ParameterError
 from ..core.robot import SIDES
@@ -38,7 +37,7 @@ from ..wire.cdr import (
     references_from_cdr,
     wrench_from_cdr,
 )
-from ..wire.convert import MessageError, to_ns
+from ..wire.convert import MessageError, part_types, to_ns
 from ..wire.qos import subscription
 from .common import MODE, REALTIME_PRIORITY, RUN_SPEC, declare_node_parameters
 
@@ -83,12 +82,6 @@ def _decode(topic: str, data: bytes) -> tuple[int, str, object]:
     side = next(s for s in SIDES if topics.WRENCH[s] == topic)
     ns, wrench = wrench_from_cdr(data)
     return ns, side, wrench
-
-
-def part_types() -> dict[str, type]:
-    """Message class of each reference part (see topics.py)."""
-    return {"joint_reference": JointState, "zmp_reference": PointStamped, "body": PoseArray,
-            "feet": PoseArray, "phase": Header}
 
 
 class ReferenceAssembler:

@@ -25,6 +25,7 @@ from ..spec import Settings
 from ..wire import topics
 from ..wire.convert import (
     MessageError,
+    part_types,
     references_to_msgs,
     seconds,
     servo_error_from_msg,
@@ -36,7 +37,7 @@ from ..wire.convert import (
 )
 from ..wire.markers import MARKER_PERIOD_S, suspension_markers_msg
 from ..wire.qos import publisher, subscription
-from .base import ControllerNode, part_types
+from .base import ControllerNode
 from .common import exit_process, heard, run_node
 
 # the parts the bridge keeps for the run log (part -> its key there)

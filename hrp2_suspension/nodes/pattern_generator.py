@@ -15,9 +15,9 @@ from ..core.types import References
 from ..run_setup import RunSetup
 from ..sim.faults import REFERENCE_FAULTS
 from ..wire import topics
-from ..wire.convert import references_to_msgs, stamp_ns, to_ns
+from ..wire.convert import part_types, references_to_msgs, stamp_ns, to_ns
 from ..wire.qos import publisher, subscription
-from .base import ControllerNode, SensorCache, part_types, steady_timer
+from .base import ControllerNode, SensorCache, steady_timer
 from .common import exit_process, heard, run_node
 
 MAX_CLOCK_JUMP_NS = 1_000_000_000

@@ -16,10 +16,9 @@ import math
 import struct
 
 import numpy as np
-from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Header
 
 from ..core.errors import MessageError
 from ..core.robot import JOINT_NAMES
@@ -28,6 +27,7 @@ from .convert import (
     IMPLAUSIBLE,
     imu_from_msg,
     joints_from_msg,
+    part_types,
     references_from_msgs,
     references_from_values,
     stamp_ns,
@@ -222,8 +222,6 @@ def joints_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
     return _stamp_ns(msg), pos, vel
 
 
-_PART_CLASSES = {"joint_reference": JointState, "zmp_reference": PointStamped, "body": PoseArray,
-                 "feet": PoseArray, "phase": Header}
 _POSE = struct.Struct("<7d")
 _POINT_XY = struct.Struct("<2d")
 
@@ -267,8 +265,9 @@ def references_from_cdr(parts: dict[str, bytes]) -> References:
                         phase[16:16 + length - 1].decode())
     except (struct.error, UnicodeDecodeError):
         pass  # truncated or garbled: the slow path says what is wrong
-    msgs = {part: message_from_cdr(data, _PART_CLASSES[part]) for part, data in parts.items()
-            if part in _PART_CLASSES}
+    classes = part_types()
+    msgs = {part: message_from_cdr(data, classes[part]) for part, data in parts.items()
+            if part in classes}
     return references_from_msgs(msgs)
 
 

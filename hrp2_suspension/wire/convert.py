@@ -149,6 +149,12 @@ def references_to_msgs(ref: References, frame: str = "world",
     return {part: make() for part, make in build.items() if parts is None or part in parts}
 
 
+def part_types() -> dict[str, type]:
+    """Message class of each reference part (see topics.py)."""
+    return {"joint_reference": JointState, "zmp_reference": PointStamped, "body": PoseArray,
+            "feet": PoseArray, "phase": Header}
+
+
 _SUPPORT = {Phase.RIGHT: "right", Phase.LEFT: "left"}
 
 

@@ -111,6 +111,7 @@ class ClosedLoop:
             from .bags.run_bag import RunBag
 
             self.bag = RunBag(bag, spec, self.hw.model, self.robot.geometry, setup.z_c)
+            self.bag.servo_law(self.servo.kp, self.servo.kd, self.servo.limit)
 
     def _on_event(self, event: Event) -> None:
         if event.kind == "operator_stop":

@@ -55,7 +55,8 @@ def test_rosbags_reads_every_message(recorded) -> None:
                   "/sim/ground_truth", "/servo/error"):
         # the pattern generator works a tick ahead: the references of the tick after the end too
         assert counts[topic] == ticks + topic.startswith("/pattern/"), topic
-    assert counts["/sim/run_spec"] == 1
+    assert counts["/servo/setpoint"] == ticks  # the servo's, heard by the recorder
+    assert counts["/sim/run_spec"] == counts["/servo/law"] == 1
     # the viewers' markers, 50 Hz of sim time (every 20 ms: the bridge's steps, the judge's
     # reference times)
     assert counts["/viz/robot"] == 325
@@ -260,11 +261,14 @@ def test_one_process_bag_reads_back_and_reports(tmp_path: Path) -> None:
     bag = tmp_path / "one.mcap"
     result = ClosedLoop(RunSpec(scenario="obstacle", speed_kmh=1.35, duration=6.0), bag=bag).run()
     n = 0
+    counts: dict[str, int] = {}
     with AnyReader([bag]) as reader:
         for connection, _, raw in reader.messages():
             reader.deserialize(raw, connection.msgtype)
             n += 1
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
     assert n > 6000 * 6  # 1 kHz sensors, clock and efforts
+    assert counts["/servo/setpoint"] == 1200 and counts["/servo/law"] == 1  # as the graph's
     from_bag, _, _ = report(bag)
     for key in ("trigger", "t_judge", "t_start", "steps_after_judge", "fell"):
         assert from_bag[key] == result[key], key

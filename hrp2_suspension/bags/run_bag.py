@@ -25,6 +25,8 @@ from ..wire.convert import (
     joint_state_msg,
     references_to_msgs,
     servo_error_msg,
+    servo_law_msg,
+    setpoint_msg,
     stamp,
     stamp_ns,
     status_msg,
@@ -81,6 +83,10 @@ class RunBag:
         for side in SIDES:
             self.write(topics.WRENCH[side], t, wrench_msg(t, side, sensors.wrenches[side]))
 
+    def servo_law(self, kp: np.ndarray, kd: np.ndarray, limit: np.ndarray) -> None:
+        """The servo's gains and limits, as its node sends them once at the start."""
+        self.write(topics.SERVO_LAW, 0.0, servo_law_msg(0.0, kp, kd, limit))
+
     def servo(self, t: float, torque: np.ndarray, error: np.ndarray, saturated: np.ndarray,
               with_error: bool) -> None:
         self.write(topics.EFFORT_COMMAND, t, effort_msg(t, torque))
@@ -97,6 +103,8 @@ class RunBag:
             self.write(f"{topics.SUSPENSION}/{part}", t, msg)
         self.write(topics.STATUS, t, status_msg(out.t, state, system_state, eq13))
         self.write(topics.JOINT_COMMAND, t, joint_command_msg(out.t, q_cmd))
+        # the servo takes it at this step, and says so to a motor driver (servo/setpoint)
+        self.write(topics.SERVO_SETPOINT, t, setpoint_msg(t, q_cmd))
         if act_zmp is not None:
             self.write(topics.ZMP, t, zmp_msg(out.t, act_zmp))
         self.write(topics.GROUND_TRUTH, t, ground_truth_msg(truth))

@@ -153,15 +153,16 @@ class JointServoNode(ControllerNode):
         self._drain()
 
     def on_joints(self, data: bytes | JointState) -> None:
+        raw = as_cdr(data)
         try:
             # NaN/Inf in a joint is the servo's to handle (it dead-reckons that joint)
-            t_ns, q, dq = joints_from_cdr(as_cdr(data))
+            t_ns, q, dq = joints_from_cdr(raw)
         except MessageError as exc:
             # no usable measurement (wrong names or lengths): the step holds the last torque
             # rather than guess (the judge sees the rejected joint states itself)
             self.rejected += 1
             self.get_logger().warning(f"rejected joint_states: {exc}", throttle_duration_sec=1.0)
-            stamp = leading_stamp_ns(as_cdr(data))
+            stamp = leading_stamp_ns(raw)
             if stamp is None:
                 return  # not even a stamp: no step to hold the torque at
             t_ns, q, dq = stamp, None, None

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import io
 import json
 import os
 import pickle
@@ -416,9 +417,13 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
 
 
 def _ros_session(env: dict[str, str], name: str):
-    """rclpy context + node + executor in this process, on ``env``'s DDS setup."""
+    """rclpy context + node + executor in this process, on ``env``'s DDS setup.
+
+    The executor is rclpy's EventsExecutor, as in the node processes: the Python executor's
+    wait-set work on each of the ~200 messages per second that a run's progress watch gets
+    took 16 % of a core beside the graph, 5 % with this one (measured by thread CPU time)."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
     os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",
@@ -428,7 +433,17 @@ def _ros_session(env: dict[str, str], name: str):
     rclpy.init(context=context, domain_id=int(env.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID)),
                signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(name, context=context)
-    executor = SingleThreadedExecutor(context=context)
+    # it turns on faulthandler on sys.stderr, which must then be a file with a descriptor (not
+    # so under pytest's capture or in a notebook): the process's own stderr is used then
+    stderr = sys.stderr
+    try:
+        stderr.fileno()
+    except (AttributeError, OSError, io.UnsupportedOperation):
+        sys.stderr = sys.__stderr__
+    try:
+        executor = EventsExecutor(context=context)
+    finally:
+        sys.stderr = stderr
     executor.add_node(node)
     return rclpy, context, node, executor
 

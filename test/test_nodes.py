@@ -924,6 +924,40 @@ def test_a_missing_stream_does_not_make_the_others_look_stale(ros) -> None:
     assert not cache.reached(ns + 5_000_000)  # nothing is there yet: nothing to give up on
 
 
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_a_stabilizer_behind_runs_only_the_newest_ready_tick_in_realtime(
+        ros, first_reference, mode: str) -> None:
+    """Five references whose sensors are all there at once (the process got no CPU for 20 ms):
+    in realtime the stabilizer runs the newest and counts four skipped, as ros2_control skips
+    an overrun's cycles; in lockstep it runs all five, each on its own samples. A reference
+    whose sensors have not come waits in both (a tick uses the samples one period before)."""
+    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+
+    node = ros.add(StabilizerNode(context=ros.ctx,
+                                  parameter_overrides=[Parameter("mode", value=mode)]))
+    sent: list[int] = []
+    node.command_to = lambda t_ns, q: sent.append(t_ns)
+    rng = np.random.default_rng(0)
+    for k in range(21):  # samples at 0 .. 20 ms
+        t = k * 0.001
+        node.sensors.take(topics.IMU, convert.imu_msg(t, rng.normal(size=3) * 0.01,
+                                                      np.array([0.0, 0.0, 9.81])))
+        for side in SIDES:
+            node.sensors.take(topics.WRENCH[side], convert.wrench_msg(
+                t, side, FootWrench(np.array([0.0, 0.0, 280.0]), np.zeros(3))))
+        node.sensors.take(topics.JOINT_STATES, convert.joint_state_msg(
+            t, first_reference.joints, np.zeros(12)))
+    refs = [dataclasses.replace(first_reference, t=round(0.005 * k, 3)) for k in range(1, 7)]
+    node.on_references(refs)  # the last one's samples (at 25 ms) are not there yet
+    ms = 1_000_000
+    if mode == "realtime":
+        assert sent == [25 * ms] and node.skipped_ticks == 4
+    else:
+        assert sent == [5 * ms, 10 * ms, 15 * ms, 20 * ms, 25 * ms] and node.skipped_ticks == 0
+    assert [r.t for r in node.pending] == [0.03]
+    assert MotionSuspensionNode.skip_missed is False  # the judge's counters need every tick
+
+
 def test_a_realtime_pattern_generator_sends_its_first_references_before_the_first_step(
         ros) -> None:
     """Realtime, another process to feed: the first 0.1 s of references go out once the node

@@ -320,9 +320,18 @@ class ControllerNode(Node):
     tick's sensors there (after that, as soon as they are, until references come again), in
     realtime once the sensors are ``watchdog.reference_timeout`` sim seconds ahead of it.
     :meth:`process` then gets ``None``.
+
+    A node that sets ``skip_missed`` (stabilizer) runs, in realtime, only the newest of the
+    ticks whose sensors are there: one that fell behind (its process got no CPU for a while)
+    skips the ticks it missed, counted in ``skipped_ticks``, as ros2_control's loop skips the
+    cycles of an overrun. Run one by one, each of their commands would be stale when sent, and
+    the backlog would keep a core busy at its priority, above the DDS threads that bring its
+    samples and take its commands. The judge never skips: its counters (eqs 1-4) and the
+    suspension motion (eqs 10-12) advance one tick per reference.
     """
 
     stand_in_missing = False
+    skip_missed = False
 
     def __init__(self, name: str, **kwargs: object) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
@@ -342,6 +351,7 @@ class ControllerNode(Node):
         self.pending: list[References] = []
         self.patience = Patience(float(values.get("watchdog.lockstep_patience", 1.0)))
         self.last_t_ns: int | None = None  # reference time of the last tick run
+        self.skipped_ticks = 0  # realtime, skip_missed: ticks dropped for a newer ready one
         self.reference_lost = False
         # work after the tick's command that others may wait for a little (publishing, the
         # status): at once, or in one realtime loop the bridge's slack (compose.link)
@@ -466,6 +476,8 @@ class ControllerNode(Node):
             if self.pending:
                 if not self._sensors_ready(self.tick_ns(self.pending[0])):
                     return
+                if self.skip_missed and not self.lockstep:
+                    self._skip_to_newest_ready()
                 ref = self.pending.pop(0)
                 self.reference_lost = False
                 self._run(ref, self.tick_ns(ref) + self.dt_ns)
@@ -473,6 +485,23 @@ class ControllerNode(Node):
                 self._run(None, self.last_t_ns + self.dt_ns)
             else:
                 return
+
+    def _skip_to_newest_ready(self) -> None:
+        """Drop the pending references that a newer one whose sensors are there makes stale
+        (realtime: the sensors only move on, so the ready ones come first in the queue)."""
+        pending = self.pending
+        newest = 0
+        while newest + 1 < len(pending) and self._sensors_ready(self.tick_ns(pending[newest + 1])):
+            newest += 1
+        if newest == 0:
+            return
+        first, last = pending[0].t, pending[newest - 1].t
+        del pending[:newest]
+        before, self.skipped_ticks = self.skipped_ticks, self.skipped_ticks + newest
+        if before == 0 or before // 100 != self.skipped_ticks // 100:  # not a line per tick
+            self.get_logger().warning(
+                f"behind: skipped the ticks of {first:.3f}-{last:.3f} s for the one of "
+                f"{pending[0].t:.3f} s ({self.skipped_ticks} skipped so far)")
 
     def _run(self, ref: References | None, t_ns: int) -> None:
         self.last_t_ns = t_ns

@@ -21,6 +21,8 @@ from .common import exit_process, heard, run_node
 
 
 class StabilizerNode(ControllerNode):
+    skip_missed = True  # realtime: a feedback law on the newest reference (see ControllerNode)
+
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("stabilizer", **kwargs)

@@ -1054,6 +1054,39 @@ def test_a_pattern_generator_beside_the_bridge_without_the_judge_keeps_time_by_i
     assert pattern.next_ns == 2 * pattern.dt_ns  # lockstep: a tick ahead
 
 
+def test_realtime_the_pattern_beside_the_bridge_ticks_within_a_few_steps_without_slack(
+        ros) -> None:
+    """kill_motion_suspension's hardware process in realtime, the loop overloaded (no slack):
+    the pattern generator's tick, which the judge apart waits for, runs SOON_STEPS steps after
+    its step at the latest, ahead of the other deferred work; that waits for slack (or for
+    more than LATER_MAX jobs). Behind them, a reference made 15 ms ahead reached the judge
+    after it had given up on it."""
+    from hrp2_suspension.nodes.compose import _node_classes, link
+    from hrp2_suspension.nodes.mujoco_bridge import SOON_STEPS
+
+    layout = "mujoco_bridge+joint_servo+pattern_generator+stabilizer motion_suspension"
+    classes = _node_classes()
+    nodes = [ros.add(classes[name](context=ros.ctx, parameter_overrides=[
+        Parameter("mode", value="realtime"), Parameter("run_spec", value=RUN_SPEC),
+        *([Parameter("process_layout", value=layout)] if name == "mujoco_bridge" else [])]))
+        for name in ("mujoco_bridge", "joint_servo", "pattern_generator", "stabilizer")]
+    bridge, _, pattern, _ = nodes
+    link(nodes)
+    bridge.wall0 = time.perf_counter() - 10.0  # every step 10 s late: no slack at all
+    other: list[int] = []
+    (listener,) = bridge.step_listeners
+    for step in range(SOON_STEPS + 1):
+        bridge.step_index = step
+        listener(step * 1_000_000)
+        bridge.defer(lambda step=step: other.append(step))
+        bridge._use_slack()
+        made = pattern.next_ns > 0
+        assert made == (step >= SOON_STEPS), step
+    assert other == [] and len(bridge.later) == SOON_STEPS + 1
+    bridge._use_slack(drain=True)  # the end of the run: everything
+    assert other == list(range(SOON_STEPS + 1)) and not bridge.soon
+
+
 def test_imu_samples_dropped_from_the_history_before_a_tick_are_counted_not_a_crash(
         ros, monkeypatch: pytest.MonkeyPatch) -> None:
     """Lockstep, ticks held up while the sensors stream on (a bag played into a node waiting for

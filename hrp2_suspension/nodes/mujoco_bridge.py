@@ -134,6 +134,10 @@ RESYNC_STEPS = 100  # realtime: this far behind (0.1 s) the bridge re-syncs to t
 # unless more than LATER_MAX jobs wait (some 50 ticks of outputs: they must not fall ever behind)
 LATER_SLACK_S = 0.0003
 LATER_MAX = 200
+# ... but work another process waits for (a judge apart waits for the pattern's references)
+# runs ahead of those, and within SOON_STEPS steps whatever the slack: behind 200 jobs of an
+# overloaded loop, a reference made 15 ms ahead reached its judge after it had given up
+SOON_STEPS = 3
 _PUBLISHERS = {topics.SERVO_SETPOINT: 1, topics.JOINT_COMMAND: 1,
                f"{topics.PATTERN}/phase": 1, f"{topics.SUSPENSION}/phase": 1}
 
@@ -247,6 +251,7 @@ class MujocoBridgeNode(Node):
         self.step_listeners: list[Callable[[int], None]] = []
         # realtime, one loop: work that can wait for the slack between steps (defer)
         self.later: deque[Callable[[], None]] = deque()
+        self.soon: deque[tuple[int, Callable[[], None]]] = deque()  # (step deferred at, job)
         self._wanted_subscribers = wanted_subscribers(values["process_layout"])
         self._wanted_publishers = dict(_PUBLISHERS)
         self._stepping = False  # inside _run_lockstep
@@ -292,6 +297,7 @@ class MujocoBridgeNode(Node):
         for topic in (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values()):
             self._wanted_subscribers[topic] -= 1  # this process's readers: one, shared
         self.defer = self.later.append
+        self.defer_soon = self._defer_soon
 
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:
@@ -373,11 +379,25 @@ class MujocoBridgeNode(Node):
         own: the step after a tick then starts on time."""
         job()
 
+    def defer_soon(self, job: Callable[[], None]) -> None:
+        """Work that another process waits for: like :meth:`defer`, but in one realtime loop
+        run first in the slack, and at most ``SOON_STEPS`` steps after it was deferred
+        whatever the slack."""
+        job()
+
+    def _defer_soon(self, job: Callable[[], None]) -> None:
+        self.soon.append((self.step_index, job))
+
     def _use_slack(self, drain: bool = False) -> None:
         """Deferred jobs, oldest first, while the next step is more than LATER_SLACK_S away
-        (or more than LATER_MAX wait); every one with ``drain`` (at the end). Each job has
-        taken its values when it was deferred: the order of the ticks is all it needs."""
+        (or more than LATER_MAX wait), those of :meth:`defer_soon` before the others and once
+        SOON_STEPS old in any case; every one with ``drain`` (at the end). Each job has taken
+        its values when it was deferred: the order of the ticks is all it needs."""
         deadline = self.wall0 + self.step_index * self.settings.physics_dt - LATER_SLACK_S
+        soon = self.soon
+        while soon and (drain or self.step_index - soon[0][0] >= SOON_STEPS
+                        or time.perf_counter() < deadline):
+            soon.popleft()[1]()
         later = self.later
         while later and (drain or len(later) > LATER_MAX or time.perf_counter() < deadline):
             later.popleft()()

@@ -83,10 +83,11 @@ class PatternGeneratorNode(ControllerNode):
     def keep_time_by(self, bridge: Any) -> None:
         """In the bridge's process without a motion_suspension node (a fault's layout, the judge
         apart): keep time by the bridge's steps, the instants /clock carries, instead of /clock
-        through DDS back into this process, each tick's work in the bridge's slack
-        (``bridge.defer``: made ``realtime.reference_lead`` ticks ahead, it can wait a step)."""
+        through DDS back into this process, each tick's work in the bridge's slack, but at
+        most a few steps late (``bridge.defer_soon``: made ``realtime.reference_lead`` ticks
+        ahead, it can wait that long, not behind the rest of an overloaded loop's work)."""
         self.destroy_subscription(self.clock_sub)
-        bridge.step_listeners.append(lambda ns: bridge.defer(lambda: self.on_time(ns)))
+        bridge.step_listeners.append(lambda ns: bridge.defer_soon(lambda: self.on_time(ns)))
 
     def on_clock(self, msg: Clock) -> None:
         self.on_time(stamp_ns(msg.clock))

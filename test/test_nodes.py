@@ -982,22 +982,28 @@ def test_a_realtime_pattern_generator_sends_its_first_references_before_the_firs
     assert node.next_ns == made
 
 
+def _hardware_process(ros, layout: str, mode: str) -> list:
+    """The nodes of ``layout``'s first process (the bridge's), made in its order and linked
+    as :mod:`~hrp2_suspension.nodes.compose` links them."""
+    from hrp2_suspension.nodes.compose import _node_classes, link
+
+    classes = _node_classes()
+    nodes = [ros.add(classes[name](context=ros.ctx, parameter_overrides=[
+        Parameter("mode", value=mode), Parameter("run_spec", value=RUN_SPEC),
+        *([Parameter("process_layout", value=layout)] if name == "mujoco_bridge" else [])]))
+        for name in layout.split()[0].split("+")]
+    link(nodes)
+    return nodes
+
+
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
 def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> None:
     """The hardware's process of kill_pattern_generator (bridge, servo, motion_suspension,
     stabilizer): the command and the servo's error go by calls, and in realtime the sensors too
     (each tick inside its step; as topic callbacks they cost that process most of its time and
     58 % of its steps started late); what another process waits for is not deferred."""
-    from hrp2_suspension.nodes.compose import _node_classes, link
-
     layout = "mujoco_bridge+joint_servo+motion_suspension+stabilizer pattern_generator"
-    classes = _node_classes()
-    nodes = [ros.add(classes[name](context=ros.ctx, parameter_overrides=[
-        Parameter("mode", value=mode), Parameter("run_spec", value=RUN_SPEC),
-        *([Parameter("process_layout", value=layout)] if name == "mujoco_bridge" else [])]))
-        for name in ("mujoco_bridge", "joint_servo", "motion_suspension", "stabilizer")]
-    bridge, servo, suspension, stabilizer = nodes
-    link(nodes)
+    bridge, servo, suspension, stabilizer = _hardware_process(ros, layout, mode)
     assert stabilizer.command_to == servo.take_command
     assert servo.error_to == suspension.take_servo_error
     assert bridge._wanted_subscribers[topics.JOINT_COMMAND] == 0
@@ -1016,16 +1022,9 @@ def test_the_judge_beside_the_bridge_sends_its_references_at_once_its_status_lat
     judge's references, so they go out within the step; the status, which no node waits for,
     goes into the bridge's slack (it was built and sent inside the tick's step)."""
     from hrp2_suspension.nodes.base import _at_once
-    from hrp2_suspension.nodes.compose import _node_classes, link
 
     layout = "mujoco_bridge+joint_servo+pattern_generator+motion_suspension stabilizer"
-    classes = _node_classes()
-    nodes = [ros.add(classes[name](context=ros.ctx, parameter_overrides=[
-        Parameter("mode", value="realtime"), Parameter("run_spec", value=RUN_SPEC),
-        *([Parameter("process_layout", value=layout)] if name == "mujoco_bridge" else [])]))
-        for name in ("mujoco_bridge", "joint_servo", "pattern_generator", "motion_suspension")]
-    bridge, _, _, suspension = nodes
-    link(nodes)
+    bridge, _, _, suspension = _hardware_process(ros, layout, "realtime")
     assert suspension.hand_to is None and suspension.defer is _at_once
     assert suspension.slack == bridge.defer
 
@@ -1035,16 +1034,8 @@ def test_a_pattern_generator_beside_the_bridge_without_the_judge_keeps_time_by_i
     """kill_motion_suspension's hardware process: the pattern generator takes the bridge's
     step instants by a call (no /clock through DDS back into the process); its references
     still go out on topics, to the judge apart."""
-    from hrp2_suspension.nodes.compose import _node_classes, link
-
     layout = "mujoco_bridge+joint_servo+pattern_generator+stabilizer motion_suspension"
-    classes = _node_classes()
-    nodes = [ros.add(classes[name](context=ros.ctx, parameter_overrides=[
-        Parameter("run_spec", value=RUN_SPEC),
-        *([Parameter("process_layout", value=layout)] if name == "mujoco_bridge" else [])]))
-        for name in ("mujoco_bridge", "joint_servo", "pattern_generator", "stabilizer")]
-    bridge, _, pattern, _ = nodes
-    link(nodes)
+    bridge, _, pattern, _ = _hardware_process(ros, layout, "lockstep")
     assert pattern.clock_sub not in pattern.subscriptions
     assert bridge._wanted_subscribers[topics.CLOCK] == 0
     assert bridge._wanted_subscribers[f"{topics.PATTERN}/phase"] == 1  # the judge's reader
@@ -1061,17 +1052,10 @@ def test_realtime_the_pattern_beside_the_bridge_ticks_within_a_few_steps_without
     its step at the latest, ahead of the other deferred work; that waits for slack (or for
     more than LATER_MAX jobs). Behind them, a reference made 15 ms ahead reached the judge
     after it had given up on it."""
-    from hrp2_suspension.nodes.compose import _node_classes, link
     from hrp2_suspension.nodes.mujoco_bridge import SOON_STEPS
 
     layout = "mujoco_bridge+joint_servo+pattern_generator+stabilizer motion_suspension"
-    classes = _node_classes()
-    nodes = [ros.add(classes[name](context=ros.ctx, parameter_overrides=[
-        Parameter("mode", value="realtime"), Parameter("run_spec", value=RUN_SPEC),
-        *([Parameter("process_layout", value=layout)] if name == "mujoco_bridge" else [])]))
-        for name in ("mujoco_bridge", "joint_servo", "pattern_generator", "stabilizer")]
-    bridge, _, pattern, _ = nodes
-    link(nodes)
+    bridge, _, pattern, _ = _hardware_process(ros, layout, "realtime")
     bridge.wall0 = time.perf_counter() - 10.0  # every step 10 s late: no slack at all
     other: list[int] = []
     (listener,) = bridge.step_listeners

@@ -863,6 +863,38 @@ def test_joint_servo_holds_its_last_command_when_commands_stop(ros) -> None:
 
 
 
+def test_the_bridge_lets_a_servo_beside_it_decide_on_its_own_patience_first(ros) -> None:
+    """Lockstep, the servo in the bridge's process waiting for its command after a stall of
+    the process (both patiences are due): the bridge's watchdog first lets the servo run what
+    is due, and its hold keeps the torque coming, so no damped hold (a fresh-clone suite once
+    took it, the order of the two timers deciding). A servo that stays silent gets it."""
+    from hrp2_suspension.nodes.mujoco_bridge import MujocoBridgeNode
+
+    bridge = ros.add(MujocoBridgeNode(context=ros.ctx, parameter_overrides=[
+        Parameter("run_spec", value=RUN_SPEC)]))
+
+    class ServoBeside:
+        polls = 0
+        answers = True
+
+        def poll(self) -> None:
+            self.polls += 1
+            if self.answers:  # its patience ran out: it holds and hands over a torque
+                bridge._heard_servo(bridge.step_index * bridge.dt_ns)
+
+    servo = ServoBeside()
+    bridge.servo_link = servo
+    bridge.servo_seen = True
+    bridge.last_servo_wall = time.monotonic() - 2 * bridge.patience
+    bridge._watchdog()
+    assert servo.polls == 1 and bridge.hold is None
+    servo.answers = False
+    bridge.last_servo_wall = time.monotonic() - 2 * bridge.patience
+    bridge._watchdog()
+    assert servo.polls == 2 and bridge.hold is not None
+    assert bridge.watchdog["action"] == "damped_hold"
+
+
 def test_sros2_policy_is_the_graph_contract(fuzz_nodes) -> None:
     """The shipped SROS2 policy is generated from security.NODE_IO, and NODE_IO is what each
     node really publishes and subscribes (/clock aside: use_sim_time subscribes it)."""

@@ -173,6 +173,11 @@ class JointServoNode(ControllerNode):
         self.pending.append((t_ns, q, dq))
         self._drain()
 
+    def poll(self) -> None:
+        """Run what is due now: the steps whose command is there, or the end of the wait for
+        one (``watchdog.lockstep_patience``), as its own timer would."""
+        self._drain()
+
     def _drain(self) -> None:
         while self.pending:
             t_ns, q, dq = self.pending[0]

@@ -591,6 +591,11 @@ class MujocoBridgeNode(Node):
     def _watchdog(self) -> None:
         if self.finished or self.hold is not None:
             return
+        if self.servo_link is not None and time.monotonic() - self.last_servo_wall > self.patience:
+            # a servo beside waiting for its command decides on its own, shorter patience first:
+            # after a stall of this process both are due, and the order of the two timers would
+            # otherwise decide which one acts (its hold then keeps the torque coming)
+            self.servo_link.poll()
         if self.servo_seen and time.monotonic() - self.last_servo_wall > self.patience:
             self._start_hold(f"nothing from the servo for step "
                              f"{self.step_index * self.dt_ns * 1e-9:.3f} s in {self.patience} s")

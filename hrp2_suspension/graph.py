@@ -47,6 +47,9 @@ CONTROLLERS = ("pattern_generator", "motion_suspension", "stabilizer")
 # where it is not permitted the nodes say so and run on the normal scheduler
 REALTIME_PRIORITY = {"mujoco_bridge": 50, "joint_servo": 50, "pattern_generator": 40,
                      "motion_suspension": 40, "stabilizer": 40}
+# realtime mode: idle CPUs poll rather than halt while a node process runs (its
+# cpu_latency_us; nodes.common.hold_cpu_latency says why)
+REALTIME_CPU_LATENCY_US = 0
 LAYOUTS: dict[str, tuple[tuple[str, ...], ...]] = {
     "composed": (("mujoco_bridge", "joint_servo"), CONTROLLERS),
     "single": (("mujoco_bridge", "joint_servo", *CONTROLLERS),),
@@ -171,6 +174,7 @@ class Graph:
             extra = dict(self.node_params.get(name, {}))
             if self.mode == "realtime":  # the hardware loop first, then the controllers
                 extra.setdefault("realtime_priority", str(REALTIME_PRIORITY.get(name, 0)))
+                extra.setdefault("cpu_latency_us", str(REALTIME_CPU_LATENCY_US))
             if name == "mujoco_bridge":
                 extra.update(self.bridge_params)
                 extra["process_layout"] = " ".join("+".join(g) for g in self.groups())

@@ -17,6 +17,7 @@ import pytest
 from hrp2_suspension.graph import LAYOUTS, run_graph
 from hrp2_suspension.lifecycle import node_pids
 from hrp2_suspension.loop import ClosedLoop
+from hrp2_suspension.nodes.common import CPU_LATENCY_DEVICE
 from hrp2_suspension.ros_env import default_ros_env
 from hrp2_suspension.sim.scenarios import ScenarioOptions
 from hrp2_suspension.spec import RunSpec
@@ -99,6 +100,10 @@ def test_realtime_mode_walks_and_counts_deadlines() -> None:
     # benchmark measures the deadline misses); the test checks the mode runs and reports them
     result = run_graph(RunSpec(scenario="walk", speed_kmh=1.35, duration=2.0), "realtime")
     assert result["mode"] == "realtime"
+    # the process asked that idle CPUs poll (graph.REALTIME_CPU_LATENCY_US), where permitted
+    granted = os.access(CPU_LATENCY_DEVICE, os.W_OK)
+    assert result["scheduling"].endswith(
+        "CPU latency <= 0 us" if granted else "CPU latency: the kernel's (0 us refused)")
     assert 0.0 <= result["deadline_miss_ratio"] <= 1.0
     assert 0 <= result["deadline_misses"] <= 2000
     # a missed deadline runs on the last torque (the settled stance's before the first): never

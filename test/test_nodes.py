@@ -1151,3 +1151,27 @@ def test_the_steal_meter_puts_late_steps_beside_the_seconds_the_hypervisor_took(
     for late in (5, 9):
         meter.second(late)
     assert meter.figures()["seconds_measured"] == 0
+
+
+def test_the_cpu_latency_request_is_written_held_and_refused_aloud(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``cpu_latency_us``: the limit goes to the device as the kernel reads it (a 32-bit int)
+    and stays asked while the file is open; -1 asks nothing; a device that cannot be opened
+    (not root, no such device) is a warning and the kernel's idle states, not a crash."""
+    import struct
+
+    from hrp2_suspension.nodes.common import hold_cpu_latency
+
+    assert hold_cpu_latency(-1, str(tmp_path / "never")) == (None, "CPU latency: the kernel's")
+    assert not (tmp_path / "never").exists()
+    device = tmp_path / "cpu_dma_latency"
+    device.write_bytes(b"")
+    fd, what = hold_cpu_latency(0, str(device))
+    try:
+        assert what == "CPU latency <= 0 us"
+        assert struct.unpack("i", device.read_bytes()) == (0,)
+    finally:
+        os.close(fd)
+    fd, what = hold_cpu_latency(20, str(tmp_path / "missing" / "device"))
+    assert fd is None and what == "CPU latency: the kernel's (20 us refused)"
+    assert "cpu_latency_us 20" in capsys.readouterr().err

@@ -39,7 +39,7 @@ from ..wire.cdr import (
 )
 from ..wire.convert import MessageError, part_types, to_ns
 from ..wire.qos import subscription
-from .common import MODE, REALTIME_PRIORITY, RUN_SPEC, declare_node_parameters
+from .common import CPU_LATENCY, MODE, REALTIME_PRIORITY, RUN_SPEC, declare_node_parameters
 
 
 class Patience:
@@ -336,10 +336,11 @@ class ControllerNode(Node):
     def __init__(self, name: str, **kwargs: object) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__(name, **kwargs)
-        extra = (RUN_SPEC, MODE, REALTIME_PRIORITY)
+        extra = (RUN_SPEC, MODE, REALTIME_PRIORITY, CPU_LATENCY)
         values = declare_node_parameters(self, name, extra)
         self.lockstep = values["mode"] == "lockstep"
         self.realtime_priority = int(values["realtime_priority"])
+        self.cpu_latency_us = int(values["cpu_latency_us"])
         self.params = values
         own = {k: v for k, v in values.items() if k not in {e.name for e in extra}}
         self.settings = settings_from_config(overrides={name: own})

@@ -7,6 +7,7 @@ import contextlib
 import gc
 import os
 import signal
+import struct
 import sys
 import threading
 import time
@@ -54,6 +55,13 @@ REALTIME_PRIORITY = ParamSpec(
     "of its nodes'). Without the permission: a warning, and the normal scheduler", minimum=0,
     maximum=98,
     read_only=True)
+CPU_LATENCY = ParamSpec(
+    "cpu_latency_us", "int", -1,
+    "the longest wake-up latency (us) this process asks of every CPU while it runs, through "
+    "the kernel's CPU latency QoS (/dev/cpu_dma_latency), as cyclictest does: 0 keeps an idle "
+    "CPU polling instead of halting, so a sample or a deadline wakes its thread at once (-1: "
+    "nothing asked). Without the permission: a warning, and the kernel's idle states",
+    minimum=-1, maximum=1_000_000, read_only=True)
 MODES = ("lockstep", "realtime")
 MODE = ParamSpec("mode", "str", "lockstep",
                  "lockstep (the bridge steps when the servo's command for the step has arrived) "
@@ -187,6 +195,36 @@ def set_realtime_priority(priority: int) -> str:
     return f"SCHED_FIFO {priority}"
 
 
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+
+
+def hold_cpu_latency(limit_us: int, device: str = CPU_LATENCY_DEVICE) -> tuple[int | None, str]:
+    """Ask the kernel that no CPU take longer than ``limit_us`` to wake while this process
+    runs (-1: nothing asked). Returns the open request (the kernel keeps it until the file is
+    closed, by :func:`os.close` or the process's end, a crash or SIGKILL included) and what
+    is in effect, for the result record.
+
+    Why: an idle CPU halts, and on a virtual machine a halted vCPU is given back to the
+    hypervisor, which takes its time to run it again. Measured on a 2-vCPU KVM guest (8 s
+    realtime walks with the servo in a process of its own, four alternating pairs): 16-235
+    steps started late and 3 of 4 runs suspended by the late commands, against 9-30 and none
+    with idle CPUs polling (limit 0)."""
+    if limit_us < 0:
+        return None, "CPU latency: the kernel's"
+    try:
+        fd = os.open(device, os.O_WRONLY)
+        try:
+            os.write(fd, struct.pack("i", limit_us))
+        except OSError:
+            os.close(fd)
+            raise
+    except OSError as exc:  # no such device, or not root: say so, go on
+        print(f"cpu_latency_us {limit_us}: {device} refused ({exc}); the kernel's idle states",
+              file=sys.stderr)
+        return None, f"CPU latency: the kernel's ({limit_us} us refused)"
+    return fd, f"CPU latency <= {limit_us} us"
+
+
 FLUSH_S = 2.0  # at the end of a run: longest wait for readers to acknowledge (_flush)
 DRAIN_S = 0.2  # at the end of a run: the callbacks still pending in the process run this long
 
@@ -230,6 +268,7 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
     previous = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
     nodes: list[Node] = []
     code = 0
+    latency_fd = None
     try:
         rclpy.init(args=sys.argv if init_args is None else init_args,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -239,6 +278,9 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
             link(nodes)
         # before the executor: the threads it starts get their priority with the others
         scheduling = set_realtime_priority(max(getattr(n, "realtime_priority", 0) for n in nodes))
+        asked = [n.cpu_latency_us for n in nodes if getattr(n, "cpu_latency_us", -1) >= 0]
+        latency_fd, latency = hold_cpu_latency(min(asked) if asked else -1)
+        scheduling = f"{scheduling}; {latency}"
         for node in nodes:
             node.scheduling = scheduling
         if executor_name == "events":
@@ -298,6 +340,8 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        if latency_fd is not None:
+            os.close(latency_fd)  # the request ends with it
         for sig, handler in previous.items():
             signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
     return code

@@ -71,6 +71,7 @@ from ..wire.convert import (
 from ..wire.markers import MARKER_PERIOD_S, RobotMarkersEncoder
 from ..wire.qos import publisher, subscription
 from .common import (
+    CPU_LATENCY,
     MODE,
     REALTIME_PRIORITY,
     RUN_SPEC,
@@ -160,11 +161,12 @@ class MujocoBridgeNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("mujoco_bridge", **kwargs)
-        extra = (RUN_SPEC, MODE, REALTIME_PRIORITY, RESULT_PATH, EXTRA_SUBSCRIBERS,
+        extra = (RUN_SPEC, MODE, REALTIME_PRIORITY, CPU_LATENCY, RESULT_PATH, EXTRA_SUBSCRIBERS,
                  PROCESS_LAYOUT)
         values = declare_node_parameters(self, "mujoco_bridge", extra)
         self.mode = values["mode"]
         self.realtime_priority = int(values["realtime_priority"])
+        self.cpu_latency_us = int(values["cpu_latency_us"])
         self.scheduling = "SCHED_OTHER"  # set by run_nodes once spinning
         spec = run_spec_from_json(values["run_spec"])
         self.spec = spec

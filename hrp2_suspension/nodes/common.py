@@ -206,9 +206,9 @@ def hold_cpu_latency(limit_us: int, device: str = CPU_LATENCY_DEVICE) -> tuple[i
 
     Why: an idle CPU halts, and on a virtual machine a halted vCPU is given back to the
     hypervisor, which takes its time to run it again. Measured on a 2-vCPU KVM guest (8 s
-    realtime walks with the servo in a process of its own, four alternating pairs): 16-235
-    steps started late and 3 of 4 runs suspended by the late commands, against 9-30 and none
-    with idle CPUs polling (limit 0)."""
+    realtime walks with the servo in a process of its own, four alternating pairs): 16-235 of
+    8000 steps started late and 3 of 4 runs were judged before their fault, against 9-30 and
+    none with idle CPUs polling (limit 0)."""
     if limit_us < 0:
         return None, "CPU latency: the kernel's"
     try:

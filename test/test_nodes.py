@@ -1175,3 +1175,21 @@ def test_the_cpu_latency_request_is_written_held_and_refused_aloud(
     fd, what = hold_cpu_latency(20, str(tmp_path / "missing" / "device"))
     assert fd is None and what == "CPU latency: the kernel's (20 us refused)"
     assert "cpu_latency_us 20" in capsys.readouterr().err
+
+
+def test_realtime_commands_are_best_effort_as_the_sensors_lockstep_keeps_every_sample() -> None:
+    """docs/contracts.md, "Topics and QoS": in realtime a joint command is superseded by the
+    next one, so a lost one is not repaired (a reliable one held every later command back
+    until the writer's next heartbeat); lockstep loses nothing."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    for topic in (topics.JOINT_COMMAND, topics.SERVO_SETPOINT, topics.JOINT_STATES):
+        rt = qos_for(topic, realtime=True)
+        assert (rt.reliability, rt.durability, rt.depth) == (
+            ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE, 5)
+        lock = qos_for(topic)
+        assert (lock.reliability, lock.durability) == (
+            ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
+    # what is not superseded every tick stays reliable in realtime too
+    for topic in (topics.SERVO_LAW, topics.SERVO_ERROR, f"{topics.PATTERN}/joint_reference"):
+        assert qos_for(topic, realtime=True).reliability == ReliabilityPolicy.RELIABLE

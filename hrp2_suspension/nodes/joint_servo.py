@@ -92,13 +92,15 @@ class JointServoNode(ControllerNode):
         # as bytes: a 1 kHz message read in place, not built field by field (wire.cdr)
         self.joints_sub = subscription(self, JointState, topics.JOINT_STATES, self.on_joints,
                                        realtime=not self.lockstep, raw=True)
-        self.command_sub = subscription(self, JointState, topics.JOINT_COMMAND, self.on_command)
+        self.command_sub = subscription(self, JointState, topics.JOINT_COMMAND, self.on_command,
+                                        realtime=not self.lockstep)
         # the motion suspension node in this process takes servo/error by a call (compose):
         # error_to(stamp ns, max |error| rad, any joint saturated)
         self.error_to: Callable[[int, float, bool], None] | None = None
         self.effort_pub = publisher(self, JointState, topics.EFFORT_COMMAND)
         self.error_pub = publisher(self, JointState, topics.SERVO_ERROR)
-        self.setpoint_pub = publisher(self, JointState, topics.SERVO_SETPOINT)
+        self.setpoint_pub = publisher(self, JointState, topics.SERVO_SETPOINT,
+                                      realtime=not self.lockstep)
         self.law_pub = publisher(self, JointState, topics.SERVO_LAW)
         self.last_step_ns = 0  # the step of the last joint sample stepped on
         self._sent_in_tick = False  # realtime: a command went out as a setpoint this tick

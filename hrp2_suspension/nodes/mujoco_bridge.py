@@ -232,7 +232,8 @@ class MujocoBridgeNode(Node):
         self.late_setpoint_ticks = 0  # ... more than one tick after the last command's step
         self.late_setpoints = 0  # realtime: setpoints taken after their step
         self.driver_subs = [
-            subscription(self, JointState, topics.SERVO_SETPOINT, self.on_setpoint),
+            subscription(self, JointState, topics.SERVO_SETPOINT, self.on_setpoint,
+                         realtime=self.mode == "realtime"),
             subscription(self, JointState, topics.SERVO_LAW, self.on_servo_law)]
         # what the controllers did, kept by stamp as it came (CDR bytes; a message when handed
         # over by a call) and read when the run ends, to complete the run's log (plots,

@@ -29,7 +29,8 @@ class StabilizerNode(ControllerNode):
         s = self.settings
         self.unit = StabilizerUnit(RobotModel(), s.stabilizer, s.kalman, s.judge.stale_ticks)
         self.listen(topics.SUSPENSION)
-        self.command_pub = publisher(self, JointState, topics.JOINT_COMMAND)
+        self.command_pub = publisher(self, JointState, topics.JOINT_COMMAND,
+                                     realtime=not self.lockstep)
         self.zmp_pub = publisher(self, PointStamped, topics.ZMP)
         # the joint servo in this process takes each command by a call (compose):
         # command_to(reference time ns, joint angles rad)

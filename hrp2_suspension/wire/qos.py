@@ -6,7 +6,12 @@ the samples of its own instant, so a lost sample would stall the graph or change
 pair of nodes (or a recorder) that matches a moment late still gets the first samples from the
 writer's history. Realtime: the 1 kHz sensor streams are best-effort and volatile (ROS's sensor
 data profile: a late sample is worth less than the next one) and ``/clock`` is best-effort
-keep-last 1 (what rclpy's time source asks for); the rest stays as in lockstep.
+keep-last 1 (what rclpy's time source asks for); so are the joint commands
+(``stabilizer/joint_command``, ``servo/setpoint``), each superseded by the next one 5 ms later:
+reliable, a sample the transport dropped held every later one back until the writer's next
+heartbeat repaired it (measured with the servo apart in realtime: setpoints sent every 5 ms
+reached the bridge after gaps of 17-43 ms, and the targets held that long hit a landing into
+an impact judgement). The rest stays as in lockstep.
 """
 
 from __future__ import annotations
@@ -22,9 +27,11 @@ from rclpy.subscription import Subscription
 from .topics import (
     CLOCK,
     IMU,
+    JOINT_COMMAND,
     JOINT_STATES,
     ROBOT_MARKERS,
     SERVO_LAW,
+    SERVO_SETPOINT,
     STATUS,
     SUSPENSION_MARKERS,
     WRENCH,
@@ -36,9 +43,10 @@ STATUS_DEPTH = 200  # the judge's status: a late subscriber gets the latest stat
 SENSOR_DEPTH = 5  # realtime sensor streams (rclpy's qos_profile_sensor_data)
 MARKER_DEPTH = 250  # 5 s of 50 Hz marker arrays (5.5 kB each): a viewer joining late sees the robot
 LAW_DEPTH = 1  # the servo's gains and limits: a reader joining late gets the ones in force
-# best-effort in realtime (normalized names)
+# best-effort in realtime (normalized names): the 1 kHz sensors, /clock, the joint commands
 REALTIME_STREAMS = frozenset(normalize_topic(t) for t in (CLOCK, IMU, JOINT_STATES,
-                                                         *WRENCH.values()))
+                                                         *WRENCH.values(), JOINT_COMMAND,
+                                                         SERVO_SETPOINT))
 
 
 _DEPTHS = {normalize_topic(STATUS): STATUS_DEPTH, normalize_topic(ROBOT_MARKERS): MARKER_DEPTH,

@@ -1193,3 +1193,28 @@ def test_realtime_commands_are_best_effort_as_the_sensors_lockstep_keeps_every_s
     # what is not superseded every tick stays reliable in realtime too
     for topic in (topics.SERVO_LAW, topics.SERVO_ERROR, f"{topics.PATTERN}/joint_reference"):
         assert qos_for(topic, realtime=True).reliability == ReliabilityPolicy.RELIABLE
+
+
+def test_the_measured_zmp_handed_to_the_judge_by_a_call_is_published_only_for_a_listener(
+        ros) -> None:
+    """docs/contracts.md, "Processes": with the judge beside it the stabilizer hands it the
+    measured ZMP by a call and builds ``zmp`` only while someone subscribes; with the judge
+    apart the topic is how it gets there."""
+    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+
+    node = ros.add(StabilizerNode(context=ros.ctx))
+    sent: list[object] = []
+    node.zmp_pub.publish = sent.append  # type: ignore[method-assign]
+    q_cmd, zmp = np.zeros(12), np.array([0.01, -0.02])
+    node._publish(0.005, q_cmd, zmp)
+    assert len(sent) == 1  # apart: the judge listens on the topic
+    node.zmp_to = lambda t, xy: None
+    node._publish(0.010, q_cmd, zmp)
+    assert len(sent) == 1  # beside, no one else listens: not built
+    listener = ros.add(rclpy.create_node("zmp_listener", context=ros.ctx))
+    listener.create_subscription(PointStamped, topics.ZMP, lambda _: None, 10)
+    deadline = time.monotonic() + 5.0
+    while node.zmp_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    node._publish(0.015, q_cmd, zmp)
+    assert len(sent) == 2

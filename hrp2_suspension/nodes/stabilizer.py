@@ -56,7 +56,8 @@ class StabilizerNode(ControllerNode):
     def _publish(self, t: float, q_cmd: np.ndarray, zmp: np.ndarray | None) -> None:
         if self.command_to is None or heard(self.command_pub):
             self.command_pub.publish(joint_command_msg(t, q_cmd))
-        if zmp is not None:
+        # the judge beside it takes the measured ZMP by a call (zmp_to): then for listeners only
+        if zmp is not None and (self.zmp_to is None or heard(self.zmp_pub)):
             self.zmp_pub.publish(zmp_msg(t, zmp))
 
 

@@ -1218,3 +1218,23 @@ def test_the_measured_zmp_handed_to_the_judge_by_a_call_is_published_only_for_a_
         time.sleep(0.01)
     node._publish(0.015, q_cmd, zmp)
     assert len(sent) == 2
+
+
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_a_realtime_sensor_history_is_half_a_second_lockstep_keeps_four(ros, mode: str) -> None:
+    """Realtime keeps 0.5 s per stream (SensorCache.REALTIME_HISTORY: its dicts rebuild their
+    tables a tenth as long, see there), lockstep 4 s for ticks held up; the oldest go first."""
+    from hrp2_suspension.nodes.base import SensorCache
+    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+
+    node = ros.add(StabilizerNode(context=ros.ctx, parameter_overrides=[
+        Parameter("mode", value=mode)]))
+    cache = node.sensors
+    keep = SensorCache.REALTIME_HISTORY if mode == "realtime" else SensorCache.HISTORY
+    assert cache.history_limit == keep
+    for k in range(keep + 100):
+        cache.take(topics.IMU, convert.imu_msg(k * 0.001, np.zeros(3), np.array([0, 0, 9.8])))
+    history = cache.history["imu"]
+    assert len(history) == keep
+    assert next(iter(history)) == 100 * 1_000_000
+    assert node.rejected.get(topics.IMU, 0) == 0

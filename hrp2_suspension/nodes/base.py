@@ -139,6 +139,14 @@ class SensorCache:
     one-process loop; in ``immediate`` mode (realtime) they are filtered on arrival."""
 
     HISTORY = 4000  # samples kept per stream (4 s at 1 kHz)
+    # realtime (immediate): 0.5 s. Each stream's history is a dict that takes a sample and
+    # drops one every step, and a dict rebuilds its table whenever its slots run out: with
+    # 4000 samples that is every 6922 steps (after growing at 1365, 2730 and 5461), all eight
+    # histories of the two 5 ms nodes in the same step, which then took 5-7 ms (measured in a
+    # realtime walk: steps 1364, 2729, 5460, 12382, 19304, each followed by ~30 late starts).
+    # With 500 a rebuild comes every ~865 steps and costs a tenth. The hardware re-syncs when
+    # 0.1 s behind, so a realtime tick never needs older samples
+    REALTIME_HISTORY = 500
 
     def __init__(self, node: Node, on_imu: Callable[[float, object, object], None] | None,
                  on_any: Callable[[], None], on_reject: Callable[[str, Exception], None],
@@ -156,6 +164,7 @@ class SensorCache:
         self.absent: dict[str, int] = {}
         self._imu_queue: list[int] = []
         self.immediate = immediate
+        self.history_limit = self.REALTIME_HISTORY if immediate else self.HISTORY
         self._on_imu = on_imu
         self._on_any = on_any
         self._on_reject = on_reject
@@ -207,7 +216,7 @@ class SensorCache:
         if ns < self.latest_ns[stream]:
             self._in_order[stream] = False
         h[ns] = sample
-        if len(h) > self.HISTORY:
+        if len(h) > self.history_limit:
             if self._in_order[stream]:
                 h.popitem(last=False)
             else:

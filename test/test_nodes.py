@@ -1213,9 +1213,7 @@ def test_the_measured_zmp_handed_to_the_judge_by_a_call_is_published_only_for_a_
     assert len(sent) == 1  # beside, no one else listens: not built
     listener = ros.add(rclpy.create_node("zmp_listener", context=ros.ctx))
     listener.create_subscription(PointStamped, topics.ZMP, lambda _: None, 10)
-    deadline = time.monotonic() + 5.0
-    while node.zmp_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
-        time.sleep(0.01)
+    assert ros.spin_until(lambda: node.zmp_pub.get_subscription_count() > 0)
     node._publish(0.015, q_cmd, zmp)
     assert len(sent) == 2
 

@@ -1,14 +1,18 @@
-"""The 1 kHz streams packed and unpacked directly (wire.cdr) are the messages of wire.convert."""
+"""The streams packed and unpacked directly (wire.cdr) are the messages of wire.convert."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import WrenchStamped
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, JointState
 
-from hrp2_suspension.core.types import FootWrench
+from hrp2_suspension.core.gait import Phase
+from hrp2_suspension.core.robot import rpy_to_matrix
+from hrp2_suspension.core.types import FootWrench, References
+from hrp2_suspension.sim.plant import GroundTruth
 from hrp2_suspension.wire import cdr, convert
 from hrp2_suspension.wire.convert import MessageError
 
@@ -29,6 +33,67 @@ def test_encoders_give_the_builders_messages(t: float) -> None:
     for side in ("right", "left"):
         assert deserialize_message(cdr.wrench_cdr(t, side, w), WrenchStamped) == \
             convert.wrench_msg(t, side, w)
+
+
+@pytest.mark.parametrize("t", STAMPS)
+def test_controller_output_encoders_give_the_builders_messages(t: float) -> None:
+    ref = _reference(t)
+    types = convert.part_types()
+    packed = cdr.references_cdr(ref)
+    assert set(packed) == set(types)
+    for part, msg in convert.references_to_msgs(ref).items():
+        assert deserialize_message(packed[part], types[part]) == msg, part
+    assert set(cdr.references_cdr(ref, parts={"body", "phase"})) == {"body", "phase"}
+    # the fast reader takes the packed parts back to the same reference
+    back = cdr.references_from_cdr(packed)
+    np.testing.assert_array_equal(back.joints, ref.joints)
+    np.testing.assert_allclose(back.body_rpy, ref.body_rpy, atol=1e-12)
+    q, e, tau = RNG.normal(size=(3, 12))
+    saturated = e > 0.5
+    for encoded, built in (
+        (cdr.joint_command_cdr(t, q), convert.joint_command_msg(t, q)),
+        (cdr.setpoint_cdr(t, q), convert.setpoint_msg(t, q)),
+        (cdr.setpoint_cdr(t, None), convert.setpoint_msg(t, None)),
+        (cdr.servo_error_cdr(t, e, tau, saturated),
+         convert.servo_error_msg(t, e, tau, saturated)),
+    ):
+        assert deserialize_message(encoded, JointState) == built
+    assert deserialize_message(cdr.zmp_cdr(t, q[:2]), PointStamped) == convert.zmp_msg(t, q[:2])
+
+
+@pytest.mark.parametrize("values", [
+    {"state": "walking", "trigger": "", "sflag": "0", "posture.jflag": "0", "t_s": ""},
+    {"state": "suspending", "trigger": "impact", "sflag": "1", "impact.jflag": "1",
+     "impact.value": repr(123.456), "param.judge.count_max": "3", "text": "é ü"},
+])
+def test_status_encoder_gives_the_builders_message(values: dict[str, str]) -> None:
+    for t in STAMPS:
+        msg = deserialize_message(cdr.status_cdr(t, values), DiagnosticArray)
+        assert msg == convert.status_msg_of(t, values)
+        assert convert.status_values(msg) == values
+
+
+def test_ground_truth_encoder_gives_the_builders_message() -> None:
+    rot = rpy_to_matrix(np.array([0.01, -0.02, 0.3]))
+    for qpos in (RNG.normal(size=37), None):
+        truth = GroundTruth(t=4.215, waist_pos=RNG.normal(size=3), waist_rot=rot,
+                            com=RNG.normal(size=3),
+                            soles={s: (RNG.normal(size=3), rot) for s in ("right", "left")},
+                            contacts={"left"}, other_contact=False, disturbance_contact=True,
+                            qpos=qpos)
+        assert deserialize_message(cdr.ground_truth_cdr(truth), JointState) == \
+            convert.ground_truth_msg(truth)
+
+
+def _reference(t: float) -> References:
+    v = RNG.normal(size=(8, 3)) * 0.1
+    return References(
+        t=t, joints=RNG.normal(size=12), body_pos=v[0], body_vel=v[1], body_acc=v[2],
+        body_rpy=np.array([0.01, -0.02, 0.03]),
+        soles={"right": v[3], "left": v[4]},
+        sole_rpy={"right": np.zeros(3), "left": np.array([0.0, 0.05, -0.1])},
+        zmp=v[5][:2], com=v[6], com_vel=v[7], phase=Phase.LEFT, support="left",
+        step_index=3)
 
 
 @pytest.mark.parametrize("t", STAMPS)

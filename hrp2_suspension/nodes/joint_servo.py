@@ -47,13 +47,18 @@ from ..core.servo import JointServo, ServoConfig
 from ..run_setup import RunSetup
 from ..spec import Settings
 from ..wire import topics
-from ..wire.cdr import as_cdr, effort_cdr, joints_from_cdr, leading_stamp_ns
+from ..wire.cdr import (
+    as_cdr,
+    effort_cdr,
+    joints_from_cdr,
+    leading_stamp_ns,
+    servo_error_cdr,
+    setpoint_cdr,
+)
 from ..wire.convert import (
     MessageError,
     joints_from_msg,
-    servo_error_msg,
     servo_law_msg,
-    setpoint_msg,
     stamp_ns,
     to_ns,
 )
@@ -123,7 +128,7 @@ class JointServoNode(ControllerNode):
         """``servo/setpoint``: ``q`` takes effect at the step at ``t_ns`` (None: a hold). For
         the bridge when it is in another process; otherwise only for whoever listens."""
         if self.deliver is None or heard(self.setpoint_pub):
-            self.setpoint_pub.publish(setpoint_msg(t_ns / 1e9, q))
+            self.setpoint_pub.publish(setpoint_cdr(t_ns / 1e9, q))
 
     def attach(self, deliver: Callable[[int, np.ndarray], None]) -> None:
         """In the bridge's process: joint samples come by :meth:`push` instead of
@@ -273,7 +278,7 @@ class JointServoNode(ControllerNode):
             if self.error_to is None or heard(self.error_pub):
                 # the message may be built later (defer): this step's values, copied
                 args = (t, error.copy(), np.array(torque), saturated.copy())
-                self.defer(lambda: self.error_pub.publish(servo_error_msg(*args)))
+                self.defer(lambda: self.error_pub.publish(servo_error_cdr(*args)))
         # 1 kHz, its bytes packed directly; the motors get the torque by a call or from their
         # driver's copy of the law (setpoints): the topic is for whoever else listens (a bag, a
         # tool) and skipped when no one does

@@ -23,15 +23,14 @@ from ..core.units import MotionSuspensionUnit
 from ..run_setup import RunSetup
 from ..spec import Settings
 from ..wire import topics
+from ..wire.cdr import references_cdr, status_cdr
 from ..wire.convert import (
     MessageError,
     part_types,
-    references_to_msgs,
     seconds,
     servo_error_from_msg,
     stamp_ns,
     status_fields,
-    status_msg_of,
     suspend_event_msg,
     to_ns,
 )
@@ -191,9 +190,9 @@ class MotionSuspensionNode(ControllerNode):
         # is built)
         fields = status_fields(state, self.unit.system.state.value, self.unit.system.eq13,
                                extra)
-        msgs: dict[str, object] = {}
+        msgs: dict[str, bytes] = {}
         self.defer(lambda: self._send(out, msgs))
-        self.slack(lambda: self._send_status(msgs, status_msg_of(out.t, fields)))
+        self.slack(lambda: self._send_status(msgs, status_cdr(out.t, fields)))
         if t_ns % self.marker_ns == 0 and heard(self.markers_pub):
             overlay = suspension_overlay(out, state, fields["state"], self.geometry, self.z_c)
             zmp = self.measured_zmp
@@ -203,16 +202,16 @@ class MotionSuspensionNode(ControllerNode):
                       zmp: bytes | tuple[float, np.ndarray] | None) -> None:
         self.markers_pub.publish(suspension_markers_msg(overlay, self._measured_zmp(zmp)))
 
-    def _send(self, out: References, msgs: dict[str, object]) -> None:
-        """The tick's references (into ``msgs``, for :meth:`_send_status`): handed to the
-        stabilizer by a call, the parts are for whoever else listens."""
+    def _send(self, out: References, msgs: dict[str, bytes]) -> None:
+        """The tick's references (their bytes into ``msgs``, for :meth:`_send_status`): handed
+        to the stabilizer by a call, the parts are for whoever else listens."""
         send = [part for part, pub in self.pubs.items() if self.hand_to is None or heard(pub)]
         kept = KEPT_PARTS if self.keep_to is not None else {}
-        msgs.update(references_to_msgs(out, parts={*send, *kept}))
+        msgs.update(references_cdr(out, parts={*send, *kept}))
         for part in send:
             self.pubs[part].publish(msgs[part])
 
-    def _send_status(self, msgs: dict[str, object], status: DiagnosticArray) -> None:
+    def _send_status(self, msgs: dict[str, bytes], status: bytes) -> None:
         """The status always goes out (a late subscriber gets the judge's latest state); after
         :meth:`_send` of the same tick (the slack runs later jobs after earlier ones)."""
         self.status_pub.publish(status)

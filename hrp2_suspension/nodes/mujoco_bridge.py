@@ -52,6 +52,7 @@ from ..spec import run_spec_from_json, run_spec_to_json
 from ..wire import topics
 from ..wire.cdr import (
     clock_cdr,
+    ground_truth_cdr,
     imu_cdr,
     joint_state_cdr,
     leading_stamp_ns,
@@ -61,7 +62,6 @@ from ..wire.cdr import (
 )
 from ..wire.convert import (
     MessageError,
-    ground_truth_msg,
     judge_summary_from_status,
     servo_law_from_msg,
     setpoint_from_msg,
@@ -408,7 +408,7 @@ class MujocoBridgeNode(Node):
     def _score(self, truth: GroundTruth, scored: SensorReading) -> None:
         self.plant.score(truth, scored)
         if heard(self.pub_truth):  # scored here: the topic is for bags and tools
-            self.pub_truth.publish(ground_truth_msg(truth))
+            self.pub_truth.publish(ground_truth_cdr(truth))
         if self.plant.fell:
             self._finish()
 

@@ -15,7 +15,8 @@ from ..core.types import References
 from ..run_setup import RunSetup
 from ..sim.faults import REFERENCE_FAULTS
 from ..wire import topics
-from ..wire.convert import part_types, references_to_msgs, stamp_ns, to_ns
+from ..wire.cdr import references_cdr
+from ..wire.convert import part_types, stamp_ns, to_ns
 from ..wire.qos import publisher, subscription
 from .base import ControllerNode, SensorCache, steady_timer
 from .common import exit_process, heard, run_node
@@ -129,8 +130,8 @@ class PatternGeneratorNode(ControllerNode):
         # not built when no one does
         send = [part for part, pub in self.pubs.items() if self.hand_to is None or heard(pub)]
         if send:
-            for part, m in references_to_msgs(ref, parts=send).items():
-                self.pubs[part].publish(m)
+            for part, data in references_cdr(ref, parts=send).items():
+                self.pubs[part].publish(data)
 
 
 def main() -> None:

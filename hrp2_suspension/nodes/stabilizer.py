@@ -14,7 +14,8 @@ from ..core.types import References
 from ..core.units import StabilizerUnit
 from ..spec import Settings
 from ..wire import topics
-from ..wire.convert import joint_command_msg, to_ns, zmp_msg
+from ..wire.cdr import joint_command_cdr, zmp_cdr
+from ..wire.convert import to_ns
 from ..wire.qos import publisher
 from .base import ControllerNode
 from .common import exit_process, heard, run_node
@@ -55,10 +56,10 @@ class StabilizerNode(ControllerNode):
 
     def _publish(self, t: float, q_cmd: np.ndarray, zmp: np.ndarray | None) -> None:
         if self.command_to is None or heard(self.command_pub):
-            self.command_pub.publish(joint_command_msg(t, q_cmd))
+            self.command_pub.publish(joint_command_cdr(t, q_cmd))
         # the judge beside it takes the measured ZMP by a call (zmp_to): then for listeners only
         if zmp is not None and (self.zmp_to is None or heard(self.zmp_pub)):
-            self.zmp_pub.publish(zmp_msg(t, zmp))
+            self.zmp_pub.publish(zmp_cdr(t, zmp))
 
 
 def main() -> None:

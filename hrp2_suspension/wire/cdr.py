@@ -1,10 +1,14 @@
-"""The 1 kHz streams in their wire form (CDR, little-endian, as rmw_fastrtps writes them), for
-the bridge's publishers and the 5 ms nodes' subscriptions: packing or unpacking a sample with
-``struct`` costs a few microseconds, building or parsing the Python message 20-35 (measured),
-1000 times a second per stream and reader.
+"""The 1 kHz streams and the 200 Hz controller outputs in their wire form (CDR, little-endian,
+as rmw_fastrtps writes them), for the nodes' publishers and the 5 ms nodes' subscriptions:
+packing or unpacking a sample with ``struct`` costs a few microseconds, building or parsing the
+Python message 20-35 (measured), 1000 times a second per stream and reader; a reference's five
+messages, the judge's status and the ground truth cost 45-200 us per tick as messages.
 
 Each encoder gives the bytes of what the builder of the same name in :mod:`.convert` builds
-(``joint_state_msg``, ``imu_msg``, ``wrench_msg``; the tests compare them). Each decoder takes
+(``joint_state_msg``, ``imu_msg``, ``wrench_msg``, ``references_to_msgs``, ``status_msg_of``,
+``ground_truth_msg``, ...; the tests compare them, decoded), from the same numbers: the
+builders and the encoders share the functions that compute them (``pose_of``,
+``status_level_message``, ``ground_truth_values``). Each decoder takes
 the fast way only for a message as our bridge writes it and otherwise falls back to rclpy's
 deserializer and the checks of :mod:`.convert`, so it returns the same values and refuses
 the same messages with the same :class:`MessageError`.
@@ -14,6 +18,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Collection
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
@@ -21,16 +26,22 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, JointState
 
 from ..core.errors import MessageError
-from ..core.robot import JOINT_NAMES
+from ..core.robot import JOINT_NAMES, SIDES
 from ..core.types import FootWrench, References
 from .convert import (
     IMPLAUSIBLE,
+    STATUS_HARDWARE_ID,
+    STATUS_NAME,
+    ground_truth_names,
+    ground_truth_values,
     imu_from_msg,
     joints_from_msg,
     part_types,
+    pose_of,
     references_from_msgs,
     references_from_values,
     stamp_ns,
+    status_level_message,
     to_ns,
     wrench_from_msg,
 )
@@ -38,6 +49,9 @@ from .topics import REFERENCE_PARTS
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
 _N = len(JOINT_NAMES)
+_U32 = struct.Struct("<I").pack
+_PADS = (b"", b"\0", b"\0\0", b"\0\0\0")
+_POSE = struct.Struct("<7d")  # a Pose: position, orientation (x y z w)
 
 
 def _pad(buf: bytearray, align: int) -> None:
@@ -82,16 +96,21 @@ def _doubles(buf: bytearray, values: object | None) -> None:
     buf += _DOUBLES.pack(*values.tolist() if hasattr(values, "tolist") else values)
 
 
-def joint_state_cdr(t: float, position: np.ndarray, velocity: np.ndarray | None = None,
-                    effort: np.ndarray | None = None) -> bytes:
-    """The bytes of :func:`.convert.joint_state_msg` (12 joints)."""
-    buf = _header(t, b"base")
+def _joint_state(t: float, frame: bytes, position: object | None, velocity: object | None = None,
+                 effort: object | None = None) -> bytes:
+    buf = _header(t, frame)
     _pad(buf, 4)
     buf += _NAMES
     _doubles(buf, position)
     _doubles(buf, velocity)
     _doubles(buf, effort)
     return bytes(buf)
+
+
+def joint_state_cdr(t: float, position: np.ndarray, velocity: np.ndarray | None = None,
+                    effort: np.ndarray | None = None) -> bytes:
+    """The bytes of :func:`.convert.joint_state_msg` (12 joints)."""
+    return _joint_state(t, b"base", position, velocity, effort)
 
 
 _IMU_TAIL = struct.Struct("<4d9d3d9d3d9d")
@@ -131,6 +150,136 @@ def clock_cdr(t: float) -> bytes:
 def effort_cdr(t: float, torque: np.ndarray) -> bytes:
     """The bytes of :func:`.convert.effort_msg`."""
     return joint_state_cdr(t, np.zeros(len(torque)), None, torque)
+
+
+def _string(buf: bytearray, text: str) -> None:
+    """A CDR string (4-aligned length with its NUL, UTF-8 bytes, NUL)."""
+    raw = text.encode()
+    _pad(buf, 4)
+    buf += _U32(len(raw) + 1) + raw + b"\0"
+
+
+_UNIT_QUATERNION = (0.0, 0.0, 0.0, 1.0)  # a Pose's default orientation
+
+
+def _pose_array(t: float, frame: bytes, poses: list[tuple[float, ...]]) -> bytes:
+    buf = _header(t, frame)
+    _pad(buf, 4)
+    buf += struct.pack("<I", len(poses))
+    _pad(buf, 8)
+    for pose in poses:
+        buf += _POSE.pack(*pose)
+    return bytes(buf)
+
+
+def references_cdr(ref: References, frame: str = "world",
+                   parts: Collection[str] | None = None) -> dict[str, bytes]:
+    """The bytes of :func:`.convert.references_to_msgs` (the same parts, the same numbers):
+    what a generator publishes every tick, five messages, packed directly."""
+    f = frame.encode()
+    t = ref.t
+    build = {
+        "joint_reference": lambda: _joint_state(t, f, ref.joints),
+        "zmp_reference": lambda: _point_stamped(t, f, float(ref.zmp[0]), float(ref.zmp[1])),
+        "body": lambda: _pose_array(t, f, [pose_of(ref.body_pos, ref.body_rpy)] + [
+            (float(v[0]), float(v[1]), float(v[2]), *_UNIT_QUATERNION)
+            for v in (ref.body_vel, ref.body_acc, ref.com, ref.com_vel)]),
+        "feet": lambda: _pose_array(t, f, [pose_of(ref.soles[s], ref.sole_rpy[s])
+                                           for s in SIDES]),
+        "phase": lambda: bytes(_header(t, ref.phase.value.encode())),
+    }
+    return {part: make() for part, make in build.items() if parts is None or part in parts}
+
+
+_POINT = struct.Struct("<3d")
+
+
+def _point_stamped(t: float, frame: bytes, x: float, y: float) -> bytes:
+    buf = _header(t, frame)
+    _pad(buf, 8)
+    buf += _POINT.pack(x, y, 0.0)
+    return bytes(buf)
+
+
+def zmp_cdr(t: float, zmp: np.ndarray) -> bytes:
+    """The bytes of :func:`.convert.zmp_msg`."""
+    return _point_stamped(t, b"world", float(zmp[0]), float(zmp[1]))
+
+
+def joint_command_cdr(t: float, q_cmd: np.ndarray) -> bytes:
+    """The bytes of :func:`.convert.joint_command_msg`."""
+    return _joint_state(t, b"base", q_cmd)
+
+
+def setpoint_cdr(t: float, q_cmd: np.ndarray | None) -> bytes:
+    """The bytes of :func:`.convert.setpoint_msg` (None: a hold, no positions)."""
+    return _joint_state(t, b"base", q_cmd)
+
+
+def servo_error_cdr(t: float, error: np.ndarray, torque: np.ndarray,
+                    saturated: np.ndarray) -> bytes:
+    """The bytes of :func:`.convert.servo_error_msg`."""
+    return _joint_state(t, b"base", error, np.where(saturated, 1.0, 0.0), torque)
+
+
+_KEY_PIECES: dict[tuple[str, int], bytes] = {}  # (status key, padding before it) -> its bytes
+
+
+def status_cdr(t: float, values: dict[str, str]) -> bytes:
+    """The bytes of :func:`.convert.status_msg_of`: the judge's status, every tick, ~40
+    key/value strings that cost more as a message than the judge's own tick. The keys are the
+    same every tick: each is packed once per padding before it."""
+    level, message = status_level_message(values)
+    buf = _header(t, b"")
+    _pad(buf, 4)
+    buf += _U32(1)  # one DiagnosticStatus
+    buf += level
+    _string(buf, STATUS_NAME)
+    _string(buf, message)
+    _string(buf, STATUS_HARDWARE_ID)
+    _pad(buf, 4)
+    buf += _U32(len(values))
+    pieces = [bytes(buf)]
+    off = len(buf) - 4  # alignment counts from the payload, after the encapsulation
+    for key, value in values.items():
+        pad = -off & 3
+        piece = _KEY_PIECES.get((key, pad))
+        if piece is None:
+            raw = key.encode()
+            piece = _KEY_PIECES[(key, pad)] = _PADS[pad] + _U32(len(raw) + 1) + raw + b"\0"
+        pieces.append(piece)
+        off += len(piece)
+        raw = value.encode()
+        pad = -off & 3
+        pieces.append(_PADS[pad] + _U32(len(raw) + 1) + raw + b"\0")
+        off += pad + 5 + len(raw)
+    return b"".join(pieces)
+
+
+_TRUTH_NAMES: dict[int, bytes] = {}  # nq -> the names sequence (4-aligned start)
+
+
+def ground_truth_cdr(truth: object) -> bytes:
+    """The bytes of :func:`.convert.ground_truth_msg`."""
+    values = ground_truth_values(truth)
+    nq = 0 if truth.qpos is None else len(truth.qpos)
+    names = _TRUTH_NAMES.get(nq)
+    if names is None:
+        block = bytearray(_ENCAPSULATION)
+        labels = ground_truth_names(nq)
+        block += struct.pack("<I", len(labels))
+        for label in labels:
+            _string(block, label)
+        names = _TRUTH_NAMES[nq] = bytes(block[4:])
+    buf = _header(truth.t, b"world")
+    _pad(buf, 4)
+    buf += names
+    _pad(buf, 4)
+    buf += struct.pack("<I", len(values))
+    _pad(buf, 8)
+    buf += struct.pack(f"<{len(values)}d", *values)
+    buf += struct.pack("<II", 0, 0)  # no velocity, no effort
+    return bytes(buf)
 
 
 # ---------------------------------------------------------------------------------- decoding
@@ -222,7 +371,6 @@ def joints_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
     return _stamp_ns(msg), pos, vel
 
 
-_POSE = struct.Struct("<7d")
 _POINT_XY = struct.Struct("<2d")
 
 

@@ -95,14 +95,22 @@ def _point(v: np.ndarray) -> Point:
     return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
 
-def _pose(pos: np.ndarray, rpy: np.ndarray) -> Pose:
+def pose_of(pos: np.ndarray, rpy: np.ndarray) -> tuple[float, ...]:
+    """(x, y, z, qx, qy, qz, qw) of a position and roll-pitch-yaw: the numbers of a reference's
+    pose, for its message (:func:`references_to_msgs`) and its bytes (``cdr.references_cdr``)."""
     import pinocchio as pin
 
     q = pin.Quaternion(rpy_to_matrix(rpy))
+    return (float(pos[0]), float(pos[1]), float(pos[2]),
+            float(q.x), float(q.y), float(q.z), float(q.w))
+
+
+def _pose(pos: np.ndarray, rpy: np.ndarray) -> Pose:
+    x, y, z, qx, qy, qz, qw = pose_of(pos, rpy)
     pose = Pose()
-    pose.position = _point(pos)
-    pose.orientation.x, pose.orientation.y = float(q.x), float(q.y)
-    pose.orientation.z, pose.orientation.w = float(q.z), float(q.w)
+    pose.position = Point(x=x, y=y, z=z)
+    pose.orientation.x, pose.orientation.y = qx, qy
+    pose.orientation.z, pose.orientation.w = qz, qw
     return pose
 
 
@@ -368,14 +376,25 @@ def status_fields(state: JudgeState, system_state: str, eq13: object | None,
     return values
 
 
-def status_msg_of(t: float, values: dict[str, str]) -> DiagnosticArray:
-    """The status message of :func:`status_fields`: a warning once Sflag or any Jflag is up."""
+STATUS_NAME = "motion_suspension"  # the DiagnosticStatus of the judge
+STATUS_HARDWARE_ID = "hrp2c"
+
+
+def status_level_message(values: dict[str, str]) -> tuple[bytes, str]:
+    """(level, message) of the status of :func:`status_fields`: a warning once Sflag or any
+    Jflag is up; the message is the state and its trigger."""
     warn = values["sflag"] == "1" or any(
         v == "1" for k, v in values.items() if k.endswith(".jflag"))
     trigger = values["trigger"]
+    return (DiagnosticStatus.WARN if warn else DiagnosticStatus.OK,
+            values["state"] + (f" ({trigger})" if trigger else ""))
+
+
+def status_msg_of(t: float, values: dict[str, str]) -> DiagnosticArray:
+    """The status message of :func:`status_fields` (its bytes: ``cdr.status_cdr``)."""
+    level, message = status_level_message(values)
     status = DiagnosticStatus(
-        level=DiagnosticStatus.WARN if warn else DiagnosticStatus.OK, name="motion_suspension",
-        hardware_id="hrp2c", message=values["state"] + (f" ({trigger})" if trigger else ""),
+        level=level, name=STATUS_NAME, hardware_id=STATUS_HARDWARE_ID, message=message,
         values=[KeyValue(key=k, value=v) for k, v in values.items()],
     )
     return DiagnosticArray(header=header(t, ""), status=[status])
@@ -383,7 +402,7 @@ def status_msg_of(t: float, values: dict[str, str]) -> DiagnosticArray:
 
 def status_values(msg: DiagnosticArray) -> dict[str, str]:
     for status in msg.status:
-        if status.name == "motion_suspension":
+        if status.name == STATUS_NAME:
             return {kv.key: kv.value for kv in status.values}
     raise MessageError("status: no motion_suspension entry")
 
@@ -419,7 +438,8 @@ def judge_summary_from_status(values: dict[str, str]) -> dict:
 
 
 # ---------------------------------------------------------------------------------- ground truth
-def _gt_names(nq: int) -> list[str]:
+def ground_truth_names(nq: int) -> list[str]:
+    """The channel names of ``sim/ground_truth`` for a model of ``nq`` position coordinates."""
     names = [f"waist.{k}" for k in ("x", "y", "z", "qx", "qy", "qz", "qw")]
     names += [f"com.{k}" for k in ("x", "y", "z")]
     for side in SIDES:
@@ -445,18 +465,26 @@ def _rot(xyzw: np.ndarray) -> np.ndarray:
     return q.toRotationMatrix()
 
 
-def ground_truth_msg(truth: object) -> JointState:
-    """``sim/ground_truth``: a :class:`~hrp2_suspension.sim.plant.GroundTruth` as channels."""
-    qpos = truth.qpos if truth.qpos is not None else np.zeros(0)
+def ground_truth_values(truth: object) -> list[float]:
+    """The channels of ``sim/ground_truth`` (named by ``ground_truth_names``) for a
+    :class:`~hrp2_suspension.sim.plant.GroundTruth`: its message's positions and its bytes'."""
     values = list(truth.waist_pos) + _quat(truth.waist_rot) + list(truth.com)
     for side in SIDES:
         pos, rot = truth.soles[side]
         values += list(pos) + _quat(rot)
     values += [float("right" in truth.contacts), float("left" in truth.contacts),
                float(truth.other_contact), float(truth.disturbance_contact)]
-    values += list(qpos)
-    return JointState(header=header(truth.t, "world"), name=_gt_names(len(qpos)),
-                      position=[float(v) for v in values])
+    if truth.qpos is not None:
+        values += list(truth.qpos)
+    return [float(v) for v in values]
+
+
+def ground_truth_msg(truth: object) -> JointState:
+    """``sim/ground_truth``: a :class:`~hrp2_suspension.sim.plant.GroundTruth` as channels
+    (its bytes: ``cdr.ground_truth_cdr``)."""
+    values = ground_truth_values(truth)
+    nq = 0 if truth.qpos is None else len(truth.qpos)
+    return JointState(header=header(truth.t, "world"), name=ground_truth_names(nq), position=values)
 
 
 def ground_truth_from_msg(msg: JointState) -> object:
@@ -464,7 +492,7 @@ def ground_truth_from_msg(msg: JointState) -> object:
 
     names = list(msg.name)
     values = np.asarray(msg.position, dtype=float)
-    fixed = _gt_names(0)
+    fixed = ground_truth_names(0)
     n = len(fixed)
     if len(names) != len(values) or names[:n] != fixed:
         raise MessageError("sim/ground_truth: unexpected channels")

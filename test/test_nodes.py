@@ -1200,6 +1200,7 @@ def test_the_measured_zmp_handed_to_the_judge_by_a_call_is_published_only_for_a_
     """docs/contracts.md, "Processes": with the judge beside it the stabilizer hands it the
     measured ZMP by a call and builds ``zmp`` only while someone subscribes; with the judge
     apart the topic is how it gets there."""
+    from hrp2_suspension.nodes.common import heard
     from hrp2_suspension.nodes.stabilizer import StabilizerNode
 
     node = ros.add(StabilizerNode(context=ros.ctx))
@@ -1213,7 +1214,8 @@ def test_the_measured_zmp_handed_to_the_judge_by_a_call_is_published_only_for_a_
     assert len(sent) == 1  # beside, no one else listens: not built
     listener = ros.add(rclpy.create_node("zmp_listener", context=ros.ctx))
     listener.create_subscription(PointStamped, topics.ZMP, lambda _: None, 10)
-    assert ros.spin_until(lambda: node.zmp_pub.get_subscription_count() > 0)
+    # heard() counts the readers its publisher matched, as the executor delivers the event
+    assert ros.spin_until(lambda: heard(node.zmp_pub))
     node._publish(0.015, q_cmd, zmp)
     assert len(sent) == 2
 

@@ -31,6 +31,7 @@ from rclpy.task import Future
 from ..core.errors import ParameterError, ScenarioError
 from ..lifecycle import STOP_SIGNALS, StopSignals
 from ..params import NODE_PARAMS, ParamSpec, validate
+from ..wire.qos import ListenedPublisher
 
 _TYPES = {
     "float": ParameterType.PARAMETER_DOUBLE,
@@ -110,7 +111,10 @@ def declare_node_parameters(node: Node, name: str,
 def heard(pub: Publisher) -> bool:
     """Someone subscribes to ``pub``'s topic. What a node of one process hands on by a call
     (:func:`~.compose.link`) it publishes only then, for a bag or a tool: not built for no one
-    (a subscriber that comes later gets the stream from then on, not the writer's history)."""
+    (a subscriber that comes later gets the stream from then on, not the writer's history).
+    A publisher of :func:`~..wire.qos.publisher` counts its matched readers itself."""
+    if isinstance(pub, ListenedPublisher):
+        return pub.matched_readers > 0
     return pub.get_subscription_count() > 0
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -68,9 +69,27 @@ def qos_for(topic: str, depth: int | None = None, realtime: bool = False) -> QoS
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def publisher(node: Node, msg_type: type, topic: str, realtime: bool = False) -> Publisher:
-    """A publisher on ``topic`` with the stream's QoS."""
-    return node.create_publisher(msg_type, topic, qos_for(topic, realtime=realtime))
+class ListenedPublisher(Publisher):
+    """A publisher that knows how many readers it matches, from its matched events (as the
+    executor delivers them): asking the middleware (``get_subscription_count``) cost about
+    0.7 us a call, several calls per simulated millisecond in one loop (5 % of it, py-spy)."""
+
+    matched_readers = 0  # readers matched now (QoS-compatible: they receive what is sent)
+
+
+def publisher(node: Node, msg_type: type, topic: str, realtime: bool = False
+              ) -> ListenedPublisher:
+    """A publisher on ``topic`` with the stream's QoS, counting the readers it matches."""
+    made: list[ListenedPublisher] = []
+
+    def on_matched(info: object) -> None:
+        made[0].matched_readers = int(info.current_count)
+
+    pub = node.create_publisher(msg_type, topic, qos_for(topic, realtime=realtime),
+                                event_callbacks=PublisherEventCallbacks(matched=on_matched),
+                                publisher_class=ListenedPublisher)
+    made.append(pub)
+    return pub
 
 
 def subscription(node: Node, msg_type: type, topic: str, callback: Callable[[Any], None],

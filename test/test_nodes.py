@@ -1031,9 +1031,10 @@ def _hardware_process(ros, layout: str, mode: str) -> list:
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
 def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> None:
     """The hardware's process of kill_pattern_generator (bridge, servo, motion_suspension,
-    stabilizer): the command and the servo's error go by calls, and in realtime the sensors too
-    (each tick inside its step; as topic callbacks they cost that process most of its time and
-    58 % of its steps started late); what another process waits for is not deferred."""
+    stabilizer): the command, the servo's error and the sensors go by calls (each tick inside
+    its step; as topic callbacks the sensors cost that process most of its time and, in
+    realtime, 58 % of its steps started late); what another process waits for is not deferred.
+    Lockstep defers nothing and gives the executor a turn once a tick."""
     layout = "mujoco_bridge+joint_servo+motion_suspension+stabilizer pattern_generator"
     bridge, servo, suspension, stabilizer = _hardware_process(ros, layout, mode)
     assert stabilizer.command_to == servo.take_command
@@ -1041,12 +1042,13 @@ def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> N
     assert bridge._wanted_subscribers[topics.JOINT_COMMAND] == 0
     assert bridge._wanted_subscribers[topics.SERVO_ERROR] == 0
     assert bridge._wanted_subscribers[f"{topics.PATTERN}/phase"] == 1  # from the other process
+    assert bridge.sensor_link is suspension.sensors
     if mode == "realtime":
-        assert bridge.sensor_link is suspension.sensors
         assert all(n.defer == bridge.defer for n in (suspension, stabilizer, servo))
         assert suspension.slack == bridge.defer  # its status and markers: no node waits
     else:
-        assert bridge.sensor_link is None
+        assert bridge.defer == bridge.__class__.defer.__get__(bridge)  # at once
+        assert bridge._steps_per_turn == 5  # a tick of 1 ms steps per executor turn
 
 
 def test_the_judge_beside_the_bridge_sends_its_references_at_once_its_status_later(ros) -> None:

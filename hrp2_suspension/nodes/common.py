@@ -108,6 +108,11 @@ def declare_node_parameters(node: Node, name: str,
     return checked
 
 
+# a node's next_deadline() at once, after one turn of the executor (what is ready: a service
+# request, a parameter change, a timer): the lockstep bridge stepping with the sensors by call
+EXECUTOR_TURN = 0.0
+
+
 def heard(pub: Publisher) -> bool:
     """Someone subscribes to ``pub``'s topic. What a node of one process hands on by a call
     (:func:`~.compose.link`) it publishes only then, for a bag or a tool: not built for no one
@@ -316,6 +321,8 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
             wait = 0.05 if not due else min(0.05, min(due) - time.perf_counter())
             if wait > 0.0:
                 executor.spin_until_future_complete(ended, timeout_sec=wait)
+            elif EXECUTOR_TURN in due:
+                executor.spin_once(timeout_sec=0.0)
             for node in paced:
                 deadline = node.next_deadline()
                 if deadline is not None and deadline <= time.perf_counter():

@@ -97,14 +97,16 @@ def link(nodes: list[Node]) -> None:
         bridge.attach_controllers()
         suspension.keep_to = bridge.keep
         servo.command_delay_ns = 0
-    if bridge is not None and listeners and bridge.mode == "realtime":
-        # realtime: the sensors by calls too, so each tick runs inside its step (lockstep
-        # keeps them on topics: the bridge's steps then come back to the executor at every
-        # tick); what only others wait for goes out in the bridge's slack. With a node in
-        # another process (the kill rows) these four deliveries per step were the hardware
-        # process's largest cost. What another process sends comes between steps
+    if bridge is not None and listeners:
+        # the sensors by calls too, so each tick runs inside its step. Four deliveries per
+        # step through the executor were the hardware process's largest cost: a 10 s lockstep
+        # walk took 0.66 of the CPU time without them (four alternating pairs). Lockstep
+        # steps go back to the executor once a tick; what another process sends comes then
         bridge.hand_sensors_to(listeners[0].sensors)
-        # (their output for the next node, when that is beside them)
+    if bridge is not None and listeners and bridge.mode == "realtime":
+        # realtime: what only others wait for goes out in the bridge's slack (a node's output
+        # for the next node, when that is beside it, by call); what another process sends
+        # comes between steps
         handed = {suspension: getattr(suspension, "hand_to", None),
                   stabilizer: getattr(stabilizer, "command_to", None),
                   servo: getattr(servo, "error_to", None)}

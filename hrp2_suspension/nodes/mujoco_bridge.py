@@ -72,6 +72,7 @@ from ..wire.markers import MARKER_PERIOD_S, RobotMarkersEncoder
 from ..wire.qos import publisher, subscription
 from .common import (
     CPU_LATENCY,
+    EXECUTOR_TURN,
     MODE,
     REALTIME_PRIORITY,
     RUN_SPEC,
@@ -258,6 +259,12 @@ class MujocoBridgeNode(Node):
         self._wanted_subscribers = wanted_subscribers(values["process_layout"])
         self._wanted_publishers = dict(_PUBLISHERS)
         self._stepping = False  # inside _run_lockstep
+        # lockstep with the sensors handed by call: the steps run inside the controllers' calls
+        # and give the executor a turn once a tick, then go on from the spin loop
+        # (next_deadline: a timer or a guard condition to go on from would starve the other
+        # events, the events executor running a timer that is due again before them)
+        self._steps_per_turn: int | None = None  # steps between such turns (None: no limit)
+        self._turn_taken = False  # lockstep: stopped for the executor's turn, to go on after it
         self.deadline_missed = 0  # realtime: steps late or without the servo's torque
         self.late_starts = 0  # realtime: steps started > 1 ms after their wall-clock instant
         self.resyncs = 0  # realtime: times it fell > 0.1 s behind and re-synced
@@ -291,16 +298,21 @@ class MujocoBridgeNode(Node):
         self.kept_subs = []
 
     def hand_sensors_to(self, cache: Any) -> None:
-        """Realtime, every node in this process: each step's sensor samples go to
-        ``cache.take`` as they are published (its subscriptions are dropped), and the
-        controllers' tick runs inside the step, as ros2_control runs read -> update -> write
-        in one thread; work that can wait goes into the slack between steps (:meth:`defer`)."""
+        """The 5 ms nodes are in this process: each step's sensor samples go to ``cache.take``
+        as they are published (its subscriptions are dropped), and the controllers' tick runs
+        inside the step, as ros2_control runs read -> update -> write in one thread. Realtime:
+        work that can wait goes into the slack between steps (:meth:`defer`). Lockstep: the
+        steps go back to the executor once a tick (services, parameters, timers), as they did
+        when the sensors came through it."""
         self.sensor_link = cache
         cache.unsubscribe()
         for topic in (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values()):
             self._wanted_subscribers[topic] -= 1  # this process's readers: one, shared
-        self.defer = self.later.append
-        self.defer_soon = self._defer_soon
+        if self.mode == "realtime":
+            self.defer = self.later.append
+            self.defer_soon = self._defer_soon
+        else:
+            self._steps_per_turn = self.tick_ns // self.dt_ns
 
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:
@@ -526,12 +538,18 @@ class MujocoBridgeNode(Node):
     def _run_lockstep(self) -> None:
         """Step while the torque of the step is there. One loop, not a call per step: a servo
         in this process hands the next torque back from inside :meth:`_advance`, a driver
-        here steps on until the next tick's setpoint."""
+        here steps on until the next tick's setpoint; with the sensors handed by call, a tick
+        of steps at a time (then the executor's turn, :meth:`hand_sensors_to`)."""
         if self._stepping:
             return
         self._stepping = True
         try:
+            stepped = 0
             while not self.finished and self.hold is None:
+                if self._steps_per_turn is not None and stepped >= self._steps_per_turn:
+                    self._turn_taken = True  # on from here after the executor's turn
+                    return
+                stepped += 1
                 t_ns = self.step_index * self.dt_ns
                 torque = (self.efforts.pop(t_ns, None) if self.driver is None
                           else self._driver_torque(t_ns))
@@ -545,13 +563,21 @@ class MujocoBridgeNode(Node):
         """Realtime: the ``time.perf_counter()`` instant of the next step, at which the spin
         loop calls :meth:`on_deadline` (the executor waits for messages until then, in its
         own thread and priority: no 1 kHz timer to wake through the executor's timer thread).
+        Lockstep: :data:`~.common.EXECUTOR_TURN` while the steps wait for the executor's turn.
         None: nothing to pace."""
-        if self.mode != "realtime" or not self.started or self.finished:
+        if self.mode != "realtime":
+            return EXECUTOR_TURN if self._turn_taken and not self.finished else None
+        if not self.started or self.finished:
             return None
         return self.wall0 + self.step_index * self.settings.physics_dt
 
     def on_deadline(self) -> None:
-        """The steps due by now on the wall clock (one, unless a step started late)."""
+        """The steps due by now on the wall clock (one, unless a step started late); lockstep:
+        the next tick of steps."""
+        if self.mode != "realtime":
+            self._turn_taken = False
+            self._run_lockstep()
+            return
         dt = self.settings.physics_dt
         due = int((time.perf_counter() - self.wall0) / dt) + 1 - self.step_index
         if due > RESYNC_STEPS:  # too far behind to catch up: go on from now

@@ -98,10 +98,10 @@ def link(nodes: list[Node]) -> None:
         suspension.keep_to = bridge.keep
         servo.command_delay_ns = 0
     if bridge is not None and listeners:
-        # the sensors by calls too, so each tick runs inside its step. Four deliveries per
-        # step through the executor were the hardware process's largest cost: a 10 s lockstep
-        # walk took 0.66 of the CPU time without them (four alternating pairs). Lockstep
-        # steps go back to the executor once a tick; what another process sends comes then
+        # the sensors by calls too, so each tick runs inside its step: four deliveries per
+        # step through the executor were the hardware process's largest cost (README, Speed).
+        # Lockstep steps go back to the executor once a tick; what another process sends
+        # comes then
         bridge.hand_sensors_to(listeners[0].sensors)
     if bridge is not None and listeners and bridge.mode == "realtime":
         # realtime: what only others wait for goes out in the bridge's slack (a node's output

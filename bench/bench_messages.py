@@ -20,7 +20,7 @@ import timeit
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
-from hrp2_suspension.graph import _close_session, _ros_session
+from hrp2_suspension.graph import close_session, ros_session
 from hrp2_suspension.loop import ClosedLoop, RunSpec
 from hrp2_suspension.ros_env import default_ros_env
 from hrp2_suspension.wire import cdr, convert, topics
@@ -44,7 +44,7 @@ def main() -> None:
                                    {"references_missed": "0", "t_e_s": "0.3",
                                     "stop_strategy": "linear_deceleration"})
 
-    session = _ros_session(default_ros_env(domain_id=100 + os.getpid() % 100), "bench_messages")
+    session = ros_session(default_ros_env(domain_id=100 + os.getpid() % 100), "bench_messages")
     try:
         node = session[2]
         status = node.create_publisher(DiagnosticArray, topics.STATUS, qos_for(topics.STATUS))
@@ -73,7 +73,7 @@ def main() -> None:
             for name, call in cases.items():
                 times[name].append(timeit.timeit(call, number=args.calls) / args.calls * 1e6)
     finally:
-        _close_session(*session)
+        close_session(*session)
     print("| per tick | median us | min - max us |")
     print("|---|---:|---|")
     for name, values in times.items():

@@ -328,7 +328,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     killed = False
     graph = Graph(spec, mode, configs, env, work, bridge, node_params or {}, layout=layout,
                   alone=victim)  # the victim dies alone
-    rclpy, context, node, executor = _ros_session(env, "hrp2_run")
+    rclpy, context, node, executor = ros_session(env, "hrp2_run")
     sim = {"t": 0.0}
     _sim_time_watch(node, sim)
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
@@ -395,7 +395,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
         if recorder is not None:
             recorder.close()
             recorder.destroy_node()
-        _close_session(rclpy, context, node, executor)
+        close_session(rclpy, context, node, executor)
     bridge_process = graph.children[0].name
     if codes.get(bridge_process) != 0 or not result_path.is_file():
         raise GraphError(f"{bridge_process} exited with {codes.get(bridge_process)} and no "
@@ -420,8 +420,9 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     return GraphResult(result, log, node_logs)
 
 
-def _ros_session(env: dict[str, str], name: str):
-    """rclpy context + node + executor in this process, on ``env``'s DDS setup.
+def ros_session(env: dict[str, str], name: str):
+    """rclpy context + node + executor in this process, on ``env``'s DDS setup (the tools of
+    this module and the benchmarks; end it with :func:`close_session`).
 
     The executor is rclpy's EventsExecutor, as in the node processes: the Python executor's
     wait-set work on each of the ~200 messages per second that a run's progress watch gets
@@ -452,8 +453,8 @@ def _ros_session(env: dict[str, str], name: str):
     return rclpy, context, node, executor
 
 
-def _close_session(rclpy, context, node, executor) -> None:
-    """The end of a :func:`_ros_session`."""
+def close_session(rclpy, context, node, executor) -> None:
+    """The end of a :func:`ros_session`."""
     executor.shutdown()
     node.destroy_node()
     rclpy.shutdown(context=context)
@@ -502,7 +503,7 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
     stopped = False
     session = None
     try:
-        session = _ros_session(env, "hrp2_bringup")
+        session = ros_session(env, "hrp2_bringup")
         rclpy, context, node, executor = session
         _sim_time_watch(node, sim)
         subscription(node, DiagnosticArray, topics.STATUS, on_status)
@@ -549,7 +550,7 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
         stop.hold()  # every child is stopped, whatever arrives now
         codes = graph.stop(STOP_GRACE_S if stopped or code else END_GRACE_S)
         if session is not None:
-            _close_session(*session)
+            close_session(*session)
     # after a stop by signal, a child that got SIGTERM before its interpreter had installed the
     # nodes' handler (its first split second) was stopped all the same
     bad = {n: c for n, c in codes.items()
@@ -567,7 +568,7 @@ def suspend(timeout: float = 10.0) -> tuple[bool, str]:
     from .wire import topics
 
     env = default_ros_env(domain_id=domain_id())
-    rclpy, context, node, executor = _ros_session(env, "hrp2_operator_terminal")
+    rclpy, context, node, executor = ros_session(env, "hrp2_operator_terminal")
     try:
         client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
         deadline = time.monotonic() + timeout
@@ -584,7 +585,7 @@ def suspend(timeout: float = 10.0) -> tuple[bool, str]:
         response = future.result()
         return bool(response.success), str(response.message)
     finally:
-        _close_session(rclpy, context, node, executor)
+        close_session(rclpy, context, node, executor)
 
 
 def record(output: Path, topic_names: list[str] | None = None, realtime: bool = False) -> int:
@@ -602,7 +603,7 @@ def _record_in(output: Path, topic_names: list[str] | None, realtime: bool) -> i
     from .bags.recorder import DEFAULT_TOPICS, BagRecorder
 
     env = default_ros_env(domain_id=domain_id())
-    rclpy, context, node, executor = _ros_session(env, "hrp2_record")
+    rclpy, context, node, executor = ros_session(env, "hrp2_record")
     wanted = None
     if topic_names:
         unknown = [t for t in topic_names if t.lstrip("/") not in
@@ -629,7 +630,7 @@ def _record_in(output: Path, topic_names: list[str] | None, realtime: bool) -> i
         recorder.close()
         print(f"[record] {recorder.message_count} messages in {output}", flush=True)
         recorder.destroy_node()
-        _close_session(rclpy, context, node, executor)
+        close_session(rclpy, context, node, executor)
     return 0
 
 
@@ -649,7 +650,7 @@ def _replay_in(bag: Path, rate: float, topic_names: list[str] | None, start: flo
     from .bags.replay import BagPlayer
 
     env = default_ros_env(domain_id=domain_id())
-    rclpy, context, node, executor = _ros_session(env, "hrp2_replay")
+    rclpy, context, node, executor = ros_session(env, "hrp2_replay")
     player = None
     try:
         # everything is checked before a single message is published
@@ -664,7 +665,7 @@ def _replay_in(bag: Path, rate: float, topic_names: list[str] | None, start: flo
         lifecycle.hold()
         if player is not None:
             player.destroy_node()
-        _close_session(rclpy, context, node, executor)
+        close_session(rclpy, context, node, executor)
     return 0
 
 
@@ -715,7 +716,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
                           for _, msgtype, _, data in reader.messages(["pattern/phase"]))
     dom = 100 + os.getpid() % 100 if "ROS_DOMAIN_ID" not in os.environ else domain_id()
     env = default_ros_env(domain_id=dom)
-    rclpy, context, node, executor = _ros_session(env, "hrp2_rejudge")
+    rclpy, context, node, executor = ros_session(env, "hrp2_rejudge")
     latest: dict[str, str] = {}
     seen = {"stamp": -1}
 
@@ -813,7 +814,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
         if player is not None:
             player.stop()  # a playing thread (stopped by a signal) publishes no more
             player.destroy_node()
-        _close_session(rclpy, context, node, executor)
+        close_session(rclpy, context, node, executor)
     if not latest:
         raise GraphError(f"the fresh motion_suspension published no status:\n{child.tail()}")
     return judge_summary_from_status(latest)

@@ -67,18 +67,24 @@ def _header(t: float, frame: bytes) -> bytearray:
     return buf
 
 
+def _string(buf: bytearray, text: str) -> None:
+    """A CDR string (4-aligned length with its NUL, UTF-8 bytes, NUL)."""
+    raw = text.encode()
+    _pad(buf, 4)
+    buf += _U32(len(raw) + 1) + raw + b"\0"
+
+
 def _names_block() -> tuple[bytes, tuple[tuple[int, bytes], ...]]:
     """The JointState names sequence (count, then each string) starting 4-aligned, and its
     parts without the padding (other writers leave any bytes there) at their offsets."""
     buf = bytearray(_ENCAPSULATION)
-    buf += struct.pack("<I", _N)
+    buf += _U32(_N)
     parts = [(0, bytes(buf[4:]))]
     for name in JOINT_NAMES:
         _pad(buf, 4)
-        raw = name.encode()
-        part = struct.pack("<I", len(raw) + 1) + raw + b"\0"
-        parts.append((len(buf) - 4, part))
-        buf += part
+        start = len(buf)
+        _string(buf, name)
+        parts.append((start - 4, bytes(buf[start:])))
     return bytes(buf[4:]), tuple(parts)
 
 
@@ -89,9 +95,9 @@ _DOUBLES = struct.Struct(f"<{_N}d")
 def _doubles(buf: bytearray, values: object | None) -> None:
     _pad(buf, 4)
     if values is None:
-        buf += struct.pack("<I", 0)
+        buf += _U32(0)
         return
-    buf += struct.pack("<I", _N)
+    buf += _U32(_N)
     _pad(buf, 8)
     buf += _DOUBLES.pack(*values.tolist() if hasattr(values, "tolist") else values)
 
@@ -107,7 +113,7 @@ def _joint_state(t: float, frame: bytes, position: object | None, velocity: obje
     return bytes(buf)
 
 
-def joint_state_cdr(t: float, position: np.ndarray, velocity: np.ndarray | None = None,
+def joint_state_cdr(t: float, position: np.ndarray | None, velocity: np.ndarray | None = None,
                     effort: np.ndarray | None = None) -> bytes:
     """The bytes of :func:`.convert.joint_state_msg` (12 joints)."""
     return _joint_state(t, b"base", position, velocity, effort)
@@ -152,20 +158,13 @@ def effort_cdr(t: float, torque: np.ndarray) -> bytes:
     return joint_state_cdr(t, np.zeros(len(torque)), None, torque)
 
 
-def _string(buf: bytearray, text: str) -> None:
-    """A CDR string (4-aligned length with its NUL, UTF-8 bytes, NUL)."""
-    raw = text.encode()
-    _pad(buf, 4)
-    buf += _U32(len(raw) + 1) + raw + b"\0"
-
-
 _UNIT_QUATERNION = (0.0, 0.0, 0.0, 1.0)  # a Pose's default orientation
 
 
 def _pose_array(t: float, frame: bytes, poses: list[tuple[float, ...]]) -> bytes:
     buf = _header(t, frame)
     _pad(buf, 4)
-    buf += struct.pack("<I", len(poses))
+    buf += _U32(len(poses))
     _pad(buf, 8)
     for pose in poses:
         buf += _POSE.pack(*pose)
@@ -208,18 +207,18 @@ def zmp_cdr(t: float, zmp: np.ndarray) -> bytes:
 
 def joint_command_cdr(t: float, q_cmd: np.ndarray) -> bytes:
     """The bytes of :func:`.convert.joint_command_msg`."""
-    return _joint_state(t, b"base", q_cmd)
+    return joint_state_cdr(t, q_cmd)
 
 
 def setpoint_cdr(t: float, q_cmd: np.ndarray | None) -> bytes:
     """The bytes of :func:`.convert.setpoint_msg` (None: a hold, no positions)."""
-    return _joint_state(t, b"base", q_cmd)
+    return joint_state_cdr(t, q_cmd)
 
 
 def servo_error_cdr(t: float, error: np.ndarray, torque: np.ndarray,
                     saturated: np.ndarray) -> bytes:
     """The bytes of :func:`.convert.servo_error_msg`."""
-    return _joint_state(t, b"base", error, np.where(saturated, 1.0, 0.0), torque)
+    return joint_state_cdr(t, error, np.where(saturated, 1.0, 0.0), torque)
 
 
 _KEY_PIECES: dict[tuple[str, int], bytes] = {}  # (status key, padding before it) -> its bytes
@@ -267,7 +266,7 @@ def ground_truth_cdr(truth: object) -> bytes:
     if names is None:
         block = bytearray(_ENCAPSULATION)
         labels = ground_truth_names(nq)
-        block += struct.pack("<I", len(labels))
+        block += _U32(len(labels))
         for label in labels:
             _string(block, label)
         names = _TRUTH_NAMES[nq] = bytes(block[4:])
@@ -275,7 +274,7 @@ def ground_truth_cdr(truth: object) -> bytes:
     _pad(buf, 4)
     buf += names
     _pad(buf, 4)
-    buf += struct.pack("<I", len(values))
+    buf += _U32(len(values))
     _pad(buf, 8)
     buf += struct.pack(f"<{len(values)}d", *values)
     buf += struct.pack("<II", 0, 0)  # no velocity, no effort

@@ -1047,7 +1047,7 @@ def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> N
         assert all(n.defer == bridge.defer for n in (suspension, stabilizer, servo))
         assert suspension.slack == bridge.defer  # its status and markers: no node waits
     else:
-        assert bridge.defer == bridge.__class__.defer.__get__(bridge)  # at once
+        assert "defer" not in vars(bridge)  # the class's defer: at once, no slack queue
         assert bridge._steps_per_turn == 5  # a tick of 1 ms steps per executor turn
 
 

@@ -956,6 +956,62 @@ def test_a_missing_stream_does_not_make_the_others_look_stale(ros) -> None:
     assert not cache.reached(ns + 5_000_000)  # nothing is there yet: nothing to give up on
 
 
+def test_a_sample_by_call_is_stored_as_its_bytes_would_be(ros) -> None:
+    """The bridge in this process hands each sensor sample over by a call (take_sample): a
+    sane one goes on without its bytes, a corrupt one through the decoder; either way each
+    stream's history holds what take() of the message's bytes gives, and the same samples are
+    rejected."""
+    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+    from hrp2_suspension.wire import cdr
+
+    by_call = ros.add(StabilizerNode(context=ros.ctx)).sensors
+    by_bytes = ros.add(StabilizerNode(context=ros.ctx)).sensors
+    rejected = {id(c): [] for c in (by_call, by_bytes)}
+    for c in (by_call, by_bytes):
+        c._on_reject = lambda topic, exc, c=c: rejected[id(c)].append(topic)
+    encoded: list[str] = []
+    rng = np.random.default_rng(3)
+    for k in range(6):
+        t = k * 0.001
+        pos, vel = rng.normal(size=12), rng.normal(size=12)
+        gyro, accel = rng.normal(size=3), rng.normal(size=3) + 9.8
+        wrench = FootWrench(rng.normal(size=3) + [0, 0, 280], rng.normal(size=3))
+        if k == 2:
+            vel[4] = np.nan  # an encoder's NaN: kept, for the monitors to see
+        if k == 3:
+            accel[2] = np.inf  # kept too: non-finite is the monitors' to judge
+        if k == 4:
+            wrench.force[0] = 1e9  # implausible: refused
+        samples = [
+            (topics.IMU, (gyro, accel), lambda t=t, g=gyro, a=accel: cdr.imu_cdr(t, g, a)),
+            (topics.WRENCH["right"], wrench,
+             lambda t=t, w=wrench: cdr.wrench_cdr(t, "right", w)),
+            (topics.JOINT_STATES, (pos, vel),
+             lambda t=t, p=pos, v=vel: cdr.joint_state_cdr(t, p, v)),
+        ]
+        for topic, sample, encode in samples:
+            by_bytes.take(topic, encode())
+
+            def counted(topic=topic, encode=encode) -> bytes:
+                encoded.append(topic)
+                return encode()
+
+            by_call.take_sample(topic, convert.to_ns(t), sample, counted)
+    assert encoded == [topics.JOINT_STATES, topics.IMU, topics.WRENCH["right"]]
+    assert rejected[id(by_call)] == rejected[id(by_bytes)] == [topics.WRENCH["right"]]
+    for stream in ("joints", "imu", "right"):
+        mine, theirs = by_call.history[stream], by_bytes.history[stream]
+        assert list(mine) == list(theirs) and len(mine) >= 5, stream
+        for ns in mine:
+            a, b = mine[ns], theirs[ns]
+            pairs = ([(a.force, b.force), (a.torque, b.torque)] if stream == "right"
+                     else list(zip(a, b, strict=True)))
+            for x, y in pairs:
+                np.testing.assert_array_equal(x, y)
+    assert np.isnan(by_call.history["joints"][2_000_000][1][4])
+    assert np.isinf(by_call.history["imu"][3_000_000][1][2])
+
+
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
 def test_a_stabilizer_behind_runs_only_the_newest_ready_tick_in_realtime(
         ros, first_reference, mode: str) -> None:

@@ -16,6 +16,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from typing import Any
 
+import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -25,7 +26,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from ..core.errors import ParameterError
 from ..core.robot import SIDES
-from ..core.types import References, SensorReading
+from ..core.types import FootWrench, References, SensorReading
 from ..params import NODE_PARAMS, settings_from_config, with_node_values
 from ..spec import Settings, run_spec_from_json
 from ..wire import topics
@@ -35,6 +36,7 @@ from ..wire.cdr import (
     joints_from_cdr,
     leading_stamp_ns,
     references_from_cdr,
+    sane_values,
     wrench_from_cdr,
 )
 from ..wire.convert import MessageError, part_types, to_ns
@@ -71,6 +73,11 @@ def _unsubscribe(node: Node, subscriptions: list) -> None:
     subscriptions.clear()
 
 
+# the sensor cache's stream of each sensor topic
+_STREAMS = {topics.JOINT_STATES: "joints", topics.IMU: "imu",
+            **{topic: side for side, topic in topics.WRENCH.items()}}
+
+
 def _decode(topic: str, data: bytes) -> tuple[int, str, object]:
     """(stamp ns, stream, sample) of a sensor message's CDR bytes; MessageError if unusable."""
     if topic == topics.JOINT_STATES:
@@ -79,9 +86,8 @@ def _decode(topic: str, data: bytes) -> tuple[int, str, object]:
     if topic == topics.IMU:
         ns, gyro, accel = imu_from_cdr(data)
         return ns, "imu", (gyro, accel)
-    side = next(s for s in SIDES if topics.WRENCH[s] == topic)
     ns, wrench = wrench_from_cdr(data)
-    return ns, side, wrench
+    return ns, _STREAMS[topic], wrench
 
 
 class ReferenceAssembler:
@@ -199,6 +205,22 @@ class SensorCache:
                 c._on_reject(topic, exc)
             return
         self._deliver(stream, ns, sample)
+
+    def take_sample(self, topic: str, ns: int,
+                    sample: tuple[np.ndarray, np.ndarray] | FootWrench,
+                    encode: Callable[[], bytes]) -> None:
+        """A sample of sensor ``topic`` stamped ``ns`` from the bridge in this process, in the
+        form :func:`_decode` gives its bytes: (position, velocity), (gyro, accel) or the
+        wrench. When the decoder would take those bytes as they come (every value finite and
+        plausible), the sample goes on as it is: the same stamp and numbers, without packing
+        and unpacking them (``encode`` is not called). Otherwise its bytes go to :meth:`take`,
+        so a corrupt sample meets the decoder's checks as one from a topic does."""
+        first, second = ((sample.force, sample.torque) if isinstance(sample, FootWrench)
+                         else sample)
+        if sane_values(first.tolist() + second.tolist()):
+            self._deliver(_STREAMS[topic], ns, sample)
+        else:
+            self.take(topic, encode())
 
     def unsubscribe(self) -> None:
         """The samples come by :meth:`take`: no subscriptions."""

@@ -370,19 +370,23 @@ class MujocoBridgeNode(Node):
             listener(t_ns)
         # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly);
         # joint states last: a step's joint sample says that the step's sensors are out
-        out = [] if "imu" in plant.sensor_faults.dropped else [
-            (self.pub_imu, topics.IMU, imu_cdr(t, s.gyro, s.accel))]
-        out += [(self.pub_wrench[side], topics.WRENCH[side], wrench_cdr(t, side, s.wrenches[side]))
-                for side in SIDES]
-        out.append((self.pub_joints, topics.JOINT_STATES,
-                    joint_state_cdr(t, s.joint_pos, s.joint_vel, self.effort)))
-        for pub, topic, data in out:
-            if self.sensor_link is None:
-                pub.publish(data)
+        wrenches = s.wrenches
+        out: list[tuple[Any, str, object, Callable[[], bytes]]] = [] if (
+            "imu" in plant.sensor_faults.dropped) else [
+            (self.pub_imu, topics.IMU, (s.gyro, s.accel), lambda: imu_cdr(t, s.gyro, s.accel))]
+        out += [(self.pub_wrench[side], topics.WRENCH[side], wrenches[side],
+                 lambda side=side: wrench_cdr(t, side, wrenches[side])) for side in SIDES]
+        out.append((self.pub_joints, topics.JOINT_STATES, (s.joint_pos, s.joint_vel),
+                    lambda: joint_state_cdr(t, s.joint_pos, s.joint_vel, self.effort)))
+        link = self.sensor_link
+        stamp = to_ns(t)  # the stamp the bytes carry
+        for pub, topic, sample, encode in out:
+            if link is None:
+                pub.publish(encode())
             else:  # the controllers of this process take it by a call; others if they listen
                 if heard(pub):
-                    pub.publish(data)
-                self.sensor_link.take(topic, data)
+                    pub.publish(encode())
+                link.take_sample(topic, stamp, sample, encode)
         self._sent_at = time.perf_counter()
         if self.servo_link is not None:  # its torque may come back at once (_on_torque)
             self.servo_link.push(t_ns, s.joint_pos.copy(), s.joint_vel.copy())

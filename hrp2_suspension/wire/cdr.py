@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
@@ -327,7 +327,7 @@ def _aligned(offset: int, align: int) -> int:
     return offset + (-(offset - 4)) % align
 
 
-def _sane(values: tuple[float, ...]) -> bool:
+def sane_values(values: Sequence[float]) -> bool:
     """No finite value beyond IMPLAUSIBLE (one sum is finite when every value is; else the
     slow path sorts NaN from Inf from implausible)."""
     return math.isfinite(sum(values)) and max(map(abs, values)) <= IMPLAUSIBLE
@@ -361,7 +361,7 @@ def joints_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
                 off = _aligned(off + 8 * _N, 4)
                 n_vel, = struct.unpack_from("<I", data, off)
                 vel = _DOUBLES.unpack_from(data, _aligned(off + 4, 8)) if n_vel == _N else None
-                if n_pos == _N and vel is not None and _sane(pos) and _sane(vel):
+                if n_pos == _N and vel is not None and sane_values(pos) and sane_values(vel):
                     return ns, np.array(pos), np.array(vel)
     except struct.error:
         pass  # truncated: the slow path says what is wrong
@@ -404,7 +404,7 @@ def references_from_cdr(parts: dict[str, bytes]) -> References:
                 q = _DOUBLES.unpack_from(joints, _aligned(off + 4, 8))
                 _, z_off = _after_header(zmp)
                 length, = struct.unpack_from("<I", phase, 12)
-                if n_pos == _N and _sane(q) and length >= 1:
+                if n_pos == _N and sane_values(q) and length >= 1:
                     return references_from_values(
                         ns, np.array(q), _POINT_XY.unpack_from(zmp, _aligned(z_off, 8)),
                         _poses(body, _after_header(body)[1]),
@@ -425,7 +425,7 @@ def imu_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
             ns, off = _after_header(data)
             v = _IMU_TAIL.unpack_from(data, _aligned(off, 8))
             gyro, accel = v[13:16], v[25:28]
-            if _sane(gyro + accel):
+            if sane_values(gyro + accel):
                 return ns, np.array(gyro), np.array(accel)
     except struct.error:
         pass
@@ -440,7 +440,7 @@ def wrench_from_cdr(data: bytes) -> tuple[int, FootWrench]:
         if data[:2] == _ENCAPSULATION[:2]:
             ns, off = _after_header(data)
             v = _WRENCH_TAIL.unpack_from(data, _aligned(off, 8))
-            if _sane(v):
+            if sane_values(v):
                 return ns, FootWrench(np.array(v[:3]), np.array(v[3:]))
     except struct.error:
         pass

@@ -1107,6 +1107,29 @@ def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> N
         assert bridge._steps_per_turn == 5  # a tick of 1 ms steps per executor turn
 
 
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_all_five_in_one_loop_make_the_references_in_the_slack_in_realtime(
+        ros, mode: str) -> None:
+    """The default single layout: the pattern generator keeps time by the joint samples the
+    bridge hands over. In realtime its tick waits for the slack after the step (at most
+    SOON_STEPS steps: it works realtime.reference_lead ticks ahead), so the step that carries
+    it is as short as the others (it took 0.84 ms against 0.33 ms, medians of a 20 s walk on
+    a slow host); in lockstep it runs at once, within its step."""
+    from hrp2_suspension.nodes.base import _at_once
+
+    layout = "mujoco_bridge+joint_servo+pattern_generator+motion_suspension+stabilizer"
+    bridge, _, pattern, _, _ = _hardware_process(ros, layout, mode)
+    assert pattern.hand_to is not None
+    bridge._begin_step()  # the first step's sensors out
+    if mode == "realtime":
+        assert pattern.defer == bridge.defer_soon
+        assert pattern.next_ns == 0 and len(bridge.soon) == 1
+        bridge._use_slack(drain=True)
+    else:
+        assert pattern.defer is _at_once and not bridge.soon
+    assert pattern.next_ns > 0
+
+
 def test_the_judge_beside_the_bridge_sends_its_references_at_once_its_status_later(ros) -> None:
     """kill_stabilizer's hardware process in realtime: the stabilizer apart waits for the
     judge's references, so they go out within the step; the status, which no node waits for,
@@ -1159,6 +1182,28 @@ def test_realtime_the_pattern_beside_the_bridge_ticks_within_a_few_steps_without
     assert other == [] and len(bridge.later) == SOON_STEPS + 1
     bridge._use_slack(drain=True)  # the end of the run: everything
     assert other == list(range(SOON_STEPS + 1)) and not bridge.soon
+
+
+def test_realtime_a_catch_up_runs_the_pattern_within_a_few_steps_of_each_of_its_steps(
+        ros) -> None:
+    """The same process 30 steps behind its time: the steps run back to back, and the pattern
+    generator's tick for each of them still runs within SOON_STEPS steps, between the steps of
+    the catch-up. Run after the whole catch-up (up to RESYNC_STEPS steps), the references,
+    made 15 ms ahead, ran out and the judge apart gave up on them."""
+    from hrp2_suspension.nodes.mujoco_bridge import SOON_STEPS
+
+    layout = "mujoco_bridge+joint_servo+pattern_generator+stabilizer motion_suspension"
+    bridge, _, pattern, _ = _hardware_process(ros, layout, "realtime")
+    made: list[tuple[int, int]] = []  # (the bridge's step, the step instant of the tick)
+    on_time = pattern.on_time
+    pattern.on_time = lambda ns: (made.append((bridge.step_index, ns)), on_time(ns))[-1]
+    behind = 30
+    bridge.wall0 = time.perf_counter() - behind * bridge.settings.physics_dt
+    bridge.on_deadline()
+    assert bridge.step_index > behind
+    assert len(made) >= bridge.step_index - SOON_STEPS
+    for step, ns in made:
+        assert step - ns // 1_000_000 <= SOON_STEPS, (step, ns)
 
 
 def test_imu_samples_dropped_from_the_history_before_a_tick_are_counted_not_a_crash(

@@ -115,6 +115,10 @@ def link(nodes: list[Node]) -> None:
                 node.defer = bridge.defer
         if suspension is not None:  # its status and markers: no node waits for them
             suspension.slack = bridge.defer
+        if pattern is not None and suspension is not None:
+            # a reference is made realtime.reference_lead ticks ahead: it can wait a few steps
+            # for the slack (defer_soon), not behind the rest of an overloaded loop's work
+            pattern.defer = bridge.defer_soon
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -596,8 +596,11 @@ class MujocoBridgeNode(Node):
             self.deadline_missed += late  # before the step: the last one writes the record
             missing = self._realtime_step()
             self.deadline_missed += missing and not late
+            # after each step, a catch-up's too: behind its time only the jobs due whatever
+            # the slack run (a reference made in the slack is due within SOON_STEPS steps,
+            # and a catch-up of up to RESYNC_STEPS steps would run through the lead it has)
+            self._use_slack()
         self.steal.at_step(self.step_index, self.late_starts)
-        self._use_slack()
 
     def _realtime_step(self) -> bool:
         """One step on the latest torque; True when the servo's torque for it was missing."""

@@ -76,9 +76,10 @@ class PatternGeneratorNode(ControllerNode):
         self.destroy_subscription(self.clock_sub)
         # two steps behind the samples: its tick (the reference two ticks on) then falls in a
         # step of its own, neither the controllers' tick nor the step after it (late when the
-        # tick ran long), and the reference of a tick is still made three steps before it
+        # tick ran long), and the reference of a tick is still made three steps before it;
+        # in one realtime loop in the slack after that step (compose.link sets defer)
         lag_ns = 2 * to_ns(self.settings.physics_dt)
-        sensors.on_joints_stored(lambda ns: self.on_time(ns - lag_ns))
+        sensors.on_joints_stored(lambda ns: self.defer(lambda: self.on_time(ns - lag_ns)))
         self.hand_to = hand_to
 
     def keep_time_by(self, bridge: Any) -> None:

@@ -7,7 +7,10 @@ Run: ``.venv/bin/python bench/bench_graph.py [--quick] [--json out/bench_graph.j
 - lockstep real-time factor of a ``--lockstep-s`` s walk in each process layout (single, the
   default; composed; separate);
 - the one-process loop's real-time factor and a bare ``mj_step`` loop's, measured here too
-  (the share says how much of the machine the controllers leave to the physics).
+  (the share says how much of the machine the controllers leave to the physics);
+- before each realtime run, ``--host-s`` s of ``bench/bench_host.py`` (a 1 kHz loop with the
+  realtime scheduling and 0.3 ms of work per step, nothing else): the late starts the machine
+  itself gives a loop in the same minutes.
 Not a test: it asserts nothing. ``--quick``: 20 s of realtime, one seed.
 """
 
@@ -15,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -40,6 +44,15 @@ def bare_mj_step_rtf(seconds: float) -> float:
     return seconds / (time.perf_counter() - t0)
 
 
+def host_loop(seconds: float) -> dict:
+    """``bench/bench_host.py`` for ``seconds`` s, in a process of its own (its SCHED_FIFO and
+    CPU latency request end with it)."""
+    out = subprocess.run([sys.executable, str(Path(__file__).with_name("bench_host.py")),
+                          "--duration", str(seconds), "--json", "-"],
+                         check=True, capture_output=True, text=True)
+    return json.loads(out.stdout)
+
+
 def pct(num: float, den: float) -> str:
     return f"{100.0 * num / den:.2f} %" if den else "-"
 
@@ -54,6 +67,8 @@ def main() -> None:
     parser.add_argument("--json", metavar="PATH", help="write every run's figures here")
     parser.add_argument("--processes", default="single",
                         help="process layout of the realtime runs (graph.LAYOUTS)")
+    parser.add_argument("--host-s", type=float, default=10.0,
+                        help="s of bench_host.py before each realtime run (0: none)")
     args = parser.parse_args()
     if args.quick:
         args.realtime_s, args.seeds = 20.0, 1
@@ -66,8 +81,11 @@ def main() -> None:
         done += 1
         print(f"[{done}/{todo}] {what}", file=sys.stderr, flush=True)
 
+    hosts: list[dict] = []
     for speed in args.speeds:
         for seed in range(args.seeds):
+            if args.host_s > 0:
+                hosts.append(host_loop(args.host_s))
             r = run_graph(RunSpec(scenario="walk", speed_kmh=speed, duration=args.realtime_s,
                                   seed=seed), "realtime", layout=args.processes)
             runs.append((f"realtime {speed} km/h seed {seed}", r))
@@ -115,6 +133,21 @@ def main() -> None:
     calm = (secs - with_steal) * 1000
     print(f"| realtime: steps started > 1 ms late in the seconds it took none | "
           f"{pct(late_all - late_in, calm)} ({late_all - late_in} of {calm}) | < 0.1 % |")
+    if hosts:
+        h_steps = sum(h["physics_steps"] for h in hosts)
+        h_late = sum(h["late_start_steps"] for h in hosts)
+        h_in = sum(h["late_start_steps_in_seconds_with_steal"] for h in hosts)
+        h_secs = sum(h["seconds_measured"] for h in hosts)
+        h_with = sum(h["seconds_with_cpu_steal"] for h in hosts)
+        h_calm = (h_secs - h_with) * 1000
+        print(f"| the host alone before each run ({args.host_s:.0f} s of bench_host.py, "
+              f"{hosts[0]['work_us']} us of work per 1 ms step): steps started > 1 ms late | "
+              f"{pct(h_late, h_steps)} ({h_late} of {h_steps}), worst "
+              f"{max(h['worst_late_start_ms'] for h in hosts):.1f} ms; "
+              f"{sum(h['cpu_steal_s'] for h in hosts):.1f} s stolen in {h_with} of {h_secs} s | "
+              "|")
+        print(f"| the host alone: in the seconds without stolen time | "
+              f"{pct(h_late - h_in, h_calm)} ({h_late - h_in} of {h_calm}) | |")
     for layout, r in lock.items():
         print(f"| lockstep real-time factor, {args.lockstep_s:.0f} s walk ({layout}) | "
               f"{r['real_time_factor']:.2f} | >= 1.0 |")
@@ -125,8 +158,9 @@ def main() -> None:
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(
-            {"realtime": {k: dict(v) for k, v in runs}, "lockstep": {k: dict(v) for k, v in
-             lock.items()}, "one_process": one, "bare_mj_step_rtf": bare}, indent=1,
+            {"realtime": {k: dict(v) for k, v in runs}, "host_alone": hosts,
+             "lockstep": {k: dict(v) for k, v in lock.items()}, "one_process": one,
+             "bare_mj_step_rtf": bare}, indent=1,
             default=str) + "\n")
 
 

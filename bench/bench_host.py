@@ -1,0 +1,103 @@
+"""What this machine itself allows a 1 kHz loop: the realtime bridge's pacing with nothing else.
+
+Run: ``.venv/bin/python bench/bench_host.py [--duration 30] [--work-us 300] [--json PATH]``.
+A loop with the realtime node processes' scheduling (SCHED_FIFO at the hardware's priority
+where permitted, idle CPUs polling: ``nodes.common``) sleeps until each 1 ms instant, busies
+itself for ``--work-us`` (a stand-in for a step's work), and paces itself as the bridge does
+(``MujocoBridgeNode.on_deadline``): steps that start late run back to back, and 0.1 s behind
+it re-syncs. It counts the steps started more than 1 ms late, beside the CPU time the
+hypervisor stole in each second (``StealMeter``), as a realtime run's record does: late
+starts here are the host's, not the controllers'. ``bench/bench_graph.py`` runs it beside its
+realtime rows. Not a test: nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from hrp2_suspension.nodes.common import (
+    StealMeter,
+    hold_cpu_latency,
+    set_realtime_priority,
+)
+from hrp2_suspension.nodes.mujoco_bridge import LATE_START_S, RESYNC_STEPS
+
+HARDWARE_PRIORITY = 50  # the bridge's realtime_priority (config/mujoco_bridge.yaml)
+PERIOD_S = 0.001  # the physics step
+
+
+def paced_loop(duration: float, work_s: float) -> dict[str, float | int | str]:
+    """Run the loop for ``duration`` s of steps; its figures, named as a realtime record's."""
+    scheduling = set_realtime_priority(HARDWARE_PRIORITY)
+    fd, latency = hold_cpu_latency(0)
+    try:
+        n = int(round(duration / PERIOD_S))
+        steal = StealMeter(int(round(1.0 / PERIOD_S)))
+        late = resyncs = step = 0
+        worst = 0.0
+        wall0 = time.perf_counter() + PERIOD_S
+        while step < n:
+            wait = wall0 + step * PERIOD_S - time.perf_counter()
+            if wait > 0.0:
+                time.sleep(wait)
+                continue  # due now (or still not: a wake-up before its time)
+            due = int((time.perf_counter() - wall0) / PERIOD_S) + 1 - step
+            if due > RESYNC_STEPS:
+                resyncs += 1
+                wall0 = time.perf_counter() - step * PERIOD_S
+                due = 1
+            for _ in range(due):
+                start = time.perf_counter()
+                lateness = start - (wall0 + step * PERIOD_S)
+                worst = max(worst, lateness)
+                late += lateness > LATE_START_S
+                end = start + work_s
+                while time.perf_counter() < end:  # the step's work
+                    pass
+                step += 1
+                if step >= n:
+                    break
+            steal.at_step(step, late)
+    finally:
+        if fd is not None:
+            os.close(fd)
+    return {"physics_steps": step, "late_start_steps": late, "resyncs": resyncs,
+            "worst_late_start_ms": round(worst * 1e3, 2), "work_us": round(work_s * 1e6),
+            "scheduling": f"{scheduling}; {latency}", **steal.figures()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--duration", type=float, default=30.0, help="seconds of steps")
+    parser.add_argument("--work-us", type=float, default=300.0,
+                        help="busy time per 1 ms step, us (0: the bare wake-ups)")
+    parser.add_argument("--json", metavar="PATH", help="write the figures here ('-': stdout)")
+    args = parser.parse_args()
+    if args.duration <= 0.0:
+        parser.error(f"--duration must be > 0 s, got {args.duration}")
+    if not 0.0 <= args.work_us < PERIOD_S * 1e6:
+        parser.error(f"--work-us must be in [0, {PERIOD_S * 1e6:.0f}) us, got {args.work_us}")
+    figures = paced_loop(args.duration, args.work_us * 1e-6)
+    if args.json == "-":
+        print(json.dumps(figures))
+        return
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(figures, indent=1) + "\n")
+    steps, late = figures["physics_steps"], figures["late_start_steps"]
+    print(f"{steps} steps of 1 ms with {figures['work_us']} us of work each "
+          f"({figures['scheduling']}): {late} started > 1 ms late "
+          f"({100.0 * late / max(steps, 1):.3f} %), worst {figures['worst_late_start_ms']} ms, "
+          f"{figures['resyncs']} re-syncs; {figures['cpu_steal_s']:.2f} s stolen in "
+          f"{figures['seconds_with_cpu_steal']} of {figures['seconds_measured']} s, "
+          f"{figures['late_start_steps_in_seconds_with_steal']} of the late starts in those",
+          file=sys.stdout)
+
+
+if __name__ == "__main__":
+    main()

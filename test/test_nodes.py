@@ -960,15 +960,17 @@ def test_a_sample_by_call_is_stored_as_its_bytes_would_be(ros) -> None:
     """The bridge in this process hands each sensor sample over by a call (take_sample): a
     sane one goes on without its bytes, a corrupt one through the decoder; either way each
     stream's history holds what take() of the message's bytes gives, and the same samples are
-    rejected."""
+    rejected. The ticks are tried once a step's samples are in (after its joint sample)."""
     from hrp2_suspension.nodes.stabilizer import StabilizerNode
     from hrp2_suspension.wire import cdr
 
     by_call = ros.add(StabilizerNode(context=ros.ctx)).sensors
     by_bytes = ros.add(StabilizerNode(context=ros.ctx)).sensors
     rejected = {id(c): [] for c in (by_call, by_bytes)}
+    tried = {id(c): 0 for c in (by_call, by_bytes)}  # the ticks tried after a sample
     for c in (by_call, by_bytes):
         c._on_reject = lambda topic, exc, c=c: rejected[id(c)].append(topic)
+        c._on_any = lambda c=c: tried.__setitem__(id(c), tried[id(c)] + 1)
     encoded: list[str] = []
     rng = np.random.default_rng(3)
     for k in range(6):
@@ -999,6 +1001,11 @@ def test_a_sample_by_call_is_stored_as_its_bytes_would_be(ros) -> None:
             by_call.take_sample(topic, convert.to_ns(t), sample, counted)
     assert encoded == [topics.JOINT_STATES, topics.IMU, topics.WRENCH["right"]]
     assert rejected[id(by_call)] == rejected[id(by_bytes)] == [topics.WRENCH["right"]]
+    # by a call after each step's joint sample (the last a step hands over) and after the IMU
+    # sample that went through the decoder (the implausible wrench was refused); from a topic
+    # after every sample taken
+    assert tried[id(by_bytes)] == 6 * 3 - 1
+    assert tried[id(by_call)] == 6 + 1
     for stream in ("joints", "imu", "right"):
         mine, theirs = by_call.history[stream], by_bytes.history[stream]
         assert list(mine) == list(theirs) and len(mine) >= 5, stream

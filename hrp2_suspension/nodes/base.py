@@ -214,11 +214,14 @@ class SensorCache:
         wrench. When the decoder would take those bytes as they come (every value finite and
         plausible), the sample goes on as it is: the same stamp and numbers, without packing
         and unpacking them (``encode`` is not called). Otherwise its bytes go to :meth:`take`,
-        so a corrupt sample meets the decoder's checks as one from a topic does."""
+        so a corrupt sample meets the decoder's checks as one from a topic does. The bridge
+        hands a step's joint sample last: the ticks are tried after it, not after each of the
+        other samples, which no tick can be complete without."""
         first, second = ((sample.force, sample.torque) if isinstance(sample, FootWrench)
                          else sample)
         if sane_values(first.tolist() + second.tolist()):
-            self._deliver(_STREAMS[topic], ns, sample)
+            stream = _STREAMS[topic]
+            self._deliver(stream, ns, sample, try_ticks=stream == "joints")
         else:
             self.take(topic, encode())
 
@@ -251,12 +254,14 @@ class SensorCache:
         h = self.history[stream]
         return next(iter(h)) if self._in_order[stream] else min(h)
 
-    def _deliver(self, stream: str, ns: int, sample: object) -> None:
-        """A decoded sample into every cache, then each node's ticks are tried."""
+    def _deliver(self, stream: str, ns: int, sample: object, try_ticks: bool = True) -> None:
+        """A decoded sample into every cache, then (``try_ticks``) each node's ticks are
+        tried."""
         for c in self._caches:
             c._put(stream, ns, sample)
-        for c in self._caches:
-            c._on_any()
+        if try_ticks:
+            for c in self._caches:
+                c._on_any()
         if stream == "joints":  # after the ticks: the commands go out first (see below)
             for callback in self._time_listeners:
                 callback(ns)

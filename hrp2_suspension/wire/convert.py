@@ -450,10 +450,10 @@ def ground_truth_names(nq: int) -> list[str]:
 
 
 def _quat(rot: np.ndarray) -> list[float]:
+    """(x, y, z, w) of a rotation matrix."""
     import pinocchio as pin
 
-    q = pin.Quaternion(np.asarray(rot, dtype=float))
-    return [float(q.x), float(q.y), float(q.z), float(q.w)]
+    return pin.Quaternion(np.asarray(rot, dtype=float)).coeffs().tolist()
 
 
 def _rot(xyzw: np.ndarray) -> np.ndarray:
@@ -465,18 +465,24 @@ def _rot(xyzw: np.ndarray) -> np.ndarray:
     return q.toRotationMatrix()
 
 
+def _floats(values: object) -> list[float]:
+    """A vector as plain floats."""
+    return np.asarray(values, dtype=float).ravel().tolist()
+
+
 def ground_truth_values(truth: object) -> list[float]:
     """The channels of ``sim/ground_truth`` (named by ``ground_truth_names``) for a
     :class:`~hrp2_suspension.sim.plant.GroundTruth`: its message's positions and its bytes'."""
-    values = list(truth.waist_pos) + _quat(truth.waist_rot) + list(truth.com)
+    # (tolist: the same floats as float() of each element, without a numpy scalar apiece)
+    values = (_floats(truth.waist_pos) + _quat(truth.waist_rot) + _floats(truth.com))
     for side in SIDES:
         pos, rot = truth.soles[side]
-        values += list(pos) + _quat(rot)
+        values += _floats(pos) + _quat(rot)
     values += [float("right" in truth.contacts), float("left" in truth.contacts),
                float(truth.other_contact), float(truth.disturbance_contact)]
     if truth.qpos is not None:
-        values += list(truth.qpos)
-    return [float(v) for v in values]
+        values += _floats(truth.qpos)
+    return values
 
 
 def ground_truth_msg(truth: object) -> JointState:

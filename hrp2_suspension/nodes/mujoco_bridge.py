@@ -434,7 +434,8 @@ class MujocoBridgeNode(Node):
         self.pub_markers.publish(self.markers_encoder.encode(t, pos, quat))
 
     def _advance(self, torque: np.ndarray) -> None:
-        if not np.any(torque) and self.plant.fell is None:
+        # any() of plain floats, as the one-process loop (np.any costs several us per step)
+        if not any(torque.tolist()) and self.plant.fell is None:
             self.zero_torque_steps += 1  # the robot would go limp: must stay 0
         self.effort = torque
         self.hw.step(torque)

@@ -1121,20 +1121,25 @@ def test_all_five_in_one_loop_make_the_references_in_the_slack_in_realtime(
     bridge hands over. In realtime its tick waits for the slack after the step (at most
     SOON_STEPS steps: it works realtime.reference_lead ticks ahead), so the step that carries
     it is as short as the others (it took 0.84 ms against 0.33 ms, medians of a 20 s walk on
-    a slow host); in lockstep it runs at once, within its step."""
+    a slow host); its first call runs at once, the first tick needs its references in the
+    first step (made later, its command came a step late and the realtime run was no longer
+    the one-process run). In lockstep it runs at once, within its step."""
     from hrp2_suspension.nodes.base import _at_once
 
     layout = "mujoco_bridge+joint_servo+pattern_generator+motion_suspension+stabilizer"
     bridge, _, pattern, _, _ = _hardware_process(ros, layout, mode)
     assert pattern.hand_to is not None
-    bridge._begin_step()  # the first step's sensors out
+    bridge._begin_step()  # the first step's sensors out: its references at once
+    first = pattern.next_ns
+    assert first > 0 and not bridge.soon
+    bridge._advance(bridge.effort)  # the next step's
     if mode == "realtime":
         assert pattern.defer == bridge.defer_soon
-        assert pattern.next_ns == 0 and len(bridge.soon) == 1
+        assert pattern.next_ns == first and len(bridge.soon) == 1
         bridge._use_slack(drain=True)
     else:
         assert pattern.defer is _at_once and not bridge.soon
-    assert pattern.next_ns > 0
+    assert pattern.next_ns >= first
 
 
 def test_the_judge_beside_the_bridge_sends_its_references_at_once_its_status_later(ros) -> None:

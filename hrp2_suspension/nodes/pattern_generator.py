@@ -77,9 +77,17 @@ class PatternGeneratorNode(ControllerNode):
         # two steps behind the samples: its tick (the reference two ticks on) then falls in a
         # step of its own, neither the controllers' tick nor the step after it (late when the
         # tick ran long), and the reference of a tick is still made three steps before it;
-        # in one realtime loop in the slack after that step (compose.link sets defer)
+        # in one realtime loop in the slack after that step (compose.link sets defer), but the
+        # first ones at once: the first tick, in the first step, needs its own
         lag_ns = 2 * to_ns(self.settings.physics_dt)
-        sensors.on_joints_stored(lambda ns: self.defer(lambda: self.on_time(ns - lag_ns)))
+
+        def on_joints(ns: int) -> None:
+            if self.next_ns == 0:
+                self.on_time(ns - lag_ns)
+            else:
+                self.defer(lambda: self.on_time(ns - lag_ns))
+
+        sensors.on_joints_stored(on_joints)
         self.hand_to = hand_to
 
     def keep_time_by(self, bridge: Any) -> None:

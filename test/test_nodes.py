@@ -1097,7 +1097,8 @@ def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> N
     stabilizer): the command, the servo's error and the sensors go by calls (each tick inside
     its step; as topic callbacks the sensors cost that process most of its time and, in
     realtime, 58 % of its steps started late); what another process waits for is not deferred.
-    Lockstep defers nothing and gives the executor a turn once a tick."""
+    Lockstep defers nothing and gives the executor a turn once a tick, realtime once a tick in
+    a catch-up."""
     layout = "mujoco_bridge+joint_servo+motion_suspension+stabilizer pattern_generator"
     bridge, servo, suspension, stabilizer = _hardware_process(ros, layout, mode)
     assert stabilizer.command_to == servo.take_command
@@ -1111,7 +1112,31 @@ def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> N
         assert suspension.slack == bridge.defer  # its status and markers: no node waits
     else:
         assert "defer" not in vars(bridge)  # the class's defer: at once, no slack queue
-        assert bridge._steps_per_turn == 5  # a tick of 1 ms steps per executor turn
+    assert bridge._steps_per_turn == 5  # a tick of 1 ms steps per executor turn
+
+
+def test_realtime_a_catch_up_gives_the_executor_a_turn_once_a_tick(ros) -> None:
+    """kill_pattern_generator's hardware process 30 steps behind its time (a stall of the
+    process): the steps run back to back a tick at a time, each tick followed by a turn of the
+    executor (next_deadline: EXECUTOR_TURN), so the references the generator apart sends come
+    in between. Run through at once, the sensors ran 10 ms past the references the judge had
+    and it gave up on them: a 30 ms SIGSTOP of that process had the walk judged by the
+    reference source at 5.01 s, before its fault. On time, a step needs no turn."""
+    from hrp2_suspension.nodes.common import EXECUTOR_TURN
+
+    layout = "mujoco_bridge+joint_servo+motion_suspension+stabilizer pattern_generator"
+    bridge, _, _, _ = _hardware_process(ros, layout, "realtime")
+    bridge.started = True
+    behind = 30
+    bridge.wall0 = time.perf_counter() - behind * bridge.settings.physics_dt
+    turns = []  # the steps after which the executor had its turn
+    bridge.on_deadline()
+    while bridge.next_deadline() == EXECUTOR_TURN and len(turns) < 200:
+        turns.append(bridge.step_index)
+        bridge.on_deadline()  # after the turn, on from the spin loop
+    assert behind // bridge._steps_per_turn <= len(turns) < 200  # caught up
+    assert turns == [bridge._steps_per_turn * (k + 1) for k in range(len(turns))]
+    assert bridge.next_deadline() == bridge.wall0 + bridge.step_index * bridge.settings.physics_dt
 
 
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
@@ -1209,9 +1234,13 @@ def test_realtime_a_catch_up_runs_the_pattern_within_a_few_steps_of_each_of_its_
     made: list[tuple[int, int]] = []  # (the bridge's step, the step instant of the tick)
     on_time = pattern.on_time
     pattern.on_time = lambda ns: (made.append((bridge.step_index, ns)), on_time(ns))[-1]
+    from hrp2_suspension.nodes.common import EXECUTOR_TURN
+
     behind = 30
     bridge.wall0 = time.perf_counter() - behind * bridge.settings.physics_dt
     bridge.on_deadline()
+    while bridge.next_deadline() == EXECUTOR_TURN:  # a tick of steps per call, then a turn
+        bridge.on_deadline()
     assert bridge.step_index > behind
     assert len(made) >= bridge.step_index - SOON_STEPS
     for step, ns in made:

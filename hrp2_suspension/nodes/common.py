@@ -109,7 +109,8 @@ def declare_node_parameters(node: Node, name: str,
 
 
 # a node's next_deadline() at once, after one turn of the executor (what is ready: a service
-# request, a parameter change, a timer): the lockstep bridge stepping with the sensors by call
+# request, a parameter change, a timer, a message from another process): the bridge stepping
+# with the sensors by call, in lockstep and in a realtime catch-up
 EXECUTOR_TURN = 0.0
 
 
@@ -321,8 +322,8 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
             wait = 0.05 if not due else min(0.05, min(due) - time.perf_counter())
             if wait > 0.0:
                 executor.spin_until_future_complete(ended, timeout_sec=wait)
-            elif EXECUTOR_TURN in due:
-                executor.spin_once(timeout_sec=0.0)
+            elif EXECUTOR_TURN in due:  # whatever is ready, then on
+                executor.spin_until_future_complete(ended, timeout_sec=0.0)
             for node in paced:
                 deadline = node.next_deadline()
                 if deadline is not None and deadline <= time.perf_counter():

@@ -259,12 +259,13 @@ class MujocoBridgeNode(Node):
         self._wanted_subscribers = wanted_subscribers(values["process_layout"])
         self._wanted_publishers = dict(_PUBLISHERS)
         self._stepping = False  # inside _run_lockstep
-        # lockstep with the sensors handed by call: the steps run inside the controllers' calls
+        # with the sensors handed by call, lockstep: the steps run inside the controllers' calls
         # and give the executor a turn once a tick, then go on from the spin loop
         # (next_deadline: a timer or a guard condition to go on from would starve the other
-        # events, the events executor running a timer that is due again before them)
+        # events, the events executor running a timer that is due again before them);
+        # realtime: a catch-up of more than a tick of steps gives it a turn once a tick
         self._steps_per_turn: int | None = None  # steps between such turns (None: no limit)
-        self._turn_taken = False  # lockstep: stopped for the executor's turn, to go on after it
+        self._turn_taken = False  # stopped for the executor's turn, to go on after it
         self.deadline_missed = 0  # realtime: steps late or without the servo's torque
         self.late_starts = 0  # realtime: steps started > 1 ms after their wall-clock instant
         self.resyncs = 0  # realtime: times it fell > 0.1 s behind and re-synced
@@ -311,8 +312,7 @@ class MujocoBridgeNode(Node):
         if self.mode == "realtime":
             self.defer = self.later.append
             self.defer_soon = self._defer_soon
-        else:
-            self._steps_per_turn = self.tick_ns // self.dt_ns
+        self._steps_per_turn = self.tick_ns // self.dt_ns
 
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:
@@ -570,7 +570,7 @@ class MujocoBridgeNode(Node):
         own thread and priority: no 1 kHz timer to wake through the executor's timer thread).
         Lockstep: :data:`~.common.EXECUTOR_TURN` while the steps wait for the executor's turn.
         None: nothing to pace."""
-        if self.mode != "realtime":
+        if self.mode != "realtime" or self._turn_taken:
             return EXECUTOR_TURN if self._turn_taken and not self.finished else None
         if not self.started or self.finished:
             return None
@@ -583,12 +583,20 @@ class MujocoBridgeNode(Node):
             self._turn_taken = False
             self._run_lockstep()
             return
+        self._turn_taken = False
         dt = self.settings.physics_dt
         due = int((time.perf_counter() - self.wall0) / dt) + 1 - self.step_index
         if due > RESYNC_STEPS:  # too far behind to catch up: go on from now
             self.resyncs += 1
             self.wall0 = time.perf_counter() - self.step_index * dt
             due = 1
+        if self._steps_per_turn is not None and due > self._steps_per_turn:
+            # a catch-up gives the executor a turn once a tick of steps: what another process
+            # sends (a pattern generator's references to the judge here) comes in meanwhile;
+            # run through at once, the sensors ran 10 ms past the references the judge had and
+            # it gave up on them (a stall of 30 ms of this process did it)
+            due = self._steps_per_turn
+            self._turn_taken = True
         for _ in range(due):
             if self.finished:
                 return

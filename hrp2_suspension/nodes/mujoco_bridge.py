@@ -568,8 +568,8 @@ class MujocoBridgeNode(Node):
         """Realtime: the ``time.perf_counter()`` instant of the next step, at which the spin
         loop calls :meth:`on_deadline` (the executor waits for messages until then, in its
         own thread and priority: no 1 kHz timer to wake through the executor's timer thread).
-        Lockstep: :data:`~.common.EXECUTOR_TURN` while the steps wait for the executor's turn.
-        None: nothing to pace."""
+        :data:`~.common.EXECUTOR_TURN` while the steps wait for the executor's turn (lockstep
+        once a tick; realtime after each tick of a catch-up). None: nothing to pace."""
         if self.mode != "realtime" or self._turn_taken:
             return EXECUTOR_TURN if self._turn_taken and not self.finished else None
         if not self.started or self.finished:

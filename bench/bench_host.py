@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+from hrp2_suspension.graph import REALTIME_CPU_LATENCY_US, REALTIME_PRIORITY
 from hrp2_suspension.nodes.common import (
     StealMeter,
     hold_cpu_latency,
@@ -27,14 +28,14 @@ from hrp2_suspension.nodes.common import (
 )
 from hrp2_suspension.nodes.mujoco_bridge import LATE_START_S, RESYNC_STEPS
 
-HARDWARE_PRIORITY = 50  # the bridge's realtime_priority (config/mujoco_bridge.yaml)
 PERIOD_S = 0.001  # the physics step
 
 
 def paced_loop(duration: float, work_s: float) -> dict[str, float | int | str]:
     """Run the loop for ``duration`` s of steps; its figures, named as a realtime record's."""
-    scheduling = set_realtime_priority(HARDWARE_PRIORITY)
-    fd, latency = hold_cpu_latency(0)
+    # the bridge's process's scheduling in a realtime graph
+    scheduling = set_realtime_priority(REALTIME_PRIORITY["mujoco_bridge"])
+    fd, latency = hold_cpu_latency(REALTIME_CPU_LATENCY_US)
     try:
         n = int(round(duration / PERIOD_S))
         steal = StealMeter(int(round(1.0 / PERIOD_S)))

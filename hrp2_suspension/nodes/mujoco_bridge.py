@@ -570,20 +570,19 @@ class MujocoBridgeNode(Node):
         own thread and priority: no 1 kHz timer to wake through the executor's timer thread).
         :data:`~.common.EXECUTOR_TURN` while the steps wait for the executor's turn (lockstep
         once a tick; realtime after each tick of a catch-up). None: nothing to pace."""
-        if self.mode != "realtime" or self._turn_taken:
-            return EXECUTOR_TURN if self._turn_taken and not self.finished else None
-        if not self.started or self.finished:
+        if self._turn_taken and not self.finished:
+            return EXECUTOR_TURN
+        if self.mode != "realtime" or not self.started or self.finished:
             return None
         return self.wall0 + self.step_index * self.settings.physics_dt
 
     def on_deadline(self) -> None:
         """The steps due by now on the wall clock (one, unless a step started late); lockstep:
         the next tick of steps."""
+        self._turn_taken = False
         if self.mode != "realtime":
-            self._turn_taken = False
             self._run_lockstep()
             return
-        self._turn_taken = False
         dt = self.settings.physics_dt
         due = int((time.perf_counter() - self.wall0) / dt) + 1 - self.step_index
         if due > RESYNC_STEPS:  # too far behind to catch up: go on from now

@@ -22,11 +22,12 @@ from sensor_msgs.msg import JointState
 
 from hrp2_suspension.graph import close_session, ros_session
 from hrp2_suspension.loop import ClosedLoop, RunSpec
+from hrp2_suspension.nodes.motion_suspension import KEPT_PARTS
 from hrp2_suspension.ros_env import default_ros_env
 from hrp2_suspension.wire import cdr, convert, topics
 from hrp2_suspension.wire.qos import qos_for
 
-KEPT = {"zmp_reference", "body", "phase"}  # the parts the bridge keeps (motion_suspension)
+KEPT = set(KEPT_PARTS)  # the reference parts the bridge keeps for the run log
 
 
 def main() -> None:

@@ -8,9 +8,10 @@ Run: ``.venv/bin/python bench/bench_graph.py [--quick] [--json out/bench_graph.j
   default; composed; separate);
 - the one-process loop's real-time factor and a bare ``mj_step`` loop's, measured here too
   (the share says how much of the machine the controllers leave to the physics);
-- before each realtime run, ``--host-s`` s of ``bench/bench_host.py`` (a 1 kHz loop with the
-  realtime scheduling and 0.3 ms of work per step, nothing else): the late starts the machine
-  itself gives a loop in the same minutes.
+- after each realtime run, ``--host-s`` s of ``bench/bench_host.py`` (a 1 kHz loop with the
+  realtime scheduling and nothing else, each step busy for as long as the run's steps took:
+  its median step with a 5 ms tick and without, from the record's ``step_duration_ms``): the
+  late starts the machine itself gives a loop of that work in the same minutes.
 Not a test: it asserts nothing. ``--quick``: 20 s of realtime, one seed.
 """
 
@@ -44,11 +45,14 @@ def bare_mj_step_rtf(seconds: float) -> float:
     return seconds / (time.perf_counter() - t0)
 
 
-def host_loop(seconds: float) -> dict:
+def host_loop(seconds: float, durations: dict[str, dict[str, float]]) -> dict:
     """``bench/bench_host.py`` for ``seconds`` s, in a process of its own (its SCHED_FIFO and
-    CPU latency request end with it)."""
+    CPU latency request end with it), its steps as busy as a realtime run's ``durations``
+    (its record's ``step_duration_ms``: the median step with a tick and without)."""
+    work_us = {kind: f"{1e3 * durations[kind]['median']:.0f}" for kind in ("tick", "other")}
     out = subprocess.run([sys.executable, str(Path(__file__).with_name("bench_host.py")),
-                          "--duration", str(seconds), "--json", "-"],
+                          "--duration", str(seconds), "--work-us", work_us["other"],
+                          "--tick-work-us", work_us["tick"], "--json", "-"],
                          check=True, capture_output=True, text=True)
     return json.loads(out.stdout)
 
@@ -68,7 +72,7 @@ def main() -> None:
     parser.add_argument("--processes", default="single",
                         help="process layout of the realtime runs (graph.LAYOUTS)")
     parser.add_argument("--host-s", type=float, default=10.0,
-                        help="s of bench_host.py before each realtime run (0: none)")
+                        help="s of bench_host.py after each realtime run (0: none)")
     args = parser.parse_args()
     if args.quick:
         args.realtime_s, args.seeds = 20.0, 1
@@ -84,11 +88,11 @@ def main() -> None:
     hosts: list[dict] = []
     for speed in args.speeds:
         for seed in range(args.seeds):
-            if args.host_s > 0:
-                hosts.append(host_loop(args.host_s))
             r = run_graph(RunSpec(scenario="walk", speed_kmh=speed, duration=args.realtime_s,
                                   seed=seed), "realtime", layout=args.processes)
             runs.append((f"realtime {speed} km/h seed {seed}", r))
+            if args.host_s > 0:
+                hosts.append(host_loop(args.host_s, r["step_duration_ms"]))
             progress(f"realtime walk {speed} km/h seed {seed}: fell {r['fell']}, "
                      f"{r['deadline_misses']} of {r['physics_steps']} steps late")
     lock = {}
@@ -121,6 +125,11 @@ def main() -> None:
     print(f"| realtime: sim time / wall time | {min(ratios):.3f} - {max(ratios):.3f} | "
           "1.00 +- 0.01 |")
     print(f"| realtime: re-syncs (> 0.1 s behind) | {sum(r['resyncs'] for _, r in runs)} | 0 |")
+    for kind, label in (("tick", "with a 5 ms tick"), ("other", "without a tick")):
+        d = [r["step_duration_ms"][kind] for _, r in runs]
+        print(f"| realtime: each step's own work {label}, median (p99, max) | "
+              f"{min(x['median'] for x in d):.2f} - {max(x['median'] for x in d):.2f} ms "
+              f"({max(x['p99'] for x in d):.2f}, {max(x['max'] for x in d):.1f}) | |")
     stolen = sum(r.get("cpu_steal_s", 0.0) for _, r in runs)
     secs = sum(r.get("seconds_measured", 0) for _, r in runs)
     with_steal = sum(r.get("seconds_with_cpu_steal", 0) for _, r in runs)
@@ -140,8 +149,11 @@ def main() -> None:
         h_secs = sum(h["seconds_measured"] for h in hosts)
         h_with = sum(h["seconds_with_cpu_steal"] for h in hosts)
         h_calm = (h_secs - h_with) * 1000
-        print(f"| the host alone before each run ({args.host_s:.0f} s of bench_host.py, "
-              f"{hosts[0]['work_us']} us of work per 1 ms step): steps started > 1 ms late | "
+        tick_us = sorted(h["tick_work_us"] for h in hosts)
+        other_us = sorted(h["work_us"] for h in hosts)
+        print(f"| the host alone after each run ({args.host_s:.0f} s of bench_host.py, each "
+              f"step as busy as the run's median: {tick_us[0]}-{tick_us[-1]} us with a tick, "
+              f"{other_us[0]}-{other_us[-1]} us without): steps started > 1 ms late | "
               f"{pct(h_late, h_steps)} ({h_late} of {h_steps}), worst "
               f"{max(h['worst_late_start_ms'] for h in hosts):.1f} ms; "
               f"{sum(h['cpu_steal_s'] for h in hosts):.1f} s stolen in {h_with} of {h_secs} s | "

@@ -1,9 +1,12 @@
 """What this machine itself allows a 1 kHz loop: the realtime bridge's pacing with nothing else.
 
-Run: ``.venv/bin/python bench/bench_host.py [--duration 30] [--work-us 300] [--json PATH]``.
+Run: ``.venv/bin/python bench/bench_host.py [--duration 30] [--work-us 300]
+[--tick-work-us 800] [--json PATH]``.
 A loop with the realtime node processes' scheduling (SCHED_FIFO at the hardware's priority
 where permitted, idle CPUs polling: ``nodes.common``) sleeps until each 1 ms instant, busies
-itself for ``--work-us`` (a stand-in for a step's work), and paces itself as the bridge does
+itself for ``--work-us`` (a stand-in for a step's work; ``--tick-work-us`` on every step that
+carries a 5 ms controller tick, as a realtime record's ``step_duration_ms`` gives them), and
+paces itself as the bridge does
 (``MujocoBridgeNode.on_deadline``): steps that start late run back to back, and 0.1 s behind
 it re-syncs. It counts the steps started more than 1 ms late, beside the CPU time the
 hypervisor stole in each second (``StealMeter``), as a realtime run's record does: late
@@ -27,12 +30,20 @@ from hrp2_suspension.nodes.common import (
     set_realtime_priority,
 )
 from hrp2_suspension.nodes.mujoco_bridge import LATE_START_S, RESYNC_STEPS
+from hrp2_suspension.spec import Settings
 
-PERIOD_S = 0.001  # the physics step
+_SETTINGS = Settings()  # the periods every run starts from
+PERIOD_S = _SETTINGS.physics_dt  # the physics step, s
+STEPS_PER_TICK = round(_SETTINGS.pattern.dt / PERIOD_S)  # physics steps per controller tick
 
 
-def paced_loop(duration: float, work_s: float) -> dict[str, float | int | str]:
-    """Run the loop for ``duration`` s of steps; its figures, named as a realtime record's."""
+def paced_loop(duration: float, work_s: float,
+               tick_work_s: float | None = None) -> dict[str, float | int | str]:
+    """Run the loop for ``duration`` s of steps, each busy for ``work_s`` (every
+    STEPS_PER_TICK-th, from the first, for ``tick_work_s`` if given); its figures, named as a
+    realtime record's."""
+    if tick_work_s is None:
+        tick_work_s = work_s
     # the bridge's process's scheduling in a realtime graph
     scheduling = set_realtime_priority(REALTIME_PRIORITY["mujoco_bridge"])
     fd, latency = hold_cpu_latency(REALTIME_CPU_LATENCY_US)
@@ -57,7 +68,7 @@ def paced_loop(duration: float, work_s: float) -> dict[str, float | int | str]:
                 lateness = start - (wall0 + step * PERIOD_S)
                 worst = max(worst, lateness)
                 late += lateness > LATE_START_S
-                end = start + work_s
+                end = start + (tick_work_s if step % STEPS_PER_TICK == 0 else work_s)
                 while time.perf_counter() < end:  # the step's work
                     pass
                 step += 1
@@ -69,6 +80,7 @@ def paced_loop(duration: float, work_s: float) -> dict[str, float | int | str]:
             os.close(fd)
     return {"physics_steps": step, "late_start_steps": late, "resyncs": resyncs,
             "worst_late_start_ms": round(worst * 1e3, 2), "work_us": round(work_s * 1e6),
+            "tick_work_us": round(tick_work_s * 1e6),
             "scheduling": f"{scheduling}; {latency}", **steal.figures()}
 
 
@@ -77,13 +89,19 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=30.0, help="seconds of steps")
     parser.add_argument("--work-us", type=float, default=300.0,
                         help="busy time per 1 ms step, us (0: the bare wake-ups)")
+    parser.add_argument("--tick-work-us", type=float, default=None,
+                        help="busy time of every step that carries a 5 ms tick, us "
+                             "(default: --work-us)")
     parser.add_argument("--json", metavar="PATH", help="write the figures here ('-': stdout)")
     args = parser.parse_args()
     if args.duration <= 0.0:
         parser.error(f"--duration must be > 0 s, got {args.duration}")
     if not 0.0 <= args.work_us < PERIOD_S * 1e6:
         parser.error(f"--work-us must be in [0, {PERIOD_S * 1e6:.0f}) us, got {args.work_us}")
-    figures = paced_loop(args.duration, args.work_us * 1e-6)
+    tick_us = args.work_us if args.tick_work_us is None else args.tick_work_us
+    if not 0.0 <= tick_us < 2 * PERIOD_S * 1e6:
+        parser.error(f"--tick-work-us must be in [0, {2 * PERIOD_S * 1e6:.0f}) us, got {tick_us}")
+    figures = paced_loop(args.duration, args.work_us * 1e-6, tick_us * 1e-6)
     if args.json == "-":
         print(json.dumps(figures))
         return
@@ -92,6 +110,7 @@ def main() -> None:
         Path(args.json).write_text(json.dumps(figures, indent=1) + "\n")
     steps, late = figures["physics_steps"], figures["late_start_steps"]
     print(f"{steps} steps of 1 ms with {figures['work_us']} us of work each "
+          f"({figures['tick_work_us']} us on a tick's) "
           f"({figures['scheduling']}): {late} started > 1 ms late "
           f"({100.0 * late / max(steps, 1):.3f} %), worst {figures['worst_late_start_ms']} ms, "
           f"{figures['resyncs']} re-syncs; {figures['cpu_steal_s']:.2f} s stolen in "

@@ -106,6 +106,25 @@ def _fmt(value: object, unit: str = "", digits: int = 3) -> str:
     return f"{value}{unit}"
 
 
+def realtime_line(result: dict) -> str:
+    """The deadline figures of a realtime run's record, in one line."""
+    steps = max(int(result["physics_steps"]), 1)
+    late = int(result["late_start_steps"])
+    line = (f"  realtime: {late} of {steps} steps started > 1 ms late "
+            f"({100.0 * late / steps:.2f} %), {result.get('resyncs', 0)} re-syncs")
+    if result.get("seconds_measured"):
+        line += (f"; {result['cpu_steal_s']:.2f} s of CPU stolen by the hypervisor in "
+                 f"{result['seconds_with_cpu_steal']} of {result['seconds_measured']} s, "
+                 f"{result['late_start_steps_in_seconds_with_steal']} of the late starts then")
+    durations = result.get("step_duration_ms") or {}
+    labels = {"tick": "with a 5 ms tick", "other": "without"}
+    if durations:
+        line += "; each step's own work " + ", ".join(
+            f"{d['median']:.2f} ms median {labels.get(kind, kind)} (p99 {d['p99']:.2f}, "
+            f"max {d['max']:.1f} ms)" for kind, d in durations.items())
+    return line
+
+
 def summary(result: dict) -> str:
     """A short human-readable account of a run (and of its stop, if any)."""
     lines = [
@@ -117,6 +136,8 @@ def summary(result: dict) -> str:
         f"({result['commanded_distance_m']:.3f} m commanded); {result['steps']} steps; "
         f"ZMP inside the support polygon {100 * result['zmp_inside_ratio']:.1f} % of ticks",
     ]
+    if result.get("mode") == "realtime" and "late_start_steps" in result:
+        lines.append(realtime_line(result))
     if result.get("fault"):
         wd = result.get("watchdog")
         lines.append(

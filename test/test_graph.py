@@ -118,6 +118,14 @@ def test_realtime_mode_walks_and_counts_deadlines() -> None:
     assert 0 <= result["seconds_with_cpu_steal"] <= result["seconds_measured"]
     assert result["cpu_steal_s"] >= 0.0
     assert 0 <= result["late_start_steps_in_seconds_with_steal"] <= result["late_start_steps"]
+    # each step's own duration, the tick's steps apart (one in five); the last step ends the
+    # run before its own is counted
+    durations = result["step_duration_ms"]
+    counted = durations["tick"]["steps"] + durations["other"]["steps"]
+    assert counted == result["physics_steps"] - 1
+    assert durations["tick"]["steps"] == counted // 5
+    for d in durations.values():
+        assert 0.0 < d["median"] <= d["p99"] <= d["max"]
 
 
 def test_realtime_with_the_servo_apart_never_steps_without_its_torque() -> None:

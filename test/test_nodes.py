@@ -1297,6 +1297,49 @@ def test_the_steal_meter_puts_late_steps_beside_the_seconds_the_hypervisor_took(
     assert meter.figures()["seconds_measured"] == 0
 
 
+def test_step_durations_keep_the_ticks_steps_apart_and_refuse_no_tick() -> None:
+    from hrp2_suspension.nodes.common import StepDurations
+
+    durations = StepDurations(5)
+    # steps 4 and 9 end at a tick's instant, whose tick they carry: 0.8 and 1.2 ms; the
+    # others 0.2 ms, one of 3 ms
+    for step in range(10):
+        durations.add(step, (0.0008 if step == 4 else 0.0012) if step in (4, 9)
+                      else (0.003 if step == 7 else 0.0002))
+    figures = durations.figures()
+    assert figures["tick"] == {"steps": 2, "median": 1.0, "p99": pytest.approx(1.196),
+                               "max": 1.2}
+    assert figures["other"]["steps"] == 8
+    assert figures["other"]["median"] == pytest.approx(0.2)
+    assert figures["other"]["max"] == pytest.approx(3.0)
+    assert StepDurations(5).figures() == {}  # no step: no figures, nothing raises
+    with pytest.raises(ValueError, match="steps_per_tick"):
+        StepDurations(0)
+
+
+def test_the_realtime_summary_line_says_late_starts_steal_and_step_durations() -> None:
+    from hrp2_suspension.cli import summary
+
+    record = {"scenario": "walk", "speed_kmh": 1.35, "seed": 0, "mode": "realtime",
+              "sim_time_s": 2.0, "wall_time_s": 2.0, "real_time_factor": 1.0, "fell": False,
+              "distance_m": 0.1, "commanded_distance_m": 0.1, "steps": 0,
+              "zmp_inside_ratio": 1.0, "suspended": False, "trigger": None,
+              "physics_steps": 2000, "late_start_steps": 3, "resyncs": 0, "cpu_steal_s": 0.05,
+              "seconds_with_cpu_steal": 1, "seconds_measured": 2,
+              "late_start_steps_in_seconds_with_steal": 2,
+              "step_duration_ms": {"tick": {"steps": 400, "median": 0.83, "p99": 1.05,
+                                            "max": 2.4},
+                                   "other": {"steps": 1600, "median": 0.21, "p99": 0.3,
+                                             "max": 1.1}}}
+    line = summary(record).splitlines()[2]
+    assert line.startswith("  realtime: 3 of 2000 steps started > 1 ms late (0.15 %)")
+    assert "0.05 s of CPU stolen by the hypervisor in 1 of 2 s, 2 of the late starts" in line
+    assert "0.83 ms median with a 5 ms tick (p99 1.05, max 2.4 ms)" in line
+    assert "0.21 ms median without (p99 0.30, max 1.1 ms)" in line
+    record["mode"] = "lockstep"  # lockstep paces nothing: no such line
+    assert "realtime:" not in summary(record)
+
+
 def test_the_cpu_latency_request_is_written_held_and_refused_aloud(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """``cpu_latency_us``: the limit goes to the device as the kernel reads it (a 32-bit int)

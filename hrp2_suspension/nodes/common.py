@@ -12,9 +12,11 @@ import sys
 import threading
 import time
 import traceback
+from array import array
 from collections.abc import Callable
 from typing import Any, NoReturn
 
+import numpy as np
 import rclpy
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -170,6 +172,43 @@ class StealMeter:
             "seconds_measured": len(self.seconds),
             "late_start_steps_in_seconds_with_steal": sum(n for _, n in stolen),
         }
+
+
+class StepDurations:
+    """How long each realtime step took on the wall clock: its own work (the torque,
+    ``mj_step``, the next instant's sensors out and, with the 5 ms nodes beside the bridge,
+    their tick when that instant is a tick's: its torque is then the next step's), not the
+    slack after it, kept apart for the steps that carry a tick and the others. A step that
+    runs past the next step's instant by more than the 1 ms of grace makes that one start
+    late: the record says how close the loop's own work comes, and ``bench/bench_host.py``
+    replays the same profile on the host alone."""
+
+    KINDS = ("tick", "other")
+
+    def __init__(self, steps_per_tick: int) -> None:
+        if steps_per_tick < 1:
+            raise ValueError(f"steps_per_tick must be >= 1, got {steps_per_tick}")
+        self.steps_per_tick = steps_per_tick
+        self._seconds = {kind: array("d") for kind in self.KINDS}
+
+    def add(self, step_index: int, seconds: float) -> None:
+        """Step ``step_index`` (0: the first) took ``seconds``; it carries a tick when the
+        instant it ends at, ``step_index + 1``, is a tick's."""
+        kind = "tick" if (step_index + 1) % self.steps_per_tick == 0 else "other"
+        self._seconds[kind].append(seconds)
+
+    def figures(self) -> dict[str, dict[str, float | int]]:
+        """Per kind: the number of steps and their median, 99th percentile and longest
+        duration, ms (a kind without steps is left out)."""
+        out: dict[str, dict[str, float | int]] = {}
+        for kind, seconds in self._seconds.items():
+            if not seconds:
+                continue
+            ms = np.frombuffer(seconds, dtype=np.float64) * 1e3
+            out[kind] = {"steps": int(ms.size), "median": round(float(np.median(ms)), 4),
+                         "p99": round(float(np.percentile(ms, 99)), 4),
+                         "max": round(float(ms.max()), 4)}
+        return out
 
 
 COMMS_PRIORITY = 30  # SCHED_FIFO of a realtime process's other threads (set_realtime_priority)

@@ -77,6 +77,7 @@ from .common import (
     REALTIME_PRIORITY,
     RUN_SPEC,
     StealMeter,
+    StepDurations,
     declare_node_parameters,
     exit_process,
     heard,
@@ -271,6 +272,8 @@ class MujocoBridgeNode(Node):
         self.resyncs = 0  # realtime: times it fell > 0.1 s behind and re-synced
         # realtime: the hypervisor's stolen time, per second of steps
         self.steal = StealMeter(int(round(1.0 / self.settings.physics_dt)))
+        # realtime: each step's own duration, the tick's steps apart
+        self.durations = StepDurations(self.tick_ns // self.dt_ns)
         self._ready_since: float | None = None
         self.wait_timer = self.create_timer(0.05, self._wait_for_graph)
         self.step_timer = None  # lockstep: the watchdog's
@@ -599,10 +602,12 @@ class MujocoBridgeNode(Node):
         for _ in range(due):
             if self.finished:
                 return
-            late = time.perf_counter() - (self.wall0 + self.step_index * dt) > LATE_START_S
+            start, index = time.perf_counter(), self.step_index
+            late = start - (self.wall0 + index * dt) > LATE_START_S
             self.late_starts += late
             self.deadline_missed += late  # before the step: the last one writes the record
             missing = self._realtime_step()
+            self.durations.add(index, time.perf_counter() - start)
             self.deadline_missed += missing and not late
             # after each step, a catch-up's too: behind its time only the jobs due whatever
             # the slack run (a reference made in the slack is due within SOON_STEPS steps,
@@ -720,6 +725,7 @@ class MujocoBridgeNode(Node):
         if self.mode == "realtime":
             self.steal.at_step(self.step_index, self.late_starts)  # the last second's end
             result.update(self.steal.figures())
+            result["step_duration_ms"] = self.durations.figures()
         result["scheduling"] = self.scheduling
         result["deadline_misses"] = self.deadline_missed
         result["deadline_miss_ratio"] = self.deadline_missed / steps

@@ -9,9 +9,10 @@ Run: ``.venv/bin/python bench/bench_graph.py [--quick] [--json out/bench_graph.j
 - the one-process loop's real-time factor and a bare ``mj_step`` loop's, measured here too
   (the share says how much of the machine the controllers leave to the physics);
 - after each realtime run, ``--host-s`` s of ``bench/bench_host.py`` (a 1 kHz loop with the
-  realtime scheduling and nothing else, each step busy for as long as the run's steps took:
-  its median step with a 5 ms tick and without, from the record's ``step_duration_ms``): the
-  late starts the machine itself gives a loop of that work in the same minutes.
+  realtime scheduling and nothing else, each step a fixed amount of computation fitted so that
+  its median takes what the run's took, with a 5 ms tick and without: the record's
+  ``step_duration_ms``): the late starts the machine itself gives a loop of that work in the
+  same minutes; what the run has beyond them comes from its own work's variation.
 Not a test: it asserts nothing. ``--quick``: 20 s of realtime, one seed.
 """
 
@@ -151,9 +152,12 @@ def main() -> None:
         h_calm = (h_secs - h_with) * 1000
         tick_us = sorted(h["tick_work_us"] for h in hosts)
         other_us = sorted(h["work_us"] for h in hosts)
-        print(f"| the host alone after each run ({args.host_s:.0f} s of bench_host.py, each "
-              f"step as busy as the run's median: {tick_us[0]}-{tick_us[-1]} us with a tick, "
-              f"{other_us[0]}-{other_us[-1]} us without): steps started > 1 ms late | "
+        h_tick = [h["step_duration_ms"]["tick"] for h in hosts]
+        print(f"| the host alone after each run ({args.host_s:.0f} s of bench_host.py, its "
+              f"steps' computation fitted to the run's medians, {tick_us[0]}-{tick_us[-1]} us "
+              f"with a tick, {other_us[0]}-{other_us[-1]} us without; its own with a tick "
+              f"{min(d['median'] for d in h_tick):.2f} - {max(d['median'] for d in h_tick):.2f}"
+              f" ms, p99 {max(d['p99'] for d in h_tick):.2f}): steps started > 1 ms late | "
               f"{pct(h_late, h_steps)} ({h_late} of {h_steps}), worst "
               f"{max(h['worst_late_start_ms'] for h in hosts):.1f} ms; "
               f"{sum(h['cpu_steal_s'] for h in hosts):.1f} s stolen in {h_with} of {h_secs} s | "

@@ -6,9 +6,9 @@ A loop with the realtime node processes' scheduling (SCHED_FIFO at the hardware'
 where permitted, idle CPUs polling: ``nodes.common``) sleeps until each 1 ms instant, busies
 itself for ``--work-us`` (a stand-in for a step's work; ``--tick-work-us`` on every step that
 carries a 5 ms controller tick, as a realtime record's ``step_duration_ms`` gives them: a fixed
-amount of Python computation, as long as that on a calm machine, which a busy one stretches as
-it stretches the controllers'; ``--spin``: spinning until the time is up), and paces itself as
-the bridge does
+amount of Python computation, fitted to take that long at the median, which time taken in the
+middle of a step stretches as it stretches the controllers'; ``--spin``: spinning until the
+time is up), and paces itself as the bridge does
 (``MujocoBridgeNode.on_deadline``): steps that start late run back to back, and 0.1 s behind
 it re-syncs. It counts the steps started more than 1 ms late, beside the CPU time the
 hypervisor stole in each second (``StealMeter``), as a realtime run's record does: late
@@ -73,12 +73,11 @@ def paced_loop(duration: float, work_s: float, tick_work_s: float | None = None,
     STEPS_PER_TICK-th, the one that ends at a tick's instant as in the bridge, for
     ``tick_work_s`` if given); its figures, named as a realtime record's.
 
-    ``compute``: the work is a fixed number of :func:`work_unit` calls, which a busy machine
-    stretches as it stretches the controllers' work. The machine runs a paced loop's work
-    slower than a hot one's (1.5x here, the controllers' code too): the number is fitted in
-    two passes of WARMUP_S so that the median step takes what was asked, and the variation
-    about it is then the machine's. Else the loop spins until the time is up (the wake-ups
-    alone, the work never stretched)."""
+    ``compute``: the work is a fixed number of :func:`work_unit` calls, which time taken from
+    the loop in the middle of a step (the hypervisor's, another thread's) stretches as it
+    stretches the controllers' work; the number is fitted in two passes of WARMUP_S so that the
+    median step takes what was asked, and the variation about it is then the machine's. Else
+    the loop spins until the time is up (the wake-ups alone: a step's work never runs long)."""
     if tick_work_s is None:
         tick_work_s = work_s
     target = {"tick": tick_work_s, "other": work_s}

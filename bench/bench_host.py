@@ -9,7 +9,7 @@ carries a 5 ms controller tick, as a realtime record's ``step_duration_ms`` give
 amount of Python computation, fitted to take that long at the median, which time taken in the
 middle of a step stretches as it stretches the controllers'; ``--spin``: spinning until the
 time is up), and paces itself as the bridge does
-(``MujocoBridgeNode.on_deadline``): steps that start late run back to back, and 0.1 s behind
+(``mujoco_bridge.steps_due``): steps that start late run back to back, and 0.1 s behind
 it re-syncs. It counts the steps started more than 1 ms late, beside the CPU time the
 hypervisor stole in each second (``StealMeter``), as a realtime run's record does: late
 starts here are the host's, not the controllers'. ``bench/bench_graph.py`` runs it beside its
@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hrp2_suspension.cli import step_durations_text
 from hrp2_suspension.graph import REALTIME_CPU_LATENCY_US, REALTIME_PRIORITY
 from hrp2_suspension.nodes.common import (
     StealMeter,
@@ -34,7 +35,7 @@ from hrp2_suspension.nodes.common import (
     hold_cpu_latency,
     set_realtime_priority,
 )
-from hrp2_suspension.nodes.mujoco_bridge import LATE_START_S, RESYNC_STEPS
+from hrp2_suspension.nodes.mujoco_bridge import LATE_START_S, steps_due
 from hrp2_suspension.spec import Settings
 
 _SETTINGS = Settings()  # the periods every run starts from
@@ -81,17 +82,19 @@ def paced_loop(duration: float, work_s: float, tick_work_s: float | None = None,
     if tick_work_s is None:
         tick_work_s = work_s
     target = {"tick": tick_work_s, "other": work_s}
-    unit_s = unit_seconds() if compute else 0.0
-    units = {kind: max(1, round(w / unit_s)) if compute else 0 for kind, w in target.items()}
+    units: dict[str, int] | None = None  # None: spin
+    if compute:
+        unit_s = unit_seconds()
+        units = {kind: max(1, round(w / unit_s)) for kind, w in target.items()}
     # the bridge's process's scheduling in a realtime graph
     scheduling = set_realtime_priority(REALTIME_PRIORITY["mujoco_bridge"])
     fd, latency = hold_cpu_latency(REALTIME_CPU_LATENCY_US)
     try:
-        for _ in range(2 if compute else 0):
+        for _ in range(2 if units is not None else 0):
             fit = _steps(WARMUP_S, target, units)["durations"].figures()
             units = {kind: max(1, round(n * 1e3 * target[kind] / fit[kind]["median"]))
                      for kind, n in units.items()}
-        run = _steps(duration, target, units if compute else None)
+        run = _steps(duration, target, units)
     finally:
         if fd is not None:
             os.close(fd)
@@ -99,7 +102,7 @@ def paced_loop(duration: float, work_s: float, tick_work_s: float | None = None,
             "resyncs": run["resyncs"], "worst_late_start_ms": round(run["worst"] * 1e3, 2),
             "work_us": round(work_s * 1e6), "tick_work_us": round(tick_work_s * 1e6),
             "work": (f"computation ({units['tick']} / {units['other']} units of "
-                     f"{unit_s * 1e6:.2f} us at their fastest)" if compute else "spin"),
+                     f"{unit_s * 1e6:.2f} us at their fastest)" if units is not None else "spin"),
             "scheduling": f"{scheduling}; {latency}", **run["steal"].figures(),
             "step_duration_ms": run["durations"].figures()}
 
@@ -119,11 +122,10 @@ def _steps(duration: float, target: dict[str, float],
         if wait > 0.0:
             time.sleep(wait)
             continue  # due now (or still not: a wake-up before its time)
-        due = int((time.perf_counter() - wall0) / PERIOD_S) + 1 - step
-        if due > RESYNC_STEPS:
+        due, resynced = steps_due(wall0, step, PERIOD_S)
+        if resynced is not None:
             resyncs += 1
-            wall0 = time.perf_counter() - step * PERIOD_S
-            due = 1
+            wall0 = resynced
         for _ in range(due):
             start = time.perf_counter()
             lateness = start - (wall0 + step * PERIOD_S)
@@ -181,10 +183,7 @@ def main() -> None:
           f"{figures['resyncs']} re-syncs; {figures['cpu_steal_s']:.2f} s stolen in "
           f"{figures['seconds_with_cpu_steal']} of {figures['seconds_measured']} s, "
           f"{figures['late_start_steps_in_seconds_with_steal']} of the late starts in those; "
-          "each step took " + ", ".join(
-              f"{d['median']:.2f} ms median {kind} (p99 {d['p99']:.2f}, max {d['max']:.1f})"
-              for kind, d in figures["step_duration_ms"].items()),
-          file=sys.stdout)
+          f"each step {step_durations_text(figures['step_duration_ms'])}", file=sys.stdout)
 
 
 if __name__ == "__main__":

@@ -117,12 +117,16 @@ def realtime_line(result: dict) -> str:
                  f"{result['seconds_with_cpu_steal']} of {result['seconds_measured']} s, "
                  f"{result['late_start_steps_in_seconds_with_steal']} of the late starts then")
     durations = result.get("step_duration_ms") or {}
-    labels = {"tick": "with a 5 ms tick", "other": "without"}
     if durations:
-        line += "; each step's own work " + ", ".join(
-            f"{d['median']:.2f} ms median {labels.get(kind, kind)} (p99 {d['p99']:.2f}, "
-            f"max {d['max']:.1f} ms)" for kind, d in durations.items())
+        line += f"; each step's own work {step_durations_text(durations)}"
     return line
+
+
+def step_durations_text(durations: dict[str, dict[str, float]]) -> str:
+    """A record's ``step_duration_ms`` (the steps with a tick and without), in words."""
+    labels = {"tick": "with a 5 ms tick", "other": "without"}
+    return ", ".join(f"{d['median']:.2f} ms median {labels.get(kind, kind)} (p99 {d['p99']:.2f}, "
+                     f"max {d['max']:.1f} ms)" for kind, d in durations.items())
 
 
 def summary(result: dict) -> str:

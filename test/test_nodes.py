@@ -1297,6 +1297,23 @@ def test_the_steal_meter_puts_late_steps_beside_the_seconds_the_hypervisor_took(
     assert meter.figures()["seconds_measured"] == 0
 
 
+def test_steps_due_counts_the_late_steps_and_resyncs_far_behind(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from hrp2_suspension.nodes import mujoco_bridge
+    from hrp2_suspension.nodes.mujoco_bridge import RESYNC_STEPS, steps_due
+
+    now = [10.0]
+    monkeypatch.setattr(mujoco_bridge.time, "perf_counter", lambda: now[0])
+    # step 3 due at 10.003 s: on time one step, 2.5 ms later three (the late ones back to back)
+    assert steps_due(10.0 - 0.003, 3, 0.001) == (1, None)
+    now[0] = 10.0025
+    assert steps_due(10.0 - 0.003, 3, 0.001) == (3, None)
+    # more than RESYNC_STEPS behind: one step, the instants counted again from now
+    now[0] = 10.0 + (RESYNC_STEPS + 1) * 0.001
+    due, wall0 = steps_due(10.0 - 0.003, 3, 0.001)
+    assert due == 1 and wall0 == pytest.approx(now[0] - 0.003)
+
+
 def test_step_durations_keep_the_ticks_steps_apart_and_refuse_no_tick() -> None:
     from hrp2_suspension.nodes.common import StepDurations
 

@@ -133,6 +133,17 @@ def wanted_subscribers(layout: str) -> dict[str, int]:
 
 LATE_START_S = 0.001  # realtime: a step started later than this after its instant is late
 RESYNC_STEPS = 100  # realtime: this far behind (0.1 s) the bridge re-syncs to the wall clock
+
+
+def steps_due(wall0: float, step_index: int, dt: float) -> tuple[int, float | None]:
+    """Realtime pacing: how many steps are due by now (``time.perf_counter()``) for a loop whose
+    step ``k`` is due at ``wall0 + k * dt`` (s) and that has run ``step_index`` steps (one,
+    unless a step started late), and the new ``wall0`` when it is more than RESYNC_STEPS
+    behind (too far to catch up: it goes on from now, one step due), else None."""
+    due = int((time.perf_counter() - wall0) / dt) + 1 - step_index
+    if due > RESYNC_STEPS:
+        return 1, time.perf_counter() - step_index * dt
+    return due, None
 # realtime, one loop: deferred work starts only with this much time left before the next step,
 # unless more than LATER_MAX jobs wait (some 50 ticks of outputs: they must not fall ever behind)
 LATER_SLACK_S = 0.0003
@@ -587,11 +598,10 @@ class MujocoBridgeNode(Node):
             self._run_lockstep()
             return
         dt = self.settings.physics_dt
-        due = int((time.perf_counter() - self.wall0) / dt) + 1 - self.step_index
-        if due > RESYNC_STEPS:  # too far behind to catch up: go on from now
+        due, resynced = steps_due(self.wall0, self.step_index, dt)
+        if resynced is not None:
             self.resyncs += 1
-            self.wall0 = time.perf_counter() - self.step_index * dt
-            due = 1
+            self.wall0 = resynced
         if self._steps_per_turn is not None and due > self._steps_per_turn:
             # a catch-up gives the executor a turn once a tick of steps: what another process
             # sends (a pattern generator's references to the judge here) comes in meanwhile;

@@ -4,6 +4,8 @@ mujoco_bridge:
   ros__parameters:
     # physics timestep, s (fixed by the MJCF model's <option timestep>); (0.0, 0.01]; read-only
     timestep: 0.001
+    # sim seconds between two /clock messages, a whole number of timesteps (every 5 ms tick: what the pattern generator keeps time by; each message costs the bridge and every reader 50-100 us); [0.001, 1.0]; read-only
+    clock_period: 0.005
     # seed of the sensor-noise generator; [0, 2147483647]; read-only
     seed: 0
     # step on the wall clock with the latest command (false: lockstep); read-only

@@ -135,3 +135,71 @@ def test_decoders_refuse_what_the_message_readers_refuse() -> None:
     assert np.isinf(gyro[0])
     with pytest.raises(MessageError):
         cdr.wrench_from_cdr(b"\x00\x01\x00\x00\x01")  # truncated bytes: refused, no crash
+
+
+def test_the_sensor_bundle_reads_back_as_written_by_us_or_by_rclpy() -> None:
+    """``sensors/tick``: the bytes the bridge packs and rclpy's serialization of the same
+    message read back to the same steps (stamps, missing samples, NaN and Inf as they were);
+    bytes of another layout, stamps out of order and unknown presence flags are refused."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    from hrp2_suspension.wire.bundle import (
+        FIELDS,
+        StepSamples,
+        bundle_cdr,
+        bundle_from_cdr,
+        bundle_msg,
+        bundle_row,
+    )
+
+    rng = np.random.default_rng(2)
+    steps = []
+    for k in range(5):
+        pos, vel = rng.normal(size=12), rng.normal(size=12)
+        vel[1] = np.nan if k == 1 else vel[1]
+        gyro = rng.normal(size=3)
+        gyro[0] = np.inf if k == 2 else gyro[0]
+        steps.append(StepSamples(
+            1_005_000_000 + k * 1_000_000, None if k == 3 else (gyro, rng.normal(size=3)),
+            {"right": FootWrench(rng.normal(size=3), rng.normal(size=3)),
+             "left": None if k == 4 else FootWrench(rng.normal(size=3), rng.normal(size=3))},
+            (pos, vel)))
+    rows = [bundle_row(s) for s in steps]
+    ours = bundle_cdr(rows)
+    theirs = serialize_message(bundle_msg(rows))
+    assert deserialize_message(ours, Float64MultiArray).data.tolist() == pytest.approx(
+        np.vstack(rows).ravel().tolist(), nan_ok=True)
+    for data in (ours, theirs):
+        back = list(bundle_from_cdr(data))
+        assert [b.stamp_ns for b in back] == [s.stamp_ns for s in steps]
+        for b, s in zip(back, steps, strict=True):
+            assert (b.imu is None) == (s.imu is None)
+            if s.imu is not None:
+                np.testing.assert_array_equal(b.imu[0], s.imu[0])
+                np.testing.assert_array_equal(b.imu[1], s.imu[1])
+            for side in ("right", "left"):
+                assert (b.wrenches[side] is None) == (s.wrenches[side] is None)
+                if s.wrenches[side] is not None:
+                    np.testing.assert_array_equal(b.wrenches[side].force, s.wrenches[side].force)
+                    np.testing.assert_array_equal(b.wrenches[side].torque,
+                                                  s.wrenches[side].torque)
+            np.testing.assert_array_equal(b.joints[0], s.joints[0])
+            np.testing.assert_array_equal(b.joints[1], s.joints[1])
+    assert list(bundle_from_cdr(bundle_cdr([]))) == []
+
+    def msg(table: np.ndarray, labels: tuple[str, str] = ("step", "field")) -> bytes:
+        m = Float64MultiArray()
+        m.layout.dim = [MultiArrayDimension(label=labels[0], size=table.shape[0]),
+                        MultiArrayDimension(label=labels[1], size=table.shape[1])]
+        m.data = table.ravel()
+        return serialize_message(m)
+
+    table = np.vstack(rows)
+    backwards = table[::-1].copy()
+    flags = table.copy()
+    flags[0, 1] = 0.5
+    for bad in (msg(table, ("a", "b")), msg(table[:, :-1]), msg(backwards), msg(flags),
+                b"\x00\x01\x00\x00\x01", serialize_message(Imu())):
+        with pytest.raises(MessageError):
+            list(bundle_from_cdr(bad))
+    assert FIELDS == 47

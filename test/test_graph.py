@@ -69,6 +69,10 @@ def test_every_process_layout_matches_the_one_process_run(obstacle_pair, layout,
     graph = run_graph(RunSpec(scenario="obstacle", speed_kmh=1.35, duration=7.5), mode,
                       layout="single" if layout == "realtime" else layout)
     assert graph["exit_codes"].keys() == processes
+    # the 5 ms nodes apart from the bridge read a tick's samples in one message
+    # (wire.bundle); beside it, by a call
+    bundled = "sensors from sensors/tick" in graph.node_logs["motion_suspension"]
+    assert bundled == (layout != "realtime")
     for key in ("trigger", "t_judge", "t_start", "steps_after_judge", "fell", "steps"):
         assert graph[key] == one[key], key
     com1, com2 = np.asarray(log1.com), np.asarray(graph.log.com)

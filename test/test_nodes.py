@@ -1424,6 +1424,78 @@ def test_the_measured_zmp_handed_to_the_judge_by_a_call_is_published_only_for_a_
     assert len(sent) == 2
 
 
+def test_a_bundle_of_a_ticks_samples_is_stored_as_its_streams_would_be(ros) -> None:
+    """The 5 ms nodes of another process read ``sensors/tick`` (wire.bundle): each of its
+    samples is stored, rejected and filtered as the same sample from its own topic; a sample
+    that a stream brought before the first bundle is not taken twice, and the first bundle
+    ends the four streams' subscriptions (the bridge then sends them only to others)."""
+    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+    from hrp2_suspension.wire import cdr
+    from hrp2_suspension.wire.bundle import StepSamples, bundle_cdr, bundle_row
+
+    by_bundle = ros.add(StabilizerNode(context=ros.ctx)).sensors
+    by_topic = ros.add(StabilizerNode(context=ros.ctx)).sensors
+    rejected = {id(c): [] for c in (by_bundle, by_topic)}
+    filtered = {id(c): [] for c in (by_bundle, by_topic)}
+    for c in (by_bundle, by_topic):
+        c._on_reject = lambda topic, exc, c=c: rejected[id(c)].append(topic)
+        c._on_imu = lambda dt, g, a, c=c: filtered[id(c)].append((dt, g.copy(), a.copy()))
+    assert len(by_bundle.subscriptions) == 5 and not by_bundle.bundled
+    rng = np.random.default_rng(5)
+    rows = []
+    for k in range(11):
+        t = k * 0.001
+        ns = convert.to_ns(t)
+        pos, vel = rng.normal(size=12), rng.normal(size=12)
+        imu = None if k == 7 else (rng.normal(size=3), rng.normal(size=3) + 9.8)  # dropped
+        wrenches = {side: FootWrench(rng.normal(size=3) + [0, 0, 280], rng.normal(size=3))
+                    for side in SIDES}
+        if k == 3:
+            vel[4] = np.nan  # kept, for the monitors
+        if k == 8:
+            wrenches["left"].force[0] = 1e9  # implausible: refused
+        step = StepSamples(ns, imu, wrenches, (pos, vel))
+        if imu is not None:
+            by_topic.take(topics.IMU, cdr.imu_cdr(t, *imu))
+        for side in SIDES:
+            by_topic.take(topics.WRENCH[side], cdr.wrench_cdr(t, side, wrenches[side]))
+        by_topic.take(topics.JOINT_STATES, cdr.joint_state_cdr(t, pos, vel))
+        if k == 0:  # the first step came by the streams before any bundle
+            by_bundle.take(topics.IMU, cdr.imu_cdr(t, *imu))
+            for side in SIDES:
+                by_bundle.take(topics.WRENCH[side], cdr.wrench_cdr(t, side, wrenches[side]))
+            by_bundle.take(topics.JOINT_STATES, cdr.joint_state_cdr(t, pos, vel))
+        rows.append(bundle_row(step))
+        if k % 5 == 0:  # a bundle at each tick's instant: the steps since the last one
+            by_bundle.take_bundle(bundle_cdr(rows))
+            rows = []
+            for c in (by_bundle, by_topic):
+                c.advance_filters(ns)
+    assert by_bundle.bundled and len(by_bundle.subscriptions) == 1
+    by_bundle._from_stream(topics.IMU, cdr.imu_cdr(0.02, np.zeros(3), np.ones(3)))
+    assert 20_000_000 not in by_bundle.history["imu"]  # a stream's straggler is not taken
+    assert rejected[id(by_bundle)] == rejected[id(by_topic)] == [topics.WRENCH["left"]]
+    for stream in ("joints", "imu", "right", "left"):
+        mine, theirs = by_bundle.history[stream], by_topic.history[stream]
+        assert list(mine) == list(theirs) and len(mine) >= 10, stream
+        for ns in mine:
+            a, b = mine[ns], theirs[ns]
+            pairs = ([(a.force, b.force), (a.torque, b.torque)] if stream in SIDES
+                     else list(zip(a, b, strict=True)))
+            for x, y in pairs:
+                np.testing.assert_array_equal(x, y)
+    assert 7_000_000 not in by_bundle.history["imu"]
+    assert np.isnan(by_bundle.history["joints"][3_000_000][1][4])
+    mine, theirs = filtered[id(by_bundle)], filtered[id(by_topic)]
+    assert len(mine) == len(theirs) == 9
+    for (dt1, g1, a1), (dt2, g2, a2) in zip(mine, theirs, strict=True):
+        assert dt1 == dt2
+        np.testing.assert_array_equal(g1, g2)
+        np.testing.assert_array_equal(a1, a2)
+    by_bundle.take_bundle(b"\x00\x01\x00\x00garbage")  # no bundle: refused, counted
+    assert rejected[id(by_bundle)][-1] == topics.SENSOR_BUNDLE
+
+
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
 def test_a_realtime_sensor_history_is_half_a_second_lockstep_keeps_four(ros, mode: str) -> None:
     """Realtime keeps 0.5 s per stream (SensorCache.REALTIME_HISTORY: its dicts rebuild their

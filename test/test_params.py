@@ -183,6 +183,10 @@ BAD_VALUES = [
     ("joint_servo", {"joint_names": list(reversed(JOINT_NAMES))}, "joint_servo.joint_names",
      "joint order"),
     ("mujoco_bridge", {"timestep": 0.002}, "mujoco_bridge.timestep", "model's timestep"),
+    ("mujoco_bridge", {"clock_period": 0.0025}, "mujoco_bridge.clock_period",
+     "whole number of timesteps"),
+    ("mujoco_bridge", {"clock_period": 0.0005}, "mujoco_bridge.clock_period",
+     "below the minimum"),
     ("motion_suspension", {"kalman": {"gyro_noise": -1.0}},
      "motion_suspension.kalman.gyro_noise", "below the minimum"),
 ]

@@ -171,18 +171,23 @@ def test_a_users_best_effort_volatile_subscriber_hears_every_stream(tmp_path: Pa
                       durability=DurabilityPolicy.VOLATILE)
     # sent once (or when changed; transient-local) / per operator request
     once = {topics.RUN_SPEC, topics.SERVO_LAW, topics.SUSPEND_EVENTS}
-    for topic, msgtype in topics.TOPIC_TYPES.items():
+    streams = {**topics.TOPIC_TYPES, topics.SENSOR_BUNDLE: topics.SENSOR_BUNDLE_TYPE}
+    for topic, msgtype in streams.items():
         if topic in once:
             continue
         node.create_subscription(get_message_class(msgtype), topic,
                                  lambda _, t=topic: heard.__setitem__(t, heard.get(t, 0) + 1),
                                  user, raw=True)
+    clock_ns: list[int] = []  # /clock comes every clock_period (5 ms), at the ticks' instants
+    node.create_subscription(get_message_class(topics.TOPIC_TYPES[topics.CLOCK]), topics.CLOCK,
+                             lambda m: clock_ns.append(m.clock.sec * 10**9 + m.clock.nanosec),
+                             user)
     late = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
     for topic in (topics.RUN_SPEC, topics.SERVO_LAW):
         node.create_subscription(get_message_class(topics.TOPIC_TYPES[topic]), topic,
                                  lambda _, t=topic: heard.__setitem__(t, 1), late, raw=True)
-    wanted = set(topics.TOPIC_TYPES) - {topics.SUSPEND_EVENTS}
+    wanted = set(streams) - {topics.SUSPEND_EVENTS}
     try:
         wait_for(proc, log, lambda text: "graph connected" in text, 90)
         deadline = time.monotonic() + 60
@@ -195,5 +200,6 @@ def test_a_users_best_effort_volatile_subscriber_hears_every_stream(tmp_path: Pa
         rclpy.shutdown(context=ctx)
         code = stop(proc, signal.SIGTERM)
     assert sorted(wanted - set(heard)) == []
+    assert clock_ns and all(ns % 5_000_000 == 0 for ns in clock_ns), clock_ns[:10]
     assert code == 0, log.read_text()
     assert node_pids(str(domain)) == []

@@ -23,6 +23,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
 
 from ..core.errors import ParameterError
 from ..core.robot import SIDES
@@ -30,13 +31,17 @@ from ..core.types import FootWrench, References, SensorReading
 from ..params import NODE_PARAMS, settings_from_config, with_node_values
 from ..spec import Settings, run_spec_from_json
 from ..wire import topics
+from ..wire.bundle import bundle_from_cdr
 from ..wire.cdr import (
     as_cdr,
+    imu_cdr,
     imu_from_cdr,
+    joint_state_cdr,
     joints_from_cdr,
     leading_stamp_ns,
     references_from_cdr,
     sane_values,
+    wrench_cdr,
     wrench_from_cdr,
 )
 from ..wire.convert import MessageError, part_types, to_ns
@@ -181,10 +186,20 @@ class SensorCache:
         # Python messages first
         types = {topics.IMU: Imu, topics.JOINT_STATES: JointState,
                  **{topic: WrenchStamped for topic in topics.WRENCH.values()}}
-        self.subscriptions = [
-            subscription(node, msg_type, topic, lambda data, topic=topic: self.take(topic, data),
+        self._stream_subscriptions = [
+            subscription(node, msg_type, topic,
+                         lambda data, topic=topic: self._from_stream(topic, data),
                          realtime=immediate, raw=True)
             for topic, msg_type in types.items()]
+        # the same samples a tick at a time from our bridge (wire.bundle): the streams' own
+        # subscriptions go at the first bundle (each sample a delivery of its own costs the
+        # reader 50-100 us); a hardware or a bag player that sends only the streams is read
+        # from them
+        self.bundled = False
+        self._bundle_subscription = subscription(
+            node, Float64MultiArray, topics.SENSOR_BUNDLE, self.take_bundle,
+            realtime=immediate, raw=True)
+        self.subscriptions = [*self._stream_subscriptions, self._bundle_subscription]
 
     def share(self, other: SensorCache) -> None:
         """``other`` (the cache of a node in this process) gets every sample this one
@@ -205,6 +220,46 @@ class SensorCache:
                 c._on_reject(topic, exc)
             return
         self._deliver(stream, ns, sample)
+
+    def _from_stream(self, topic: str, data: bytes) -> None:
+        if not self.bundled:  # a sample already on its way when the bundles took over: theirs
+            self.take(topic, data)
+
+    def take_bundle(self, data: bytes) -> None:
+        """The samples of a tick's steps from ``sensors/tick`` (the bridge in another process),
+        each handed on as :meth:`take_sample` hands a sample of the bridge beside: step by step,
+        the joint sample last, a corrupt one through the decoder's checks of its topic. A
+        sample already taken from its stream (before the first bundle) is not taken again.
+        The first bundle ends the streams' subscriptions."""
+        try:
+            steps = list(bundle_from_cdr(as_cdr(data)))
+        except MessageError as exc:
+            for c in self._caches:
+                c._on_reject(topics.SENSOR_BUNDLE, exc)
+            return
+        if not self.bundled:
+            self.bundled = True
+            _unsubscribe(self._node, self._stream_subscriptions)
+            self.subscriptions = [self._bundle_subscription]
+            self._node.get_logger().info(
+                f"sensors from {topics.SENSOR_BUNDLE} (the four streams unsubscribed)")
+        latest = self.latest_ns
+        for step in steps:
+            ns = step.stamp_ns
+            t = ns / 1e9
+            imu, joints = step.imu, step.joints
+            if imu is not None and ns > latest["imu"]:
+                self.take_sample(topics.IMU, ns, imu, lambda t=t, imu=imu: imu_cdr(t, *imu))
+            for side, w in step.wrenches.items():
+                if w is not None and ns > latest[side]:
+                    self.take_sample(topics.WRENCH[side], ns, w,
+                                     lambda t=t, side=side, w=w: wrench_cdr(t, side, w))
+            if joints is not None and ns > latest["joints"]:
+                self.take_sample(topics.JOINT_STATES, ns, joints,
+                                 lambda t=t, joints=joints: joint_state_cdr(t, *joints))
+        if steps and steps[-1].joints is None:  # no joint sample came last to try the ticks
+            for c in self._caches:
+                c._on_any()
 
     def take_sample(self, topic: str, ns: int,
                     sample: tuple[np.ndarray, np.ndarray] | FootWrench,
@@ -228,6 +283,7 @@ class SensorCache:
     def unsubscribe(self) -> None:
         """The samples come by :meth:`take`: no subscriptions."""
         _unsubscribe(self._node, self.subscriptions)
+        self._stream_subscriptions.clear()
 
     def on_joints_stored(self, callback: Callable[[int], None]) -> None:
         """Call ``callback(stamp_ns)`` with every joint sample once every cache has it and

@@ -1,5 +1,7 @@
-"""``mujoco_bridge`` node: the simulated hardware. Publishes /clock and the sensors every 1 ms
-step and applies the servo's torque; scores the run (ground truth) and writes the result.
+"""``mujoco_bridge`` node: the simulated hardware. Publishes the sensors every 1 ms step,
+/clock every ``clock_period`` and, for the 5 ms nodes of another process, a tick's samples in
+one message (``sensors/tick``, :mod:`~hrp2_suspension.wire.bundle`); applies the servo's
+torque; scores the run (ground truth) and writes the result.
 
 With the servo in this process (:meth:`MujocoBridgeNode.attach_servo`) each step's joint
 sample goes to the servo and its torque comes back by a call. With the servo in another process
@@ -38,7 +40,7 @@ from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Header, String
+from std_msgs.msg import Float64MultiArray, Header, String
 from visualization_msgs.msg import MarkerArray
 
 from ..core.robot import SIDES, RobotModel
@@ -50,6 +52,7 @@ from ..sim.plant import GroundTruth, Plant
 from ..sim.scene import ShapePoser
 from ..spec import run_spec_from_json, run_spec_to_json
 from ..wire import topics
+from ..wire.bundle import StepSamples, bundle_cdr, bundle_row
 from ..wire.cdr import (
     clock_cdr,
     ground_truth_cdr,
@@ -112,6 +115,7 @@ def wanted_subscribers(layout: str) -> dict[str, int]:
     # one reader per process holding a 5 ms node (they share its subscriptions), + the servo
     readers = sum(1 for g in groups if g & set(five_ms)) if groups else 2
     wanted = {topics.JOINT_STATES: readers + 1, topics.IMU: readers,
+              topics.SENSOR_BUNDLE: readers,  # what those readers switch to (wire.bundle)
               topics.WRENCH["right"]: readers, topics.WRENCH["left"]: readers,
               # the pattern generator keeps time by the joint samples of a motion_suspension
               # node beside it, or by the steps of a bridge beside it, else by /clock
@@ -229,6 +233,9 @@ class MujocoBridgeNode(Node):
         self.pub_wrench = {s: publisher(self, WrenchStamped, topics.WRENCH[s], rt)
                            for s in SIDES}
         self.pub_clock = publisher(self, Clock, topics.CLOCK, rt)
+        self.clock_ns = to_ns(float(values["clock_period"]))
+        self.pub_bundle = publisher(self, Float64MultiArray, topics.SENSOR_BUNDLE, rt)
+        self.bundle_rows: list[np.ndarray] = []  # the steps since the last tick's instant
         self.pub_truth = publisher(self, JointState, topics.GROUND_TRUTH)
         self.pub_spec = publisher(self, String, topics.RUN_SPEC)
         self.pub_markers = publisher(self, MarkerArray, topics.ROBOT_MARKERS)
@@ -321,7 +328,8 @@ class MujocoBridgeNode(Node):
         when the sensors came through it."""
         self.sensor_link = cache
         cache.unsubscribe()
-        for topic in (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values()):
+        for topic in (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values(),
+                      topics.SENSOR_BUNDLE):
             self._wanted_subscribers[topic] -= 1  # this process's readers: one, shared
         if self.mode == "realtime":
             self.defer = self.later.append
@@ -378,7 +386,7 @@ class MujocoBridgeNode(Node):
                 return
             if t_ns % self.marker_ns == 0 and heard(self.pub_markers):
                 self.defer(lambda: self._publish_markers(t, truth.qpos))
-        if heard(self.pub_clock):  # 1 kHz: not made for no one
+        if t_ns % self.clock_ns == 0 and heard(self.pub_clock):  # not made for no one
             self.pub_clock.publish(clock_cdr(t))
         for listener in self.step_listeners:
             listener(t_ns)
@@ -395,12 +403,19 @@ class MujocoBridgeNode(Node):
         link = self.sensor_link
         stamp = to_ns(t)  # the stamp the bytes carry
         for pub, topic, sample, encode in out:
-            if link is None:
+            if heard(pub):
                 pub.publish(encode())
-            else:  # the controllers of this process take it by a call; others if they listen
-                if heard(pub):
-                    pub.publish(encode())
+            if link is not None:  # the controllers of this process take it by a call
                 link.take_sample(topic, stamp, sample, encode)
+        if heard(self.pub_bundle):  # the 5 ms nodes of another process: once a tick
+            self.bundle_rows.append(bundle_row(StepSamples(
+                stamp, None if "imu" in plant.sensor_faults.dropped else (s.gyro, s.accel),
+                dict(wrenches), (s.joint_pos, s.joint_vel))))
+            if t_ns % self.tick_ns == 0:
+                self.pub_bundle.publish(bundle_cdr(self.bundle_rows))
+                self.bundle_rows = []
+        elif self.bundle_rows:
+            self.bundle_rows = []
         self._sent_at = time.perf_counter()
         if self.servo_link is not None:  # its torque may come back at once (_on_torque)
             self.servo_link.push(t_ns, s.joint_pos.copy(), s.joint_vel.copy())

@@ -113,6 +113,10 @@ def _check_node(node: str, v: dict[str, Any]) -> None:
                 f"mujoco_bridge.timestep: {v['timestep']} s differs from the model's timestep "
                 f"{model_dt} s"
             )
+        if _multiple(v["clock_period"], v["timestep"]) is None:
+            raise ParameterError(
+                f"mujoco_bridge.clock_period: {v['clock_period']} s is not a whole number of "
+                f"timesteps ({v['timestep']} s)")
     elif node == "pattern_generator":
         if v["preview_time"] < v["dt"]:
             raise ParameterError(

@@ -116,6 +116,11 @@ _BRIDGE: tuple[ParamSpec, ...] = (
         read_only=True,
         exclusive_minimum=True,
     ),
+    ParamSpec("clock_period", "float", 0.005,
+              "sim seconds between two /clock messages, a whole number of timesteps (every "
+              "5 ms tick: what the pattern generator keeps time by; each message costs the "
+              "bridge and every reader 50-100 us)", minimum=0.001, maximum=1.0,
+              read_only=True),
     ParamSpec("seed", "int", 0, "seed of the sensor-noise generator", minimum=0,
               maximum=2**31 - 1, read_only=True),
     ParamSpec("realtime", "bool", False,

@@ -312,6 +312,25 @@ def valid_stamp_ns(sec: int, nanosec: int) -> int | None:
     return sec * 1_000_000_000 + nanosec
 
 
+def float64_array_cdr(dims: Sequence[tuple[str, int, int]], values: np.ndarray) -> bytes:
+    """The bytes of a ``std_msgs/Float64MultiArray`` with layout ``dims`` ((label, size,
+    stride) each; data offset 0) and ``values`` (float64, in order). rclpy builds and
+    serializes a Python message of a few hundred floats in about 0.3 ms (py-spy, in the
+    bridge); this packs them in a few microseconds."""
+    buf = bytearray(_ENCAPSULATION)
+    buf += _U32(len(dims))
+    for label, size, stride in dims:
+        _string(buf, label)
+        _pad(buf, 4)
+        buf += struct.pack("<II", size, stride)
+    _pad(buf, 4)
+    flat = np.ascontiguousarray(values, dtype="<f8").ravel()
+    buf += _U32(0) + _U32(flat.size)
+    _pad(buf, 8)
+    buf += flat.tobytes()
+    return bytes(buf)
+
+
 def as_cdr(data: bytes | object) -> bytes:
     """``data`` as CDR bytes: a raw subscription's own, or a message serialized."""
     return data if isinstance(data, bytes) else serialize_message(data)

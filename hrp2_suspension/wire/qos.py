@@ -31,6 +31,7 @@ from .topics import (
     JOINT_COMMAND,
     JOINT_STATES,
     ROBOT_MARKERS,
+    SENSOR_BUNDLE,
     SERVO_LAW,
     SERVO_SETPOINT,
     STATUS,
@@ -44,10 +45,11 @@ STATUS_DEPTH = 200  # the judge's status: a late subscriber gets the latest stat
 SENSOR_DEPTH = 5  # realtime sensor streams (rclpy's qos_profile_sensor_data)
 MARKER_DEPTH = 250  # 5 s of 50 Hz marker arrays (5.5 kB each): a viewer joining late sees the robot
 LAW_DEPTH = 1  # the servo's gains and limits: a reader joining late gets the ones in force
-# best-effort in realtime (normalized names): the 1 kHz sensors, /clock, the joint commands
+# best-effort in realtime (normalized names): the 1 kHz sensors (and their bundle), /clock,
+# the joint commands
 REALTIME_STREAMS = frozenset(normalize_topic(t) for t in (CLOCK, IMU, JOINT_STATES,
-                                                         *WRENCH.values(), JOINT_COMMAND,
-                                                         SERVO_SETPOINT))
+                                                         *WRENCH.values(), SENSOR_BUNDLE,
+                                                         JOINT_COMMAND, SERVO_SETPOINT))
 
 
 _DEPTHS = {normalize_topic(STATUS): STATUS_DEPTH, normalize_topic(ROBOT_MARKERS): MARKER_DEPTH,

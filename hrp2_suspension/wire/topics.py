@@ -22,8 +22,11 @@ foot frame). ``servo/effort_command`` (JointState: effort, stamped with the step
 over one command period from the step of the stamp; no positions: the servo holds its last
 command, see :mod:`hrp2_suspension.nodes.joint_servo`), ``servo/law`` (JointState: position =
 kp, velocity = kd, effort = torque limit per joint; transient-local, the latest only),
-``servo/error`` (JointState: position = tracking error q_cmd - q, effort = torque, velocity = 1.0
-where the torque saturated, 0.0 elsewhere; published the step before each 5 ms tick),
+``sensors/tick`` (Float64MultiArray, at each 5 ms tick's instant while someone listens: the
+samples of the four streams since the previous tick, :mod:`hrp2_suspension.wire.bundle`; what
+the 5 ms nodes in another process read), ``servo/error`` (JointState: position = tracking
+error q_cmd - q, effort = torque, velocity = 1.0 where the torque saturated, 0.0 elsewhere;
+published the step before each 5 ms tick),
 ``stabilizer/joint_command`` (JointState: position, stamped with the reference time),
 ``zmp`` (PointStamped: measured ZMP), ``motion_suspension/status`` (DiagnosticArray).
 The simulator also publishes what only it knows, for scoring and bags: ``sim/ground_truth``
@@ -58,6 +61,10 @@ RUN_SPEC = "sim/run_spec"  # std_msgs/String: the run's RunSpec as JSON (transie
 SUSPEND_EVENTS = "motion_suspension/suspend_events"  # std_msgs/Header per operator request
 ROBOT_MARKERS = "viz/robot"
 SUSPENSION_MARKERS = "viz/suspension"
+# the sensor samples of a tick in one message (wire.bundle), for the 5 ms nodes apart from the
+# bridge; not in TOPIC_TYPES: bags record the four streams it carries
+SENSOR_BUNDLE = "sensors/tick"
+SENSOR_BUNDLE_TYPE = "std_msgs/msg/Float64MultiArray"
 REFERENCE_PARTS = ("joint_reference", "zmp_reference", "body", "feet", "phase")
 PATTERN = "pattern"
 SUSPENSION = "suspension"

@@ -1,0 +1,156 @@
+"""``sensors/tick``: the 1 kHz sensor samples of one 5 ms tick in one message, for the 5 ms
+nodes in another process than the bridge.
+
+Those nodes need every IMU sample (their attitude filters run at 1 kHz) and the other samples
+only by the tick, yet each sample was a delivery of its own: 4 per ms and node, each costing
+its reader 50-100 us of rclpy and Fast DDS on this 2-core machine (``bench/bench_messages.py``),
+the largest share of a five-process lockstep run. The bridge publishes the four streams as
+ever (for the servo, bags and tools) and, while someone listens, this bundle at each tick's
+instant: the samples of the steps after the previous tick's, up to and including this one.
+
+Type ``std_msgs/Float64MultiArray``: ``layout.dim`` = [("step", rows, rows * FIELDS),
+("field", FIELDS, FIELDS)], ``data`` row-major, one row per physics step (:data:`COLUMNS`):
+its stamp in ns, whether each stream has a sample at that step (1.0, or 0.0 for a sample the
+hardware did not send) and the values the four stream messages carry (gyro, accel; per foot
+force, torque; joint position, velocity). Float64 holds every stamp of a run exactly (whole
+ns below 2^53, 104 days) and passes NaN and Inf on as they are: a corrupt sample meets the same
+checks in the reader as on its own topic.
+"""
+
+from __future__ import annotations
+
+import functools
+import struct
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from ..core.errors import MessageError
+from ..core.robot import N_JOINTS, SIDES
+from ..core.types import FootWrench
+from .cdr import float64_array_cdr, message_from_cdr
+
+STREAMS = ("imu", "right", "left", "joints")  # the presence flags, in column order
+COLUMNS: tuple[str, ...] = (
+    "stamp_ns", *(f"has_{s}" for s in STREAMS),
+    "gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z",
+    *(f"{side}_{q}_{a}" for side in SIDES for q in ("force", "torque") for a in "xyz"),
+    *(f"q_{i}" for i in range(N_JOINTS)), *(f"dq_{i}" for i in range(N_JOINTS)),
+)
+FIELDS = len(COLUMNS)
+_WRENCH = {"right": slice(11, 17), "left": slice(17, 23)}
+_JOINTS = slice(23, 23 + 2 * N_JOINTS)
+
+
+@dataclass
+class StepSamples:
+    """The sensor samples of one physics step (None: that stream sent none)."""
+
+    stamp_ns: int
+    imu: tuple[np.ndarray, np.ndarray] | None  # gyro, accel
+    wrenches: dict[str, FootWrench | None]
+    joints: tuple[np.ndarray, np.ndarray] | None  # position, velocity
+
+
+def bundle_row(step: StepSamples) -> np.ndarray:
+    """One row of the bundle (:data:`COLUMNS`)."""
+    row = np.zeros(FIELDS)
+    row[0] = float(step.stamp_ns)
+    if step.imu is not None:
+        row[1] = 1.0
+        row[5:8], row[8:11] = step.imu
+    for i, side in enumerate(SIDES):
+        w = step.wrenches.get(side)
+        if w is not None:
+            row[2 + i] = 1.0
+            cols = _WRENCH[side]
+            row[cols.start:cols.start + 3], row[cols.start + 3:cols.stop] = w.force, w.torque
+    if step.joints is not None:
+        row[4] = 1.0
+        row[23:23 + N_JOINTS], row[23 + N_JOINTS:_JOINTS.stop] = step.joints
+    return row
+
+
+def _table(rows: Iterable[np.ndarray]) -> np.ndarray:
+    rows = list(rows)
+    return np.vstack(rows) if rows else np.zeros((0, FIELDS))
+
+
+def _dims(n: int) -> list[tuple[str, int, int]]:
+    return [("step", n, n * FIELDS), ("field", FIELDS, FIELDS)]
+
+
+def bundle_msg(rows: Iterable[np.ndarray]) -> Float64MultiArray:
+    """The ``sensors/tick`` message of ``rows`` (each from :func:`bundle_row`), in step order."""
+    table = _table(rows)
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
+                      for label, size, stride in _dims(table.shape[0])]
+    msg.data = table.ravel()
+    return msg
+
+
+def bundle_cdr(rows: Iterable[np.ndarray]) -> bytes:
+    """The bytes of :func:`bundle_msg` (what the bridge publishes)."""
+    table = _table(rows)
+    return float64_array_cdr(_dims(table.shape[0]), table)
+
+
+def bundle_from_cdr(data: bytes) -> Iterator[StepSamples]:
+    """The steps of a serialized bundle, in its order; MessageError for bytes that are no
+    bundle of this layout (checked before any step is given)."""
+    table = _as_written(data)
+    if table is None:  # not as bundle_cdr writes it: read as any writer's message
+        msg = message_from_cdr(data, Float64MultiArray)
+        dims = [(d.label, d.size) for d in msg.layout.dim]
+        if len(dims) != 2 or dims[0][0] != "step" or dims[1] != ("field", FIELDS):
+            raise MessageError(f"sensor bundle: layout {dims}, expected [('step', n), "
+                               f"('field', {FIELDS})]")
+        values = np.asarray(msg.data, dtype=float)
+        rows = dims[0][1]
+        if msg.layout.data_offset != 0 or values.shape != (rows * FIELDS,):
+            raise MessageError(f"sensor bundle: {values.size} values for {rows} steps of "
+                               f"{FIELDS}")
+        table = values.reshape(rows, FIELDS)
+    stamps = table[:, 0]
+    flags = table[:, 1:5]
+    if not (np.all(np.isfinite(stamps)) and np.all(stamps >= 0)
+            and np.all(stamps == np.round(stamps)) and np.all(np.diff(stamps) > 0)):
+        raise MessageError("sensor bundle: stamps not whole, increasing ns")
+    if not np.all((flags == 0.0) | (flags == 1.0)):
+        raise MessageError("sensor bundle: presence flags other than 0 and 1")
+    return _steps(table)
+
+
+@functools.lru_cache(maxsize=16)
+def _head(rows: int) -> bytes:
+    """What :func:`bundle_cdr` writes before the values of ``rows`` steps."""
+    return float64_array_cdr(_dims(rows), np.zeros(rows * FIELDS))[:-8 * rows * FIELDS]
+
+
+def _as_written(data: bytes) -> np.ndarray | None:
+    """The table of a bundle exactly as :func:`bundle_cdr` writes it (its layout bytes, the
+    padding zero), read in place; None for any other bytes."""
+    if len(data) < 24:
+        return None
+    rows = struct.unpack_from("<I", data, 20)[0]  # the "step" dimension's size
+    if rows > 1000:
+        return None
+    head = _head(rows)
+    if len(data) != len(head) + 8 * rows * FIELDS or not data.startswith(head):
+        return None
+    return np.frombuffer(data, "<f8", offset=len(head)).reshape(rows, FIELDS)
+
+
+def _steps(table: np.ndarray) -> Iterator[StepSamples]:
+    for row in table:
+        has = row[1:5].tolist()
+        imu = (row[5:8].copy(), row[8:11].copy()) if has[0] else None
+        wrenches = {side: FootWrench(row[c.start:c.start + 3].copy(),
+                                     row[c.start + 3:c.stop].copy()) if has[1 + i] else None
+                    for i, (side, c) in enumerate(_WRENCH.items())}
+        joints = ((row[23:23 + N_JOINTS].copy(), row[23 + N_JOINTS:_JOINTS.stop].copy())
+                  if has[3] else None)
+        yield StepSamples(int(row[0]), imu, wrenches, joints)

@@ -49,8 +49,8 @@ _SENSORS = (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values())
 
 NODE_IO: dict[str, NodeIO] = {
     "mujoco_bridge": NodeIO(
-        publish=(topics.CLOCK, *_SENSORS, topics.GROUND_TRUTH, topics.RUN_SPEC,
-                 topics.ROBOT_MARKERS),
+        publish=(topics.CLOCK, *_SENSORS, topics.SENSOR_BUNDLE, topics.GROUND_TRUTH,
+                 topics.RUN_SPEC, topics.ROBOT_MARKERS),
         # the servo's setpoints and law (its driver); the judge's status and the stop's
         # references for the result record
         subscribe=(topics.SERVO_SETPOINT, topics.SERVO_LAW, topics.STATUS,
@@ -60,11 +60,12 @@ NODE_IO: dict[str, NodeIO] = {
     "motion_suspension": NodeIO(
         publish=(*_parts(topics.SUSPENSION), topics.STATUS, topics.SUSPEND_EVENTS,
                  topics.SUSPENSION_MARKERS),
-        subscribe=(topics.CLOCK, *_SENSORS, *_parts(topics.PATTERN), topics.SERVO_ERROR,
-                   topics.ZMP),
+        subscribe=(topics.CLOCK, *_SENSORS, topics.SENSOR_BUNDLE, *_parts(topics.PATTERN),
+                   topics.SERVO_ERROR, topics.ZMP),
         reply=(topics.SUSPEND_SERVICE,)),
     "stabilizer": NodeIO(publish=(topics.JOINT_COMMAND, topics.ZMP),
-                         subscribe=(topics.CLOCK, *_SENSORS, *_parts(topics.SUSPENSION))),
+                         subscribe=(topics.CLOCK, *_SENSORS, topics.SENSOR_BUNDLE,
+                                    *_parts(topics.SUSPENSION))),
     "joint_servo": NodeIO(publish=(topics.SERVO_SETPOINT, topics.SERVO_LAW, topics.EFFORT_COMMAND,
                                    topics.SERVO_ERROR),
                           subscribe=(topics.CLOCK, topics.JOINT_STATES, topics.JOINT_COMMAND)),

@@ -45,11 +45,13 @@ def test_rosbags_reads_every_message(recorded) -> None:
         for connection, _, raw in reader.messages():
             reader.deserialize(raw, connection.msgtype)  # raises on a single bad message
             counts[connection.topic] = counts.get(connection.topic, 0) + 1
-    steps = 6500  # 1 ms steps of 6.5 s, each publishing the sensors and /clock
+    steps = 6500  # 1 ms steps of 6.5 s, each publishing the sensors
     ticks = 1300  # 5 ms ticks
-    for topic in ("/clock", "/joint_states", "/imu/data_raw", "/foot/right/wrench",
+    for topic in ("/joint_states", "/imu/data_raw", "/foot/right/wrench",
                   "/foot/left/wrench", "/servo/effort_command"):
         assert counts[topic] == steps, topic
+    assert counts["/clock"] == ticks  # every clock_period (5 ms)
+    assert "/sensors/tick" not in counts  # it carries the four streams: not recorded
     for topic in ("/pattern/phase", "/pattern/body", "/suspension/joint_reference",
                   "/suspension/feet", "/motion_suspension/status", "/stabilizer/joint_command",
                   "/sim/ground_truth", "/servo/error"):

@@ -11,6 +11,7 @@
             <topic>imu/data_raw</topic>
             <topic>foot/right/wrench</topic>
             <topic>foot/left/wrench</topic>
+            <topic>sensors/tick</topic>
             <topic>sim/ground_truth</topic>
             <topic>sim/run_spec</topic>
             <topic>viz/robot</topic>
@@ -88,6 +89,7 @@
             <topic>imu/data_raw</topic>
             <topic>foot/right/wrench</topic>
             <topic>foot/left/wrench</topic>
+            <topic>sensors/tick</topic>
             <topic>pattern/joint_reference</topic>
             <topic>pattern/zmp_reference</topic>
             <topic>pattern/body</topic>
@@ -128,6 +130,7 @@
             <topic>imu/data_raw</topic>
             <topic>foot/right/wrench</topic>
             <topic>foot/left/wrench</topic>
+            <topic>sensors/tick</topic>
             <topic>suspension/joint_reference</topic>
             <topic>suspension/zmp_reference</topic>
             <topic>suspension/body</topic>

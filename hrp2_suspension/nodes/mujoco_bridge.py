@@ -339,7 +339,8 @@ class MujocoBridgeNode(Node):
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:
         # every stream must reach its consumers (and an extra listener such as a recorder)
-        subs = all(self.count_subscribers(t) >= n + self.extra
+        # (a recorder reads every topic but the sensor bundle, which carries the streams)
+        subs = all(self.count_subscribers(t) >= n + (t != topics.SENSOR_BUNDLE) * self.extra
                    for t, n in self._wanted_subscribers.items())
         pubs = all(self.count_publishers(t) >= n for t, n in self._wanted_publishers.items())
         return subs and pubs

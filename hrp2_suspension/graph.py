@@ -239,22 +239,22 @@ class GraphResult(dict):
         self.node_logs = node_logs or {}
 
 
-def _sim_time_watch(node: object, sim: dict[str, float]) -> None:
-    """Keep ``sim["t"]`` (s) at the latest ``sim/ground_truth`` stamp: the bridge's 200 Hz
-    stream, raw and read by its stamp alone (a watcher on the 1 kHz /clock took a fifth of a
-    core)."""
-    from sensor_msgs.msg import JointState
+def _sim_time_watch(node: object, sim: dict[str, float], realtime: bool) -> None:
+    """Keep ``sim["t"]`` (s) at the latest ``/clock`` (the bridge's, every ``clock_period``:
+    5 ms), raw and read by its stamp alone. The ground truth, watched before, was then built and
+    sent for this watcher alone; the 1 kHz /clock of before took a fifth of a core."""
+    from rosgraph_msgs.msg import Clock
 
     from .wire import topics
     from .wire.cdr import leading_stamp_ns
     from .wire.qos import subscription
 
-    def on_truth(data: bytes) -> None:
-        ns = leading_stamp_ns(data)
+    def on_clock(data: bytes) -> None:
+        ns = leading_stamp_ns(data)  # a Clock is its time: the same bytes as a header's stamp
         if ns is not None:
             sim["t"] = max(sim["t"], ns * 1e-9)
 
-    subscription(node, JointState, topics.GROUND_TRUTH, on_truth, raw=True)
+    subscription(node, Clock, topics.CLOCK, on_clock, realtime=realtime, raw=True)
 
 
 @contextlib.contextmanager
@@ -330,7 +330,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
                   alone=victim)  # the victim dies alone
     rclpy, context, node, executor = ros_session(env, "hrp2_run")
     sim = {"t": 0.0}
-    _sim_time_watch(node, sim)
+    _sim_time_watch(node, sim, mode == "realtime")
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     future = None
     recorder = None
@@ -505,7 +505,7 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
     try:
         session = ros_session(env, "hrp2_bringup")
         rclpy, context, node, executor = session
-        _sim_time_watch(node, sim)
+        _sim_time_watch(node, sim, mode == "realtime")
         subscription(node, DiagnosticArray, topics.STATUS, on_status)
         processes = ", ".join("+".join(names) for names in graph.groups())
         logs = f"logs in {work}" if keep else "logs kept only with --keep-logs"

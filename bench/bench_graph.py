@@ -23,8 +23,10 @@ import json
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
+from hrp2_suspension.core.errors import GraphError
 from hrp2_suspension.graph import run_graph
 from hrp2_suspension.loop import ClosedLoop
 from hrp2_suspension.spec import RunSpec
@@ -62,7 +64,7 @@ def pct(num: float, den: float) -> str:
     return f"{100.0 * num / den:.2f} %" if den else "-"
 
 
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--realtime-s", type=float, default=60.0)
     parser.add_argument("--speeds", type=float, nargs="+", default=[1.35, 2.8])
@@ -87,20 +89,39 @@ def main() -> None:
         print(f"[{done}/{todo}] {what}", file=sys.stderr, flush=True)
 
     hosts: list[dict] = []
+    failed: list[tuple[str, str]] = []  # (row, why): printed in the table, exit status 1
+
+    def attempt(label: str, run: Callable[[], dict]) -> dict | None:
+        """One row's run; a run that fails is reported, and the bench goes on."""
+        try:
+            return run()
+        except GraphError as exc:
+            failed.append((label, str(exc)))
+            print(f"{label}: FAILED\n{exc}", file=sys.stderr, flush=True)
+            return None
+
     for speed in args.speeds:
         for seed in range(args.seeds):
-            r = run_graph(RunSpec(scenario="walk", speed_kmh=speed, duration=args.realtime_s,
-                                  seed=seed), "realtime", layout=args.processes)
-            runs.append((f"realtime {speed} km/h seed {seed}", r))
+            label = f"realtime {speed} km/h seed {seed}"
+            r = attempt(label, lambda speed=speed, seed=seed: run_graph(RunSpec(
+                scenario="walk", speed_kmh=speed, duration=args.realtime_s, seed=seed),
+                "realtime", layout=args.processes))
+            if r is None:
+                progress(f"{label}: failed")
+                continue
+            runs.append((label, r))
             if args.host_s > 0:
                 hosts.append(host_loop(args.host_s, r["step_duration_ms"]))
             progress(f"realtime walk {speed} km/h seed {seed}: fell {r['fell']}, "
                      f"{r['deadline_misses']} of {r['physics_steps']} steps late")
     lock = {}
     for layout in ("single", "composed", "separate"):
-        lock[layout] = run_graph(RunSpec(scenario="walk", speed_kmh=1.35,
-                                         duration=args.lockstep_s), "lockstep", layout=layout)
-        progress(f"lockstep {layout}: {lock[layout]['real_time_factor']:.2f}x")
+        r = attempt(f"lockstep {layout}", lambda layout=layout: run_graph(RunSpec(
+            scenario="walk", speed_kmh=1.35, duration=args.lockstep_s), "lockstep",
+            layout=layout))
+        if r is not None:
+            lock[layout] = r
+        progress(f"lockstep {layout}: " + (f"{r['real_time_factor']:.2f}x" if r else "failed"))
     one = ClosedLoop(RunSpec(scenario="walk", speed_kmh=1.35, duration=args.lockstep_s)).run()
     bare = bare_mj_step_rtf(args.lockstep_s)
     progress(f"one process {one['real_time_factor']:.1f}x, bare mj_step {bare:.0f}x")
@@ -114,35 +135,36 @@ def main() -> None:
         print(f"| {label}, {args.realtime_s:.0f} s ({args.processes}) | {fell}, {stop}, "
               f"{r['steps']} steps, "
               f"{r['distance_m']:.2f} m | no fall, not suspended, walking |")
-    steps = sum(r["physics_steps"] for _, r in runs)
-    late = sum(r["deadline_misses"] for _, r in runs)
-    ticks = sum(r.get("late_command_ticks", 0) for _, r in runs)
-    n_ticks = steps // 5
-    ratios = [r["real_time_factor"] for _, r in runs]
-    print(f"| realtime: physics steps started > 1 ms late or without the servo's torque | "
-          f"{pct(late, steps)} ({late} of {steps}) | < 0.1 % |")
-    print(f"| realtime: 5 ms ticks whose command came > one tick late | "
-          f"{pct(ticks, n_ticks)} ({ticks} of {n_ticks}) | < 1 % |")
-    print(f"| realtime: sim time / wall time | {min(ratios):.3f} - {max(ratios):.3f} | "
-          "1.00 +- 0.01 |")
-    print(f"| realtime: re-syncs (> 0.1 s behind) | {sum(r['resyncs'] for _, r in runs)} | 0 |")
-    for kind, label in (("tick", "with a 5 ms tick"), ("other", "without a tick")):
-        d = [r["step_duration_ms"][kind] for _, r in runs]
-        print(f"| realtime: each step's own work {label}, median (p99, max) | "
-              f"{min(x['median'] for x in d):.2f} - {max(x['median'] for x in d):.2f} ms "
-              f"({max(x['p99'] for x in d):.2f}, {max(x['max'] for x in d):.1f}) | |")
-    stolen = sum(r.get("cpu_steal_s", 0.0) for _, r in runs)
-    secs = sum(r.get("seconds_measured", 0) for _, r in runs)
-    with_steal = sum(r.get("seconds_with_cpu_steal", 0) for _, r in runs)
-    late_in = sum(r.get("late_start_steps_in_seconds_with_steal", 0) for _, r in runs)
-    late_all = sum(r["late_start_steps"] for _, r in runs)
-    print(f"| realtime: CPU time stolen by the hypervisor (both cores) | {stolen:.1f} s in "
-          f"{with_steal} of {secs} s; {late_in} of the {late_all} late starts in those seconds"
-          " | |")
-    # the goal as far as this program, not the host, decides it (a "second" is 1000 steps)
-    calm = (secs - with_steal) * 1000
-    print(f"| realtime: steps started > 1 ms late in the seconds it took none | "
-          f"{pct(late_all - late_in, calm)} ({late_all - late_in} of {calm}) | < 0.1 % |")
+    if runs:  # (none when every realtime row failed)
+        steps = sum(r["physics_steps"] for _, r in runs)
+        late = sum(r["deadline_misses"] for _, r in runs)
+        ticks = sum(r.get("late_command_ticks", 0) for _, r in runs)
+        n_ticks = steps // 5
+        ratios = [r["real_time_factor"] for _, r in runs]
+        print(f"| realtime: physics steps started > 1 ms late or without the servo's torque | "
+              f"{pct(late, steps)} ({late} of {steps}) | < 0.1 % |")
+        print(f"| realtime: 5 ms ticks whose command came > one tick late | "
+              f"{pct(ticks, n_ticks)} ({ticks} of {n_ticks}) | < 1 % |")
+        print(f"| realtime: sim time / wall time | {min(ratios):.3f} - {max(ratios):.3f} | "
+              "1.00 +- 0.01 |")
+        print(f"| realtime: re-syncs (> 0.1 s behind) | {sum(r['resyncs'] for _, r in runs)} | 0 |")
+        for kind, label in (("tick", "with a 5 ms tick"), ("other", "without a tick")):
+            d = [r["step_duration_ms"][kind] for _, r in runs]
+            print(f"| realtime: each step's own work {label}, median (p99, max) | "
+                  f"{min(x['median'] for x in d):.2f} - {max(x['median'] for x in d):.2f} ms "
+                  f"({max(x['p99'] for x in d):.2f}, {max(x['max'] for x in d):.1f}) | |")
+        stolen = sum(r.get("cpu_steal_s", 0.0) for _, r in runs)
+        secs = sum(r.get("seconds_measured", 0) for _, r in runs)
+        with_steal = sum(r.get("seconds_with_cpu_steal", 0) for _, r in runs)
+        late_in = sum(r.get("late_start_steps_in_seconds_with_steal", 0) for _, r in runs)
+        late_all = sum(r["late_start_steps"] for _, r in runs)
+        print(f"| realtime: CPU time stolen by the hypervisor (both cores) | {stolen:.1f} s in "
+              f"{with_steal} of {secs} s; {late_in} of the {late_all} late starts in those seconds"
+              " | |")
+        # the goal as far as this program, not the host, decides it (a "second" is 1000 steps)
+        calm = (secs - with_steal) * 1000
+        print(f"| realtime: steps started > 1 ms late in the seconds it took none | "
+              f"{pct(late_all - late_in, calm)} ({late_all - late_in} of {calm}) | < 0.1 % |")
     if hosts:
         h_steps = sum(h["physics_steps"] for h in hosts)
         h_late = sum(h["late_start_steps"] for h in hosts)
@@ -171,14 +193,19 @@ def main() -> None:
           f"{one['real_time_factor']:.1f} | >= 10 |")
     print(f"| bare mj_step loop real-time factor | {bare:.0f} | |")
     print(f"| one process / bare mj_step | {pct(one['real_time_factor'], bare)} | >= 15 % |")
+    for label, why in failed:
+        first = why.splitlines()[0] if why else ""
+        print(f"| {label} | FAILED: {first} | |")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(
             {"realtime": {k: dict(v) for k, v in runs}, "host_alone": hosts,
              "lockstep": {k: dict(v) for k, v in lock.items()}, "one_process": one,
+             "failed": dict(failed),
              "bare_mj_step_rtf": bare}, indent=1,
             default=str) + "\n")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

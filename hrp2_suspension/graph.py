@@ -57,6 +57,7 @@ LAYOUTS: dict[str, tuple[tuple[str, ...], ...]] = {
 }
 DEFAULT_DOMAIN_ID = 42  # bringup and suspend must meet: a fixed default, overridable
 STOP_GRACE_S = 3.0  # a stop asked for by a signal: SIGKILL after this (every child gone in 5 s)
+STACKS_S = 0.5  # a child that outlived its grace: time to write its stacks before SIGKILL
 END_GRACE_S = 7.0  # the end of a run: a loaded machine may need longer for a clean exit
 
 
@@ -212,7 +213,9 @@ class Graph:
 def stop_children(children: list[Child], grace: float = STOP_GRACE_S) -> dict[str, int]:
     """SIGTERM to every child still running (a node handles it as SIGINT, and it is never
     inherited as ignored), SIGKILL to any still running ``grace`` seconds later; returns the
-    exit codes once all are gone."""
+    exit codes once all are gone. One that does not stop in time first gets SIGUSR1, on which
+    a node writes the stack of each of its threads to its log (``nodes.common.run_nodes``):
+    where it hung is then in the tail that the error shows."""
     for c in children:
         if c.process.poll() is None:
             c.process.send_signal(signal.SIGTERM)
@@ -221,6 +224,9 @@ def stop_children(children: list[Child], grace: float = STOP_GRACE_S) -> dict[st
         try:
             c.process.wait(timeout=max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
+            with contextlib.suppress(OSError, subprocess.TimeoutExpired):
+                c.process.send_signal(signal.SIGUSR1)
+                c.process.wait(timeout=STACKS_S)
             c.process.kill()
     for c in children:
         c.process.wait()
@@ -402,7 +408,9 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
                          f"result:\n{graph.children[0].tail()}")
     bad = {n: c for n, c in codes.items() if c != 0 and not (killed and n == victim)}
     if bad:
-        tails = "\n".join(f"--- {c.name}:\n{c.tail(5)}" for c in graph.children if c.name in bad)
+        # killed after its grace: the stacks it wrote on SIGUSR1 too
+        tails = "\n".join(f"--- {c.name}:\n{c.tail(40 if bad[c.name] < 0 else 5)}"
+                          for c in graph.children if c.name in bad)
         raise GraphError(f"nodes exited non-zero after the run: {bad}\n{tails}")
     result = json.loads(result_path.read_text())
     result["mode"] = mode

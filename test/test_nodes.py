@@ -1514,3 +1514,45 @@ def test_a_realtime_sensor_history_is_half_a_second_lockstep_keeps_four(ros, mod
     assert len(history) == keep
     assert next(iter(history)) == 100 * 1_000_000
     assert node.rejected.get(topics.IMU, 0) == 0
+
+
+HANGING_NODE = """
+import sys, time
+from rclpy.node import Node
+from hrp2_suspension.nodes.common import exit_process, run_node
+
+class Hanging(Node):
+    def __init__(self):
+        super().__init__("hanging_at_close")
+        print("spinning", flush=True)
+
+    def close(self):
+        time.sleep(60)  # a clean-up that never ends
+
+exit_process(run_node(Hanging))
+"""
+
+
+def test_a_node_that_does_not_stop_writes_its_stacks_before_it_is_killed(tmp_path) -> None:
+    """A node process still running after its grace gets SIGUSR1 and writes the stack of each
+    thread to its log (faulthandler, from C), then SIGKILL: where it hung is in the log."""
+    from hrp2_suspension.graph import Child, stop_children
+
+    log = tmp_path / "hanging.log"
+    env = default_ros_env(domain_id=DOMAIN_IN_PROCESS)
+    child = Child.spawn("hanging", [sys.executable, "-c", HANGING_NODE], env, log)
+    try:
+        deadline = time.monotonic() + 60
+        while "spinning" not in log.read_text():
+            assert child.process.poll() is None, log.read_text()
+            assert time.monotonic() < deadline, log.read_text()
+            time.sleep(0.1)
+        time.sleep(0.3)  # into the spin loop
+        codes = stop_children([child], grace=1.0)
+    finally:
+        if child.process.poll() is None:
+            child.process.kill()
+            child.process.wait()
+    assert codes == {"hanging": -signal.SIGKILL}
+    text = log.read_text()
+    assert "most recent call first" in text and "in close" in text, text

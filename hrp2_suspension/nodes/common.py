@@ -4,6 +4,7 @@ specification and mode parameters, and a ``main`` that turns errors into exit co
 from __future__ import annotations
 
 import contextlib
+import faulthandler
 import gc
 import os
 import signal
@@ -315,6 +316,10 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
     """
     stop = StopSignals(raising=True)
     previous = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
+    # a process that does not stop is sent SIGUSR1 before SIGKILL (graph.stop_children): the
+    # stack of every thread then goes to stderr, its log, from C (a hung main thread runs no
+    # Python handler)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     nodes: list[Node] = []
     code = 0
     latency_fd = None

@@ -2,11 +2,13 @@
 nodes in another process than the bridge.
 
 Those nodes need every IMU sample (their attitude filters run at 1 kHz) and the other samples
-only by the tick, yet each sample was a delivery of its own: 4 per ms and node, each costing
-its reader 50-100 us of rclpy and Fast DDS on this 2-core machine (``bench/bench_messages.py``),
-the largest share of a five-process lockstep run. The bridge publishes the four streams as
-ever (for the servo, bags and tools) and, while someone listens, this bundle at each tick's
-instant: the samples of the steps after the previous tick's, up to and including this one.
+only by the tick, yet each sample was a delivery of its own: 4 per ms and node. On this 2-core
+machine a 12-joint JointState over shared memory costs its writer 85-89 us and each reader
+90-100 us of rclpy and Fast DDS (measured: 6000 messages), whatever the QoS's depth: the
+messages, not the computation, took most of a five-process lockstep run. The bridge
+publishes the four streams as ever (for the servo, bags and tools) and, while someone listens,
+this bundle at each tick's instant: the samples of the steps after the previous tick's, up to
+and including this one.
 
 Type ``std_msgs/Float64MultiArray``: ``layout.dim`` = [("step", rows, rows * FIELDS),
 ("field", FIELDS, FIELDS)], ``data`` row-major, one row per physics step (:data:`COLUMNS`):

@@ -394,9 +394,9 @@ class MujocoBridgeNode(Node):
         # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly);
         # joint states last: a step's joint sample says that the step's sensors are out
         wrenches = s.wrenches
-        out: list[tuple[Any, str, object, Callable[[], bytes]]] = [] if (
-            "imu" in plant.sensor_faults.dropped) else [
-            (self.pub_imu, topics.IMU, (s.gyro, s.accel), lambda: imu_cdr(t, s.gyro, s.accel))]
+        imu = None if "imu" in plant.sensor_faults.dropped else (s.gyro, s.accel)
+        out: list[tuple[Any, str, object, Callable[[], bytes]]] = [] if imu is None else [
+            (self.pub_imu, topics.IMU, imu, lambda: imu_cdr(t, s.gyro, s.accel))]
         out += [(self.pub_wrench[side], topics.WRENCH[side], wrenches[side],
                  lambda side=side: wrench_cdr(t, side, wrenches[side])) for side in SIDES]
         out.append((self.pub_joints, topics.JOINT_STATES, (s.joint_pos, s.joint_vel),
@@ -410,8 +410,7 @@ class MujocoBridgeNode(Node):
                 link.take_sample(topic, stamp, sample, encode)
         if heard(self.pub_bundle):  # the 5 ms nodes of another process: once a tick
             self.bundle_rows.append(bundle_row(StepSamples(
-                stamp, None if "imu" in plant.sensor_faults.dropped else (s.gyro, s.accel),
-                dict(wrenches), (s.joint_pos, s.joint_vel))))
+                stamp, imu, dict(wrenches), (s.joint_pos, s.joint_vel))))
             if t_ns % self.tick_ns == 0:
                 self.pub_bundle.publish(bundle_cdr(self.bundle_rows))
                 self.bundle_rows = []

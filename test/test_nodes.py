@@ -1496,6 +1496,36 @@ def test_a_bundle_of_a_ticks_samples_is_stored_as_its_streams_would_be(ros) -> N
     assert rejected[id(by_bundle)][-1] == topics.SENSOR_BUNDLE
 
 
+def test_a_realtime_reader_busy_for_twelve_ticks_loses_no_bundle(ros) -> None:
+    """wire.qos.BUNDLE_DEPTH: in realtime ``sensors/tick`` is best-effort, and a reader busy
+    for a while (a judge apart in its first tick took ~35 ms) still finds every bundle sent
+    meanwhile; at the streams' depth of 5 it lost them and was judged by the sensor source."""
+    from std_msgs.msg import Float64MultiArray
+
+    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+    from hrp2_suspension.wire.bundle import StepSamples, bundle_cdr, bundle_row
+    from hrp2_suspension.wire.qos import BUNDLE_DEPTH
+
+    node = ros.add(StabilizerNode(context=ros.ctx, parameter_overrides=[
+        Parameter("mode", value="realtime")]))
+    cache = node.sensors
+    bridge = ros.add(rclpy.create_node("test_bundle_writer", context=ros.ctx))
+    pub = publisher(bridge, Float64MultiArray, topics.SENSOR_BUNDLE, realtime=True)
+    assert ros.spin_until(lambda: pub.get_subscription_count() == 1)
+    ticks = 12
+    assert ticks <= BUNDLE_DEPTH
+    wrench = FootWrench(np.array([0.0, 0.0, 280.0]), np.zeros(3))
+    for tick in range(ticks):  # sent while the reader's executor does not run
+        rows = [bundle_row(StepSamples(convert.to_ns((5 * tick + k) * 0.001),
+                                       (np.zeros(3), np.array([0.0, 0.0, 9.8])),
+                                       {side: wrench for side in SIDES},
+                                       (np.full(12, 0.01 * k), np.zeros(12))))
+                for k in range(5)]
+        pub.publish(bundle_cdr(rows))
+    ros.spin_until(lambda: len(cache.history["joints"]) == 5 * ticks, timeout=3.0)
+    assert list(cache.history["joints"]) == [convert.to_ns(k * 0.001) for k in range(5 * ticks)]
+
+
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
 def test_a_realtime_sensor_history_is_half_a_second_lockstep_keeps_four(ros, mode: str) -> None:
     """Realtime keeps 0.5 s per stream (SensorCache.REALTIME_HISTORY: its dicts rebuild their

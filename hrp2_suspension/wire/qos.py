@@ -5,8 +5,9 @@ Lockstep: every stream is reliable and transient-local on both sides: each tick 
 the samples of its own instant, so a lost sample would stall the graph or change the run, and a
 pair of nodes (or a recorder) that matches a moment late still gets the first samples from the
 writer's history. Realtime: the 1 kHz sensor streams are best-effort and volatile (ROS's sensor
-data profile: a late sample is worth less than the next one) and ``/clock`` is best-effort
-keep-last 1 (what rclpy's time source asks for); so are the joint commands
+data profile: a late sample is worth less than the next one; their bundle ``sensors/tick``
+keeps 0.2 s) and ``/clock`` is best-effort keep-last 1 (what rclpy's time source asks for);
+so are the joint commands
 (``stabilizer/joint_command``, ``servo/setpoint``), each superseded by the next one 5 ms later:
 reliable, a sample the transport dropped held every later one back until the writer's next
 heartbeat repaired it (measured with the servo apart in realtime: setpoints sent every 5 ms
@@ -43,6 +44,10 @@ from .topics import (
 STREAM_DEPTH = 5000  # 5 s of a 1 kHz stream: a slow listener such as a recorder loses nothing
 STATUS_DEPTH = 200  # the judge's status: a late subscriber gets the latest state, a recorder all
 SENSOR_DEPTH = 5  # realtime sensor streams (rclpy's qos_profile_sensor_data)
+# realtime sensors/tick: 0.2 s of ticks, so a reader busy for tens of ms loses none (its
+# samples are still judged by their stamps). At 5 a judge apart lost the 7 bundles after its
+# first, every run (busy with its first tick), and was suspended by the sensor source at 35 ms
+BUNDLE_DEPTH = 40
 MARKER_DEPTH = 250  # 5 s of 50 Hz marker arrays (5.5 kB each): a viewer joining late sees the robot
 LAW_DEPTH = 1  # the servo's gains and limits: a reader joining late gets the ones in force
 # best-effort in realtime (normalized names): the 1 kHz sensors (and their bundle), /clock,
@@ -61,7 +66,8 @@ def qos_for(topic: str, depth: int | None = None, realtime: bool = False) -> QoS
     ``depth`` overrides the history depth (a recorder keeps more)."""
     name = normalize_topic(topic)
     if realtime and name in REALTIME_STREAMS:
-        keep = 1 if name == normalize_topic(CLOCK) else SENSOR_DEPTH
+        keep = {normalize_topic(CLOCK): 1,
+                normalize_topic(SENSOR_BUNDLE): BUNDLE_DEPTH}.get(name, SENSOR_DEPTH)
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth or keep,
                           reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)

@@ -203,3 +203,29 @@ def test_the_sensor_bundle_reads_back_as_written_by_us_or_by_rclpy() -> None:
         with pytest.raises(MessageError):
             list(bundle_from_cdr(bad))
     assert FIELDS == 47
+
+
+def test_a_steps_messages_come_in_the_bridges_order_and_encode_its_samples() -> None:
+    """wire.bundle.step_messages, which the bridge sends a step by and a bundle's reader
+    hands on by: the IMU, the wrenches, the joint states last; a stream that sent nothing
+    left out; each encoder gives the bytes of its sample's message."""
+    from hrp2_suspension.wire import topics
+    from hrp2_suspension.wire.bundle import StepSamples, step_messages
+
+    gyro, accel = RNG.normal(size=(2, 3))
+    right = FootWrench(RNG.normal(size=3), RNG.normal(size=3))
+    left = FootWrench(RNG.normal(size=3), RNG.normal(size=3))
+    pos, vel, effort = RNG.normal(size=(3, 12))
+    t = 5.3
+    step = StepSamples(5_300_000_000, (gyro, accel), {"right": right, "left": left}, (pos, vel))
+    out = step_messages(step, effort)
+    assert [topic for topic, _, _ in out] == [topics.IMU, topics.WRENCH["right"],
+                                               topics.WRENCH["left"], topics.JOINT_STATES]
+    assert out[1][1] is right and out[2][1] is left and out[3][1][0] is pos
+    encoded = [encode() for _, _, encode in out]
+    assert encoded == [cdr.imu_cdr(t, gyro, accel), cdr.wrench_cdr(t, "right", right),
+                       cdr.wrench_cdr(t, "left", left), cdr.joint_state_cdr(t, pos, vel, effort)]
+    dropped = StepSamples(step.stamp_ns, None, {"right": right, "left": None}, (pos, vel))
+    assert [topic for topic, _, _ in step_messages(dropped)] == [topics.WRENCH["right"],
+                                                                  topics.JOINT_STATES]
+    assert step_messages(dropped)[-1][2]() == cdr.joint_state_cdr(t, pos, vel)

@@ -31,17 +31,14 @@ from ..core.types import FootWrench, References, SensorReading
 from ..params import NODE_PARAMS, settings_from_config, with_node_values
 from ..spec import Settings, run_spec_from_json
 from ..wire import topics
-from ..wire.bundle import bundle_from_cdr
+from ..wire.bundle import bundle_from_cdr, step_messages
 from ..wire.cdr import (
     as_cdr,
-    imu_cdr,
     imu_from_cdr,
-    joint_state_cdr,
     joints_from_cdr,
     leading_stamp_ns,
     references_from_cdr,
     sane_values,
-    wrench_cdr,
     wrench_from_cdr,
 )
 from ..wire.convert import MessageError, part_types, to_ns
@@ -246,17 +243,9 @@ class SensorCache:
         latest = self.latest_ns
         for step in steps:
             ns = step.stamp_ns
-            t = ns / 1e9
-            imu, joints = step.imu, step.joints
-            if imu is not None and ns > latest["imu"]:
-                self.take_sample(topics.IMU, ns, imu, lambda t=t, imu=imu: imu_cdr(t, *imu))
-            for side, w in step.wrenches.items():
-                if w is not None and ns > latest[side]:
-                    self.take_sample(topics.WRENCH[side], ns, w,
-                                     lambda t=t, side=side, w=w: wrench_cdr(t, side, w))
-            if joints is not None and ns > latest["joints"]:
-                self.take_sample(topics.JOINT_STATES, ns, joints,
-                                 lambda t=t, joints=joints: joint_state_cdr(t, *joints))
+            for topic, sample, encode in step_messages(step):
+                if ns > latest[_STREAMS[topic]]:
+                    self.take_sample(topic, ns, sample, encode)
         if steps and steps[-1].joints is None:  # no joint sample came last to try the ticks
             for c in self._caches:
                 c._on_any()

@@ -52,16 +52,13 @@ from ..sim.plant import GroundTruth, Plant
 from ..sim.scene import ShapePoser
 from ..spec import run_spec_from_json, run_spec_to_json
 from ..wire import topics
-from ..wire.bundle import StepSamples, bundle_cdr, bundle_row
+from ..wire.bundle import StepSamples, bundle_cdr, bundle_row, step_messages
 from ..wire.cdr import (
     clock_cdr,
     ground_truth_cdr,
-    imu_cdr,
-    joint_state_cdr,
     leading_stamp_ns,
     message_from_cdr,
     valid_stamp_ns,
-    wrench_cdr,
 )
 from ..wire.convert import (
     MessageError,
@@ -232,6 +229,8 @@ class MujocoBridgeNode(Node):
         self.pub_imu = publisher(self, Imu, topics.IMU, rt)
         self.pub_wrench = {s: publisher(self, WrenchStamped, topics.WRENCH[s], rt)
                            for s in SIDES}
+        self.stream_pubs = {topics.IMU: self.pub_imu, topics.JOINT_STATES: self.pub_joints,
+                            **{topics.WRENCH[s]: self.pub_wrench[s] for s in SIDES}}
         self.pub_clock = publisher(self, Clock, topics.CLOCK, rt)
         self.clock_ns = to_ns(float(values["clock_period"]))
         self.pub_bundle = publisher(self, Float64MultiArray, topics.SENSOR_BUNDLE, rt)
@@ -338,9 +337,9 @@ class MujocoBridgeNode(Node):
 
     # ------------------------------------------------------------------ start-up
     def _connected(self) -> bool:
-        # every stream must reach its consumers (and an extra listener such as a recorder)
-        # (a recorder reads every topic but the sensor bundle, which carries the streams)
-        subs = all(self.count_subscribers(t) >= n + (t != topics.SENSOR_BUNDLE) * self.extra
+        # every stream must reach its consumers, and each recorded one (topics.TOPIC_TYPES)
+        # the extra listeners too (a recorder: it reads those)
+        subs = all(self.count_subscribers(t) >= n + (t in topics.TOPIC_TYPES) * self.extra
                    for t, n in self._wanted_subscribers.items())
         pubs = all(self.count_publishers(t) >= n for t, n in self._wanted_publishers.items())
         return subs and pubs
@@ -391,26 +390,19 @@ class MujocoBridgeNode(Node):
             self.pub_clock.publish(clock_cdr(t))
         for listener in self.step_listeners:
             listener(t_ns)
-        # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly);
-        # joint states last: a step's joint sample says that the step's sensors are out
-        wrenches = s.wrenches
+        # the 1 kHz sensors as CDR bytes (wire.cdr: the same messages, packed directly)
         imu = None if "imu" in plant.sensor_faults.dropped else (s.gyro, s.accel)
-        out: list[tuple[Any, str, object, Callable[[], bytes]]] = [] if imu is None else [
-            (self.pub_imu, topics.IMU, imu, lambda: imu_cdr(t, s.gyro, s.accel))]
-        out += [(self.pub_wrench[side], topics.WRENCH[side], wrenches[side],
-                 lambda side=side: wrench_cdr(t, side, wrenches[side])) for side in SIDES]
-        out.append((self.pub_joints, topics.JOINT_STATES, (s.joint_pos, s.joint_vel),
-                    lambda: joint_state_cdr(t, s.joint_pos, s.joint_vel, self.effort)))
+        step = StepSamples(to_ns(t), imu, dict(s.wrenches), (s.joint_pos, s.joint_vel))
         link = self.sensor_link
-        stamp = to_ns(t)  # the stamp the bytes carry
-        for pub, topic, sample, encode in out:
+        pubs = self.stream_pubs
+        for topic, sample, encode in step_messages(step, self.effort):
+            pub = pubs[topic]
             if heard(pub):
                 pub.publish(encode())
             if link is not None:  # the controllers of this process take it by a call
-                link.take_sample(topic, stamp, sample, encode)
+                link.take_sample(topic, step.stamp_ns, sample, encode)
         if heard(self.pub_bundle):  # the 5 ms nodes of another process: once a tick
-            self.bundle_rows.append(bundle_row(StepSamples(
-                stamp, imu, dict(wrenches), (s.joint_pos, s.joint_vel))))
+            self.bundle_rows.append(bundle_row(step))
             if t_ns % self.tick_ns == 0:
                 self.pub_bundle.publish(bundle_cdr(self.bundle_rows))
                 self.bundle_rows = []

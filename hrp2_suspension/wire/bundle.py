@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import functools
 import struct
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +32,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from ..core.errors import MessageError
 from ..core.robot import N_JOINTS, SIDES
 from ..core.types import FootWrench
-from .cdr import float64_array_cdr, message_from_cdr
+from . import topics
+from .cdr import float64_array_cdr, imu_cdr, joint_state_cdr, message_from_cdr, wrench_cdr
 
 STREAMS = ("imu", "right", "left", "joints")  # the presence flags, in column order
 COLUMNS: tuple[str, ...] = (
@@ -54,6 +55,29 @@ class StepSamples:
     imu: tuple[np.ndarray, np.ndarray] | None  # gyro, accel
     wrenches: dict[str, FootWrench | None]
     joints: tuple[np.ndarray, np.ndarray] | None  # position, velocity
+
+
+StreamSample = tuple[np.ndarray, np.ndarray] | FootWrench
+
+
+def step_messages(step: StepSamples, effort: np.ndarray | None = None
+                  ) -> list[tuple[str, StreamSample, Callable[[], bytes]]]:
+    """The step's samples as their topics carry them, in the order the bridge sends them: the
+    IMU, the wrenches, the joint states last (a step's joint sample says that its sensors are
+    out), each as (topic, sample, its CDR bytes when asked; the joint states with ``effort``).
+    A stream that sent nothing is left out."""
+    t = step.stamp_ns / 1e9
+    out: list[tuple[str, StreamSample, Callable[[], bytes]]] = []
+    imu, joints = step.imu, step.joints
+    if imu is not None:
+        out.append((topics.IMU, imu, lambda: imu_cdr(t, *imu)))
+    for side, w in step.wrenches.items():
+        if w is not None:
+            out.append((topics.WRENCH[side], w, lambda side=side, w=w: wrench_cdr(t, side, w)))
+    if joints is not None:
+        out.append((topics.JOINT_STATES, joints,
+                    lambda: joint_state_cdr(t, joints[0], joints[1], effort)))
+    return out
 
 
 def bundle_row(step: StepSamples) -> np.ndarray:

@@ -80,6 +80,24 @@ def test_every_process_layout_matches_the_one_process_run(obstacle_pair, layout,
     assert float(np.max(np.abs(com1 - com2))) < 1e-5
 
 
+def test_realtime_lost_references_equal_the_one_process_run() -> None:
+    """ref_drop at 2.8 km/h on the wall clock (all five in one loop): the judge runs the ticks
+    of the lost references at their instants, as the one-process loop does (it had waited
+    10 ms for each, the servo held without a command and its braking hit the floor: judged by
+    an impact, 5 ms after the fault)."""
+    spec = RunSpec(scenario="walk", speed_kmh=2.8, duration=5.8,
+                   options=ScenarioOptions(fault="ref_drop", fault_at=5.3))
+    loop = ClosedLoop(spec)
+    one = loop.run()
+    graph = run_graph(spec, "realtime")
+    assert one["trigger"] == "reference" and one["fell"] is False
+    for key in ("trigger", "t_judge", "t_start", "steps_after_judge", "fell", "steps"):
+        assert graph[key] == one[key], key
+    com1, com2 = np.asarray(loop.log.com), np.asarray(graph.log.com)
+    assert com1.shape == com2.shape
+    assert float(np.max(np.abs(com1 - com2))) < 1e-5
+
+
 def test_graph_log_is_complete_for_the_pictures(obstacle_pair) -> None:
     _, graph, _, log = obstacle_pair
     assert len(log.zmp_ref) == len(log.t) == len(log.sflag)

@@ -1053,6 +1053,57 @@ def test_a_stabilizer_behind_runs_only_the_newest_ready_tick_in_realtime(
     assert MotionSuspensionNode.skip_missed is False  # the judge's counters need every tick
 
 
+@pytest.mark.parametrize("how", ["a later one came", "made beside it", "timeout"])
+def test_a_realtime_judge_runs_a_lost_references_tick_at_its_instant(
+        ros, first_reference, how: str) -> None:
+    """Realtime, the judge runs a tick without its reference (base.ControllerNode) at the
+    instant of its sensors when the reference is lost for sure: a later one has come, or the
+    pattern generator beside it has made references past it (references_made); otherwise
+    once the sensors are watchdog.reference_timeout (10 ms) ahead. It had waited for the
+    timeout in every case, and run a later reference first, the lost one's tick skipped."""
+    node = ros.add(MotionSuspensionNode(context=ros.ctx, parameter_overrides=[
+        Parameter("mode", value="realtime")]))
+    ticks: list[tuple[float | None, int]] = []
+    node.process = lambda ref, t_ns: ticks.append((None if ref is None else ref.t, t_ns))
+    ms = 1_000_000
+
+    def sensors_at(k: int) -> None:  # the joint sample is the last of a step's sensors
+        t = k * 0.001
+        node.sensors.take(topics.IMU, convert.imu_msg(t, np.full(3, 0.001 * k),
+                                                      np.array([0.0, 0.0, 9.81])))
+        for side in SIDES:
+            node.sensors.take(topics.WRENCH[side], convert.wrench_msg(
+                t, side, FootWrench(np.array([0.0, 0.0, 280.0]), np.zeros(3))))
+        node.sensors.take(topics.JOINT_STATES, convert.joint_state_msg(
+            t, first_reference.joints, np.zeros(12)))
+
+    def ref(ms_: int) -> References:
+        return dataclasses.replace(first_reference, t=ms_ / 1000)
+
+    node.on_references([ref(5), ref(10)])
+    for k in range(6):
+        sensors_at(k)
+    assert ticks == [(0.005, 5 * ms), (0.01, 10 * ms)]
+    # the references of 15 and 20 ms are lost
+    if how == "a later one came":
+        node.on_references([ref(25)])
+    elif how == "made beside it":
+        node.references_made(25 * ms)
+    for k in range(6, 21):
+        sensors_at(k)
+        if k == 10:  # the instant of the first lost one's sensors
+            expected = [] if how == "timeout" else [(None, 15 * ms)]
+            assert ticks[2:] == expected
+        if k == 15:
+            expected = [] if how == "timeout" else [(None, 15 * ms), (None, 20 * ms)]
+            assert ticks[2:] == expected
+    if how == "timeout":  # 10 ms after its sensors (at 20 ms); the next one's at 25 ms
+        assert ticks[2:] == [(None, 15 * ms)]
+    else:  # and the one of 25 ms with its sensors (20 ms) if it came
+        assert ticks[2:] == [(None, 15 * ms), (None, 20 * ms)] + (
+            [(0.025, 25 * ms)] if how == "a later one came" else [(None, 25 * ms)])
+
+
 def test_a_realtime_pattern_generator_sends_its_first_references_before_the_first_step(
         ros) -> None:
     """Realtime, another process to feed: the first 0.1 s of references go out once the node

@@ -399,7 +399,9 @@ class ControllerNode(Node):
     A node that sets ``stand_in_missing`` (motion_suspension) runs a tick without its reference
     when that is overdue: in lockstep after ``watchdog.lockstep_patience`` wall seconds with the
     tick's sensors there (after that, as soon as they are, until references come again), in
-    realtime once the sensors are ``watchdog.reference_timeout`` sim seconds ahead of it.
+    realtime once the sensors are ``watchdog.reference_timeout`` sim seconds ahead of it, or at
+    once when a pattern generator in this process has made references past it
+    (:meth:`references_made`).
     :meth:`process` then gets ``None``.
 
     A node that sets ``skip_missed`` (stabilizer) runs, in realtime, only the newest of the
@@ -435,6 +437,9 @@ class ControllerNode(Node):
         self.last_t_ns: int | None = None  # reference time of the last tick run
         self.skipped_ticks = 0  # realtime, skip_missed: ticks dropped for a newer ready one
         self.reference_lost = False
+        # the latest reference time a pattern generator in this process has made (handed on
+        # or lost to a fault), ns: later than a tick's and not come, its reference is lost
+        self.references_made_ns: int | None = None
         # work after the tick's command that others may wait for a little (publishing, the
         # status): at once, or in one realtime loop the bridge's slack (compose.link)
         self.defer: Callable[[Callable[[], None]], None] = _at_once
@@ -503,6 +508,11 @@ class ControllerNode(Node):
             self.pending.append(ref)
         self._try_tick()
 
+    def references_made(self, ns: int) -> None:
+        """A pattern generator in this process has made every reference up to time ``ns``
+        (those not handed on are lost), by a call (compose)."""
+        self.references_made_ns = ns
+
     def tick_ns(self, ref: References) -> int:
         """Stamp of the samples the tick of ``ref`` uses (one period before it)."""
         return to_ns(ref.t) - self.dt_ns
@@ -527,13 +537,23 @@ class ControllerNode(Node):
                                 f"{self.patience.seconds} s: going on without")
         return True
 
-    def _reference_overdue(self) -> bool:
-        """The next tick's reference has not come and its tick should run without it."""
+    def _reference_overdue(self, later_there: bool = False) -> bool:
+        """The next tick's reference has not come and its tick should run without it
+        (``later_there``: a later tick's reference has come)."""
         if not self.stand_in_missing or self.last_t_ns is None:
             return False
         ns = self.last_t_ns  # the next tick's sensor stamp
         if not self.lockstep:
-            return self.sensors.latest_ns["joints"] - ns >= self.reference_timeout_ns
+            latest = self.sensors.latest_ns["joints"]
+            made = self.references_made_ns
+            # lost for sure when a later one came (one writer, in order), or when a generator
+            # beside it made it long ago (realtime.reference_lead ticks ahead): the tick then
+            # runs at its sensors' instant, as in lockstep. Waiting for the timeout, the servo
+            # went two ticks without a command and held (at 2.8 km/h its braking hit the floor:
+            # judged by an impact), and a later reference there ran first, its tick skipped
+            if (later_there or (made is not None and made >= ns + self.dt_ns)) and latest >= ns:
+                return True
+            return latest - ns >= self.reference_timeout_ns
         if not self._sensors_ready(ns):
             return False
         if self.reference_lost or self.patience.expired(("reference", ns)):
@@ -555,7 +575,10 @@ class ControllerNode(Node):
 
     def _try_tick(self) -> None:
         while True:
-            if self.pending:
+            # a later tick's reference waiting while the next one's is missing: that one first
+            gap = (bool(self.pending) and self.last_t_ns is not None
+                   and to_ns(self.pending[0].t) > self.last_t_ns + self.dt_ns)
+            if self.pending and not (gap and self._reference_overdue(later_there=True)):
                 if not self._sensors_ready(self.tick_ns(self.pending[0])):
                     return
                 if self.skip_missed and not self.lockstep:
@@ -563,7 +586,7 @@ class ControllerNode(Node):
                 ref = self.pending.pop(0)
                 self.reference_lost = False
                 self._run(ref, self.tick_ns(ref) + self.dt_ns)
-            elif self._reference_overdue():
+            elif self._reference_overdue(later_there=gap):
                 self._run(None, self.last_t_ns + self.dt_ns)
             else:
                 return

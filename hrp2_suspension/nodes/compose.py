@@ -77,7 +77,8 @@ def link(nodes: list[Node]) -> None:
         listeners[0].sensors.share(other.sensors)
     if pattern is not None and suspension is not None:
         suspension.refs.close()
-        pattern.follow(suspension.sensors, suspension.on_references)
+        pattern.follow(suspension.sensors, suspension.on_references,
+                       suspension.references_made)
     elif pattern is not None and bridge is not None:
         pattern.keep_time_by(bridge)
     if suspension is not None and stabilizer is not None:

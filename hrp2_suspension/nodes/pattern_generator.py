@@ -51,6 +51,8 @@ class PatternGeneratorNode(ControllerNode):
         self.delayed: list[tuple[int, References]] = []  # (publish at ns, reference)
         # the motion suspension node in this process takes each reference by a call
         self.hand_to: Callable[[list[References]], None] | None = None
+        # and is told the latest reference time made, handed on or lost to a fault (follow)
+        self.made_to: Callable[[int], None] | None = None
         self.dropped = 0
         self.clock_rejected = 0
         self.clock_sub = subscription(self, Clock, topics.CLOCK, self.on_clock,
@@ -68,11 +70,13 @@ class PatternGeneratorNode(ControllerNode):
         if self.hand_to is None and self.next_ns == 0:
             self.on_time(0)
 
-    def follow(self, sensors: SensorCache,
-               hand_to: Callable[[list[References]], None]) -> None:
+    def follow(self, sensors: SensorCache, hand_to: Callable[[list[References]], None],
+               made_to: Callable[[int], None] | None = None) -> None:
         """In one process with the motion suspension node (:mod:`.compose`): keep time by its
         joint samples instead of /clock, and hand it the references of each call by a call
-        (``hand_to(refs)``; they are still published on ``pattern/*`` for anyone listening)."""
+        (``hand_to(refs)``; they are still published on ``pattern/*`` for anyone listening),
+        and after each call the reference time made up to (``made_to(ns)``): a reference not
+        handed on by then is lost, and the judge need not wait for it."""
         self.destroy_subscription(self.clock_sub)
         # two steps behind the samples: its tick (the reference two ticks on) then falls in a
         # step of its own, neither the controllers' tick nor the step after it (late when the
@@ -89,6 +93,7 @@ class PatternGeneratorNode(ControllerNode):
 
         sensors.on_joints_stored(on_joints)
         self.hand_to = hand_to
+        self.made_to = made_to
 
     def keep_time_by(self, bridge: Any) -> None:
         """In the bridge's process without a motion_suspension node (a fault's layout, the judge
@@ -116,8 +121,10 @@ class PatternGeneratorNode(ControllerNode):
             return
         due: list[References] = []  # handed on together once made: a node fed by a call
         lead = self.lead_ns if self.next_ns else self.start_lead_ns
+        made: int | None = None
         while self.next_ns <= now + lead:  # sees the whole catch-up, not a gap in it
             ref = self.pattern.tick()
+            made = to_ns(ref.t)
             f = self.fault
             if f is not None and f.active(self.next_ns / 1e9):
                 if f.kind == "ref_drop":
@@ -133,6 +140,8 @@ class PatternGeneratorNode(ControllerNode):
             self._publish(ref)
         if self.hand_to is not None and due:
             self.hand_to(due)
+        if self.made_to is not None and made is not None:
+            self.made_to(made)
 
     def _publish(self, ref: References) -> None:
         # handed on by a call, the messages are for whoever else listens (a bag, a tool):

@@ -318,7 +318,8 @@ _SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
               "on the latest (a missing reference raises the judge's reference source)"),
     ParamSpec("watchdog.reference_timeout", "float", 0.01,
               "realtime: sim seconds a pattern reference may lag the sensors before the tick "
-              "runs without it", minimum=0.001, maximum=10.0),
+              "runs without it (at once when a later one has come, or when the pattern "
+              "generator in this process has made it)", minimum=0.001, maximum=10.0),
 )
 
 NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {

@@ -80,22 +80,34 @@ def test_every_process_layout_matches_the_one_process_run(obstacle_pair, layout,
     assert float(np.max(np.abs(com1 - com2))) < 1e-5
 
 
-def test_realtime_lost_references_equal_the_one_process_run() -> None:
-    """ref_drop at 2.8 km/h on the wall clock (all five in one loop): the judge runs the ticks
-    of the lost references at their instants, as the one-process loop does (it had waited
-    10 ms for each, the servo held without a command and its braking hit the floor: judged by
-    an impact, 5 ms after the fault)."""
+@pytest.fixture(scope="module")
+def lost_references_run() -> tuple[dict, object]:
     spec = RunSpec(scenario="walk", speed_kmh=2.8, duration=5.8,
                    options=ScenarioOptions(fault="ref_drop", fault_at=5.3))
     loop = ClosedLoop(spec)
-    one = loop.run()
-    graph = run_graph(spec, "realtime")
+    return spec, loop.run(), loop.log
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_lost_references_equal_the_one_process_run(lost_references_run, mode: str) -> None:
+    """ref_drop at 2.8 km/h, all five in one loop, equals the one-process run, the judge's
+    status of every tick too. Realtime: the judge runs the ticks of the lost references at
+    their instants (it had waited 10 ms for each, the servo held without a command and its
+    braking hit the floor: judged by an impact, 5 ms after the fault). Lockstep: the status of
+    a lost reference's tick is its own (it showed the next tick's, built after that tick ran
+    inside the handing on of its output)."""
+    spec, one, log1 = lost_references_run
+    graph = run_graph(spec, mode)
     assert one["trigger"] == "reference" and one["fell"] is False
     for key in ("trigger", "t_judge", "t_start", "steps_after_judge", "fell", "steps"):
         assert graph[key] == one[key], key
-    com1, com2 = np.asarray(loop.log.com), np.asarray(graph.log.com)
+    log2 = graph.log
+    com1, com2 = np.asarray(log1.com), np.asarray(log2.com)
     assert com1.shape == com2.shape
     assert float(np.max(np.abs(com1 - com2))) < 1e-5
+    assert log2.state == log1.state
+    for source, values in log1.value.items():  # the first tick's servo error comes later
+        assert np.array_equal(log2.value[source][1:], values[1:], equal_nan=True), source
 
 
 def test_graph_log_is_complete_for_the_pictures(obstacle_pair) -> None:

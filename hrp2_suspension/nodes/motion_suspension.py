@@ -16,6 +16,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from ..core.judge import JudgeState
 from ..core.overlay import SuspensionOverlay, suspension_overlay
 from ..core.robot import RobotModel
 from ..core.types import References
@@ -177,19 +178,17 @@ class MotionSuspensionNode(ControllerNode):
         out, state = self.unit.tick(ref, reading, *servo, t=t_ns / 1e9,
                                     rejected_inputs=self._sensor_rejects())
         self.last_tick_ns = t_ns
+        self.ticks += 1
+        if self.lockstep:
+            # the status first: handing the output on can step the bridge of this process, and
+            # its next sensors can run the next tick inside this call (a stand-in for a lost
+            # reference runs as soon as they are there), which changes the judge's state: built
+            # after it, a lost reference's status showed the next tick's values
+            fields = self._status_fields(state)
         if self.hand_to is not None:  # first: the stabilizer's command is what the robot waits for
             self.hand_to(out)
-        extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}
-        extra["references_missed"] = str(self.unit.references_missed)
-        extra["t_e_s"] = repr(self.unit.system.strategy.t_e)  # the T_e in use (eqs 10-11)
-        extra["stop_strategy"] = self.unit.system.strategy.name
-        for key, value in self.changed_parameters.items():  # set on the running node
-            extra[f"param.{key}"] = str(value)
-        self.ticks += 1
-        # the judge as it stands now (an operator's request may change it before the message
-        # is built)
-        fields = status_fields(state, self.unit.system.state.value, self.unit.system.eq13,
-                               extra)
+        if not self.lockstep:  # the bridge steps on the wall clock only: no tick in between
+            fields = self._status_fields(state)
         msgs: dict[str, bytes] = {}
         self.defer(lambda: self._send(out, msgs))
         self.slack(lambda: self._send_status(msgs, status_cdr(out.t, fields)))
@@ -197,6 +196,17 @@ class MotionSuspensionNode(ControllerNode):
             overlay = suspension_overlay(out, state, fields["state"], self.geometry, self.z_c)
             zmp = self.measured_zmp
             self.slack(lambda: self._send_markers(overlay, zmp))
+
+    def _status_fields(self, state: JudgeState) -> dict[str, str]:
+        """The status's key/values: the judge as it stands now (an operator's request may
+        change it before the message is built)."""
+        extra = {f"rejected.{k}": str(v) for k, v in self.rejected.items()}
+        extra["references_missed"] = str(self.unit.references_missed)
+        extra["t_e_s"] = repr(self.unit.system.strategy.t_e)  # the T_e in use (eqs 10-11)
+        extra["stop_strategy"] = self.unit.system.strategy.name
+        for key, value in self.changed_parameters.items():  # set on the running node
+            extra[f"param.{key}"] = str(value)
+        return status_fields(state, self.unit.system.state.value, self.unit.system.eq13, extra)
 
     def _send_markers(self, overlay: SuspensionOverlay,
                       zmp: bytes | tuple[float, np.ndarray] | None) -> None:

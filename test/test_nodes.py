@@ -1019,6 +1019,16 @@ def test_a_sample_by_call_is_stored_as_its_bytes_would_be(ros) -> None:
     assert np.isinf(by_call.history["imu"][3_000_000][1][2])
 
 
+def _step_sensors(cache: object, t: float, joints: np.ndarray, gyro: np.ndarray) -> None:
+    """A physics step's samples at ``t`` s into a node's sensor cache, as the bridge sends
+    them: the IMU (``gyro``, gravity), both wrenches (280 N), the joint states last."""
+    cache.take(topics.IMU, convert.imu_msg(t, gyro, np.array([0.0, 0.0, 9.81])))
+    for side in SIDES:
+        cache.take(topics.WRENCH[side], convert.wrench_msg(
+            t, side, FootWrench(np.array([0.0, 0.0, 280.0]), np.zeros(3))))
+    cache.take(topics.JOINT_STATES, convert.joint_state_msg(t, joints, np.zeros(12)))
+
+
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
 def test_a_stabilizer_behind_runs_only_the_newest_ready_tick_in_realtime(
         ros, first_reference, mode: str) -> None:
@@ -1034,14 +1044,8 @@ def test_a_stabilizer_behind_runs_only_the_newest_ready_tick_in_realtime(
     node.command_to = lambda t_ns, q: sent.append(t_ns)
     rng = np.random.default_rng(0)
     for k in range(21):  # samples at 0 .. 20 ms
-        t = k * 0.001
-        node.sensors.take(topics.IMU, convert.imu_msg(t, rng.normal(size=3) * 0.01,
-                                                      np.array([0.0, 0.0, 9.81])))
-        for side in SIDES:
-            node.sensors.take(topics.WRENCH[side], convert.wrench_msg(
-                t, side, FootWrench(np.array([0.0, 0.0, 280.0]), np.zeros(3))))
-        node.sensors.take(topics.JOINT_STATES, convert.joint_state_msg(
-            t, first_reference.joints, np.zeros(12)))
+        _step_sensors(node.sensors, k * 0.001, first_reference.joints,
+                      rng.normal(size=3) * 0.01)
     refs = [dataclasses.replace(first_reference, t=round(0.005 * k, 3)) for k in range(1, 7)]
     node.on_references(refs)  # the last one's samples (at 25 ms) are not there yet
     ms = 1_000_000
@@ -1067,15 +1071,8 @@ def test_a_realtime_judge_runs_a_lost_references_tick_at_its_instant(
     node.process = lambda ref, t_ns: ticks.append((None if ref is None else ref.t, t_ns))
     ms = 1_000_000
 
-    def sensors_at(k: int) -> None:  # the joint sample is the last of a step's sensors
-        t = k * 0.001
-        node.sensors.take(topics.IMU, convert.imu_msg(t, np.full(3, 0.001 * k),
-                                                      np.array([0.0, 0.0, 9.81])))
-        for side in SIDES:
-            node.sensors.take(topics.WRENCH[side], convert.wrench_msg(
-                t, side, FootWrench(np.array([0.0, 0.0, 280.0]), np.zeros(3))))
-        node.sensors.take(topics.JOINT_STATES, convert.joint_state_msg(
-            t, first_reference.joints, np.zeros(12)))
+    def sensors_at(k: int) -> None:
+        _step_sensors(node.sensors, k * 0.001, first_reference.joints, np.full(3, 0.001 * k))
 
     def ref(ms_: int) -> References:
         return dataclasses.replace(first_reference, t=ms_ / 1000)

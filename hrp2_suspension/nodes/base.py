@@ -578,7 +578,9 @@ class ControllerNode(Node):
             # a later tick's reference waiting while the next one's is missing: that one first
             gap = (bool(self.pending) and self.last_t_ns is not None
                    and to_ns(self.pending[0].t) > self.last_t_ns + self.dt_ns)
-            if self.pending and not (gap and self._reference_overdue(later_there=True)):
+            if (gap or not self.pending) and self._reference_overdue(later_there=gap):
+                self._run(None, self.last_t_ns + self.dt_ns)
+            elif self.pending:
                 if not self._sensors_ready(self.tick_ns(self.pending[0])):
                     return
                 if self.skip_missed and not self.lockstep:
@@ -586,8 +588,6 @@ class ControllerNode(Node):
                 ref = self.pending.pop(0)
                 self.reference_lost = False
                 self._run(ref, self.tick_ns(ref) + self.dt_ns)
-            elif self._reference_overdue(later_there=gap):
-                self._run(None, self.last_t_ns + self.dt_ns)
             else:
                 return
 

@@ -7,12 +7,12 @@ pair of nodes (or a recorder) that matches a moment late still gets the first sa
 writer's history. Realtime: the 1 kHz sensor streams are best-effort and volatile (ROS's sensor
 data profile: a late sample is worth less than the next one; their bundle ``sensors/tick``
 keeps 0.2 s) and ``/clock`` is best-effort keep-last 1 (what rclpy's time source asks for);
-so are the joint commands
-(``stabilizer/joint_command``, ``servo/setpoint``), each superseded by the next one 5 ms later:
-reliable, a sample the transport dropped held every later one back until the writer's next
-heartbeat repaired it (measured with the servo apart in realtime: setpoints sent every 5 ms
-reached the bridge after gaps of 17-43 ms, and the targets held that long hit a landing into
-an impact judgement). The rest stays as in lockstep.
+so are the joint commands (``stabilizer/joint_command``, ``servo/setpoint``), each
+superseded by the next one 5 ms later: reliable, a sample the transport dropped held every
+later one back until the writer's next heartbeat repaired it (measured with the servo apart
+in realtime: setpoints sent every 5 ms reached the bridge after gaps of 17-43 ms, and the
+targets held that long hit a landing into an impact judgement). The rest stays as in
+lockstep.
 """
 
 from __future__ import annotations

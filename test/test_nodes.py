@@ -1063,8 +1063,9 @@ def test_a_realtime_judge_runs_a_lost_references_tick_at_its_instant(
     """Realtime, the judge runs a tick without its reference (base.ControllerNode) at the
     instant of its sensors when the reference is lost for sure: a later one has come, or the
     pattern generator beside it has made references past it (references_made); otherwise
-    once the sensors are watchdog.reference_timeout (10 ms) ahead. It had waited for the
-    timeout in every case, and run a later reference first, the lost one's tick skipped."""
+    once the sensors are watchdog.reference_timeout (4 ms) ahead, within the tick. It had
+    waited for the timeout in every case, and run a later reference first, the lost one's
+    tick skipped."""
     node = ros.add(MotionSuspensionNode(context=ros.ctx, parameter_overrides=[
         Parameter("mode", value="realtime")]))
     ticks: list[tuple[float | None, int]] = []
@@ -1086,16 +1087,23 @@ def test_a_realtime_judge_runs_a_lost_references_tick_at_its_instant(
         node.on_references([ref(25)])
     elif how == "made beside it":
         node.references_made(25 * ms)
+    timeout = node.reference_timeout_ns // ms
+    assert timeout == 4  # the default: under the 5 ms period
     for k in range(6, 21):
         sensors_at(k)
         if k == 10:  # the instant of the first lost one's sensors
             expected = [] if how == "timeout" else [(None, 15 * ms)]
             assert ticks[2:] == expected
+        if k == 10 + timeout - 1 and how == "timeout":  # not yet
+            assert ticks[2:] == []
+        if k == 10 + timeout and how == "timeout":  # within its tick
+            assert ticks[2:] == [(None, 15 * ms)]
         if k == 15:
-            expected = [] if how == "timeout" else [(None, 15 * ms), (None, 20 * ms)]
+            expected = [(None, 15 * ms)] if how == "timeout" else [(None, 15 * ms),
+                                                                  (None, 20 * ms)]
             assert ticks[2:] == expected
-    if how == "timeout":  # 10 ms after its sensors (at 20 ms); the next one's at 25 ms
-        assert ticks[2:] == [(None, 15 * ms)]
+    if how == "timeout":  # the next one 4 ms after its sensors too (at 19 ms)
+        assert ticks[2:] == [(None, 15 * ms), (None, 20 * ms)]
     else:  # and the one of 25 ms with its sensors (20 ms) if it came
         assert ticks[2:] == [(None, 15 * ms), (None, 20 * ms)] + (
             [(0.025, 25 * ms)] if how == "a later one came" else [(None, 25 * ms)])

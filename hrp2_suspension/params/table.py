@@ -316,10 +316,11 @@ _SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
               read_only=False),
     _patience(0.5, "a sensor sample or the pattern's reference of a tick; then the tick runs "
               "on the latest (a missing reference raises the judge's reference source)"),
-    ParamSpec("watchdog.reference_timeout", "float", 0.01,
+    ParamSpec("watchdog.reference_timeout", "float", 0.004,
               "realtime: sim seconds a pattern reference may lag the sensors before the tick "
               "runs without it (at once when a later one has come, or when the pattern "
-              "generator in this process has made it)", minimum=0.001, maximum=10.0),
+              "generator in this process has made it); under one control period, so that the "
+              "tick's command still comes within its tick", minimum=0.001, maximum=10.0),
 )
 
 NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {

@@ -61,5 +61,5 @@ motion_suspension:
     watchdog:
       # lockstep: wall seconds to wait for a sensor sample or the pattern's reference of a tick before going on with the latest (a missing reference raises the judge's reference source); [0.01, 60.0]; read-only
       lockstep_patience: 0.5
-      # realtime: sim seconds a pattern reference may lag the sensors before the tick runs without it (at once when a later one has come, or when the pattern generator in this process has made it); under one control period, so that the tick's command still comes within its tick; [0.001, 10.0]; read-only
+      # realtime: sim seconds a pattern reference may lag the sensors before the tick runs without it (at once when a later one has come, or when the pattern generator in this process has made it); keep it under the control period (pattern_generator.dt, 5 ms), so that the tick's command still comes within its tick; [0.001, 10.0]; read-only
       reference_timeout: 0.004

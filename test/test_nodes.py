@@ -1102,6 +1102,10 @@ def test_a_realtime_judge_runs_a_lost_references_tick_at_its_instant(
             expected = [(None, 15 * ms)] if how == "timeout" else [(None, 15 * ms),
                                                                   (None, 20 * ms)]
             assert ticks[2:] == expected
+        if k == 15 + timeout - 1 and how == "timeout":
+            assert ticks[2:] == [(None, 15 * ms)]
+        if k == 15 + timeout and how == "timeout":
+            assert ticks[2:] == [(None, 15 * ms), (None, 20 * ms)]
     if how == "timeout":  # the next one 4 ms after its sensors too (at 19 ms)
         assert ticks[2:] == [(None, 15 * ms), (None, 20 * ms)]
     else:  # and the one of 25 ms with its sensors (20 ms) if it came

@@ -45,6 +45,10 @@ from ..wire.convert import MessageError, part_types, to_ns
 from ..wire.qos import subscription
 from .common import CPU_LATENCY, MODE, REALTIME_PRIORITY, RUN_SPEC, declare_node_parameters
 
+# motion_suspension's watchdog.reference_timeout default, from the parameter table
+_REFERENCE_TIMEOUT = next(spec.default for spec in NODE_PARAMS["motion_suspension"]
+                          if spec.name == "watchdog.reference_timeout")
+
 
 class Patience:
     """How long one awaited input has been missing (wall clock, lockstep only)."""
@@ -482,7 +486,8 @@ class ControllerNode(Node):
         self.sensors = SensorCache(self, self.on_imu, self._try_tick, self._reject,
                                    immediate=not self.lockstep)
         self.refs = ReferenceAssembler(self, stage, self.on_reference, self._reject)
-        timeout = self.params.get("watchdog.reference_timeout", 0.01)
+        # the judge's parameter; a node that never stands in (the stabilizer) has its default
+        timeout = self.params.get("watchdog.reference_timeout", _REFERENCE_TIMEOUT)
         self.reference_timeout_ns = to_ns(float(timeout))
         self.patience_timer = steady_timer(self, 0.05, self._try_tick)
 
@@ -548,9 +553,11 @@ class ControllerNode(Node):
             made = self.references_made_ns
             # lost for sure when a later one came (one writer, in order), or when a generator
             # beside it made it long ago (realtime.reference_lead ticks ahead): the tick then
-            # runs at its sensors' instant, as in lockstep. Waiting for the timeout, the servo
-            # went two ticks without a command and held (at 2.8 km/h its braking hit the floor:
-            # judged by an impact), and a later reference there ran first, its tick skipped
+            # runs at its sensors' instant, as in lockstep. Waiting for the timeout (10 ms
+            # then), the servo went two ticks without a command and held (at 2.8 km/h its
+            # braking hit the floor: judged by an impact), and a later reference there ran
+            # first, its tick skipped. Otherwise the timeout (4 ms, under the 5 ms period):
+            # at 10 ms a generator apart killed gave the same braking
             if (later_there or (made is not None and made >= ns + self.dt_ns)) and latest >= ns:
                 return True
             return latest - ns >= self.reference_timeout_ns

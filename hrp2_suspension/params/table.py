@@ -319,8 +319,9 @@ _SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("watchdog.reference_timeout", "float", 0.004,
               "realtime: sim seconds a pattern reference may lag the sensors before the tick "
               "runs without it (at once when a later one has come, or when the pattern "
-              "generator in this process has made it); under one control period, so that the "
-              "tick's command still comes within its tick", minimum=0.001, maximum=10.0),
+              "generator in this process has made it); keep it under the control period "
+              "(pattern_generator.dt, 5 ms), so that the tick's command still comes within "
+              "its tick", minimum=0.001, maximum=10.0),
 )
 
 NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {

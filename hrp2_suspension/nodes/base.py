@@ -28,7 +28,7 @@ from std_msgs.msg import Float64MultiArray
 from ..core.errors import ParameterError
 from ..core.robot import SIDES
 from ..core.types import FootWrench, References, SensorReading
-from ..params import NODE_PARAMS, settings_from_config, with_node_values
+from ..params import NODE_PARAMS, param_spec, settings_from_config, with_node_values
 from ..spec import Settings, run_spec_from_json
 from ..wire import topics
 from ..wire.bundle import bundle_from_cdr, step_messages
@@ -46,8 +46,7 @@ from ..wire.qos import subscription
 from .common import CPU_LATENCY, MODE, REALTIME_PRIORITY, RUN_SPEC, declare_node_parameters
 
 # motion_suspension's watchdog.reference_timeout default, from the parameter table
-_REFERENCE_TIMEOUT = next(spec.default for spec in NODE_PARAMS["motion_suspension"]
-                          if spec.name == "watchdog.reference_timeout")
+_REFERENCE_TIMEOUT = param_spec("motion_suspension", "watchdog.reference_timeout").default
 
 
 class Patience:

@@ -59,6 +59,8 @@ REALTIME_STREAMS = frozenset(normalize_topic(t) for t in (CLOCK, IMU, JOINT_STAT
 
 _DEPTHS = {normalize_topic(STATUS): STATUS_DEPTH, normalize_topic(ROBOT_MARKERS): MARKER_DEPTH,
            normalize_topic(SUSPENSION_MARKERS): MARKER_DEPTH, normalize_topic(SERVO_LAW): LAW_DEPTH}
+# the realtime streams' depths other than SENSOR_DEPTH
+_REALTIME_DEPTHS = {normalize_topic(CLOCK): 1, normalize_topic(SENSOR_BUNDLE): BUNDLE_DEPTH}
 
 
 def qos_for(topic: str, depth: int | None = None, realtime: bool = False) -> QoSProfile:
@@ -66,8 +68,7 @@ def qos_for(topic: str, depth: int | None = None, realtime: bool = False) -> QoS
     ``depth`` overrides the history depth (a recorder keeps more)."""
     name = normalize_topic(topic)
     if realtime and name in REALTIME_STREAMS:
-        keep = {normalize_topic(CLOCK): 1,
-                normalize_topic(SENSOR_BUNDLE): BUNDLE_DEPTH}.get(name, SENSOR_DEPTH)
+        keep = _REALTIME_DEPTHS.get(name, SENSOR_DEPTH)
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth or keep,
                           reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)

@@ -1113,6 +1113,21 @@ def test_a_realtime_judge_runs_a_lost_references_tick_at_its_instant(
             [(0.025, 25 * ms)] if how == "a later one came" else [(None, 25 * ms)])
 
 
+@pytest.mark.parametrize("mode, timeout, warned", [
+    ("realtime", 0.005, True), ("realtime", 0.0049, False), ("lockstep", 0.005, False)])
+def test_a_reference_timeout_not_under_the_period_is_said_at_start(
+        ros, capfd, mode: str, timeout: float, warned: bool) -> None:
+    """A realtime judge whose watchdog.reference_timeout is not under its dt starts (a slow
+    host may need it) but says that a stand-in command will then come a period late; lockstep
+    never reads the timeout, and says nothing."""
+    capfd.readouterr()
+    ros.add(MotionSuspensionNode(context=ros.ctx, parameter_overrides=[
+        Parameter("mode", value=mode), Parameter("watchdog.reference_timeout", value=timeout)]))
+    err = capfd.readouterr().err
+    said = f"watchdog.reference_timeout {timeout} s is not under dt 0.005 s" in err
+    assert said == warned, err
+
+
 def test_a_realtime_pattern_generator_sends_its_first_references_before_the_first_step(
         ros) -> None:
     """Realtime, another process to feed: the first 0.1 s of references go out once the node

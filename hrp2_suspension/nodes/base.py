@@ -488,6 +488,12 @@ class ControllerNode(Node):
         # the judge's parameter; a node that never stands in (the stabilizer) has its default
         timeout = self.params.get("watchdog.reference_timeout", _REFERENCE_TIMEOUT)
         self.reference_timeout_ns = to_ns(float(timeout))
+        if self.stand_in_missing and not self.lockstep and self.reference_timeout_ns >= self.dt_ns:
+            # allowed (a slow host may need it for a generator in another process), not silent
+            self.get_logger().warning(
+                f"watchdog.reference_timeout {timeout} s is not under dt "
+                f"{self.settings.pattern.dt} s: a lost reference's stand-in command will come "
+                "a period late")
         self.patience_timer = steady_timer(self, 0.05, self._try_tick)
 
     def _reject(self, what: str, exc: Exception) -> None:
@@ -552,11 +558,9 @@ class ControllerNode(Node):
             made = self.references_made_ns
             # lost for sure when a later one came (one writer, in order), or when a generator
             # beside it made it long ago (realtime.reference_lead ticks ahead): the tick then
-            # runs at its sensors' instant, as in lockstep. Waiting for the timeout (10 ms
-            # then), the servo went two ticks without a command and held (at 2.8 km/h its
-            # braking hit the floor: judged by an impact), and a later reference there ran
-            # first, its tick skipped. Otherwise the timeout (4 ms, under the 5 ms period):
-            # at 10 ms a generator apart killed gave the same braking
+            # runs at its sensors' instant, as in lockstep. Otherwise after the timeout, under
+            # the period so that the stand-in's command comes within its tick (README, "Not
+            # done yet": with 10 ms the servo went two ticks without a command)
             if (later_there or (made is not None and made >= ns + self.dt_ns)) and latest >= ns:
                 return True
             return latest - ns >= self.reference_timeout_ns

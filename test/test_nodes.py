@@ -34,6 +34,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
@@ -52,7 +53,7 @@ from hrp2_suspension.ros_env import default_ros_env
 from hrp2_suspension.run_setup import gait_parameters
 from hrp2_suspension.spec import RunSpec
 from hrp2_suspension.wire import convert, topics
-from hrp2_suspension.wire.cdr import as_cdr, references_from_cdr
+from hrp2_suspension.wire.cdr import as_cdr, references_from_cdr, servo_error_cdr
 from hrp2_suspension.wire.convert import MessageError
 from hrp2_suspension.wire.convert import part_types as _part_types
 from hrp2_suspension.wire.qos import publisher, qos_for, subscription
@@ -1111,6 +1112,46 @@ def test_a_realtime_judge_runs_a_lost_references_tick_at_its_instant(
     else:  # and the one of 25 ms with its sensors (20 ms) if it came
         assert ticks[2:] == [(None, 15 * ms), (None, 20 * ms)] + (
             [(0.025, 25 * ms)] if how == "a later one came" else [(None, 25 * ms)])
+
+
+def test_a_realtime_judge_counts_a_silent_or_unreadable_servo_as_failed(
+        ros, first_reference) -> None:
+    """Realtime, the judge's servo source gets the servo's latest error, unless the servo has
+    been silent for more than watchdog.servo_error_timeout (20 ms) or its last word could not
+    be read: then an unknown error, saturated (inf, True), as lockstep's absent servo. It had
+    judged the last value for ever (a killed servo was seen by the posture source, later)."""
+    node = ros.add(MotionSuspensionNode(context=ros.ctx, parameter_overrides=[
+        Parameter("mode", value="realtime")]))
+    seen: dict[int, tuple[float, bool]] = {}
+    tick = node.unit.tick
+
+    def spy(ref, reading, err, sat, **kwargs):
+        seen[round(kwargs["t"] * 1000)] = (err, sat)
+        return tick(ref, reading, err, sat, **kwargs)
+
+    node.unit.tick = spy
+    ms = 1_000_000
+    node.on_references([dataclasses.replace(first_reference, t=k / 1000)
+                        for k in range(5, 80, 5)])
+    good = (0.002, False)
+    for k in range(75):
+        if k in (4, 9):  # the servo's error of the step before each tick, then silence
+            node.take_servo_error(k * ms, *good)
+        if k == 55:  # garbled word
+            msg = deserialize_message(servo_error_cdr(0.055, np.full(12, np.nan), np.zeros(12),
+                                                      np.zeros(12, dtype=bool)), JointState)
+            node.on_servo(msg)
+        if k == 64:  # speaks again
+            node.take_servo_error(k * ms, *good)
+        _step_sensors(node.sensors, k * 0.001, first_reference.joints, np.full(3, 0.001 * k))
+    failed = (math.inf, True)
+    assert node.servo_error_timeout_ns == 20 * ms
+    # tick t uses the sensors of t - 5 ms, the servo's step of t - 6 ms; the last came at 9 ms
+    assert [seen[t] for t in (10, 15, 20, 30, 35)] == [good] * 5  # 35 - 6 - 9 = 20: not yet
+    assert [seen[t] for t in (40, 45, 50, 55)] == [failed] * 4
+    assert seen[60] == failed and seen[65] == failed  # unreadable at 55 ms
+    assert seen[70] == good  # its word of 64 ms
+    assert node.rejected[topics.SERVO_ERROR] == 1
 
 
 @pytest.mark.parametrize("mode, timeout, warned", [

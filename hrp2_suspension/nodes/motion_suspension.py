@@ -58,6 +58,9 @@ class MotionSuspensionNode(ControllerNode):
                                          settings.suspension, z_c, settings.pattern.dt)
         self.physics_ns = to_ns(settings.physics_dt)
         self.servo_error = (0.0, False)  # the latest (realtime mode)
+        self.servo_error_ns: int | None = None  # its step's stamp
+        self.servo_error_timeout_ns = to_ns(float(self.params["watchdog.servo_error_timeout"]))
+        self.servo_silent = False  # realtime: no servo error for longer than that
         self.servo_errors: dict[int, tuple[float, bool]] = {}  # by stamp (lockstep)
         self.listen(topics.PATTERN)
         self.servo_sub = subscription(self, JointState, topics.SERVO_ERROR, self.on_servo)
@@ -86,6 +89,8 @@ class MotionSuspensionNode(ControllerNode):
             _, err, sat = servo_error_from_msg(msg)
         except MessageError as exc:
             self._reject(topics.SERVO_ERROR, exc)
+            # unreadable word from the servo: failing (a servo error) until it speaks again
+            self.servo_error = (math.inf, True)
             return
         self.take_servo_error(stamp_ns(msg.header.stamp), err, sat)
 
@@ -117,6 +122,7 @@ class MotionSuspensionNode(ControllerNode):
         """The servo's step at ``t_ns``: its largest |tracking error| (rad) and whether a joint
         saturated; from the topic, or by a call from the servo in this process."""
         self.servo_error = (err, sat)
+        self.servo_error_ns = t_ns
         self.servo_errors[t_ns] = (err, sat)
         self.servo_absent = False
         self.servo_seen = True
@@ -158,6 +164,23 @@ class MotionSuspensionNode(ControllerNode):
                                 f"{self.patience.seconds} s: the servo counts as failed")
         return True
 
+    def _latest_servo_error(self, ns: int) -> tuple[float, bool]:
+        """Realtime: the servo's latest (max |error| rad, saturated) for a tick whose sensors
+        are at ``ns``; a servo that has spoken and then been silent for more than
+        ``watchdog.servo_error_timeout`` is failing, as lockstep's absent servo: (inf, True)."""
+        last = self.servo_error_ns
+        silent = (self.servo_seen and last is not None
+                  and ns - self.physics_ns - last > self.servo_error_timeout_ns)
+        if silent != self.servo_silent:
+            self.servo_silent = silent
+            if silent:
+                self.get_logger().error(
+                    f"no servo/error since {last / 1e9:.3f} s at {ns / 1e9:.3f} s: the servo "
+                    "counts as failed")
+            else:
+                self.get_logger().info(f"servo/error again at {ns / 1e9:.3f} s")
+        return (math.inf, True) if silent else self.servo_error
+
     def _sensor_rejects(self) -> int:
         """Malformed sensor messages since the last tick (the judge's sensor source)."""
         sensor_topics = (topics.IMU, topics.JOINT_STATES, *topics.WRENCH.values())
@@ -175,6 +198,8 @@ class MotionSuspensionNode(ControllerNode):
             servo = self.servo_errors.pop(ns - self.physics_ns, fallback)
             for old in [k for k in self.servo_errors if k < ns]:
                 del self.servo_errors[old]
+        else:
+            servo = self._latest_servo_error(t_ns - self.dt_ns)
         out, state = self.unit.tick(ref, reading, *servo, t=t_ns / 1e9,
                                     rejected_inputs=self._sensor_rejects())
         self.last_tick_ns = t_ns

@@ -322,6 +322,11 @@ _SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
               "generator in this process has made it); keep it under the control period "
               "(pattern_generator.dt, 5 ms), so that the tick's command still comes within "
               "its tick", minimum=0.001, maximum=10.0),
+    ParamSpec("watchdog.servo_error_timeout", "float", 0.02,
+              "realtime: sim seconds without the servo's error (servo/error, one a tick) "
+              "after which the servo counts as failed (the servo source sees an unknown "
+              "error, saturated), as lockstep does once watchdog.lockstep_patience has passed",
+              minimum=0.002, maximum=10.0),
 )
 
 NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {

@@ -1114,6 +1114,18 @@ def test_a_realtime_judge_runs_a_lost_references_tick_at_its_instant(
             [(0.025, 25 * ms)] if how == "a later one came" else [(None, 25 * ms)])
 
 
+def test_an_unreadable_sensor_bundle_is_a_sensor_fault_for_the_judge(ros) -> None:
+    """A ``sensors/tick`` bundle that cannot be read loses a tick of samples: the judge's
+    sensor source counts it as it counts an unreadable sample of a stream (it was counted in
+    the status only)."""
+    node = ros.add(MotionSuspensionNode(context=ros.ctx))
+    node.sensors.take(topics.IMU, b"\x00\x01\x00\x00garbage")
+    node.sensors.take_bundle(b"\x00\x01\x00\x00garbage")
+    assert node.rejected == {topics.IMU: 1, topics.SENSOR_BUNDLE: 1}
+    assert node._sensor_rejects() == 2
+    assert node._sensor_rejects() == 0  # since the last tick
+
+
 def test_a_realtime_judge_counts_a_silent_or_unreadable_servo_as_failed(
         ros, first_reference) -> None:
     """Realtime, the judge's servo source gets the servo's latest error, unless the servo has

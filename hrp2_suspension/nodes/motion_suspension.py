@@ -183,7 +183,8 @@ class MotionSuspensionNode(ControllerNode):
 
     def _sensor_rejects(self) -> int:
         """Malformed sensor messages since the last tick (the judge's sensor source)."""
-        sensor_topics = (topics.IMU, topics.JOINT_STATES, *topics.WRENCH.values())
+        sensor_topics = (topics.IMU, topics.JOINT_STATES, *topics.WRENCH.values(),
+                         topics.SENSOR_BUNDLE)
         total = sum(self.rejected.get(t, 0) for t in sensor_topics)
         new, self._sensor_rejects_seen = total - self._sensor_rejects_seen, total
         return new

@@ -1114,6 +1114,29 @@ def test_a_realtime_judge_runs_a_lost_references_tick_at_its_instant(
             [(0.025, 25 * ms)] if how == "a later one came" else [(None, 25 * ms)])
 
 
+def test_reference_rejects_are_counted_by_kind_not_by_stamp(ros, first_reference) -> None:
+    """Parts of references that never complete (a generator without one part) and references
+    that cannot be read are counted under one key each: a key per stamp (in every status
+    message, a warning each) grew without end, 200 a second."""
+    from hrp2_suspension.wire.cdr import references_cdr
+
+    node = ros.add(MotionSuspensionNode(context=ros.ctx))
+    got: list[float] = []
+    node.on_references = lambda refs: got.extend(r.t for r in refs)
+    for k in range(1, 201):  # every part but the phase
+        parts = references_cdr(dataclasses.replace(first_reference, t=k * 0.005))
+        for part in topics.REFERENCE_PARTS[:-1]:
+            node.refs._add(part, parts[part])
+    bad = references_cdr(dataclasses.replace(first_reference, t=1.5,
+                                              joints=np.full(12, np.nan)))
+    for part in topics.REFERENCE_PARTS:
+        node.refs._add(part, bad[part])
+    assert got == []
+    # 201 stamps came, the pending ones bounded: the oldest go as incomplete
+    assert node.rejected == {"reference incomplete": 201 - node.refs.MAX_PENDING,
+                             "reference unreadable": 1}
+
+
 def test_an_unreadable_sensor_bundle_is_a_sensor_fault_for_the_judge(ros) -> None:
     """A ``sensors/tick`` bundle that cannot be read loses a tick of samples: the judge's
     sensor source counts it as it counts an unreadable sample of a stream (it was counted in

@@ -127,7 +127,9 @@ class ReferenceAssembler:
         if key not in self._parts and len(self._parts) >= self.MAX_PENDING:
             oldest = min(self._parts)
             del self._parts[oldest]
-            self._on_reject(f"reference {oldest}", MessageError("never completed"))
+            # counted by kind, the stamp in the words: a key per stamp grew without end
+            self._on_reject("reference incomplete",
+                            MessageError(f"the parts of {oldest / 1e9:.3f} s never completed"))
         parts = self._parts.setdefault(key, {})
         parts[part] = data
         if len(parts) == len(topics.REFERENCE_PARTS):
@@ -137,7 +139,8 @@ class ReferenceAssembler:
             try:
                 ref = references_from_cdr(parts)
             except MessageError as exc:
-                self._on_reject(f"reference {key}", exc)
+                self._on_reject("reference unreadable",
+                                MessageError(f"the reference of {key / 1e9:.3f} s: {exc}"))
                 return
             self._on_reference(ref)
 

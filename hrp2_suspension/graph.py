@@ -219,18 +219,27 @@ def stop_children(children: list[Child], grace: float = STOP_GRACE_S) -> dict[st
     for c in children:
         if c.process.poll() is None:
             c.process.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + grace
-    for c in children:
-        try:
-            c.process.wait(timeout=max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(OSError, subprocess.TimeoutExpired):
-                c.process.send_signal(signal.SIGUSR1)
-                c.process.wait(timeout=STACKS_S)
+    _wait_all(children, grace)
+    # the stuck ones all at once: one after the other, five of them took 3 + 5 x 0.5 s
+    stuck = [c for c in children if c.process.poll() is None]
+    for c in stuck:
+        with contextlib.suppress(OSError):
+            c.process.send_signal(signal.SIGUSR1)
+    _wait_all(stuck, STACKS_S)
+    for c in stuck:
+        if c.process.poll() is None:
             c.process.kill()
     for c in children:
         c.process.wait()
     return {c.name: c.process.returncode for c in children}
+
+
+def _wait_all(children: list[Child], seconds: float) -> None:
+    """Wait until every child has ended or ``seconds`` have passed, whichever comes first."""
+    deadline = time.monotonic() + seconds
+    for c in children:
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            c.process.wait(timeout=max(0.0, deadline - time.monotonic()))
 
 
 class GraphResult(dict):

@@ -249,3 +249,41 @@ def test_sigterm_stops_bringup_and_every_node(tmp_path: Path) -> None:
         code = stop(proc, signal.SIGTERM)
     assert code == 0, log.read_text()
     assert node_pids(domain) == []
+
+
+def test_children_that_outlive_their_grace_are_asked_for_stacks_together(tmp_path) -> None:
+    """graph.stop_children: the children still running after the grace all get SIGUSR1 at
+    once, then SIGKILL after one STACKS_S for them all. One after the other, five stuck
+    children took 3 + 5 x 0.5 s, past the 5 s a stop may take."""
+    from hrp2_suspension.graph import STACKS_S, Child, stop_children
+
+    stubborn = ("import signal, sys, time\n"
+                "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
+                "def stacks(*_):\n"
+                "    with open(sys.argv[1], 'a') as f:\n"
+                "        f.write(f'{time.monotonic()}\\n')\n"
+                "signal.signal(signal.SIGUSR1, stacks)\n"
+                "open(sys.argv[1] + '.ready', 'w').close()\n"
+                "while True:\n"
+                "    time.sleep(0.01)\n")
+    children = []
+    for k in range(4):
+        mark = tmp_path / f"usr1_{k}"
+        proc = subprocess.Popen([sys.executable, "-c", stubborn, str(mark)])
+        children.append(Child(f"stuck{k}", proc, Path(os.devnull)))
+    try:
+        for k in range(4):
+            deadline = time.monotonic() + 20.0
+            while not (tmp_path / f"usr1_{k}.ready").exists():
+                assert time.monotonic() < deadline, "a stub child did not start"
+                time.sleep(0.02)
+        codes = stop_children(children, grace=0.2)
+    finally:
+        for c in children:
+            if c.process.poll() is None:
+                c.process.kill()
+                c.process.wait()
+    assert codes == {f"stuck{k}": -signal.SIGKILL for k in range(4)}
+    stamps = [float((tmp_path / f"usr1_{k}").read_text().split()[0]) for k in range(4)]
+    # together: within a fraction of STACKS_S (one after the other they were 0.5 s apart)
+    assert max(stamps) - min(stamps) < 0.5 * STACKS_S

@@ -199,6 +199,24 @@ def test_a_dead_ft_sensor_at_2_8_kmh_is_stopped_by_the_capture_point_stop(fault_
         run_one("ft_dead", 2.8, "graph", settings=settings)
 
 
+def test_a_non_finite_imu_sample_between_ticks_is_a_sensor_error(robot, walking_refs) -> None:
+    """The judge's unit filters every 1 ms IMU sample, its monitor looks at each tick's own:
+    a NaN sample between two ticks (skipped by the filter) is counted for the next tick's
+    sensor source. It was seen by no one."""
+    unit = suspension_unit(robot)
+    rng = np.random.default_rng(4)
+    for i, ref in enumerate(walking_refs[600:612]):
+        sample = reading(ref, rng)
+        for k in range(5):  # the IMU samples of the tick's period, the tick's own last
+            gyro = np.full(3, np.nan) if (i == 6 and k == 2) else sample.gyro + 1e-5 * k
+            unit.on_imu(gyro, sample.accel, 0.001)
+        _, state = unit.tick(ref, sample, 0.0, False)
+        assert state.sources[Source.SENSOR].eflag == (i == 6), i
+        if i == 6:
+            assert unit.monitor.reason == "imu: 1 non-finite samples since the last tick"
+    assert state.sources[Source.SENSOR].count == 0 and not state.sources[Source.SENSOR].jflag
+
+
 def _lose_pattern_in_single_support(robot, refs, history: int):
     """Feed ``history`` ticks of the pattern up to the middle of a single support, then 1 s of
     ticks without references; returns (unit, last reference, outputs, state)."""

@@ -53,14 +53,17 @@ def _finite_imu(gyro: np.ndarray, accel: np.ndarray) -> bool:
 
 
 def _update_if_finite(kalman: AttitudeKalmanFilter, gyro: np.ndarray, accel: np.ndarray,
-                      dt: float, body_acc: np.ndarray) -> None:
-    """``kalman.update`` unless the sample is not finite. The filter rejects such a sample
-    before it changes anything, so its own check is the common path's only one (1 kHz)."""
+                      dt: float, body_acc: np.ndarray) -> bool:
+    """``kalman.update`` unless the sample is not finite (then False, the filter unchanged).
+    The filter rejects such a sample before it changes anything, so its own check is the
+    common path's only one (1 kHz)."""
     try:
         kalman.update(gyro, accel, dt, body_acc)
     except EstimationError:
         if _finite_imu(gyro, accel):
             raise
+        return False
+    return True
 
 
 CP_VEL_CUTOFF = 10.0  # Hz, low-pass of the estimated CoM velocity (the stabilizer's default)
@@ -104,6 +107,7 @@ class MotionSuspensionUnit:
         self._body_acc = np.zeros(3)
         self.last_reference: References | None = None  # the pattern's latest
         self.references_missed = 0  # ticks run on a reused reference
+        self.invalid_imu_samples = 0  # non-finite IMU samples since the last tick
         # the pattern's steps as seen so far (to finish one if the pattern is lost)
         self._support: str | None = None
         self._ss_start: float | None = None  # when the current single support began, s
@@ -113,8 +117,11 @@ class MotionSuspensionUnit:
         self._t_c = math.sqrt(z_c / GRAVITY)  # s, the inverted pendulum's time constant
 
     def on_imu(self, gyro: np.ndarray, accel: np.ndarray, dt: float) -> None:
-        """One IMU sample; invalid ones are the monitor's business, not the filter's."""
-        _update_if_finite(self.kalman, gyro, accel, dt, self._body_acc)
+        """One IMU sample. A non-finite one leaves the filter alone and is counted for the next
+        tick's sensor source: the monitor looks at the tick's own sample only, and a NaN
+        between two ticks was seen by no one."""
+        if not _update_if_finite(self.kalman, gyro, accel, dt, self._body_acc):
+            self.invalid_imu_samples += 1
 
     def reconfigure(self, judge: JudgeConfig, suspension: SuspensionConfig) -> None:
         """New judge thresholds and counts and new stop settings (T_e, alpha, strategy, gate),
@@ -236,6 +243,10 @@ class MotionSuspensionUnit:
             self.system.completion = (self.step_completion(ref) if self.system.gate ==
                                       "immediate" and ref.support is not None else None)
         fault = self.monitor.check(sensor_streams(sensors))
+        invalid_imu, self.invalid_imu_samples = self.invalid_imu_samples, 0
+        if invalid_imu > 0 and not fault:
+            fault = True
+            self.monitor.reason = f"imu: {invalid_imu} non-finite samples since the last tick"
         if rejected_inputs > 0:
             fault = True
             self.monitor.reason = f"{rejected_inputs} malformed sensor messages"

@@ -316,6 +316,34 @@ def test_the_capture_point_source_lets_a_fast_walk_be() -> None:
     assert _run("walk", 2.8, 12.0, True)["suspended"] is False
 
 
+def test_the_capture_point_source_switched_on_mid_walk_does_not_judge_it() -> None:
+    """judge.capture_point_source is live: switched on at 5 s of a 2.8 km/h walk, the measured
+    capture point starts afresh and is judged once its velocity filter has caught up with the
+    walk (units.CP_SETTLE). Judged at once, its filter starting from rest while the body moved
+    at 0.8 m/s, it raised a false Jflag at once."""
+    from hrp2_suspension.loop import ClosedLoop
+    from hrp2_suspension.params import settings_from_config
+    from hrp2_suspension.spec import RunSpec
+
+    settings = settings_from_config()
+    loop = ClosedLoop(RunSpec(speed_kmh=2.8, duration=8.0), settings)
+    unit, tick = loop.suspension_unit, loop.control_tick
+
+    def switching(sensors):
+        if sensors.t >= 5.0 and not unit.system.judge.config.capture_point_source:
+            unit.reconfigure(replace(settings.judge, capture_point_source=True),
+                             settings.suspension)
+        tick(sensors)
+
+    loop.control_tick = switching
+    result = loop.run()
+    assert unit.system.judge.config.capture_point_source
+    assert result["suspended"] is False, result["trigger"]
+    errors = [v for t, v in zip(loop.log.t, loop.log.value["capture_point"], strict=True)
+              if t >= 5.0]
+    assert 0.0 < max(errors) < 0.08  # measured, and within the threshold
+
+
 def test_non_finite_encoders_are_the_sensor_sources_not_a_crash_of_the_capture_point() -> None:
     result = _run("walk", 1.35, 7.0, True, fault="joint_nan", fault_at=5.0)
     assert result["trigger"] == "sensor" and not result["fell"]

@@ -314,6 +314,12 @@ class CoMEstimator:
         self._prev_anchors: list[str] | None = None
         self.velocity = np.zeros(2)  # m/s, filtered
 
+    def reset(self) -> None:
+        """Forget the last estimate: the next :meth:`update` starts afresh, at rest."""
+        self._prev = None
+        self._prev_anchors = None
+        self.velocity = np.zeros(2)
+
     def update(self, ref: References, attitude: np.ndarray, joints: np.ndarray, dt: float,
                cutoff: float) -> tuple[np.ndarray, np.ndarray, dict[str, tuple[np.ndarray,
                                                                                  np.ndarray]]]:

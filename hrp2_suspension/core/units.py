@@ -67,6 +67,9 @@ def _update_if_finite(kalman: AttitudeKalmanFilter, gyro: np.ndarray, accel: np.
 
 
 CP_VEL_CUTOFF = 10.0  # Hz, low-pass of the estimated CoM velocity (the stabilizer's default)
+# s: five time constants of that low-pass, what a capture point measured afresh (the source
+# switched on live, encoders finite again) takes before it is judged
+CP_SETTLE = 5.0 / (2.0 * math.pi * CP_VEL_CUTOFF)
 
 
 def make_strategy(robot: RobotModel, config: SuspensionConfig, z_c: float) -> StopStrategy:
@@ -97,6 +100,8 @@ class MotionSuspensionUnit:
         self.monitor = SensorMonitor(judge.stale_ticks)
         self.slip = SlipObserver(robot, dt, judge.slip_min_force)
         self.com = CoMEstimator(robot, steady_anchors=True)  # the measured capture point
+        self._cp_settle_ticks = int(math.ceil(CP_SETTLE / dt))
+        self._cp_settling = 0  # ticks before the measured capture point is judged again
         self._dt = dt
         self._z_c = z_c
         self._robot = robot
@@ -150,12 +155,20 @@ class MotionSuspensionUnit:
         """The capture-point source's input: 0 while the source is off (no kinematics spent
         on it) or the encoders or the attitude are not finite (the sensor source's case)."""
         self.system.measured_lateral_xi = 0.0  # nothing measured: the references' alone
-        if not self.system.judge.config.capture_point_source:
-            return 0.0
         angle = self.kalman.angle
-        if not (np.all(np.isfinite(sensors.joint_pos)) and np.all(np.isfinite(angle))):
+        if not (self.system.judge.config.capture_point_source
+                and np.all(np.isfinite(sensors.joint_pos)) and np.all(np.isfinite(angle))):
+            # not followed meanwhile: the next measurement starts afresh, its velocity filter
+            # from rest (a gap's whole displacement in one tick was a false Jflag)
+            self.com.reset()
+            self._cp_settling = self._cp_settle_ticks
             return 0.0
-        return self.capture_point_error(self.system.judged_reference(ref), sensors.joint_pos)
+        error = self.capture_point_error(self.system.judged_reference(ref), sensors.joint_pos)
+        if self._cp_settling > 0:  # the velocity filter is still catching up with the walk
+            self._cp_settling -= 1
+            self.system.measured_lateral_xi = 0.0
+            return 0.0
+        return error
 
     def capture_point_error(self, ref: References, joints: np.ndarray) -> float:
         """|xi - xi_ref| (m, x and y): the capture point of the CoM estimated from the encoders

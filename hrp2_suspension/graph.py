@@ -83,6 +83,10 @@ def node_args(name: str, spec: RunSpec, mode: str, configs: Path,
     args = ["--ros-args", "--params-file", str(configs / f"{name}.yaml")]
     if params_file is not None:
         args += ["--params-file", str(params_file)]
+    # the same files for the other nodes' values it depends on (nodes.common.RUN_FILES)
+    args += ["-p", f"config_dir:={configs}"]
+    if params_file is not None:
+        args += ["-p", f"params_file:={params_file}"]
     args += ["-p", f"run_spec:='{run_spec_to_json(spec)}'", "-p", f"mode:={mode}"]
     for key, value in (extra or {}).items():
         args += ["-p", f"{key}:={value}"]

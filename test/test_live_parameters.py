@@ -245,3 +245,5 @@ def test_bringup_params_file_is_checked_and_given_to_every_node(tmp_path, capsys
     files = [args[i + 1] for i, a in enumerate(args) if a == "--params-file"]
     assert files == [str(config_dir() / "stabilizer.yaml"), str(good)]
     assert Path(files[0]).is_file()
+    # and where it reads the other nodes' values (nodes.common.RUN_FILES): the same files
+    assert f"config_dir:={config_dir()}" in args and f"params_file:={good}" in args

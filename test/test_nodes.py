@@ -1114,6 +1114,43 @@ def test_a_realtime_judge_runs_a_lost_references_tick_at_its_instant(
             [(0.025, 25 * ms)] if how == "a later one came" else [(None, 25 * ms)])
 
 
+@pytest.mark.parametrize("where", ["config_dir", "params_file"])
+def test_a_node_reads_the_other_nodes_values_from_the_runs_files(ros, tmp_path, where) -> None:
+    """The values a node takes from another node's section (the judge's z_c from the pattern's
+    body height) come from the run's files (``config_dir``, ``params_file``: what bringup and
+    the launch file give every node), not from the package's: a body height set for the
+    pattern generator alone left the judge's stop (eqs 10-13) on the default's z_c."""
+    import shutil
+
+    from hrp2_suspension.params import settings_from_config
+    from hrp2_suspension.run_setup import RunSetup
+
+    height = 0.68
+    if where == "config_dir":
+        shutil.copytree(CONFIG, tmp_path / "config")
+        path = tmp_path / "config" / "pattern_generator.yaml"
+        data = yaml.safe_load(path.read_text())
+        data["pattern_generator"]["ros__parameters"]["body_height"] = height
+        path.write_text(yaml.safe_dump(data))
+        given, settings = tmp_path / "config", settings_from_config(tmp_path / "config")
+    else:
+        given = tmp_path / "params.yaml"
+        given.write_text(yaml.safe_dump(
+            {"pattern_generator": {"ros__parameters": {"body_height": height}}}))
+        settings = settings_from_config(params_file=given)
+    assert settings.pattern.body_height == height
+    robot = RobotModel()
+    want = RunSetup.from_spec(RunSpec(), settings, robot).z_c
+    default = RunSetup.from_spec(RunSpec(), settings_from_config(), robot).z_c
+    assert abs(want - default) > 0.01
+    node = ros.add(MotionSuspensionNode(context=ros.ctx, parameter_overrides=[
+        Parameter(where, value=str(given))]))
+    assert node.z_c == want and node.settings.pattern.body_height == height
+    with pytest.raises(ParameterError, match=rf"^motion_suspension\.{where}: '.*none' is not a"):
+        MotionSuspensionNode(context=ros.ctx, parameter_overrides=[
+            Parameter(where, value=str(tmp_path / "none"))])
+
+
 def test_reference_rejects_are_counted_by_kind_not_by_stamp(ros, first_reference) -> None:
     """Parts of references that never complete (a generator without one part) and references
     that cannot be read are counted under one key each: a key per stamp (in every status

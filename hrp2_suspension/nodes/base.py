@@ -28,7 +28,7 @@ from std_msgs.msg import Float64MultiArray
 from ..core.errors import ParameterError
 from ..core.robot import SIDES
 from ..core.types import FootWrench, References, SensorReading
-from ..params import NODE_PARAMS, param_spec, settings_from_config, with_node_values
+from ..params import NODE_PARAMS, param_spec, with_node_values
 from ..spec import Settings, run_spec_from_json
 from ..wire import topics
 from ..wire.bundle import bundle_from_cdr, step_messages
@@ -43,7 +43,15 @@ from ..wire.cdr import (
 )
 from ..wire.convert import MessageError, part_types, to_ns
 from ..wire.qos import subscription
-from .common import CPU_LATENCY, MODE, REALTIME_PRIORITY, RUN_SPEC, declare_node_parameters
+from .common import (
+    CPU_LATENCY,
+    MODE,
+    REALTIME_PRIORITY,
+    RUN_FILES,
+    RUN_SPEC,
+    declare_node_parameters,
+    node_settings,
+)
 
 # motion_suspension's watchdog.reference_timeout default, from the parameter table
 _REFERENCE_TIMEOUT = param_spec("motion_suspension", "watchdog.reference_timeout").default
@@ -425,14 +433,14 @@ class ControllerNode(Node):
     def __init__(self, name: str, **kwargs: object) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__(name, **kwargs)
-        extra = (RUN_SPEC, MODE, REALTIME_PRIORITY, CPU_LATENCY)
+        extra = (RUN_SPEC, MODE, REALTIME_PRIORITY, CPU_LATENCY, *RUN_FILES)
         values = declare_node_parameters(self, name, extra)
         self.lockstep = values["mode"] == "lockstep"
         self.realtime_priority = int(values["realtime_priority"])
         self.cpu_latency_us = int(values["cpu_latency_us"])
         self.params = values
         own = {k: v for k, v in values.items() if k not in {e.name for e in extra}}
-        self.settings = settings_from_config(overrides={name: own})
+        self.settings = node_settings(name, values, own)
         self._values = own  # this node's parameters as they stand (live sets change them)
         self.changed_parameters: dict[str, Any] = {}  # set on the running node, by name
         self.add_on_set_parameters_callback(self._on_set_parameters)

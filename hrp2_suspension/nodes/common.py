@@ -15,6 +15,7 @@ import time
 import traceback
 from array import array
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
@@ -33,7 +34,8 @@ from rclpy.task import Future
 
 from ..core.errors import ParameterError, ScenarioError
 from ..lifecycle import STOP_SIGNALS, StopSignals
-from ..params import NODE_PARAMS, ParamSpec, validate
+from ..params import NODE_PARAMS, ParamSpec, settings_from_config, validate
+from ..spec import Settings
 from ..wire.qos import ListenedPublisher
 
 _TYPES = {
@@ -66,6 +68,36 @@ CPU_LATENCY = ParamSpec(
     "CPU polling instead of halting, so a sample or a deadline wakes its thread at once (-1: "
     "nothing asked). Without the permission: a warning, and the kernel's idle states",
     minimum=-1, maximum=1_000_000, read_only=True)
+CONFIG_DIR = ParamSpec(
+    "config_dir", "str", "",
+    "folder of every node's <node>.yaml of the run, where this node reads the other nodes' "
+    "values it depends on (the pattern's body height for z_c and the first pose, the servo's "
+    "law, the judge's stale_ticks); empty: the package's config", read_only=True)
+PARAMS_FILE = ParamSpec(
+    "params_file", "str", "",
+    "a ROS 2 parameter file over those (bringup --params-file, the launch file's "
+    "params_file:=): its other nodes' sections count here too; empty: none", read_only=True)
+RUN_FILES = (CONFIG_DIR, PARAMS_FILE)
+"""Where a node finds the other nodes' values: the same files as theirs, one source."""
+
+
+def node_settings(name: str, values: dict[str, Any], own: dict[str, Any]) -> Settings:
+    """The Settings of node ``name``: its own parameters (``own``) over the run's files
+    (``config_dir``, ``params_file`` in ``values``) for every other node's section.
+
+    Raises:
+        ParameterError: A folder or file that is not there (naming the parameter), or a bad
+            value in them (naming the node and parameter).
+    """
+    folder, params_file = values["config_dir"], values["params_file"]
+    if folder and not Path(folder).is_dir():
+        raise ParameterError(f"{name}.config_dir: '{folder}' is not a folder")
+    if params_file and not Path(params_file).is_file():
+        raise ParameterError(f"{name}.params_file: '{params_file}' is not a file")
+    return settings_from_config(Path(folder) if folder else None, {name: own},
+                                Path(params_file) if params_file else None)
+
+
 MODES = ("lockstep", "realtime")
 MODE = ParamSpec("mode", "str", "lockstep",
                  "lockstep (the bridge steps when the servo's command for the step has arrived) "

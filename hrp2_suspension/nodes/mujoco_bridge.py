@@ -46,7 +46,7 @@ from visualization_msgs.msg import MarkerArray
 from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
 from ..core.types import SensorReading
-from ..params import ParamSpec, noise_from_config, settings_from_config
+from ..params import ParamSpec, noise_from_config
 from ..run_setup import RunSetup
 from ..sim.plant import GroundTruth, Plant
 from ..sim.scene import ShapePoser
@@ -75,12 +75,14 @@ from .common import (
     EXECUTOR_TURN,
     MODE,
     REALTIME_PRIORITY,
+    RUN_FILES,
     RUN_SPEC,
     StealMeter,
     StepDurations,
     declare_node_parameters,
     exit_process,
     heard,
+    node_settings,
     run_node,
 )
 
@@ -176,7 +178,7 @@ class MujocoBridgeNode(Node):
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("mujoco_bridge", **kwargs)
         extra = (RUN_SPEC, MODE, REALTIME_PRIORITY, CPU_LATENCY, RESULT_PATH, EXTRA_SUBSCRIBERS,
-                 PROCESS_LAYOUT)
+                 PROCESS_LAYOUT, *RUN_FILES)
         values = declare_node_parameters(self, "mujoco_bridge", extra)
         self.mode = values["mode"]
         self.realtime_priority = int(values["realtime_priority"])
@@ -186,7 +188,7 @@ class MujocoBridgeNode(Node):
         self.spec = spec
         own = {k: v for k, v in values.items() if k not in {e.name for e in extra}}
         self.extra = int(values["extra_subscribers"])
-        settings = settings_from_config(overrides={"mujoco_bridge": own})
+        settings = node_settings("mujoco_bridge", values, own)
         noise = noise_from_config(overrides={"mujoco_bridge": own})
         self.settings = settings
         robot = RobotModel()

@@ -230,6 +230,13 @@ def load_yaml(path: str | Path) -> dict[str, dict[str, Any]]:
         ParameterError: Unparsable YAML, unknown node, no ``ros__parameters``, or a bad
             parameter (see :func:`validate`).
     """
+    return {node: validate(node, params, strict_types=True)
+            for node, params in _sections(path).items()}
+
+
+def _sections(path: str | Path) -> dict[str, Mapping[str, Any]]:
+    """The ``ros__parameters`` of each node in a ROS 2 parameter file, as written (nested,
+    not validated; :func:`load_yaml` says what it refuses)."""
     path = Path(path)
     try:
         data = yaml.load(path.read_text(), Loader=_Loader)  # noqa: S506 - a SafeLoader
@@ -237,7 +244,7 @@ def load_yaml(path: str | Path) -> dict[str, dict[str, Any]]:
         raise ParameterError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, Mapping) or not data:
         raise ParameterError(f"{path}: expected 'node_name: {{ros__parameters: ...}}' entries")
-    out: dict[str, dict[str, Any]] = {}
+    out: dict[str, Mapping[str, Any]] = {}
     for key, entry in data.items():
         node = _node_key(key, path)
         _node(node)
@@ -255,7 +262,7 @@ def load_yaml(path: str | Path) -> dict[str, dict[str, Any]]:
             raise ParameterError(f"{node}: 'ros__parameters' must be a mapping ({path})")
         if node in out:
             raise ParameterError(f"{node}: given twice in {path}")
-        out[node] = validate(node, params, strict_types=True)
+        out[node] = params
     return out
 
 
@@ -271,9 +278,11 @@ def config_file(node: str, config_dir: Path | None = None) -> Path | None:
 
 
 def load_config(
-    config_dir: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None
+    config_dir: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    params_file: Path | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Every node's parameters: ``config/<node>.yaml`` where present, then ``overrides``.
+    """Every node's parameters: ``config/<node>.yaml`` where present, then ``params_file``,
+    then ``overrides``.
 
     Args:
         config_dir: Folder holding ``<node>.yaml`` files; default: the package's ``config/``
@@ -281,6 +290,8 @@ def load_config(
             defaults. Each file must hold (at least) its own node.
         overrides: ``{node: {parameter: value}}`` applied over the files (Python types:
             integers are accepted for floats).
+        params_file: A ROS 2 parameter file of any nodes, over their ``<node>.yaml`` (what
+            ``bringup --params-file`` gives every node); only the values it names count.
 
     Returns:
         ``{node: {parameter: value}}`` for all of :data:`NODES`, validated, periods checked.
@@ -298,11 +309,16 @@ def load_config(
         if node not in loaded:
             raise ParameterError(f"{node}: {path} has no '{node}' entry")
         files[node] = loaded[node]
+    given: dict[str, Mapping[str, Any]] = {}
+    if params_file is not None:
+        load_yaml(params_file)  # checked as ROS 2 checks it: each error named
+        given = _sections(params_file)
     overrides = overrides or {}
     for node in overrides:
         _node(node)
     params = {
-        node: validate(node, {**files.get(node, {}), **flatten(overrides.get(node, {}))})
+        node: validate(node, {**files.get(node, {}), **flatten(given.get(node, {})),
+                              **flatten(overrides.get(node, {}))})
         for node in NODES
     }
     check_periods(params)
@@ -333,18 +349,20 @@ def _build(node: str, cls: type, values: dict[str, Any]) -> Any:
 
 
 def settings_from_config(
-    config_dir: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None
+    config_dir: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    params_file: Path | None = None,
 ) -> Settings:
     """The one-process loop's :class:`~hrp2_suspension.spec.Settings` from the node configs.
 
     Args:
         config_dir: See :func:`load_config`.
         overrides: See :func:`load_config`.
+        params_file: See :func:`load_config`.
 
     Raises:
         ParameterError: See :func:`load_config`.
     """
-    p = load_config(config_dir, overrides)
+    p = load_config(config_dir, overrides, params_file)
     return Settings(**{field: _build(node, cls, _subset(p[node], cls, prefix))
                        for node, sections in _SECTIONS.items()
                        for field, cls, prefix in sections},

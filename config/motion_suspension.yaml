@@ -63,5 +63,5 @@ motion_suspension:
       lockstep_patience: 0.5
       # realtime: sim seconds a pattern reference may lag the sensors before the tick runs without it (at once when a later one has come, or when the pattern generator in this process has made it); keep it under the control period (pattern_generator.dt, 5 ms), so that the tick's command still comes within its tick; [0.001, 10.0]; read-only
       reference_timeout: 0.004
-      # realtime: sim seconds without the servo's error (servo/error, one a tick) after which the servo counts as failed (the servo source sees an unknown error, saturated), as lockstep does once watchdog.lockstep_patience has passed; [0.002, 10.0]; read-only
+      # realtime: sim seconds without the servo's error (servo/error, one a tick) after which the servo counts as failed (the servo source sees an unknown error, saturated), as lockstep does once watchdog.lockstep_patience has passed; at least two control periods (an error a tick late is not silence); [0.01, 10.0]; read-only
       servo_error_timeout: 0.02

@@ -370,7 +370,7 @@ def test_motion_suspension_stop_service_and_latched_status(ros, first_reference)
         pub.publish(msg)
     s = node.sensors
     assert ros.spin_until(lambda: s.latest_ns["imu"] == 0 and s.have_any()
-                          and 0 in node.servo_errors)
+                          and node.servo_error_ns == 0)
     assert node.ticks == 0
     for part, msg in convert.references_to_msgs(ref).items():
         parts[part].publish(msg)
@@ -1169,9 +1169,9 @@ def test_reference_rejects_are_counted_by_kind_not_by_stamp(ros, first_reference
     for part in topics.REFERENCE_PARTS:
         node.refs._add(part, bad[part])
     assert got == []
-    # 201 stamps came, the pending ones bounded: the oldest go as incomplete
-    assert node.rejected == {"reference incomplete": 201 - node.refs.MAX_PENDING,
-                             "reference unreadable": 1}
+    # 201 stamps came, the pending ones bounded: the oldest go as incomplete, the rest when
+    # the later one completes (one writer, in order: they are lost)
+    assert node.rejected == {"reference incomplete": 200, "reference unreadable": 1}
 
 
 def test_an_unreadable_sensor_bundle_is_a_sensor_fault_for_the_judge(ros) -> None:
@@ -1207,23 +1207,24 @@ def test_a_realtime_judge_counts_a_silent_or_unreadable_servo_as_failed(
                         for k in range(5, 80, 5)])
     good = (0.002, False)
     for k in range(75):
-        if k in (4, 9):  # the servo's error of the step before each tick, then silence
+        if k in (4, 9, 49, 64):  # the servo's error of the step before a tick
             node.take_servo_error(k * ms, *good)
-        if k == 55:  # garbled word
+        if k == 55:  # a garbled word, 6 ms after a good one
             msg = deserialize_message(servo_error_cdr(0.055, np.full(12, np.nan), np.zeros(12),
                                                       np.zeros(12, dtype=bool)), JointState)
             node.on_servo(msg)
-        if k == 64:  # speaks again
-            node.take_servo_error(k * ms, *good)
         _step_sensors(node.sensors, k * 0.001, first_reference.joints, np.full(3, 0.001 * k))
     failed = (math.inf, True)
     assert node.servo_error_timeout_ns == 20 * ms
-    # tick t uses the sensors of t - 5 ms, the servo's step of t - 6 ms; the last came at 9 ms
+    # tick t uses the sensors of t - 5 ms, the servo's step of t - 6 ms
     assert [seen[t] for t in (10, 15, 20, 30, 35)] == [good] * 5  # 35 - 6 - 9 = 20: not yet
-    assert [seen[t] for t in (40, 45, 50, 55)] == [failed] * 4
-    assert seen[60] == failed and seen[65] == failed  # unreadable at 55 ms
+    assert [seen[t] for t in (40, 45, 50)] == [failed] * 3  # silent since 9 ms
+    assert seen[55] == good  # its word of 49 ms
+    # unreadable at 55 ms, the last good one 5 and 10 ms old: failing for that alone
+    assert seen[60] == failed and seen[65] == failed
     assert seen[70] == good  # its word of 64 ms
     assert node.rejected[topics.SERVO_ERROR] == 1
+    assert node.servo_errors == {}  # realtime keeps the latest only
 
 
 @pytest.mark.parametrize("mode, timeout, warned", [

@@ -144,6 +144,8 @@ class ReferenceAssembler:
             del self._parts[key]
             for old in [k for k in self._parts if k < key]:  # incomplete older ones: lost
                 del self._parts[old]
+                self._on_reject("reference incomplete", MessageError(
+                    f"the parts of {old / 1e9:.3f} s incomplete when {key / 1e9:.3f} s came"))
             try:
                 ref = references_from_cdr(parts)
             except MessageError as exc:

@@ -123,7 +123,8 @@ class MotionSuspensionNode(ControllerNode):
         saturated; from the topic, or by a call from the servo in this process."""
         self.servo_error = (err, sat)
         self.servo_error_ns = t_ns
-        self.servo_errors[t_ns] = (err, sat)
+        if self.lockstep:  # by stamp for its tick (realtime takes the latest: kept, it grew)
+            self.servo_errors[t_ns] = (err, sat)
         self.servo_absent = False
         self.servo_seen = True
         self._try_tick()

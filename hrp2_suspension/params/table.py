@@ -325,8 +325,9 @@ _SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("watchdog.servo_error_timeout", "float", 0.02,
               "realtime: sim seconds without the servo's error (servo/error, one a tick) "
               "after which the servo counts as failed (the servo source sees an unknown "
-              "error, saturated), as lockstep does once watchdog.lockstep_patience has passed",
-              minimum=0.002, maximum=10.0),
+              "error, saturated), as lockstep does once watchdog.lockstep_patience has passed; "
+              "at least two control periods (an error a tick late is not silence)",
+              minimum=0.01, maximum=10.0),
 )
 
 NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {

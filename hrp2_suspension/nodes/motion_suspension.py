@@ -192,7 +192,6 @@ class MotionSuspensionNode(ControllerNode):
 
     def process(self, ref: References | None, t_ns: int) -> None:
         reading = self.tick_reading(ref, t_ns)
-        servo = self.servo_error
         if self.lockstep:
             ns = t_ns - self.dt_ns
             # a servo that reports nothing is failing: a servo error (unknown tracking, flagged)

@@ -311,8 +311,9 @@ def load_config(
         files[node] = loaded[node]
     given: dict[str, Mapping[str, Any]] = {}
     if params_file is not None:
-        load_yaml(params_file)  # checked as ROS 2 checks it: each error named
         given = _sections(params_file)
+        for node, values in given.items():  # checked as ROS 2 checks it: each error named
+            validate(node, values, strict_types=True)
     overrides = overrides or {}
     for node in overrides:
         _node(node)

@@ -40,6 +40,9 @@ from ..wire.qos import publisher, subscription
 from .base import ControllerNode
 from .common import exit_process, heard, run_node
 
+# the topics whose unreadable messages are the judge's sensor source
+_SENSOR_TOPICS = (topics.IMU, topics.JOINT_STATES, *topics.WRENCH.values(), topics.SENSOR_BUNDLE)
+
 # the parts the bridge keeps for the run log (part -> its key there)
 KEPT_PARTS = {"zmp_reference": "zmp", "body": "body", "phase": "phase"}
 
@@ -169,9 +172,8 @@ class MotionSuspensionNode(ControllerNode):
         """Realtime: the servo's latest (max |error| rad, saturated) for a tick whose sensors
         are at ``ns``; a servo that has spoken and then been silent for more than
         ``watchdog.servo_error_timeout`` is failing, as lockstep's absent servo: (inf, True)."""
-        last = self.servo_error_ns
-        silent = (self.servo_seen and last is not None
-                  and ns - self.physics_ns - last > self.servo_error_timeout_ns)
+        last = self.servo_error_ns  # None: the servo has not spoken yet (starting)
+        silent = last is not None and ns - self.physics_ns - last > self.servo_error_timeout_ns
         if silent != self.servo_silent:
             self.servo_silent = silent
             if silent:
@@ -184,9 +186,7 @@ class MotionSuspensionNode(ControllerNode):
 
     def _sensor_rejects(self) -> int:
         """Malformed sensor messages since the last tick (the judge's sensor source)."""
-        sensor_topics = (topics.IMU, topics.JOINT_STATES, *topics.WRENCH.values(),
-                         topics.SENSOR_BUNDLE)
-        total = sum(self.rejected.get(t, 0) for t in sensor_topics)
+        total = sum(self.rejected.get(t, 0) for t in _SENSOR_TOPICS)
         new, self._sensor_rejects_seen = total - self._sensor_rejects_seen, total
         return new
 

@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo demo-walk test lint bench sweep envelope faults clean distclean
+.PHONY: install demo demo-walk test lint docs bench sweep envelope faults clean distclean
 
 install: $(STAMP)
 
@@ -35,22 +35,27 @@ test: install lint
 lint: install
 	$(BIN)/ruff check hrp2_suspension test bench
 
+# docs/parameters.md and the comments of config/*.yaml, from hrp2_suspension/params/table.py
+# (the YAML values stay; test/test_parameter_docs.py fails when they are stale)
+docs: install
+	$(BIN)/hrp2-suspension docs
+
 bench: install
 	$(BIN)/python bench/bench_loop.py
 
-# long sweeps (about 5 minutes on 2 cores): the README's results table
+# long sweeps (about 5 minutes on 2 cores): docs/results.md's table
 sweep: install
 	$(BIN)/python bench/sweep_suspension.py --json out/sweep.json
 
-envelope: install  # the stop envelope of README (512 + 128 cells: 12-30 minutes on 2 cores, resumable)
+envelope: install  # the stop envelope of docs/beyond-the-paper.md (512 + 128 cells: 12-30 minutes on 2 cores, resumable)
 	$(BIN)/hrp2-suspension envelope --speeds 1.0:4.0:0.2 --disturbances operator,obstacle:0.01 \
 	    --json out/envelope.json --plot out/envelope.png
 	$(BIN)/hrp2-suspension envelope --speeds 1.35 --disturbances \
 	    push:10@0,push:20@0,push:30@0,push:40@0,push:10@90,push:20@90,push:30@90,push:40@90 \
 	    --json out/envelope_push.json --plot out/envelope_push.png
 
-# every injected fault at 1.35 and 2.8 km/h on the node graph (about 4 minutes): the README's
-# fault matrix; exits 1 when a row fails
+# every injected fault at 1.35 and 2.8 km/h on the node graph (4-7 minutes): the fault matrix
+# of docs/faults.md; exits 1 when a row fails
 faults: install
 	mkdir -p out
 	MUJOCO_GL=egl $(BIN)/hrp2-suspension faults --json out/faults.json --plot out/faults.png \

@@ -1,10 +1,14 @@
-# MuJoCo bridge: physics, sensors (noise) and motors; publishes /clock.
-# Every parameter at its code default; hrp2_suspension.params checks names, types and ranges.
+# MuJoCo bridge: physics, sensors (noise) and motors; publishes /clock. Every parameter at its code
+# default (test/test_parameter_docs.py); hrp2_suspension.params checks names, types and ranges. The
+# comments are made from hrp2_suspension/params/table.py by `make docs`: change a value here, a
+# description there. docs/parameters.md says what each one does and how to set it on a running node.
 mujoco_bridge:
   ros__parameters:
     # physics timestep, s (fixed by the MJCF model's <option timestep>); (0.0, 0.01]; read-only
     timestep: 0.001
-    # sim seconds between two /clock messages, a whole number of timesteps (every 5 ms tick: what the pattern generator keeps time by; each message costs the bridge and every reader 50-100 us); [0.001, 1.0]; read-only
+    # sim seconds between two /clock messages, a whole number of timesteps (every 5 ms tick: what
+    # the pattern generator keeps time by; each message costs the bridge and every reader 50-100
+    # us); [0.001, 1.0]; read-only
     clock_period: 0.005
     # seed of the sensor-noise generator; [0, 2147483647]; read-only
     seed: 0
@@ -28,9 +32,12 @@ mujoco_bridge:
       # joint velocity white-noise std, rad/s (0 disables); [0.0, 1.0]; read-only
       encoder_velocity: 0.002
     watchdog:
-      # lockstep: wall seconds to wait for the servo's torque (or setpoint) for a step; then the damped hold takes over; [0.01, 60.0]; read-only
+      # lockstep: wall seconds to wait for the servo's torque (or setpoint) for a step; then the
+      # damped hold takes over; [0.01, 60.0]; read-only
       lockstep_patience: 3.0
-      # realtime: sim seconds without word from the servo (its torque; apart, its setpoint of each tick) before the damped hold; [0.002, 10.0]; read-only
+      # realtime: sim seconds without word from the servo (its torque; apart, its setpoint of each
+      # tick) before the damped hold; [0.002, 10.0]; read-only
       servo_timeout: 0.05
-      # damped hold: the servo's kd times this, the servo's kp, about the joint angles when the hold began; [0.0, 100.0]; read-only
+      # damped hold: the servo's kd times this, the servo's kp, about the joint angles when the hold
+      # began; [0.0, 100.0]; read-only
       hold_damping: 2.0

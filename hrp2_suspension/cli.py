@@ -364,6 +364,24 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_docs(args: argparse.Namespace) -> int:
+    """docs/parameters.md and the comments of config/*.yaml from the parameter table (the
+    YAML values stay as they are); ``--check``: exit 1 naming the stale files, writing none."""
+    from .params import docs
+
+    root = Path(args.root) if args.root else docs.SOURCE_ROOT
+    if not (root / "config").is_dir():
+        raise UsageError(f"--root: {root} has no config/ folder (the source tree's root)")
+    if args.check:
+        stale = docs.stale(root)
+        for path in stale:
+            print(f"stale: {path} (make docs writes it)", file=sys.stderr)
+        return 1 if stale else 0
+    for path in docs.write(root):
+        print(f"wrote {path}")
+    return 0
+
+
 def cmd_record(args: argparse.Namespace) -> int:
     from .graph import record
 
@@ -558,6 +576,15 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a PNG strip drawn from the bag's viz/robot and viz/suspension markers")
     rpt.add_argument("--frame-dt", type=float, default=0.25, help="time between frames, s")
     rpt.set_defaults(func=cmd_report)
+
+    dcs = sub.add_parser("docs", help="write docs/parameters.md and the comments of "
+                         "config/*.yaml from the parameter table (make docs)")
+    dcs.add_argument("--check", action="store_true",
+                     help="write nothing; exit 1 naming the files that are not up to date")
+    dcs.add_argument("--root", metavar="DIR", default=None,
+                     help="the tree holding config/ and docs/ (default: this package's source "
+                     "tree)")
+    dcs.set_defaults(func=cmd_docs)
     return parser
 
 

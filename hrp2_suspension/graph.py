@@ -83,7 +83,7 @@ def node_args(name: str, spec: RunSpec, mode: str, configs: Path,
     args = ["--ros-args", "--params-file", str(configs / f"{name}.yaml")]
     if params_file is not None:
         args += ["--params-file", str(params_file)]
-    # the same files for the other nodes' values it depends on (nodes.common.RUN_FILES)
+    # the same files for the other nodes' values it depends on (params.table.CONFIG_DIR, ...)
     args += ["-p", f"config_dir:={configs}"]
     if params_file is not None:
         args += ["-p", f"params_file:={params_file}"]

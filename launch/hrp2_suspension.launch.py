@@ -8,9 +8,9 @@ The arguments are ``hrp2-suspension bringup``'s options one to one (``--mode``, 
 scenario's own speed); bringup's ``--config``, ``--processes`` and ``--keep-logs`` have no launch
 counterpart (launch starts one process per node and keeps its own logs). Each node loads
 ``share/hrp2_suspension/config/<node>.yaml``, then ``params_file`` if given, and gets ``mode``
-and ``run_spec`` (the run as JSON, see ``hrp2_suspension.nodes.common.RUN_SPEC``), and
+and ``run_spec`` (the run as JSON, see ``hrp2_suspension.params.table.RUN_SPEC``), and
 ``config_dir`` and ``params_file``, where it reads the other nodes' values it depends on
-(``hrp2_suspension.nodes.common.RUN_FILES``).
+(``CONFIG_DIR`` and ``PARAMS_FILE`` of ``hrp2_suspension.params.table``).
 ``mujoco_bridge`` is the clock (publishes /clock); the launch ends when the bridge ends (the run
 is over, or it failed). Keep DDS on loopback as the package does elsewhere:
 ``FASTRTPS_DEFAULT_PROFILES_FILE=<share>/config/fastdds_loopback.xml``.

@@ -43,15 +43,7 @@ from ..wire.cdr import (
 )
 from ..wire.convert import MessageError, part_types, to_ns
 from ..wire.qos import subscription
-from .common import (
-    CPU_LATENCY,
-    MODE,
-    REALTIME_PRIORITY,
-    RUN_FILES,
-    RUN_SPEC,
-    declare_node_parameters,
-    node_settings,
-)
+from .common import declare_node_parameters, node_settings, own_values
 
 # motion_suspension's watchdog.reference_timeout default, from the parameter table
 _REFERENCE_TIMEOUT = param_spec("motion_suspension", "watchdog.reference_timeout").default
@@ -435,13 +427,12 @@ class ControllerNode(Node):
     def __init__(self, name: str, **kwargs: object) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__(name, **kwargs)
-        extra = (RUN_SPEC, MODE, REALTIME_PRIORITY, CPU_LATENCY, *RUN_FILES)
-        values = declare_node_parameters(self, name, extra)
+        values = declare_node_parameters(self, name)
         self.lockstep = values["mode"] == "lockstep"
         self.realtime_priority = int(values["realtime_priority"])
         self.cpu_latency_us = int(values["cpu_latency_us"])
         self.params = values
-        own = {k: v for k, v in values.items() if k not in {e.name for e in extra}}
+        own = own_values(name, values)
         self.settings = node_settings(name, values, own)
         self._values = own  # this node's parameters as they stand (live sets change them)
         self.changed_parameters: dict[str, Any] = {}  # set on the running node, by name
@@ -572,8 +563,9 @@ class ControllerNode(Node):
             # lost for sure when a later one came (one writer, in order), or when a generator
             # beside it made it long ago (realtime.reference_lead ticks ahead): the tick then
             # runs at its sensors' instant, as in lockstep. Otherwise after the timeout, under
-            # the period so that the stand-in's command comes within its tick (README, "Not
-            # done yet": with 10 ms the servo went two ticks without a command)
+            # the period so that the stand-in's command comes within its tick
+            # (docs/faults.md, "Realtime timeouts": with 10 ms the servo went two ticks
+            # without a command)
             if (later_there or (made is not None and made >= ns + self.dt_ns)) and latest >= ns:
                 return True
             return latest - ns >= self.reference_timeout_ns

@@ -1,5 +1,6 @@
-"""What every node shares: parameter declaration from :mod:`hrp2_suspension.params`, the run
-specification and mode parameters, and a ``main`` that turns errors into exit codes."""
+"""What every node shares: parameter declaration from :mod:`hrp2_suspension.params` (its own
+parameters and the run's wiring: the run specification, the mode, ...), and a ``main`` that
+turns errors into exit codes."""
 
 from __future__ import annotations
 
@@ -34,7 +35,14 @@ from rclpy.task import Future
 
 from ..core.errors import ParameterError, ScenarioError
 from ..lifecycle import STOP_SIGNALS, StopSignals
-from ..params import NODE_PARAMS, ParamSpec, settings_from_config, validate
+from ..params import (
+    DECLARED_PARAMS,
+    MODES,
+    NODE_PARAMS,
+    ParamSpec,
+    settings_from_config,
+    validate,
+)
 from ..spec import Settings
 from ..wire.qos import ListenedPublisher
 
@@ -46,39 +54,6 @@ _TYPES = {
     "float_list": ParameterType.PARAMETER_DOUBLE_ARRAY,
     "str_list": ParameterType.PARAMETER_STRING_ARRAY,
 }
-
-RUN_SPEC = ParamSpec(
-    "run_spec", "str", "{}",
-    "the run as JSON: scenario, speed_kmh, duration, seed, noise, step_period, ds_ratio, "
-    "options {obstacle_x, obstacle_height, drop_height, rise_height, drop_x, stop_at, slip_x, "
-    "friction, fault_at, fault_joint, fault_fraction}",
-    read_only=True,
-)
-REALTIME_PRIORITY = ParamSpec(
-    "realtime_priority", "int", 0,
-    "SCHED_FIFO priority of the process's loop thread while it spins, as ros2_control runs "
-    "its loop; its other threads at 30 (0: the normal scheduler; the process takes the highest "
-    "of its nodes'). Without the permission: a warning, and the normal scheduler", minimum=0,
-    maximum=98,
-    read_only=True)
-CPU_LATENCY = ParamSpec(
-    "cpu_latency_us", "int", -1,
-    "the longest wake-up latency (us) this process asks of every CPU while it runs, through "
-    "the kernel's CPU latency QoS (/dev/cpu_dma_latency), as cyclictest does: 0 keeps an idle "
-    "CPU polling instead of halting, so a sample or a deadline wakes its thread at once (-1: "
-    "nothing asked). Without the permission: a warning, and the kernel's idle states",
-    minimum=-1, maximum=1_000_000, read_only=True)
-CONFIG_DIR = ParamSpec(
-    "config_dir", "str", "",
-    "folder of every node's <node>.yaml of the run, where this node reads the other nodes' "
-    "values it depends on (the pattern's body height for z_c and the first pose, the servo's "
-    "law, the judge's stale_ticks); empty: the package's config", read_only=True)
-PARAMS_FILE = ParamSpec(
-    "params_file", "str", "",
-    "a ROS 2 parameter file over those (bringup --params-file, the launch file's "
-    "params_file:=): its other nodes' sections count here too; empty: none", read_only=True)
-RUN_FILES = (CONFIG_DIR, PARAMS_FILE)
-"""Where a node finds the other nodes' values: the same files as theirs, one source."""
 
 
 def node_settings(name: str, values: dict[str, Any], own: dict[str, Any]) -> Settings:
@@ -96,12 +71,6 @@ def node_settings(name: str, values: dict[str, Any], own: dict[str, Any]) -> Set
         raise ParameterError(f"{name}.params_file: '{params_file}' is not a file")
     return settings_from_config(Path(folder) if folder else None, {name: own},
                                 Path(params_file) if params_file else None)
-
-
-MODES = ("lockstep", "realtime")
-MODE = ParamSpec("mode", "str", "lockstep",
-                 "lockstep (the bridge steps when the servo's command for the step has arrived) "
-                 "or realtime (the bridge steps on the wall clock)", read_only=True)
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -124,23 +93,28 @@ def _default(spec: ParamSpec) -> Any:
     return spec.default
 
 
-def declare_node_parameters(node: Node, name: str,
-                            extra: tuple[ParamSpec, ...] = ()) -> dict[str, Any]:
-    """Declare every parameter of ``name`` (with descriptors and ranges) plus ``extra``;
-    return the validated values. A bad value raises ParameterError naming it."""
+def declare_node_parameters(node: Node, name: str) -> dict[str, Any]:
+    """Declare every parameter of ``name`` (:data:`~hrp2_suspension.params.DECLARED_PARAMS`:
+    its own and the run's wiring, with descriptors and ranges); return the values, its own
+    validated. A bad value raises ParameterError naming it."""
     values: dict[str, Any] = {}
-    for spec in NODE_PARAMS[name] + extra:
+    for spec in DECLARED_PARAMS[name]:
         try:
             param = node.declare_parameter(spec.name, _default(spec), descriptor(spec))
         except ParameterException as exc:  # wrong type, outside the range, ...
             raise ParameterError(f"{name}.{spec.name}: {exc}") from exc
         values[spec.name] = param.value
-    if "mode" in values and values["mode"] not in MODES:  # else anything but lockstep = realtime
+    if values["mode"] not in MODES:  # else anything but lockstep = realtime
         raise ParameterError(f"{name}.mode: '{values['mode']}' is not one of {', '.join(MODES)}")
-    own = {k: v for k, v in values.items() if k not in {s.name for s in extra}}
-    checked = validate(name, own)
-    checked.update({s.name: values[s.name] for s in extra})
+    checked = validate(name, own_values(name, values))
+    checked.update({k: v for k, v in values.items() if k not in checked})
     return checked
+
+
+def own_values(name: str, values: dict[str, Any]) -> dict[str, Any]:
+    """Of ``values``, the parameters of node ``name``'s own (its YAML's), not the wiring."""
+    own = {s.name for s in NODE_PARAMS[name]}
+    return {k: v for k, v in values.items() if k in own}
 
 
 # a node's next_deadline() at once, after one turn of the executor (what is ready: a service

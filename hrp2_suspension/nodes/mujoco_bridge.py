@@ -46,7 +46,7 @@ from visualization_msgs.msg import MarkerArray
 from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
 from ..core.types import SensorReading
-from ..params import ParamSpec, noise_from_config
+from ..params import noise_from_config
 from ..run_setup import RunSetup
 from ..sim.plant import GroundTruth, Plant
 from ..sim.scene import ShapePoser
@@ -71,40 +71,24 @@ from ..wire.convert import (
 from ..wire.markers import MARKER_PERIOD_S, RobotMarkersEncoder
 from ..wire.qos import publisher, subscription
 from .common import (
-    CPU_LATENCY,
     EXECUTOR_TURN,
-    MODE,
-    REALTIME_PRIORITY,
-    RUN_FILES,
-    RUN_SPEC,
     StealMeter,
     StepDurations,
     declare_node_parameters,
     exit_process,
     heard,
     node_settings,
+    own_values,
     run_node,
 )
-
-RESULT_PATH = ParamSpec("result_path", "str", "",
-                        "write the result record (JSON) here when the run ends", read_only=True)
-EXTRA_SUBSCRIBERS = ParamSpec(
-    "extra_subscribers", "int", 0,
-    "listeners besides the four nodes (e.g. a bag recorder) that every topic must have before "
-    "the first step", minimum=0, maximum=100, read_only=True)
-PROCESS_LAYOUT = ParamSpec(
-    "process_layout", "str", "",
-    "which nodes share a process, e.g. 'mujoco_bridge+joint_servo pattern_generator+"
-    "motion_suspension+stabilizer' (nodes/compose.py links those of one process by calls): "
-    "the readers the first step waits for follow from it; empty: one process per node",
-    read_only=True)
 
 
 def wanted_subscribers(layout: str) -> dict[str, int]:
     """Who must be connected before the first step (topic: minimum number of readers, this
-    node's own included), for the process layout ``layout`` (see PROCESS_LAYOUT; the links
-    of :func:`~hrp2_suspension.nodes.compose.link`). The bridge's own servo and an all-in-one
-    process are taken off later (attach_servo, hand_sensors_to, attach_controllers)."""
+    node's own included), for the process layout ``layout`` (the parameter ``process_layout``
+    of params.table; the links of :func:`~hrp2_suspension.nodes.compose.link`). The bridge's
+    own servo and an all-in-one process are taken off later (attach_servo, hand_sensors_to,
+    attach_controllers)."""
     groups = [set(g.split("+")) for g in layout.split()]
 
     def together(a: str, b: str) -> bool:
@@ -177,16 +161,14 @@ class MujocoBridgeNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("mujoco_bridge", **kwargs)
-        extra = (RUN_SPEC, MODE, REALTIME_PRIORITY, CPU_LATENCY, RESULT_PATH, EXTRA_SUBSCRIBERS,
-                 PROCESS_LAYOUT, *RUN_FILES)
-        values = declare_node_parameters(self, "mujoco_bridge", extra)
+        values = declare_node_parameters(self, "mujoco_bridge")
         self.mode = values["mode"]
         self.realtime_priority = int(values["realtime_priority"])
         self.cpu_latency_us = int(values["cpu_latency_us"])
         self.scheduling = "SCHED_OTHER"  # set by run_nodes once spinning
         spec = run_spec_from_json(values["run_spec"])
         self.spec = spec
-        own = {k: v for k, v in values.items() if k not in {e.name for e in extra}}
+        own = own_values("mujoco_bridge", values)
         self.extra = int(values["extra_subscribers"])
         settings = node_settings("mujoco_bridge", values, own)
         noise = noise_from_config(overrides={"mujoco_bridge": own})

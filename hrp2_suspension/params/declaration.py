@@ -32,7 +32,7 @@ class ParamSpec:
         maximum: Inclusive upper bound (per element for ``float_list``), or None.
         read_only: Fixed once the node has started (``ParameterDescriptor.read_only``): a set
             on a running node is refused. False (live) only where the node applies a new
-            value from its next tick (README, "Parameters").
+            value from its next tick (docs/parameters.md).
         length: Required number of elements for list kinds, or None for any length.
         exclusive_minimum: The lower bound itself is not allowed (``value > minimum``). ROS 2
             ranges are inclusive: a node declares ``minimum`` as the range's ``from_value`` and

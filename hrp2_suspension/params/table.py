@@ -1,12 +1,16 @@
 """Every node's parameters in one declarative table (ROS-free).
 
-:data:`NODE_PARAMS` lists, per node of the graph, each parameter's name, kind, default,
-description (with units), range and read-only flag: what an rclpy node needs to declare it with a
-``ParameterDescriptor`` (``FloatingPointRange`` / ``IntegerRange``), and what the one-process loop
-needs to build its :class:`~hrp2_suspension.spec.Settings`. Defaults and ranges of the core's
-values are read from the core dataclasses (``PatternConfig``, ``SuspensionConfig``,
-``GaitParameters``, ...), never written again here; the shipped ``config/<node>.yaml`` files list
-every parameter at its default.
+:data:`NODE_PARAMS` lists, per node of the graph, each parameter its ``config/<node>.yaml`` sets:
+name, kind, default, description (with units), range and read-only flag, what an rclpy node
+needs to declare it with a ``ParameterDescriptor`` (``FloatingPointRange`` / ``IntegerRange``)
+and what the one-process loop needs to build its :class:`~hrp2_suspension.spec.Settings`.
+Defaults and ranges of the core's values are read from the core dataclasses (``PatternConfig``,
+``SuspensionConfig``, ``GaitParameters``, ...), never written again here; the shipped
+``config/<node>.yaml`` files list every one at its default. :data:`WIRING_PARAMS` lists the run's
+wiring each node also declares (``mode``, ``run_spec``, ``config_dir``, ...: bringup and the
+launch file set them on the command line, no YAML holds them); :data:`DECLARED_PARAMS` is both,
+every parameter a node declares. docs/parameters.md and the comments of ``config/*.yaml`` are
+made from them (:mod:`.docs`, ``make docs``).
 
 Names follow ROS 2 conventions: groups are dotted (``kalman.gyro_noise``, ``noise.gyro``) and may be
 written nested in the YAML, as ``rcl``'s parameter parser flattens them the same way.
@@ -98,11 +102,11 @@ def _control_dt(default: float, description: str) -> ParamSpec:
     )
 
 
-def _patience(default: float, waits_for: str) -> ParamSpec:
+def _patience(default: float, waits_for: str, then: str) -> ParamSpec:
     """Lockstep mode's wall-clock patience for an input (a dead producer is noticed after it)."""
     return ParamSpec("watchdog.lockstep_patience", "float", default,
-                     f"lockstep: wall seconds to wait for {waits_for} before going on without "
-                     "it", minimum=0.01, maximum=60.0)
+                     f"lockstep: wall seconds to wait for {waits_for}; then {then}",
+                     minimum=0.01, maximum=60.0)
 
 
 _BRIDGE: tuple[ParamSpec, ...] = (
@@ -141,8 +145,7 @@ _BRIDGE: tuple[ParamSpec, ...] = (
               "encoder angle white-noise std, rad (0 disables)", minimum=0.0, maximum=0.1),
     ParamSpec("noise.encoder_velocity", "float", _NOISE.encoder_velocity,
               "joint velocity white-noise std, rad/s (0 disables)", minimum=0.0, maximum=1.0),
-    _patience(3.0, "the servo's torque (or setpoint) for a step; then the damped hold takes "
-              "over"),
+    _patience(3.0, "the servo's torque (or setpoint) for a step", "the damped hold takes over"),
     ParamSpec("watchdog.servo_timeout", "float", 0.05,
               "realtime: sim seconds without word from the servo (its torque; apart, its "
               "setpoint of each tick) before the damped hold",
@@ -168,8 +171,10 @@ def _mirror(name: str, cls: type, description: str, read_only: bool = True,
 def _automatic(name: str, description: str) -> ParamSpec:
     """A gait value that is 0 for "automatic from the speed", else in the core's range (the
     rule is checked by ``loading``)."""
-    return ParamSpec(name, "float", 0.0, description, minimum=0.0,
-                     maximum=bounds_of(GaitParameters, name).maximum, read_only=True)
+    bounds = bounds_of(GaitParameters, name)
+    return ParamSpec(name, "float", 0.0,
+                     f"{description} (0: automatic from the speed, else >= {bounds.minimum})",
+                     minimum=0.0, maximum=bounds.maximum, read_only=True)
 
 
 _PATTERN_PARAMS: tuple[ParamSpec, ...] = (
@@ -185,8 +190,8 @@ _PATTERN_PARAMS: tuple[ParamSpec, ...] = (
     # gait: per-run
     ParamSpec("speed_kmh", "float", 1.35, "walking speed, km/h", minimum=0.0,
               maximum=MAX_SPEED_KMH, read_only=True, exclusive_minimum=True),
-    _automatic("step_period", "step period, s (0: automatic from the speed)"),
-    _automatic("ds_ratio", "double-support share of the step period (0: automatic)"),
+    _automatic("step_period", "step period, s"),
+    _automatic("ds_ratio", "double-support share of the step period"),
     # gait: fixed
     _mirror("foot_spacing", GaitParameters, "lateral distance between the sole centres, m"),
     _mirror("step_height", GaitParameters, "swing-foot lift height, m"),
@@ -237,7 +242,7 @@ _STABILIZER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("force_diff_limit", "float", _STAB.force_diff_limit,
               "limit of the foot height offset, m", minimum=0.0, maximum=0.1, read_only=False),
     *_kalman_params(),
-    _patience(0.5, "a sensor sample of a tick; then the tick runs on the latest"),
+    _patience(0.5, "a sensor sample of a tick", "the tick runs on the latest"),
 )
 
 _SERVO_PARAMS: tuple[ParamSpec, ...] = (
@@ -256,7 +261,7 @@ _SERVO_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("command_period", "float", _SERVO.command_period,
               "period of the joint commands it interpolates, s (= pattern_generator.dt)",
               minimum=0.0, maximum=0.1, read_only=True, exclusive_minimum=True),
-    _patience(1.5, "the stabilizer's joint command; then it holds the last one"),
+    _patience(1.5, "the stabilizer's joint command", "it holds the last one"),
     ParamSpec("watchdog.command_timeout", "float", 0.02,
               "realtime: sim seconds without a new joint command before it reports holding "
               "the last one", minimum=0.005, maximum=10.0),
@@ -314,8 +319,9 @@ _SUSPENSION_PARAMS: tuple[ParamSpec, ...] = (
               f"when the stop begins after a Jflag: {' or '.join(GATES)} (eq 9's middle of "
               "double support, or at once in any phase, a lifted foot landing first)",
               read_only=False),
-    _patience(0.5, "a sensor sample or the pattern's reference of a tick; then the tick runs "
-              "on the latest (a missing reference raises the judge's reference source)"),
+    _patience(0.5, "a sensor sample or the pattern's reference of a tick",
+              "the tick runs on the latest (a missing reference raises the judge's reference "
+              "source)"),
     ParamSpec("watchdog.reference_timeout", "float", 0.004,
               "realtime: sim seconds a pattern reference may lag the sensors before the tick "
               "runs without it (at once when a later one has come, or when the pattern "
@@ -337,7 +343,74 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
     "stabilizer": _STABILIZER_PARAMS,
     "joint_servo": _SERVO_PARAMS,
 }
-"""Every node's declared parameters."""
+"""Every node's own parameters: what its ``config/<node>.yaml`` sets."""
+
+MODES: tuple[str, ...] = ("lockstep", "realtime")
+"""The values of every node's ``mode``."""
+
+RUN_SPEC = ParamSpec(
+    "run_spec", "str", "{}",
+    "the run as JSON: scenario, speed_kmh, duration, seed, noise, step_period, ds_ratio, "
+    "options {obstacle_x, obstacle_height, drop_height, rise_height, drop_x, stop_at, slip_x, "
+    "friction, fault_at, fault_joint, fault_fraction}",
+    read_only=True,
+)
+MODE = ParamSpec("mode", "str", "lockstep",
+                 "lockstep (the bridge steps when the servo's command for the step has arrived) "
+                 "or realtime (the bridge steps on the wall clock)", read_only=True)
+REALTIME_PRIORITY = ParamSpec(
+    "realtime_priority", "int", 0,
+    "SCHED_FIFO priority of the process's loop thread while it spins, as ros2_control runs "
+    "its loop; its other threads at 30 (0: the normal scheduler; the process takes the highest "
+    "of its nodes'). Without the permission: a warning, and the normal scheduler", minimum=0,
+    maximum=98,
+    read_only=True)
+CPU_LATENCY = ParamSpec(
+    "cpu_latency_us", "int", -1,
+    "the longest wake-up latency (us) this process asks of every CPU while it runs, through "
+    "the kernel's CPU latency QoS (/dev/cpu_dma_latency), as cyclictest does: 0 keeps an idle "
+    "CPU polling instead of halting, so a sample or a deadline wakes its thread at once (-1: "
+    "nothing asked). Without the permission: a warning, and the kernel's idle states",
+    minimum=-1, maximum=1_000_000, read_only=True)
+CONFIG_DIR = ParamSpec(
+    "config_dir", "str", "",
+    "folder of every node's <node>.yaml of the run, where this node reads the other nodes' "
+    "values it depends on (the pattern's body height for z_c and the first pose, the servo's "
+    "law, the judge's stale_ticks); empty: the package's config", read_only=True)
+PARAMS_FILE = ParamSpec(
+    "params_file", "str", "",
+    "a ROS 2 parameter file over those (bringup --params-file, the launch file's "
+    "params_file:=): its other nodes' sections count here too; empty: none", read_only=True)
+RESULT_PATH = ParamSpec("result_path", "str", "",
+                        "write the result record (JSON) here when the run ends", read_only=True)
+EXTRA_SUBSCRIBERS = ParamSpec(
+    "extra_subscribers", "int", 0,
+    "listeners besides the four nodes (e.g. a bag recorder) that every topic must have before "
+    "the first step", minimum=0, maximum=100, read_only=True)
+PROCESS_LAYOUT = ParamSpec(
+    "process_layout", "str", "",
+    "which nodes share a process, e.g. 'mujoco_bridge+joint_servo pattern_generator+"
+    "motion_suspension+stabilizer' (nodes/compose.py links those of one process by calls): "
+    "the readers the first step waits for follow from it; empty: one process per node",
+    read_only=True)
+
+_WIRING = (RUN_SPEC, MODE, REALTIME_PRIORITY, CPU_LATENCY)
+_RUN_FILES = (CONFIG_DIR, PARAMS_FILE)  # where a node finds the other nodes' values
+WIRING_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
+    node: (*_WIRING, *((RESULT_PATH, EXTRA_SUBSCRIBERS, PROCESS_LAYOUT)
+                       if node == "mujoco_bridge" else ()), *_RUN_FILES)
+    for node in NODES
+}
+"""The run's wiring every node declares besides its own parameters, all read-only: what bringup
+(``graph.node_args``) and the launch file pass each node on the command line (``-p``); no
+``config/<node>.yaml`` holds them, and the parameter files' checks (``loading``) do not know
+them."""
+
+DECLARED_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
+    node: NODE_PARAMS[node] + WIRING_PARAMS[node] for node in NODES
+}
+"""Every parameter each node declares, in the order it declares them (besides rclpy's own
+``use_sim_time`` and ``start_type_description_service``)."""
 
 GAIT_FIELDS: tuple[str, ...] = (
     "speed_kmh",
@@ -353,8 +426,9 @@ GAIT_FIELDS: tuple[str, ...] = (
 
 
 def parameter_table() -> str:
-    """Every node's parameters as a Markdown table (README, "Parameters on a running node"):
-    live ones take a set on the running node from its next tick, the others refuse it."""
+    """Every node's own parameters as one Markdown table (docs/parameters.md has every
+    declared one, node by node): live ones take a set on the running node from its next tick,
+    the others refuse it."""
     rows = ["| node | parameter | default | range | set while running | meaning |",
             "|---|---|---|---|---|---|"]
     for node, specs in NODE_PARAMS.items():

@@ -1,4 +1,4 @@
-"""Speed of every wiring on this machine, in one run: the table of README's "Speed".
+"""Speed of every wiring on this machine, in one run: docs/performance.md, "The node graph".
 
 Run: ``.venv/bin/python bench/bench_graph.py [--quick] [--json out/bench_graph.json]``.
 - realtime mode (the bridge on the wall clock), walk at 1.35 and 2.8 km/h, ``--seeds`` seeds of

@@ -1,8 +1,9 @@
 """Benchmark of the one-process loop: real-time factor and microseconds per call of each block.
 
 Run: ``make bench`` (or ``.venv/bin/python bench/bench_loop.py --duration 10``). Prints a markdown
-table for the README. Each block is timed by wrapping its method with a perf_counter accumulator,
-so the numbers include Python call overhead as the loop pays it. Not a test: nothing is asserted.
+table (docs/performance.md). Each block is timed by wrapping its method with a perf_counter
+accumulator, so the numbers include Python call overhead as the loop pays it.
+Not a test: nothing is asserted.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Sweep of the paper's experiments and the other emergencies (one process, 2 workers).
 
 Run: ``.venv/bin/python bench/sweep_suspension.py [--quick] [--json out/sweep.json]``. Prints the
-README's results table and the checks of the motion-suspension issue:
+docs/results.md's table of the paper's experiments and the checks of the motion-suspension issue:
 - operator stop at >= 10 instants spread over one gait cycle at 1.35 and 2.0 km/h;
 - obstacle heights 0.8-1.5 cm and several positions under a landing foot at 1.35 km/h;
 - impact at 2.8 km/h, slip, IMU fault, servo fault; walk 60 s x 5 seeds (no false suspension).

@@ -1,4 +1,4 @@
-"""Walking at several speeds and seeds (one process, 2 workers): the README's walking table.
+"""Walking at several speeds and seeds (one process, 2 workers): docs/results.md's walking table.
 
 Run: ``.venv/bin/python bench/sweep_walk.py [--json out/walk_sweep.json]``; faster walks with
 ``--speeds 3.0 3.3 3.6 [--seeds 0 1 2] [--duration 10]``. Reports distance
@@ -30,7 +30,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--json", default="out/walk_sweep.json")
     parser.add_argument("--speeds", type=float, nargs="+", default=None,
-                        help="instead of the README's runs: these speeds, km/h")
+                        help="instead of docs/results.md's runs: these speeds, km/h")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--duration", type=float, default=10.0)
     args = parser.parse_args()

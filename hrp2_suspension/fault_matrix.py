@@ -159,7 +159,7 @@ def _cell(value: object) -> str:
 
 
 def markdown(rows: list[dict]) -> str:
-    """The matrix as a Markdown table (the README's)."""
+    """The matrix as a Markdown table (docs/faults.md, "The fault matrix")."""
     head = ("fault", "km/h", "wiring / mode", "expected", "suspended", "source",
             "judged after fault, s", "steps after judge", "fell", "killed / watchdogs", "holds")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

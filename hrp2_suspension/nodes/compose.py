@@ -100,7 +100,7 @@ def link(nodes: list[Node]) -> None:
         servo.command_delay_ns = 0
     if bridge is not None and listeners:
         # the sensors by calls too, so each tick runs inside its step: four deliveries per
-        # step through the executor were the hardware process's largest cost (README, Speed).
+        # step through the executor were the hardware process's largest cost (docs/performance.md).
         # Lockstep steps go back to the executor once a tick; what another process sends
         # comes then
         bridge.hand_sensors_to(listeners[0].sensors)

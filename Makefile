@@ -11,9 +11,12 @@ install: $(STAMP)
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
 
+# the package as a PEP 660 editable install (its console scripts in .venv/bin): with setuptools
+# and wheel both present pip would take the legacy 'setup.py develop', which puts them in
+# .venv/lib/hrp2_suspension only (setup.cfg's script_dir, for ros2 run)
 $(STAMP): requirements.txt setup.py | $(BIN)/python
 	$(BIN)/pip install -r requirements.txt
-	$(BIN)/pip install -e . --no-deps
+	$(BIN)/pip install --no-deps --no-build-isolation --use-pep517 -e .
 	touch $@
 
 # the paper's Fig 8 experiment: an unexpected 1 cm object under a landing foot at 1.35 km/h,

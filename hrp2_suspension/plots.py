@@ -5,8 +5,9 @@
 * :func:`plot_stop`: Fig 6(b), the feet held at t_s, the double-support polygon and the stop;
 * :func:`plot_run`: one picture of a run (Fig 6(a) on top, Figs 5 and 6(b) below if suspended).
 
-Every function takes the loop's :class:`~hrp2_suspension.loop.Log` and result record and writes
-one PNG (``DPI`` dots per inch, the ``FIGSIZE_*`` size in inches).
+Every function takes the loop's :class:`~hrp2_suspension.loop.Log` and result record, writes
+one PNG (``DPI`` dots per inch, the ``FIGSIZE_*`` size in inches) and returns the figure it drew
+(closed: its axes and artists stay readable, as the tests read them).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Polygon, Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
@@ -246,7 +248,7 @@ def _draw_walk(top, ax_x, ax_y, log, result: dict, sole_half: tuple[float, float
     ax_x.legend(handles=handles, loc="upper left", fontsize=8, ncol=2, framealpha=0.9)
 
 
-def plot_walk(log, result: dict, path: Path, sole_half: tuple[float, float]) -> None:
+def plot_walk(log, result: dict, path: Path, sole_half: tuple[float, float]) -> Figure:
     """Fig 6(a)-style: footprints, ZMP reference, measured ZMP and CoM from above, plus x and y
     against time."""
     fig = plt.figure(figsize=FIGSIZE_WALK, layout="constrained")
@@ -256,7 +258,7 @@ def plot_walk(log, result: dict, path: Path, sole_half: tuple[float, float]) -> 
     ax_y = fig.add_subplot(grid[2], sharex=ax_x)
     _draw_walk(top, ax_x, ax_y, log, result, sole_half)
     ax_x.set_xlabel("")
-    _save(fig, path)
+    return _save(fig, path)
 
 
 # ---------------------------------------------------------------------------------- Fig 5
@@ -344,7 +346,7 @@ def _judgement_title(result: dict, source: str) -> str:
     return f"{head}\n{times}"
 
 
-def plot_judgement(log, result: dict, judge_config: JudgeConfig, path: Path) -> None:
+def plot_judgement(log, result: dict, judge_config: JudgeConfig, path: Path) -> Figure:
     """Fig 5: the time chart of the Judge of Suspension for the source that fired
     (``result['trigger']``, posture if none): the monitored value with its threshold, Eflag,
     the accumulative counter with count_max, Jflag, Aflag and Sflag, zoomed to
@@ -353,7 +355,7 @@ def plot_judgement(log, result: dict, judge_config: JudgeConfig, path: Path) -> 
     axes = _judgement_axes(fig)
     source = _draw_judgement(axes, log, result, judge_config)
     fig.suptitle(_judgement_title(result, source), fontsize=10.5)
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def _judgement_axes(fig) -> list:
@@ -507,7 +509,7 @@ def _stop_title(result: dict) -> str:
 
 
 def plot_stop(log, result: dict, path: Path,
-              sole_half: tuple[float, float] = (0.12, 0.07)) -> None:
+              sole_half: tuple[float, float] = (0.12, 0.07)) -> Figure:
     """Fig 6(b): top view of the stop: the last three footprints before t_s, the feet held at
     t_s (bold) and their double-support polygon, ZMP reference, measured ZMP and CoM from
     t_s - 1 s to rest, the CoM at t_judge, t_s and rest, and the y' axis joining the held soles;
@@ -516,17 +518,16 @@ def plot_stop(log, result: dict, path: Path,
     ax, legend_ax, text_ax = _stop_axes(fig)
     _draw_stop(ax, legend_ax, text_ax, log, result, sole_half)
     fig.suptitle(_stop_title(result), fontsize=10.5)
-    _save(fig, path)
+    return _save(fig, path)
 
 
 # ---------------------------------------------------------------------------------- one picture
 def plot_run(log, result: dict, judge_config: JudgeConfig, path: Path,
-             sole_half: tuple[float, float] = (0.12, 0.07)) -> None:
+             sole_half: tuple[float, float] = (0.12, 0.07)) -> Figure:
     """One PNG of a run: the walk (Fig 6(a)) and, if the run was suspended, the judgement
     time chart (Fig 5) and the stop (Fig 6(b)) under it."""
     if not result.get("suspended"):
-        plot_walk(log, result, path, sole_half)
-        return
+        return plot_walk(log, result, path, sole_half)
     fig = plt.figure(figsize=FIGSIZE_RUN, layout="constrained")
     upper, lower = fig.subfigures(2, 1, height_ratios=[1, 1.45])
     grid = upper.add_gridspec(2, 2, height_ratios=[1.1, 1])
@@ -543,14 +544,15 @@ def plot_run(log, result: dict, judge_config: JudgeConfig, path: Path,
     top.add_patch(Rectangle((xlim[0], ylim[0]), xlim[1] - xlim[0], ylim[1] - ylim[0], fill=False,
                             ls="--", lw=1.0, edgecolor="gray", zorder=1))
     top.text(xlim[1], ylim[0], "Fig 6(b) ", ha="right", va="bottom", fontsize=7.5, color="gray")
-    _save(fig, path)
+    return _save(fig, path)
 
 
-def _save(fig, path: Path) -> None:
+def _save(fig: Figure, path: Path) -> Figure:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
+    return fig
 
 
 def plot_fault_matrix(rows: list[dict], path: Path) -> None:

@@ -5,8 +5,11 @@ participant created by the tests uses the shipped loopback Fast DDS profile and
 a ROS domain id that does not collide with parallel test runs.
 """
 
+import functools
 import os
 from pathlib import Path
+
+import pytest
 
 _REPO = Path(__file__).resolve().parent.parent
 
@@ -33,3 +36,28 @@ def pytest_unconfigure(config) -> None:
             folder.rmdir()  # only when empty
         except OSError:
             return
+
+
+@functools.cache
+def _no_offscreen_gl() -> str | None:
+    """Why MuJoCo cannot render offscreen in this process (None: it can). MuJoCo picks its
+    OpenGL platform from ``MUJOCO_GL`` when first imported, so the probe's answer is what
+    ``frames.render_strip`` gets here."""
+    try:
+        import mujoco
+
+        model = mujoco.MjModel.from_xml_string("<mujoco/>")
+        mujoco.Renderer(model, height=16, width=16).close()
+    except Exception as exc:  # noqa: BLE001 - mujoco raises several types (FatalError, ...)
+        return (f"no offscreen OpenGL context (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): "
+                f"{type(exc).__name__}: {exc}")
+    return None
+
+
+@pytest.fixture(scope="session")
+def offscreen_gl() -> None:
+    """Skips the test, with the reason, where offscreen OpenGL is missing: what ``report
+    --frames`` and the photo strips need (``MUJOCO_GL=egl`` here; osmesa where installed)."""
+    reason = _no_offscreen_gl()
+    if reason is not None:
+        pytest.skip(reason)

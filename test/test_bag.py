@@ -81,22 +81,25 @@ def sample(msgtype: str, i: int) -> Any:
 
 
 class RosContext:
-    """A fresh rclpy context with an executor spinning in a thread."""
+    """A fresh rclpy context with an executor spinning in a thread. What the thread raises
+    (a callback's exception) reaches the test: :meth:`close` raises it."""
 
     def __init__(self) -> None:
         """Init the context and start spinning."""
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
+        self.error: BaseException | None = None
+        self._closing = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
         try:
-            while self.context.ok():
+            while not self._closing.is_set():
                 self.executor.spin_once(timeout_sec=0.02)
-        except Exception:  # context shut down while spinning
-            pass
+        except BaseException as exc:  # noqa: BLE001 - kept for close() to raise in the test
+            self.error = exc
 
     def node(self, name: str) -> Node:
         """Create a node on this context and add it to the executor."""
@@ -105,10 +108,16 @@ class RosContext:
         return node
 
     def close(self) -> None:
-        """Shut down."""
+        """Stop spinning, then shut down (the thread ends before the context does: nothing it
+        raises is the shutdown's); raise what the thread raised."""
+        self._closing.set()
+        self._thread.join(timeout=5.0)
+        alive = self._thread.is_alive()
         self.executor.shutdown(timeout_sec=1.0)
         rclpy.shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
+        if self.error is not None:
+            raise AssertionError(f"the executor thread raised {self.error!r}") from self.error
+        assert not alive, "the executor thread did not end"
 
 
 @pytest.fixture

@@ -133,6 +133,7 @@ def test_suspension_markers_are_the_zmps_of_their_stamps(recorded) -> None:
     assert texts[0] == "walking" and texts[-1].startswith("stopped (posture at")
 
 
+@pytest.mark.usefixtures("offscreen_gl")
 def test_report_draws_the_markers_of_the_bag(recorded, tmp_path: Path) -> None:
     from PIL import Image
 

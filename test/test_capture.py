@@ -302,10 +302,14 @@ def _run(scenario: str, speed: float, duration: float, source: bool, **options):
 
 
 def test_the_capture_point_source_judges_a_push_before_the_posture() -> None:
+    """docs/beyond-the-paper.md: a 40 N s push forward at 1.35 km/h is judged at 5.43 s by
+    the capture-point source, 5.46 s by the posture (each within 10 ms: two ticks)."""
     paper = _run("push", 1.35, 7.0, False, push_impulse=40.0)
     with_cp = _run("push", 1.35, 7.0, True, push_impulse=40.0)
     assert paper["trigger"] == "posture"
     assert with_cp["trigger"] == "capture_point"
+    assert paper["t_judge"] == pytest.approx(5.46, abs=0.01 + 1e-9)
+    assert with_cp["t_judge"] == pytest.approx(5.43, abs=0.01 + 1e-9)
     assert with_cp["t_judge"] < paper["t_judge"] - 0.01
     assert not with_cp["fell"]
 

@@ -25,10 +25,22 @@ def test_the_grid_is_every_combination_once() -> None:
         envelope.parse_range("3:1:0.2")
 
 
-def test_a_cell_holds_or_keeps_why_not() -> None:
-    held = envelope.run_cell(envelope.Cell(1.35, "operator", 0.0, 3, 8, "capture_point",
-                                           "immediate"))
+# a simulated cell (9.9 s of sim), run in a worker process once for the module
+HELD = envelope.Cell(1.35, "operator", 0.0, 3, 8, "capture_point", "immediate")
+
+
+@pytest.fixture(scope="module")
+def held_in_a_worker(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """HELD's row from a spawned worker process (``sweep`` with two workers)."""
+    jsonl = tmp_path_factory.mktemp("worker") / "w.cells.jsonl"
+    (row,) = envelope.sweep([HELD], jsonl, workers=2, progress=False)
+    return row
+
+
+def test_a_cell_holds_or_keeps_why_not(held_in_a_worker: dict) -> None:
+    held = held_in_a_worker
     assert held["holds"] and held["outcome"] == "held"
+    assert held["trigger"] == "operator" and held["t_judge"] == pytest.approx(5.9)
     assert held["t_s_minus_t_judge_s"] <= 0.1 and held["steps_after_judge"] <= 1
     refused = envelope.run_cell(envelope.Cell(4.5, "operator", 0.0, 0, 8, "capture_point",
                                               "immediate"))
@@ -89,11 +101,14 @@ def test_worker_processes_and_the_command(tmp_path: Path, capsys) -> None:
     assert main(["envelope", "--modes", "capture_point/now", "--json", str(out)]) == 2
 
 
-def test_a_local_dask_cluster_on_loopback_runs_the_cells(tmp_path: Path) -> None:
+def test_a_local_dask_cluster_on_loopback_runs_the_cells(tmp_path: Path,
+                                                         held_in_a_worker: dict) -> None:
+    """A simulated cell and refused ones through a Dask cluster on 127.0.0.1: the simulated
+    cell's row is the worker process's (all but the wall time)."""
     import dask
     from distributed import LocalCluster
 
-    cells = envelope.grid([4.5], [("operator", 0.0, 0.0)], 2, envelope.STRATEGIES)
+    cells = [HELD, *envelope.grid([4.5], [("operator", 0.0, 0.0)], 2, envelope.STRATEGIES)]
     # its scratch space (lock files) in the test's own folder, not left in the temp directory
     with dask.config.set({"temporary-directory": str(tmp_path)}), LocalCluster(
             n_workers=1, processes=False, protocol="tcp://", host="127.0.0.1",
@@ -102,7 +117,11 @@ def test_a_local_dask_cluster_on_loopback_runs_the_cells(tmp_path: Path) -> None
         rows = envelope.sweep(cells, tmp_path / "d.cells.jsonl",
                               cluster=cluster.scheduler_address, progress=False)
     assert [r["key"] for r in rows] == [c.key for c in cells]
-    assert all(r["outcome"] == "refused" for r in rows)
+    assert all(r["outcome"] == "refused" for r in rows[1:])
+    through_dask, in_a_worker = ({k: v for k, v in r.items() if k != "wall_s"}
+                                 for r in (rows[0], held_in_a_worker))
+    assert through_dask["outcome"] == "held"
+    assert through_dask == in_a_worker
 
 
 def test_no_scheduler_at_the_cluster_address_is_a_clear_error(tmp_path: Path) -> None:

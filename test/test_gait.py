@@ -229,7 +229,8 @@ def test_default_gait_interpolation() -> None:
     assert FAST_GAITS[-1][0] == MAX_SPEED_KMH  # no run asks for a speed without a gait
     periods = [default_gait(v)[0] for v in np.linspace(2.8, 4.0, 13)]
     assert all(b < a for a, b in zip(periods, periods[1:], strict=False))  # quicker steps
-    assert 0.02 < 0.43 * 0.06 < 0.03  # a double support of 26 ms at 3.6 km/h
+    period, ratio = default_gait(3.6)
+    assert period * ratio == pytest.approx(0.026, abs=0.001)  # a double support of 26 ms
 
 
 @pytest.mark.parametrize(

@@ -321,4 +321,9 @@ def test_servo_config_nominal() -> None:
     double = ServoConfig.nominal(2.0)
     np.testing.assert_allclose(double.kp, 2.0 * np.asarray(cfg.kp))
     assert double.torque_limit == cfg.torque_limit
-    assert dataclasses.replace(cfg, command_period=0.01).command_period == 0.01
+    # a copy with another command period is checked as the constructor checks it, and the
+    # servo interpolates a command over that many of its periods
+    slower = dataclasses.replace(cfg, command_period=0.01)
+    assert JointServo(slower, np.zeros(N_JOINTS)).substeps == 10
+    with pytest.raises(ServoError, match="not a whole multiple"):
+        dataclasses.replace(cfg, command_period=0.0015)

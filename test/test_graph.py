@@ -44,7 +44,8 @@ def test_lockstep_obstacle_matches_the_one_process_run(obstacle_pair) -> None:
     assert graph["trigger"] == one["trigger"]
     assert graph["fell"] == one["fell"]
     assert graph["steps_after_judge"] == one["steps_after_judge"]
-    # what README states: the same trigger, t_judge and t_s, the CoM within 10 um at every tick
+    # what docs/architecture.md states: the same trigger, t_judge and t_s, the CoM within
+    # 10 um at every tick
     assert graph["t_judge"] == pytest.approx(one["t_judge"], abs=1e-9)
     assert graph["t_start"] == pytest.approx(one["t_start"], abs=1e-9)
     com1, com2 = np.asarray(log1.com), np.asarray(log2.com)
@@ -129,6 +130,28 @@ def test_operator_stop_through_the_service() -> None:
     assert node_pids(domain) == []  # nothing left behind
 
 
+# realtime, a step started more than 1 ms after its instant is late. What this 2-core shared
+# machine gave in 2 s walks: 0-5 late starts of 2000 (one process, load 1-12) and 5-138 (five
+# processes); a pacer that wakes 2 ms after each instant (broken on purpose) 1686 and 1560, one
+# that does not wait 0 late but 2.05x real time. The hypervisor's stolen time makes steps late
+# too, up to 1.8 per stolen ms (docs/performance.md, "Deadlines"): those are allowed on top.
+LATE_FRACTION = 0.2
+LATE_PER_STOLEN_MS = 3.0
+
+
+def _check_pacing(result: dict) -> None:
+    """The realtime pacer kept the wall clock: no step ahead of it, few late."""
+    steps = result["physics_steps"]
+    late = result["late_start_steps"]
+    assert result["deadline_misses"] == late + result["torque_missing_steps"]
+    assert result["deadline_miss_ratio"] == pytest.approx(result["deadline_misses"] / steps)
+    assert late <= LATE_FRACTION * steps + LATE_PER_STOLEN_MS * 1e3 * result["cpu_steal_s"], (
+        late, result["cpu_steal_s"])
+    # never ahead of the wall clock (the last step is taken at its instant, the run ends
+    # after it); behind it only by the re-syncs of a stall (a 1 s stall in 2 s: 0.5)
+    assert 0.5 <= result["real_time_factor"] <= 1.0
+
+
 def test_realtime_mode_walks_and_counts_deadlines() -> None:
     # whether the robot keeps its balance in realtime mode depends on the machine's load (the
     # benchmark measures the deadline misses); the test checks the mode runs and reports them
@@ -138,8 +161,11 @@ def test_realtime_mode_walks_and_counts_deadlines() -> None:
     granted = os.access(CPU_LATENCY_DEVICE, os.W_OK)
     assert result["scheduling"].endswith(
         "CPU latency <= 0 us" if granted else "CPU latency: the kernel's (0 us refused)")
-    assert 0.0 <= result["deadline_miss_ratio"] <= 1.0
-    assert 0 <= result["deadline_misses"] <= 2000
+    _check_pacing(result)
+    # one process: the servo's torque comes by a call in the step, the controllers' command in
+    # the step that carries their tick, whenever the step runs: none missing, none late
+    assert result["torque_missing_steps"] == 0
+    assert result["late_command_ticks"] == 0 and result["commands_after_their_step"] == 0
     # a missed deadline runs on the last torque (the settled stance's before the first): never
     # zero torque on every joint
     assert result["zero_torque_steps"] == 0
@@ -172,8 +198,16 @@ def test_realtime_with_the_servo_apart_never_steps_without_its_torque() -> None:
     assert result["physics_steps"] == 2000 or result["fell"]
     assert result["torque_missing_steps"] == 0
     assert result["zero_torque_steps"] == 0
-    assert 0 <= result["late_command_ticks"] <= 400
-    assert 0 <= result["commands_after_their_step"] <= 400
+    _check_pacing(result)
+    # the driver counts the ticks it steps on the servo's setpoints: up to its damped hold,
+    # which came at 0.08-0.16 s in every run here (docs/changelog.md: 0.08-0.62 s, the servo process
+    # 75 ms behind its joint samples at the start), else to the end; measured 9-29 ticks late
+    # (0.82-0.94 of those before the hold), no setpoint after its step
+    held_at = result["watchdog"]["t"] if result["watchdog"] else result["sim_time_s"]
+    driven = round(held_at / 0.005) + 1
+    assert result["late_command_ticks"] <= driven
+    assert result["late_command_ratio"] <= 1.0
+    assert result["commands_after_their_step"] <= driven
 
 
 def start_bringup(domain: str, log: Path, *options: str) -> subprocess.Popen:

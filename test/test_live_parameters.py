@@ -26,9 +26,15 @@ from hrp2_suspension.nodes.joint_servo import JointServoNode
 from hrp2_suspension.nodes.motion_suspension import MotionSuspensionNode
 from hrp2_suspension.nodes.stabilizer import StabilizerNode
 from hrp2_suspension.params import NODE_PARAMS, settings_from_config
-from hrp2_suspension.wire.convert import status_values
+from hrp2_suspension.wire.convert import stamp_ns, status_values
 
 DOMAIN = int(os.environ.get("ROS_DOMAIN_ID", "0")) % 30 + 170  # and + 30 (Fast DDS: <= 232)
+# the ticks from the first tick that uses a posture threshold of 0.004 rad to the judgement of
+# the 1.35 km/h walk (eqs 3-4, count_max 4): computed from the one-process 60 s walk's phi_err
+# (the lockstep graph's equals it), the counter starting from 0 at each tick after 4 s, the
+# Jflag latched 3 ticks after it at 90 % of them and at most 23 ticks after (phi_err is below
+# 0.004 rad at 7 % of the ticks); a threshold taking effect later, or a slower count, is later
+JUDGED_WITHIN_TICKS = 23
 
 
 # ------------------------------------------------------------------------------ core
@@ -56,7 +62,7 @@ def test_t_e_is_fixed_once_the_stop_began() -> None:
 
 
 def test_every_live_parameter_is_one_a_node_applies() -> None:
-    """What README's table says is live: the judge, T_e, alpha, the strategy and the gate, the
+    """What docs/parameters.md says is live: the judge, T_e, alpha, the strategy and the gate, the
     stabilizer's gains and limits, the servo's PD gains; nothing of the bridge or the pattern
     generator."""
     live = {node: {p.name for p in specs if not p.read_only} for node, specs in
@@ -158,8 +164,8 @@ def test_parameter_client_sets_live_values_and_is_refused_the_rest(session) -> N
 # ------------------------------------------------------------------------------ the graph
 def test_a_lower_posture_threshold_set_mid_walk_judges_the_walk(tmp_path) -> None:
     """`bringup` walks 60 s unjudged at 1.35 km/h; the posture threshold set by a parameter
-    client at 4 s of sim time judges it by posture within the next steps, and the status
-    carries the new value."""
+    client at 4 s of sim time judges it by posture within JUDGED_WITHIN_TICKS ticks of the
+    first tick that used it, and the status carries the new value."""
     from test_graph import start_bringup, stop, wait_for
 
     domain = DOMAIN + 30
@@ -170,14 +176,15 @@ def test_a_lower_posture_threshold_set_mid_walk_judges_the_walk(tmp_path) -> Non
     node = rclpy.create_node("test_operator_params", context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    statuses: list[dict[str, str]] = []
+    statuses: list[tuple[float, dict[str, str]]] = []  # (the tick's sim time, its values)
     from diagnostic_msgs.msg import DiagnosticArray
 
     from hrp2_suspension.wire import topics
     from hrp2_suspension.wire.qos import subscription
 
     subscription(node, DiagnosticArray, topics.STATUS,
-                 lambda msg: statuses.append(status_values(msg)))
+                 lambda msg: statuses.append((stamp_ns(msg.header.stamp) * 1e-9,
+                                              status_values(msg))))
     try:
         wait_for(proc, log, lambda text: "graph connected" in text, 90)
 
@@ -198,13 +205,19 @@ def test_a_lower_posture_threshold_set_mid_walk_judges_the_walk(tmp_path) -> Non
 
         ok, why = _set(client, spin_until, "judge.posture_threshold", -0.1)
         assert not ok and "judge.posture_threshold" in why
+        asked_after = statuses[-1][0] if statuses else 0.0  # a tick before the request
         ok, why = _set(client, spin_until, "judge.posture_threshold", 0.004)
         assert ok, why
-        set_at = sim_time(log.read_text())
-        spin_until(lambda: any(s.get("trigger") == "posture" for s in statuses), 90)
-        judged = next(s for s in statuses if s.get("trigger") == "posture")
+        spin_until(lambda: any(v.get("trigger") == "posture" for _, v in statuses), 90)
+        judged = next(v for _, v in statuses if v.get("trigger") == "posture")
         assert judged["param.judge.posture_threshold"] == "0.004"
-        assert float(judged["t_judge"]) >= set_at - 1.0  # the walk was not judged before
+        # the first tick that used it came after the request, the judgement within
+        # JUDGED_WITHIN_TICKS ticks of it
+        applied = next(t for t, v in statuses if v.get("param.judge.posture_threshold") == "0.004")
+        assert asked_after < applied
+        t_judge = float(judged["t_judge"])
+        assert applied <= t_judge <= applied + JUDGED_WITHIN_TICKS * 0.005 + 1e-9, (
+            applied, t_judge)
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -212,17 +225,6 @@ def test_a_lower_posture_threshold_set_mid_walk_judges_the_walk(tmp_path) -> Non
         code = stop(proc, signal.SIGTERM)
     assert code == 0, log.read_text()
     assert node_pids(str(domain)) == []
-
-
-def test_readme_lists_every_parameter_as_the_table_says() -> None:
-    from pathlib import Path
-
-    from hrp2_suspension.params.table import parameter_table
-
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    block = text.split("<!-- parameter-table:start -->\n")[1].split(
-        "\n<!-- parameter-table:end -->")[0]
-    assert block == parameter_table()
 
 
 def test_bringup_params_file_is_checked_and_given_to_every_node(tmp_path, capsys) -> None:
@@ -245,5 +247,6 @@ def test_bringup_params_file_is_checked_and_given_to_every_node(tmp_path, capsys
     files = [args[i + 1] for i, a in enumerate(args) if a == "--params-file"]
     assert files == [str(config_dir() / "stabilizer.yaml"), str(good)]
     assert Path(files[0]).is_file()
-    # and where it reads the other nodes' values (nodes.common.RUN_FILES): the same files
+    # and where it reads the other nodes' values (params.table.CONFIG_DIR, PARAMS_FILE): the
+    # same files
     assert f"config_dir:={config_dir()}" in args and f"params_file:={good}" in args

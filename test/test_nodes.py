@@ -30,7 +30,7 @@ import yaml
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, WrenchStamped
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -679,18 +679,104 @@ def test_fuzz_joint_decoders(msg, allow_nan) -> None:
     _only_message_errors(convert.servo_error_from_msg, msg)
 
 
-@FUZZ
-@given(reference_parts())
-def test_fuzz_references_from_msgs(parts) -> None:
-    try:
-        ref = convert.references_from_msgs(parts)
-    except MessageError:
-        return
-    # what gets through is a complete, finite reference
-    for v in (ref.joints, ref.body_pos, ref.body_vel, ref.body_acc, ref.body_rpy, ref.zmp,
-              ref.com, ref.com_vel, *ref.soles.values(), *ref.sole_rpy.values()):
-        assert np.all(np.isfinite(v))
-    assert ref.phase in set(Phase)
+def _unit_pose(draw) -> Pose:
+    pose = Pose(position=Point(x=draw(st.floats(-10.0, 10.0)), y=draw(st.floats(-10.0, 10.0)),
+                               z=draw(st.floats(-10.0, 10.0))))
+    q = np.array([draw(st.floats(-1.0, 1.0)) for _ in range(4)])
+    n = float(np.linalg.norm(q))
+    q = q / n if n > 1e-3 else np.array([0.0, 0.0, 0.0, 1.0])
+    o = pose.orientation
+    o.x, o.y, o.z, o.w = (float(v) for v in q)
+    return pose
+
+
+# what a well-formed reference is given to be refused (one at a time)
+FLAWS = ("none", "joint_nan", "joint_count", "joint_order", "zmp_inf", "body_implausible",
+         "body_count", "foot_quaternion", "phase", "missing")
+
+
+@st.composite
+def well_formed_reference_parts(draw) -> tuple[dict[str, object], str]:
+    """The five parts as a pattern generator sends them (right names and counts, finite
+    values, a known phase), and at most one flaw that the decoder must refuse: (parts, flaw)."""
+    stamp = draw(stamps)
+    position = [draw(st.floats(-3.0, 3.0)) for _ in JOINT_NAMES]
+    names = list(JOINT_NAMES)
+    body = [_unit_pose(draw) for _ in range(5)]
+    feet = [_unit_pose(draw) for _ in range(2)]
+    zmp = Point(x=draw(st.floats(-10.0, 10.0)), y=draw(st.floats(-10.0, 10.0)))
+    phase = draw(st.sampled_from([p.value for p in Phase]))
+    flaw = draw(st.one_of(st.just("none"), st.sampled_from(FLAWS[1:])))  # half without
+    k = draw(st.integers(0, 11))
+    if flaw == "joint_nan":
+        position[k] = math.nan
+    elif flaw == "joint_count":
+        del position[k]
+    elif flaw == "joint_order":
+        names = names[::-1]
+    elif flaw == "zmp_inf":
+        zmp.x = math.inf
+    elif flaw == "body_implausible":
+        body[k % 5].position.y = 1e7
+    elif flaw == "body_count":
+        del body[k % 5]
+    elif flaw == "foot_quaternion":
+        o = feet[k % 2].orientation
+        o.x = o.y = o.z = o.w = 0.0
+    elif flaw == "phase":
+        phase = "walking"
+    parts: dict[str, object] = {
+        "joint_reference": JointState(header=Header(stamp=stamp), name=names, position=position),
+        "zmp_reference": PointStamped(header=Header(stamp=stamp), point=zmp),
+        "body": PoseArray(header=Header(stamp=stamp), poses=body),
+        "feet": PoseArray(header=Header(stamp=stamp), poses=feet),
+        "phase": Header(stamp=stamp, frame_id=phase),
+    }
+    if flaw == "missing":
+        del parts[topics.REFERENCE_PARTS[k % 5]]
+    return parts, flaw
+
+
+def test_fuzz_references_from_msgs() -> None:
+    """Anything (about half the draws) and well-formed references, half of them with one flaw
+    (the other half): a flaw is refused, a well-formed one decodes to its own values, and
+    whatever gets through is a complete, finite reference. The unconstrained draws alone
+    almost never decode (under 1 in 200), so the decoded checks are counted."""
+    decoded: list[str] = []
+
+    @FUZZ
+    @given(st.one_of(reference_parts().map(lambda parts: (parts, None)),
+                     well_formed_reference_parts()))
+    def check(drawn: tuple[dict[str, object], str | None]) -> None:
+        parts, flaw = drawn
+        try:
+            ref = convert.references_from_msgs(parts)
+        except MessageError:
+            assert flaw != "none", parts
+            event("refused")
+            return
+        assert flaw in (None, "none"), flaw
+        event("decoded")
+        decoded.append("well-formed" if flaw else "any")
+        for v in (ref.joints, ref.body_pos, ref.body_vel, ref.body_acc, ref.body_rpy, ref.zmp,
+                  ref.com, ref.com_vel, *ref.soles.values(), *ref.sole_rpy.values()):
+            assert np.all(np.isfinite(v))
+        assert ref.phase == Phase(parts["phase"].frame_id)
+        assert ref.t == convert.stamp_ns(parts["joint_reference"].header.stamp) / 10**9
+        assert np.array_equal(ref.joints, parts["joint_reference"].position)
+        zmp = parts["zmp_reference"].point
+        assert ref.zmp.tolist() == [zmp.x, zmp.y]
+        body = parts["body"].poses
+        assert ref.body_pos.tolist() == [body[0].position.x, body[0].position.y,
+                                         body[0].position.z]
+        assert ref.com.tolist() == [body[3].position.x, body[3].position.y, body[3].position.z]
+        for side, foot in zip(SIDES, parts["feet"].poses, strict=True):
+            assert ref.soles[side].tolist() == [foot.position.x, foot.position.y,
+                                                foot.position.z]
+
+    check()
+    # 36-78 of the 200 draws decoded in 13 runs (seeds 1-13), none of the unconstrained ones
+    assert len(decoded) >= 20, decoded
 
 
 @FUZZ

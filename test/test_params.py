@@ -281,20 +281,24 @@ def test_bad_judge_value_names_the_parameter() -> None:
 
 
 @pytest.mark.parametrize(
-    ("text", "where"),
+    ("text", "message"),
     [
-        ("stabilizer:\n  damping_gain: 40.0\n", "stabilizer:"),
-        ("stabilizer:\n  ros__parameters: 3\n", "stabilizer:"),
-        ("stabilizer:\n  ros__parameters: {}\n  extra: 1\n", "stabilizer:"),
-        ("stablizer:\n  ros__parameters: {}\n", "stablizer:"),
-        ("- 1\n", ""),
-        ("stabilizer: [\n", ""),
+        ("stabilizer:\n  damping_gain: 40.0\n",
+         "stabilizer: no 'ros__parameters' mapping under 'stabilizer' ({path})"),
+        ("stabilizer:\n  ros__parameters: 3\n",
+         "stabilizer: 'ros__parameters' must be a mapping ({path})"),
+        ("stabilizer:\n  ros__parameters: {}\n  extra: 1\n",
+         "stabilizer: unexpected key 'extra' next to 'ros__parameters' ({path})"),
+        ("stablizer:\n  ros__parameters: {}\n", "stablizer: unknown node; the nodes are "),
+        # no node to name: the file is named
+        ("- 1\n", "{path}: expected 'node_name: {{ros__parameters: ...}}' entries"),
+        ("stabilizer: [\n", "{path}: not valid YAML: "),
     ],
 )
-def test_bad_file_structure(tmp_path: Path, text: str, where: str) -> None:
+def test_bad_file_structure(tmp_path: Path, text: str, message: str) -> None:
     path = tmp_path / "stabilizer.yaml"
     path.write_text(text)
-    with pytest.raises(ParameterError, match=f"^{where}"):
+    with pytest.raises(ParameterError, match="^" + re.escape(message.format(path=path))):
         P.load_yaml(path)
 
 

@@ -18,12 +18,17 @@ joint_servo:
     # read-only
     command_period: 0.005
     watchdog:
-      # lockstep: wall seconds to wait for the stabilizer's joint command; then it holds the last
-      # one; [0.01, 60.0]; read-only
+      # lockstep: wall seconds to wait for the stabilizer's joint command; then it stops
+      # (watchdog.stop_on_command_loss); [0.01, 60.0]; read-only
       lockstep_patience: 1.5
-      # realtime: sim seconds without a new joint command before it reports holding the last one;
-      # [0.005, 10.0]; read-only
+      # realtime: sim seconds without a new joint command before it stops
+      # (watchdog.stop_on_command_loss); [0.005, 10.0]; read-only
       command_timeout: 0.02
+      # what the servo does once its joint commands stop (watchdog.command_timeout,
+      # watchdog.lockstep_patience): land_and_hold or hold_last (a lifted foot lowered onto the
+      # support sole's plane in 0.3 s, then a hold of that command with twice the damping; or the
+      # last command held, a foot in the air if it was lifted); read-only
+      stop_on_command_loss: land_and_hold
     realtime:
       # realtime: sim seconds after its sensors' instant at which a joint command takes effect,
       # however early it came: one constant latency (varying from tick to tick, it shakes the

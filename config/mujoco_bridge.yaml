@@ -12,8 +12,13 @@ mujoco_bridge:
     clock_period: 0.005
     # seed of the sensor-noise generator; [0, 2147483647]; read-only
     seed: 0
-    # step on the wall clock with the latest command (false: lockstep); read-only
+    # kept for older parameter files: mode (on every node) chooses lockstep or realtime; true with
+    # mode lockstep is a start-up error naming both; read-only
     realtime: false
+    # wall seconds to wait at start-up for every node in another process (discovered, its readers
+    # and writers, the servo's law heard; a line a second names what is missing); then an error
+    # naming them and a non-zero exit, no step taken; (0.0, 86400.0]; read-only
+    startup_timeout: 60.0
     # height of the floor plane, m; [-1.0, 1.0]; read-only
     floor_height: 0.0
     # sliding friction coefficient of the floor; [0.0, 5.0]; read-only

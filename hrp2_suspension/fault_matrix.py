@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from .core.servo_stop import STOP_LOG_MARK
 from .sim.faults import FAULTS, KILL_FAULTS
 from .spec import RunSpec, Settings
 
@@ -54,17 +55,17 @@ def check_row(row: dict) -> list[str]:
             problems.append(f"{row['steps_after_judge']} steps after the judgement")
     kind = row["fault"]
     if kind in ("kill_motion_suspension", "kill_stabilizer") and not row.get("servo_held"):
-        problems.append("joint_servo did not hold its last command")
+        problems.append("joint_servo did not stop by itself")
     if kind == "kill_joint_servo" and row.get("watchdog") != "damped_hold":
         problems.append("the bridge did not switch to its damped hold")
     return problems
 
 
 def servo_held(result: dict) -> bool | None:
-    """Whether the graph's joint_servo logged holding its last command (None: no graph)."""
+    """Whether the graph's joint_servo logged a stop of its own (None: no graph)."""
     node_logs = getattr(result, "node_logs", None)  # a GraphResult: the logs it read
     if node_logs:
-        return "holding the last command" in node_logs.get("joint_servo", "")
+        return STOP_LOG_MARK in node_logs.get("joint_servo", "")
     log_dir = result.get("graph_log_dir")  # logs kept in a folder
     if not log_dir:
         return None
@@ -72,7 +73,7 @@ def servo_held(result: dict) -> bool | None:
     paths = [p for p in Path(log_dir).glob("*.log") if "joint_servo" in p.stem.split("+")]
     if not paths:
         return None
-    return "holding the last command" in paths[0].read_text(errors="replace")
+    return STOP_LOG_MARK in paths[0].read_text(errors="replace")
 
 
 def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: float,

@@ -352,6 +352,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     _sim_time_watch(node, sim, mode == "realtime")
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     future = None
+    asked = 0.0  # wall time of the last request
     recorder = None
     if bag is not None:  # every topic of the graph, raw, with sim time as log time
         from .bags.recorder import BagRecorder
@@ -391,8 +392,12 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
                 c = dead[0]
                 raise GraphError(f"node {c.name} died with exit code {c.process.returncode}:\n"
                                  f"{c.tail()}")
-            if stop_at is not None and future is None and sim["t"] >= stop_at:
-                future = client.call_async(Trigger.Request())
+            # the operator's request once the service is matched (a request sent before is
+            # lost), again if unanswered within a second (the stop is idempotent)
+            if (stop_at is not None and sim["t"] >= stop_at and client.service_is_ready()
+                    and (future is None or (not future.done()
+                                            and time.monotonic() - asked > 1.0))):
+                future, asked = client.call_async(Trigger.Request()), time.monotonic()
             if time.monotonic() - wall0 > timeout:
                 raise GraphError(f"the run did not finish within {timeout:.0f} s wall "
                                  f"(sim time {sim['t']:.3f} s)")

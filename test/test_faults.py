@@ -14,6 +14,7 @@ from hrp2_suspension.core.judge import JudgeConfig, Source
 from hrp2_suspension.core.pattern import PatternConfig, PatternGenerator
 from hrp2_suspension.core.robot import SIDES, RobotModel
 from hrp2_suspension.core.servo import JointServo, ServoConfig
+from hrp2_suspension.core.servo_stop import STOP_LOG_MARK
 from hrp2_suspension.core.stabilizer import StabilizerConfig
 from hrp2_suspension.core.suspension import SuspensionConfig, SuspensionState
 from hrp2_suspension.core.types import FootWrench, References, SensorReading
@@ -343,10 +344,10 @@ def test_fault_matrix_rows_are_checked(tmp_path) -> None:
     # a fault the judge cannot see only has to keep the robot up
     blind = outcome("kill_motion_suspension", 1.35, "graph",
                     {**good, "suspended": False, "trigger": None}, 20.0)
-    assert not blind["ok"] and blind["problems"] == ["joint_servo did not hold its last command"]
+    assert not blind["ok"] and blind["problems"] == ["joint_servo did not stop by itself"]
     log_dir = tmp_path / "graph"
     log_dir.mkdir()
-    (log_dir / "joint_servo.log").write_text("[ERROR] ...: holding the last command\n")
+    (log_dir / "joint_servo.log").write_text(f"[ERROR] ...: {STOP_LOG_MARK} both feet down\n")
     held = outcome("kill_motion_suspension", 1.35, "graph",
                    {**good, "suspended": False, "trigger": None,
                     "graph_log_dir": str(log_dir)}, 20.0)

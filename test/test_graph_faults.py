@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import pytest
 
+from hrp2_suspension.core.servo_stop import STOP_LOG_MARK
 from hrp2_suspension.graph import run_graph
 from hrp2_suspension.sim.scenarios import ScenarioOptions
 from hrp2_suspension.spec import RunSpec
@@ -45,11 +46,15 @@ def test_killed_pattern_generator_motion_suspension_stops_from_its_last_referenc
     assert "running on the last one" in log_text(result, "motion_suspension")
 
 
-def test_killed_stabilizer_servo_holds_its_last_command() -> None:
+def test_killed_stabilizer_servo_stops_by_itself() -> None:
     result = run("kill_stabilizer")
     assert_survived(result, "stabilizer")
     assert result["watchdog"] is None  # the servo kept commanding: no damped hold needed
-    assert "holding the last command" in log_text(result, "joint_servo")
+    servo_log = log_text(result, "joint_servo")
+    assert STOP_LOG_MARK in servo_log
+    # lockstep: the stop comes within the patience of the tick after the fault
+    line = next(x for x in servo_log.splitlines() if STOP_LOG_MARK in x)
+    assert "no joint command for 5.3" in line, line
 
 
 def test_killed_joint_servo_bridge_switches_to_a_damped_hold_and_reports_it() -> None:

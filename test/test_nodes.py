@@ -52,6 +52,7 @@ from hrp2_suspension.params import ParameterError
 from hrp2_suspension.ros_env import default_ros_env
 from hrp2_suspension.run_setup import gait_parameters
 from hrp2_suspension.spec import RunSpec
+from hrp2_suspension.startup import graph_needs
 from hrp2_suspension.wire import convert, topics
 from hrp2_suspension.wire.cdr import as_cdr, references_from_cdr, servo_error_cdr
 from hrp2_suspension.wire.convert import MessageError
@@ -1380,7 +1381,12 @@ def test_four_nodes_beside_a_killed_one_are_linked_by_calls(ros, mode: str) -> N
     assert servo.error_to == suspension.take_servo_error
     assert bridge._wanted_subscribers[topics.JOINT_COMMAND] == 0
     assert bridge._wanted_subscribers[topics.SERVO_ERROR] == 0
-    assert bridge._wanted_subscribers[f"{topics.PATTERN}/phase"] == 1  # from the other process
+    # from the other process: the pattern generator's writers (its reader is in this one)
+    assert bridge._wanted_subscribers[f"{topics.PATTERN}/phase"] == 0
+    assert bridge.beside == {"joint_servo"}  # the rest of its process: from the layout
+    assert {(n.node, n.kind) for n in graph_needs(layout, bridge.beside)} >= {
+        ("pattern_generator", "node"), ("pattern_generator", "writer"),
+        ("pattern_generator", "reader")}  # its /clock
     assert bridge.sensor_link is suspension.sensors
     if mode == "realtime":
         assert all(n.defer == bridge.defer for n in (suspension, stabilizer, servo))

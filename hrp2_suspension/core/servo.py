@@ -92,6 +92,12 @@ class JointServo:
         """The joint command being moved to (the last ``set_command``'s), rad."""
         return self._to
 
+    @property
+    def measured(self) -> np.ndarray:
+        """The joint angles of the last step (rad): its sample, a non-finite joint
+        dead-reckoned; the initial command before the first step."""
+        return self._last_q
+
     def set_gains(self, kp: tuple[float, ...], kd: tuple[float, ...]) -> None:
         """New PD gains (N m/rad, N m s/rad per joint) from the next step on (a live
         parameter change)."""

@@ -26,13 +26,19 @@ a posture suspension where a constant 2 to 5 steps did not. Apart from the bridg
 goes out as it comes, stamped with that step. With the stabilizer in this process (all five
 nodes, :func:`~.compose.link`) the delay is 0: its tick runs inside the step of its sensors.
 
-Watchdog on the command's age: when the stabilizer (or what feeds it) is gone the servo holds
-its last command instead of passing zero torque. Lockstep notices after
-``watchdog.lockstep_patience`` wall seconds without the tick's command (once commands have
-flowed) and then stops waiting for commands until one comes again; realtime reports holding once
-the newest command is ``watchdog.command_timeout`` sim seconds old. Apart from the bridge, a tick
-without a new command is answered by a hold in either mode, so the bridge's watchdog sees a live
-servo.
+Watchdog on the command's age: when the stabilizer (or what feeds it) is gone the servo stops
+the robot by itself instead of passing zero torque (``watchdog.stop_on_command_loss``,
+:mod:`hrp2_suspension.core.servo_stop`): ``land_and_hold`` lowers a lifted foot onto the
+support sole's plane and then holds with more damping, ``hold_last`` holds the last command.
+Lockstep notices after ``watchdog.lockstep_patience`` wall seconds without the tick's command
+(once commands have flowed) and then stops waiting for commands until one comes again; realtime
+once the newest command is ``watchdog.command_timeout`` sim seconds old. The stop's commands go
+to the motor driver as setpoints, and the damped hold's gains as ``servo/law``. The stop is
+logged (an error when it starts, naming what it does; on ``/rosout`` too) and kept in
+:attr:`JointServoNode.stop_report` for the result record of a bridge in this process. Any joint
+command, even a late one, ends it. Apart from the bridge, a tick without a new command is
+answered by a setpoint of the stop or a hold in either mode, so the bridge's watchdog sees a
+live servo.
 """
 
 from __future__ import annotations
@@ -43,7 +49,9 @@ from typing import Any
 import numpy as np
 from sensor_msgs.msg import JointState
 
+from ..core.robot import RobotModel
 from ..core.servo import JointServo, ServoConfig
+from ..core.servo_stop import STOP_LOG_MARK, ServoStop, ServoStopConfig
 from ..run_setup import RunSetup
 from ..spec import Settings
 from ..wire import topics
@@ -74,7 +82,8 @@ class JointServoNode(ControllerNode):
         settings, spec = self.settings, self.spec
         self.config: ServoConfig = settings.servo
         # the initial command is the pattern's first pose, as the bridge sets the robot
-        setup = RunSetup.from_spec(spec, settings)
+        self.robot = RobotModel()  # the servo stop's leg kinematics
+        setup = RunSetup.from_spec(spec, settings, self.robot)
         self.servo = JointServo(self.config, setup.initial_joints)
         self.events = setup.events("servo_weak")
         self.tick_ns = to_ns(settings.pattern.dt)
@@ -87,8 +96,15 @@ class JointServoNode(ControllerNode):
         self.patience = Patience(float(self.params["watchdog.lockstep_patience"]))
         self.command_timeout_ns = to_ns(float(self.params["watchdog.command_timeout"]))
         self.last_command_ns = 0  # stamp of the command in use
-        self.holding = False  # the watchdog holds the last command
-        self.holds = 0  # times it started holding
+        self.command_seen = False  # a joint command has come (the watchdog guards from then)
+        self.holding = False  # the watchdog's stop is on (no commands)
+        self.holds = 0  # times it started a stop
+        self.stop_config = ServoStopConfig(
+            mode=str(self.params["watchdog.stop_on_command_loss"]))
+        self.stop: ServoStop | None = None  # the stop of the present command loss
+        self.stop_report: dict[str, object] | None = None  # the last stop's, for the result
+        self._stop_due: tuple[int, np.ndarray] | None = None  # realtime: (step ns, command)
+        self._kd_factor = 1.0  # the damped hold's kd over the parameter's
         self.ticks = 0  # 5 ms ticks stepped into
         self.late_ticks = 0  # realtime: ticks without the previous tick's command
         self.command_delay_ns = to_ns(float(self.params["realtime.command_delay"]))
@@ -114,7 +130,15 @@ class JointServoNode(ControllerNode):
     def apply_settings(self, settings: Settings) -> None:
         """Live: the PD gains kp and kd (the torque limits are the plant's to weaken)."""
         self.config = settings.servo
-        self.servo.set_gains(settings.servo.kp, settings.servo.kd)
+        self._set_gains()
+
+    def _set_gains(self, kd_factor: float | None = None) -> None:
+        """The parameters' gains, kd times ``kd_factor`` (default: the present one), for this
+        servo and its motor driver."""
+        if kd_factor is not None:
+            self._kd_factor = kd_factor
+        self.servo.set_gains(self.config.kp,
+                             tuple(v * self._kd_factor for v in self.config.kd))
         self._publish_law()
 
     def _publish_law(self) -> None:
@@ -154,6 +178,7 @@ class JointServoNode(ControllerNode):
             self.rejected += 1  # late or repeated: its tick has gone
             return
         self.commands[t_ns] = q  # realtime: takes effect at its step (_apply_due)
+        self.command_seen = True
         if not self.lockstep:  # the driver applies it at the same step
             self._send_setpoint(t_ns - self.tick_ns + self.command_delay_ns, q)
             self._sent_in_tick = True
@@ -201,9 +226,16 @@ class JointServoNode(ControllerNode):
             # realtime: each command takes effect at its own step (_apply_due); the previous
             # tick's should be in use by now, else it is more than one tick late
             self.late_ticks += self.last_command_ns < key - self.tick_ns
-            if not self.holding and key - self.last_command_ns > self.command_timeout_ns:
+            # the silence of a stabilizer counts from its first command, not from the start
+            if (not self.holding and self.command_seen
+                    and key - self.last_command_ns > self.command_timeout_ns):
                 self._start_holding(key)
-            if not self._sent_in_tick:  # no new command this tick: the servo lives, and holds
+            q = self._stop_command(key) if self.holding else None
+            if q is not None:  # the stop's, at the step a command of this tick would take
+                step = key - self.tick_ns + self.command_delay_ns
+                self._stop_due = (step, q)
+                self._send_setpoint(step, q)
+            elif not self._sent_in_tick:  # no new command this tick: the servo lives, and holds
                 self._send_setpoint(key - self.tick_ns, None)
             self._sent_in_tick = False
             return True
@@ -212,7 +244,10 @@ class JointServoNode(ControllerNode):
             return False
         self.ticks += 1
         new = self.last_command_ns != before
-        self._send_setpoint(key - self.tick_ns, self.servo.target if new else None)
+        q = self.servo.target if new else self._stop_command(key)
+        if q is not None and not new:
+            self.servo.set_command(q)
+        self._send_setpoint(key - self.tick_ns, q)
         return True
 
     def _lockstep_command(self, key: int) -> bool:
@@ -236,11 +271,37 @@ class JointServoNode(ControllerNode):
         return True
 
     def _start_holding(self, key: int) -> None:
+        """No command for the tick ending at ``key`` (ns): the stop starts at its sensors'
+        instant, from the joints measured and the command in effect."""
         self.holding = True
         self.holds += 1
+        self.stop = ServoStop(self.robot, self.stop_config)
+        report = self.stop.start((key - self.tick_ns) / 1e9, self.servo.measured,
+                                 self.servo.command)
+        self.stop_report = report.as_dict()
+        if self.stop.damped:
+            self._set_gains(self.stop_config.hold_damping)
         self.get_logger().error(
             f"no joint command for {key / 1e9:.3f} s (last {self.last_command_ns / 1e9:.3f}"
-            " s): holding the last command")
+            f" s): {STOP_LOG_MARK} {report.text()}")
+
+    def _stop_command(self, key: int) -> np.ndarray | None:
+        """While the stop lowers a foot: its command for the tick ending at ``key`` (ns); None
+        when it holds (the servo's target stays). The damped hold begins once it landed."""
+        stop = self.stop
+        if stop is None or not stop.landing:
+            return None
+        q = stop.command(key / 1e9)
+        if stop.damped:
+            self._set_gains(self.stop_config.hold_damping)
+            self.get_logger().info(f"servo stop: landed at {key / 1e9:.3f} s, damped hold")
+        return q
+
+    def _end_stop(self) -> None:
+        self.stop = None
+        self._stop_due = None
+        if self._kd_factor != 1.0:
+            self._set_gains(1.0)
 
     def _apply_due(self, t_ns: int) -> None:
         """Realtime: the newest command whose step has come takes effect at step ``t_ns``: the
@@ -258,6 +319,7 @@ class JointServoNode(ControllerNode):
         self.last_command_ns = key
         if self.holding:
             self.holding = False
+            self._end_stop()
             self.get_logger().info(f"joint commands again at {key / 1e9:.3f} s")
         for old in [k for k in self.commands if k < key]:
             del self.commands[old]
@@ -265,6 +327,9 @@ class JointServoNode(ControllerNode):
     def _step(self, t_ns: int, q: np.ndarray | None, dq: np.ndarray | None) -> None:
         if not self.lockstep:
             self._apply_due(t_ns)
+            if self._stop_due is not None and self._stop_due[0] <= t_ns:
+                self.servo.set_command(self._stop_due[1])
+                self._stop_due = None
         t = t_ns / 1e9
         self.last_step_ns = t_ns
         while self.events and self.events[0].t <= t + 1e-9:

@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -38,6 +38,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, Header, String
@@ -46,11 +47,20 @@ from visualization_msgs.msg import MarkerArray
 from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
 from ..core.types import SensorReading
-from ..params import noise_from_config
+from ..params import ParameterError, noise_from_config
 from ..run_setup import RunSetup
 from ..sim.plant import GroundTruth, Plant
 from ..sim.scene import ShapePoser
 from ..spec import run_spec_from_json, run_spec_to_json
+from ..startup import (
+    GRAPH_NODES,
+    Endpoint,
+    GraphView,
+    StartupWait,
+    graph_needs,
+    process_groups,
+    readers_wanted,
+)
 from ..wire import topics
 from ..wire.bundle import StepSamples, bundle_cdr, bundle_row, step_messages
 from ..wire.cdr import (
@@ -69,7 +79,8 @@ from ..wire.convert import (
     to_ns,
 )
 from ..wire.markers import MARKER_PERIOD_S, RobotMarkersEncoder
-from ..wire.qos import publisher, subscription
+from ..wire.qos import REALTIME_STREAMS, publisher, subscription
+from .base import steady_timer
 from .common import (
     EXECUTOR_TURN,
     StealMeter,
@@ -81,42 +92,6 @@ from .common import (
     own_values,
     run_node,
 )
-
-
-def wanted_subscribers(layout: str) -> dict[str, int]:
-    """Who must be connected before the first step (topic: minimum number of readers, this
-    node's own included), for the process layout ``layout`` (the parameter ``process_layout``
-    of params.table; the links of :func:`~hrp2_suspension.nodes.compose.link`). The bridge's
-    own servo and an all-in-one process are taken off later (attach_servo, hand_sensors_to,
-    attach_controllers)."""
-    groups = [set(g.split("+")) for g in layout.split()]
-
-    def together(a: str, b: str) -> bool:
-        return any(a in g and b in g for g in groups)
-
-    five_ms = ("motion_suspension", "stabilizer")
-    # one reader per process holding a 5 ms node (they share its subscriptions), + the servo
-    readers = sum(1 for g in groups if g & set(five_ms)) if groups else 2
-    wanted = {topics.JOINT_STATES: readers + 1, topics.IMU: readers,
-              topics.SENSOR_BUNDLE: readers,  # what those readers switch to (wire.bundle)
-              topics.WRENCH["right"]: readers, topics.WRENCH["left"]: readers,
-              # the pattern generator keeps time by the joint samples of a motion_suspension
-              # node beside it, or by the steps of a bridge beside it, else by /clock
-              topics.CLOCK: 0 if (together("pattern_generator", "motion_suspension")
-                                  or together("pattern_generator", "mujoco_bridge")) else 1,
-              # the servo takes the stabilizer's commands, the judge its errors, by a call
-              # when they share a process
-              topics.SERVO_ERROR: int(not together("joint_servo", "motion_suspension")),
-              topics.JOINT_COMMAND: int(not together("stabilizer", "joint_servo")),
-              topics.STATUS: 1, topics.GROUND_TRUTH: 0, topics.RUN_SPEC: 0, topics.ZMP: 0,
-              topics.ROBOT_MARKERS: 0, topics.SUSPENSION_MARKERS: 0}
-    for part in topics.REFERENCE_PARTS:  # each stage hands its references to the next beside
-        wanted[f"{topics.PATTERN}/{part}"] = int(  # it by a call (the bridge reads three
-            not together("pattern_generator", "motion_suspension"))  # suspension/* itself)
-        wanted[f"{topics.SUSPENSION}/{part}"] = int(
-            not together("motion_suspension", "stabilizer"))
-    return wanted
-
 
 LATE_START_S = 0.001  # realtime: a step started later than this after its instant is late
 RESYNC_STEPS = 100  # realtime: this far behind (0.1 s) the bridge re-syncs to the wall clock
@@ -139,8 +114,6 @@ LATER_MAX = 200
 # runs ahead of those, and within SOON_STEPS steps whatever the slack: behind 200 jobs of an
 # overloaded loop, a reference made 15 ms ahead reached its judge after it had given up
 SOON_STEPS = 3
-_PUBLISHERS = {topics.SERVO_SETPOINT: 1, topics.JOINT_COMMAND: 1,
-               f"{topics.PATTERN}/phase": 1, f"{topics.SUSPENSION}/phase": 1}
 
 
 def _check_status(values: dict[str, str]) -> None:
@@ -163,6 +136,13 @@ class MujocoBridgeNode(Node):
         super().__init__("mujoco_bridge", **kwargs)
         values = declare_node_parameters(self, "mujoco_bridge")
         self.mode = values["mode"]
+        if values["realtime"] and self.mode != "realtime":
+            # mode chooses on every node; the bridge's old bool alone would leave its peers
+            # (and its own QoS) in lockstep
+            raise ParameterError("mujoco_bridge.realtime is true but mujoco_bridge.mode is "
+                                 f"'{self.mode}': give every node -p mode:=realtime (mode "
+                                 "chooses lockstep or realtime; realtime is kept for older "
+                                 "parameter files)")
         self.realtime_priority = int(values["realtime_priority"])
         self.cpu_latency_us = int(values["cpu_latency_us"])
         self.scheduling = "SCHED_OTHER"  # set by run_nodes once spinning
@@ -258,8 +238,17 @@ class MujocoBridgeNode(Node):
         # realtime, one loop: work that can wait for the slack between steps (defer)
         self.later: deque[Callable[[], None]] = deque()
         self.soon: deque[tuple[int, Callable[[], None]]] = deque()  # (step deferred at, job)
-        self._wanted_subscribers = wanted_subscribers(values["process_layout"])
-        self._wanted_publishers = dict(_PUBLISHERS)
+        # start-up (startup.py): what the first step waits for follows from the layout and
+        # the nodes linked to this one by calls (attach_servo, attach_controllers)
+        self.layout = values["process_layout"]
+        try:
+            process_groups(self.layout)
+        except ValueError as exc:
+            raise ParameterError(f"mujoco_bridge.process_layout: {exc}") from exc
+        self.beside: set[str] = set()
+        self.heard_topics: set[str] = set()  # what the nodes apart sent before the first step
+        self.startup_timeout = float(values["startup_timeout"])
+        self.startup: StartupWait | None = None  # made at the first look, once linked
         self._stepping = False  # inside _run_lockstep
         # with the sensors handed by call, lockstep: the steps run inside the controllers' calls
         # and give the executor a turn once a tick, then go on from the spin loop
@@ -275,8 +264,8 @@ class MujocoBridgeNode(Node):
         self.steal = StealMeter(int(round(1.0 / self.settings.physics_dt)))
         # realtime: each step's own duration, the tick's steps apart
         self.durations = StepDurations(self.tick_ns // self.dt_ns)
-        self._ready_since: float | None = None
-        self.wait_timer = self.create_timer(0.05, self._wait_for_graph)
+        # on the wall clock, also under use_sim_time: /clock comes from this node's steps
+        self.wait_timer = steady_timer(self, 0.05, self._wait_for_graph)
         self.step_timer = None  # lockstep: the watchdog's
 
     def attach_servo(self, servo: Any) -> None:
@@ -288,16 +277,12 @@ class MujocoBridgeNode(Node):
             self.destroy_subscription(sub)
         self.driver_subs = []
         self.driver = None
-        self._wanted_subscribers[topics.JOINT_STATES] -= 1
+        self.beside.add("joint_servo")
 
     def attach_controllers(self) -> None:
         """Every node runs in this process: their commands and servo errors pass by calls
         (:func:`~.compose.link`), so no topic between them needs a reader."""
-        wanted = self._wanted_subscribers
-        for topic in (topics.CLOCK, topics.JOINT_COMMAND, topics.SERVO_ERROR, topics.STATUS,
-                      *(f"{stage}/{part}" for stage in (topics.PATTERN, topics.SUSPENSION)
-                        for part in topics.REFERENCE_PARTS)):
-            wanted[topic] = 0
+        self.beside.update(GRAPH_NODES)
         for sub in self.kept_subs:  # the judge's outputs come by keep()
             self.destroy_subscription(sub)
         self.kept_subs = []
@@ -311,37 +296,51 @@ class MujocoBridgeNode(Node):
         when the sensors came through it."""
         self.sensor_link = cache
         cache.unsubscribe()
-        for topic in (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values(),
-                      topics.SENSOR_BUNDLE):
-            self._wanted_subscribers[topic] -= 1  # this process's readers: one, shared
         if self.mode == "realtime":
             self.defer = self.later.append
             self.defer_soon = self._defer_soon
         self._steps_per_turn = self.tick_ns // self.dt_ns
 
     # ------------------------------------------------------------------ start-up
-    def _connected(self) -> bool:
-        # every stream must reach its consumers, and each recorded one (topics.TOPIC_TYPES)
-        # the extra listeners too (a recorder: it reads those)
-        subs = all(self.count_subscribers(t) >= n + (t in topics.TOPIC_TYPES) * self.extra
-                   for t, n in self._wanted_subscribers.items())
-        pubs = all(self.count_publishers(t) >= n for t, n in self._wanted_publishers.items())
-        return subs and pubs
+    @property
+    def _wanted_subscribers(self) -> dict[str, int]:
+        """Topic -> the readers of the graph's nodes in other processes that the first step
+        waits for (0 for any other topic)."""
+        return Counter(readers_wanted(graph_needs(self.layout, self.beside, self.extra)))
+
+    def _graph_view(self, wait: StartupWait) -> GraphView:
+        """What the graph shows now of what ``wait`` looks for."""
+        def endpoints(infos: list) -> tuple[Endpoint, ...]:
+            return tuple(Endpoint(i.node_name, i.qos_profile.reliability
+                                  == ReliabilityPolicy.RELIABLE) for i in infos)
+
+        readers, writers = wait.lookups()
+        return GraphView(
+            nodes=frozenset(name for name, _ in self.get_node_names_and_namespaces()),
+            readers={t: endpoints(self.get_subscriptions_info_by_topic(t)) for t in readers},
+            writers={t: endpoints(self.get_publishers_info_by_topic(t)) for t in writers},
+            heard=frozenset(self.heard_topics))
 
     def _wait_for_graph(self) -> None:
-        if self.started:
+        """Every 50 ms (steady clock) until the run starts: one look at the graph."""
+        if self.started or self.finished:
             return
-        if not self._connected():
-            self._ready_since = None
+        if self.startup is None:  # the first look: the nodes of this process are linked
+            self.startup = StartupWait(graph_needs(self.layout, self.beside, self.extra),
+                                       self.startup_timeout, self.mode, REALTIME_STREAMS)
+        verdict = self.startup.update(self._graph_view(self.startup), time.monotonic())
+        if verdict.info is not None:
+            self.get_logger().info(verdict.info)
+        if verdict.error is not None:
+            self.get_logger().error(verdict.error)
+            self.destroy_timer(self.wait_timer)
+            self.exit_code = verdict.exit_code
+            self.finished = True  # run_nodes ends the process: no step, no result record
             return
-        now = time.monotonic()
-        if self._ready_since is None:
-            self._ready_since = now
-            return
-        if now - self._ready_since < 1.0:  # let every pair of nodes match, not just ours
+        if not verdict.start:
             return
         self.started = True
-        self.wait_timer.cancel()
+        self.destroy_timer(self.wait_timer)
         self.get_logger().info(f"graph connected; {self.mode} run of {self.spec.duration} s")
         self.wall0 = time.perf_counter()
         self.last_servo_wall = time.monotonic()
@@ -353,7 +352,8 @@ class MujocoBridgeNode(Node):
             self.wall0 = time.perf_counter() + self.settings.physics_dt
             self.steal = StealMeter(self.steal.steps_per_second)  # from the first step
         else:
-            self.step_timer = self.create_timer(0.05, self._watchdog)
+            # the watchdog's patience is wall seconds: a steady timer (use_sim_time or not)
+            self.step_timer = steady_timer(self, 0.05, self._watchdog)
 
     # ------------------------------------------------------------------ stepping
     def _begin_step(self) -> None:
@@ -517,6 +517,7 @@ class MujocoBridgeNode(Node):
             self.rejected += 1
             self.get_logger().error(f"rejected servo law: {exc}")
             return
+        self.heard_topics.add(topics.SERVO_LAW)  # the servo apart is up (start-up)
         if self.driver is not None:
             self.driver.set_law(kp, kd, limit)
 

@@ -28,6 +28,7 @@ from ..core.judge import JudgeConfig
 from ..core.pattern import PatternConfig
 from ..core.robot import JOINT_NAMES, N_JOINTS
 from ..core.servo import ServoConfig
+from ..core.servo_stop import STOP_MODES, ServoStopConfig
 from ..core.stabilizer import StabilizerConfig
 from ..core.suspension import GATES, STRATEGIES, SuspensionConfig
 from ..sim.hardware import SensorNoise
@@ -128,7 +129,14 @@ _BRIDGE: tuple[ParamSpec, ...] = (
     ParamSpec("seed", "int", 0, "seed of the sensor-noise generator", minimum=0,
               maximum=2**31 - 1, read_only=True),
     ParamSpec("realtime", "bool", False,
-              "step on the wall clock with the latest command (false: lockstep)", read_only=True),
+              "kept for older parameter files: mode (on every node) chooses lockstep or "
+              "realtime; true with mode lockstep is a start-up error naming both",
+              read_only=True),
+    ParamSpec("startup_timeout", "float", 60.0,
+              "wall seconds to wait at start-up for every node in another process (discovered, "
+              "its readers and writers, the servo's law heard; a line a second names what is "
+              "missing); then an error naming them and a non-zero exit, no step taken",
+              minimum=0.0, maximum=86400.0, exclusive_minimum=True, read_only=True),
     ParamSpec("floor_height", "float", 0.0, "height of the floor plane, m", minimum=-1.0,
               maximum=1.0, read_only=True),
     ParamSpec("floor_friction", "float", 1.0, "sliding friction coefficient of the floor",
@@ -261,10 +269,15 @@ _SERVO_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("command_period", "float", _SERVO.command_period,
               "period of the joint commands it interpolates, s (= pattern_generator.dt)",
               minimum=0.0, maximum=0.1, read_only=True, exclusive_minimum=True),
-    _patience(1.5, "the stabilizer's joint command", "it holds the last one"),
+    _patience(1.5, "the stabilizer's joint command", "it stops (watchdog.stop_on_command_loss)"),
     ParamSpec("watchdog.command_timeout", "float", 0.02,
-              "realtime: sim seconds without a new joint command before it reports holding "
-              "the last one", minimum=0.005, maximum=10.0),
+              "realtime: sim seconds without a new joint command before it stops "
+              "(watchdog.stop_on_command_loss)", minimum=0.005, maximum=10.0),
+    ParamSpec("watchdog.stop_on_command_loss", "str", ServoStopConfig().mode,
+              "what the servo does once its joint commands stop (watchdog.command_timeout, "
+              f"watchdog.lockstep_patience): {' or '.join(STOP_MODES)} (a lifted foot lowered "
+              "onto the support sole's plane in 0.3 s, then a hold of that command with twice "
+              "the damping; or the last command held, a foot in the air if it was lifted)"),
     ParamSpec("realtime.command_delay", "float", 0.004,
               "realtime: sim seconds after its sensors' instant at which a joint command takes "
               "effect, however early it came: one constant latency (varying from tick to "

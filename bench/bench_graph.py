@@ -74,11 +74,19 @@ def main() -> int:
     parser.add_argument("--json", metavar="PATH", help="write every run's figures here")
     parser.add_argument("--processes", default="single",
                         help="process layout of the realtime runs (graph.LAYOUTS)")
+    parser.add_argument("--realtime-priority", type=int, default=0,
+                        help="every node's realtime_priority in the realtime runs (config/"
+                             "realtime.yaml gives 80 to nodes started by hand; 0: the normal "
+                             "scheduler)")
     parser.add_argument("--host-s", type=float, default=10.0,
                         help="s of bench_host.py after each realtime run (0: none)")
     args = parser.parse_args()
     if args.quick:
         args.realtime_s, args.seeds = 20.0, 1
+    from hrp2_suspension.params.table import NODES
+
+    priority = ({n: {"realtime_priority": str(args.realtime_priority)} for n in NODES}
+                if args.realtime_priority else None)
     runs: list[tuple[str, dict]] = []
     todo = len(args.speeds) * args.seeds + 4
     done = 0
@@ -105,7 +113,7 @@ def main() -> int:
             label = f"realtime {speed} km/h seed {seed}"
             r = attempt(label, lambda speed=speed, seed=seed: run_graph(RunSpec(
                 scenario="walk", speed_kmh=speed, duration=args.realtime_s, seed=seed),
-                "realtime", layout=args.processes))
+                "realtime", layout=args.processes, node_params=priority))
             if r is None:
                 progress(f"{label}: failed")
                 continue
@@ -132,7 +140,9 @@ def main() -> int:
         fell = f"fell at {r['t_fall']:.2f} s" if r["fell"] else "no fall"
         stop = (f"suspended by {r['trigger']} at {r['t_judge']:.2f} s" if r["suspended"]
                 else "not suspended")
-        print(f"| {label}, {args.realtime_s:.0f} s ({args.processes}) | {fell}, {stop}, "
+        print(f"| {label}, {args.realtime_s:.0f} s ({args.processes}"
+              f"{f', SCHED_FIFO {args.realtime_priority}' if args.realtime_priority else ''}"
+              f") | {fell}, {stop}, "
               f"{r['steps']} steps, "
               f"{r['distance_m']:.2f} m | no fall, not suspended, walking |")
     if runs:  # (none when every realtime row failed)
@@ -148,6 +158,15 @@ def main() -> int:
         print(f"| realtime: sim time / wall time | {min(ratios):.3f} - {max(ratios):.3f} | "
               "1.00 +- 0.01 |")
         print(f"| realtime: re-syncs (> 0.1 s behind) | {sum(r['resyncs'] for _, r in runs)} | 0 |")
+        # each process's share of one core while the runs went on (graph.CpuMeter)
+        names = sorted({n for _, r in runs for n in r.get("process_cpu", {})})
+        for name in names:
+            shares = [r["process_cpu"][name] for _, r in runs if name in r.get("process_cpu", {})]
+            print(f"| realtime: CPU of the process {name} (one core = 100 %) | "
+                  f"{100 * min(shares):.0f} - {100 * max(shares):.0f} % | |")
+        totals = [sum(r.get("process_cpu", {}).values()) for _, r in runs]
+        print(f"| realtime: CPU of all its processes | {100 * min(totals):.0f} - "
+              f"{100 * max(totals):.0f} % | <= 100 % |")
         for kind, label in (("tick", "with a 5 ms tick"), ("other", "without a tick")):
             d = [r["step_duration_ms"][kind] for _, r in runs]
             print(f"| realtime: each step's own work {label}, median (p99, max) | "

@@ -258,6 +258,49 @@ class GraphResult(dict):
         self.node_logs = node_logs or {}
 
 
+CPU_FROM_S = 1.0  # sim s: the processes' CPU is measured from here (start-up and imports before)
+CPU_EVERY_S = 0.5  # wall s between two readings
+
+
+def process_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of process ``pid`` so far (``/proc``); None once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class CpuMeter:
+    """Each child process's share of one core from sim time :data:`CPU_FROM_S` to its last
+    reading while the run went on (read every :data:`CPU_EVERY_S` wall seconds)."""
+
+    def __init__(self) -> None:
+        self.first: dict[str, tuple[float, float]] = {}  # name -> (wall s, cpu s)
+        self.last: dict[str, tuple[float, float]] = {}
+        self._next = 0.0
+
+    def read(self, children: list, sim_t: float) -> None:
+        now = time.monotonic()
+        if sim_t < CPU_FROM_S or now < self._next:
+            return
+        self._next = now + CPU_EVERY_S
+        for child in children:
+            cpu = process_cpu_s(child.process.pid) if child.process.poll() is None else None
+            if cpu is not None:
+                self.first.setdefault(child.name, (now, cpu))
+                self.last[child.name] = (now, cpu)
+
+    def shares(self) -> dict[str, float]:
+        """name -> CPU seconds per wall second (1.0: one core), for each child read twice."""
+        out = {}
+        for name, (w0, c0) in self.first.items():
+            w1, c1 = self.last[name]
+            if w1 - w0 > 0.5:
+                out[name] = round((c1 - c0) / (w1 - w0), 3)
+        return out
+
+
 def _sim_time_watch(node: object, sim: dict[str, float], realtime: bool) -> None:
     """Keep ``sim["t"]`` (s) at the latest ``/clock`` (the bridge's, every ``clock_period``:
     5 ms), raw and read by its stamp alone. The ground truth, watched before, was then built and
@@ -352,6 +395,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     _sim_time_watch(node, sim, mode == "realtime")
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     future = None
+    cpu = CpuMeter()
     asked = 0.0  # wall time of the last request
     recorder = None
     if bag is not None:  # every topic of the graph, raw, with sim time as log time
@@ -378,6 +422,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
             stop.check()
             drain()
             bridge_child = graph.children[0]  # the bridge's process
+            cpu.read(graph.children, sim["t"])
             if bridge_child.process.poll() is not None:
                 ended = True
                 break
@@ -434,6 +479,7 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     result["mode"] = mode
     result["killed"] = victim if killed else None
     result["exit_codes"] = codes
+    result["process_cpu"] = cpu.shares()  # each process's cores while the run went on
     if keep:
         result["graph_log_dir"] = str(work)
     try:  # read now: the folder goes when the run returns

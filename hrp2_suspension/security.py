@@ -54,21 +54,22 @@ NODE_IO: dict[str, NodeIO] = {
         # the servo's setpoints and law (its driver); the judge's status and the stop's
         # references for the result record
         subscribe=(topics.SERVO_SETPOINT, topics.SERVO_LAW, topics.STATUS,
-                   f"{topics.SUSPENSION}/zmp_reference", f"{topics.SUSPENSION}/body",
-                   f"{topics.SUSPENSION}/phase")),
-    "pattern_generator": NodeIO(publish=_parts(topics.PATTERN), subscribe=(topics.CLOCK,)),
+                   topics.SUSPENSION_TICK)),
+    "pattern_generator": NodeIO(publish=(*_parts(topics.PATTERN), topics.PATTERN_TICK),
+                                subscribe=(topics.CLOCK,)),
     "motion_suspension": NodeIO(
-        publish=(*_parts(topics.SUSPENSION), topics.STATUS, topics.SUSPEND_EVENTS,
-                 topics.SUSPENSION_MARKERS),
+        publish=(*_parts(topics.SUSPENSION), topics.SUSPENSION_TICK, topics.STATUS,
+                 topics.SUSPEND_EVENTS, topics.SUSPENSION_MARKERS),
         subscribe=(topics.CLOCK, *_SENSORS, topics.SENSOR_BUNDLE, *_parts(topics.PATTERN),
-                   topics.SERVO_ERROR, topics.ZMP),
+                   topics.PATTERN_TICK, topics.SERVO_ERROR, topics.ZMP),
         reply=(topics.SUSPEND_SERVICE,)),
     "stabilizer": NodeIO(publish=(topics.JOINT_COMMAND, topics.ZMP),
                          subscribe=(topics.CLOCK, *_SENSORS, topics.SENSOR_BUNDLE,
-                                    *_parts(topics.SUSPENSION))),
+                                    *_parts(topics.SUSPENSION), topics.SUSPENSION_TICK)),
     "joint_servo": NodeIO(publish=(topics.SERVO_SETPOINT, topics.SERVO_LAW, topics.EFFORT_COMMAND,
                                    topics.SERVO_ERROR),
-                          subscribe=(topics.CLOCK, topics.JOINT_STATES, topics.JOINT_COMMAND)),
+                          subscribe=(topics.CLOCK, topics.JOINT_STATES, topics.SENSOR_BUNDLE,
+                                     topics.JOINT_COMMAND)),
     # the operator terminal (hrp2-suspension suspend, ros2 service call): the stop, nothing else
     OPERATOR: NodeIO(request=(topics.SUSPEND_SERVICE,)),
 }

@@ -38,10 +38,6 @@ EXIT_MODE = 2  # ... when a node runs the other mode
 _SENSOR_SHARERS = frozenset({"motion_suspension", "stabilizer"})
 
 
-def _parts(stage: str) -> tuple[str, ...]:
-    return tuple(f"{stage}/{part}" for part in topics.REFERENCE_PARTS)
-
-
 @dataclass(frozen=True)
 class Link:
     """``producer`` sends ``topics`` to ``consumer``: by a call when both share a process
@@ -55,15 +51,16 @@ class Link:
 # what a walking run needs to flow between the nodes (security.NODE_IO has every topic each
 # node may use; these are the ones the first tick cannot do without)
 LINKS: tuple[Link, ...] = (
-    # the 5 ms nodes take the sensors a tick at a time (wire.bundle); their stream
-    # subscriptions are made with the bundle's
+    # the nodes take the sensors a tick at a time (wire.bundle); their stream subscriptions
+    # are made with the bundle's
     Link(BRIDGE, (topics.SENSOR_BUNDLE,), "motion_suspension"),
     Link(BRIDGE, (topics.SENSOR_BUNDLE,), "stabilizer"),
-    Link(BRIDGE, (topics.JOINT_STATES,), "joint_servo"),
+    Link(BRIDGE, (topics.SENSOR_BUNDLE,), "joint_servo"),
     Link(BRIDGE, (topics.CLOCK,), "pattern_generator"),
-    Link("pattern_generator", _parts(topics.PATTERN), "motion_suspension"),
-    Link("motion_suspension", _parts(topics.SUSPENSION), "stabilizer"),
-    Link("motion_suspension", (topics.STATUS,), BRIDGE),
+    # the references a tick at a time (wire.reference_tick); the parts' subscriptions too
+    Link("pattern_generator", (topics.PATTERN_TICK,), "motion_suspension"),
+    Link("motion_suspension", (topics.SUSPENSION_TICK,), "stabilizer"),
+    Link("motion_suspension", (topics.STATUS, topics.SUSPENSION_TICK), BRIDGE),
     Link("stabilizer", (topics.JOINT_COMMAND,), "joint_servo"),
     Link("joint_servo", (topics.SERVO_SETPOINT, topics.SERVO_LAW), BRIDGE),
     Link("joint_servo", (topics.SERVO_ERROR,), "motion_suspension"),

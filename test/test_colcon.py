@@ -73,7 +73,7 @@ def test_executables_installed(install, name) -> None:
 def test_share_files_installed(install) -> None:
     share = install / "share" / PACKAGE
     configs = {p.name for p in (share / "config").glob("*.yaml")}
-    assert configs == {f"{n}.yaml" for n in NODES}
+    assert configs == {f"{n}.yaml" for n in NODES} | {"realtime.yaml"}
     assert (share / "config" / "fastdds_loopback.xml").is_file()
     assert (share / "config" / "sros2" / "hrp2_suspension.policy.xml").is_file()
     assert (share / "models" / "hrp2c.xml").is_file()

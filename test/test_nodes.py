@@ -123,7 +123,7 @@ def _no_traceback(proc: Proc) -> None:
 
 # what each node creates last in its constructor: once the probe sees it, the node is built
 _LAST_ENDPOINT = {
-    "mujoco_bridge": ("sub", "/suspension/phase"),
+    "mujoco_bridge": ("sub", "/suspension/tick"),
     "pattern_generator": ("sub", "/clock"),
     "motion_suspension": ("srv", "/motion_suspension/suspend"),
     "stabilizer": ("pub", "/zmp"),
@@ -1469,7 +1469,7 @@ def test_a_pattern_generator_beside_the_bridge_without_the_judge_keeps_time_by_i
     bridge, _, pattern, _ = _hardware_process(ros, layout, "lockstep")
     assert pattern.clock_sub not in pattern.subscriptions
     assert bridge._wanted_subscribers[topics.CLOCK] == 0
-    assert bridge._wanted_subscribers[f"{topics.PATTERN}/phase"] == 1  # the judge's reader
+    assert bridge._wanted_subscribers[topics.PATTERN_TICK] == 1  # the judge's reader
     assert pattern.hand_to is None and pattern.next_ns == 0
     (listener,) = bridge.step_listeners
     listener(0)  # the first step's sensors going out: the references of the first tick
@@ -1867,3 +1867,28 @@ def test_a_node_that_does_not_stop_writes_its_stacks_before_it_is_killed(tmp_pat
     assert codes == {"hanging": -signal.SIGKILL}
     text = log.read_text()
     assert "most recent call first" in text and "in close" in text, text
+
+
+def test_references_switch_from_their_parts_to_the_tick_bundle(ros, first_reference) -> None:
+    """A judge reads pattern/tick: the parts' subscriptions go at the first bundle (a bag
+    player that sends only the parts is read from them), a reference that came as parts is not
+    taken again from its bundle, and an unreadable bundle is counted."""
+    from hrp2_suspension.wire.cdr import references_cdr
+    from hrp2_suspension.wire.reference_tick import reference_tick_cdr
+
+    node = ros.add(MotionSuspensionNode(context=ros.ctx))
+    got: list[float] = []
+    node.on_references = lambda refs: got.extend(r.t for r in refs)
+    refs = node.refs
+    assert len(refs.subscriptions) == 6 and not refs.bundled
+    parts = {k: references_cdr(dataclasses.replace(first_reference, t=k * 0.005))
+             for k in (1, 2, 3)}
+    for part in topics.REFERENCE_PARTS:
+        refs._add(part, parts[1][part])
+    refs.take_tick(reference_tick_cdr(parts[1]))  # the same reference again: not taken twice
+    refs.take_tick(reference_tick_cdr(parts[2]))
+    assert refs.bundled and refs.subscriptions == [refs._tick_subscription]
+    refs.take_tick(b"\x00\x01\x00\x00garbage")
+    refs.take_tick(reference_tick_cdr(parts[3]))
+    assert got == pytest.approx([0.005, 0.010, 0.015])
+    assert node.rejected == {"reference tick": 1}

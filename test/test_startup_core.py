@@ -62,9 +62,9 @@ def test_separate_layout_waits_for_all_four_nodes_and_their_endpoints() -> None:
     nodes = {n.node for n in needs if n.kind == "node"}
     assert nodes == set(GRAPH_NODES) - {"mujoco_bridge"}
     wanted = readers_wanted(needs)
-    # each 5 ms node its own bundle reader; the servo the joints; the pattern generator /clock
-    assert wanted[topics.SENSOR_BUNDLE] == 2
-    assert wanted[topics.JOINT_STATES] == 1 and wanted[topics.CLOCK] == 1
+    # each node apart its own bundle reader (the servo too); the pattern generator /clock
+    assert wanted[topics.SENSOR_BUNDLE] == 3 and topics.JOINT_STATES not in wanted
+    assert wanted[topics.CLOCK] == 1 and wanted[topics.PATTERN_TICK] == 1
     assert wanted[topics.JOINT_COMMAND] == 1 and wanted[topics.SERVO_ERROR] == 1
     writers = {(n.node, n.topic) for n in needs if n.kind == "writer"}
     assert ("joint_servo", topics.SERVO_SETPOINT) in writers
@@ -80,7 +80,7 @@ def test_composed_layout_shares_the_sensor_reader_and_links_by_calls() -> None:
     assert bundle[0].by == frozenset({"motion_suspension", "stabilizer"})
     topics_needed = {n.topic for n in needs}
     # by calls inside each process: the references
-    assert f"{topics.PATTERN}/feet" not in topics_needed
+    assert topics.PATTERN_TICK not in topics_needed
     assert topics.CLOCK not in topics_needed  # the pattern generator keeps time by the judge
     assert topics.JOINT_STATES not in topics_needed  # the servo is beside the bridge
     assert topics.JOINT_COMMAND in topics_needed  # the stabilizer is in the other process
@@ -136,7 +136,7 @@ def test_a_node_in_the_other_mode_is_an_error_at_once() -> None:
     view = full_view(needs, reliable=True)  # every endpoint reliable: lockstep nodes
     verdict = wait.update(view, 0.0)
     assert verdict.exit_code == EXIT_MODE
-    assert "joint_servo (reader of joint_states)" in verdict.error
+    assert "joint_servo (reader of sensors/tick)" in verdict.error
     assert verdict.error.endswith("start every node with -p mode:=realtime")
 
 

@@ -21,9 +21,7 @@
             <topic>servo/setpoint</topic>
             <topic>servo/law</topic>
             <topic>motion_suspension/status</topic>
-            <topic>suspension/zmp_reference</topic>
-            <topic>suspension/body</topic>
-            <topic>suspension/phase</topic>
+            <topic>suspension/tick</topic>
           </topics>
           <topics publish="ALLOW" subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -49,6 +47,7 @@
             <topic>pattern/body</topic>
             <topic>pattern/feet</topic>
             <topic>pattern/phase</topic>
+            <topic>pattern/tick</topic>
             <topic>rosout</topic>
           </topics>
           <topics subscribe="ALLOW">
@@ -78,6 +77,7 @@
             <topic>suspension/body</topic>
             <topic>suspension/feet</topic>
             <topic>suspension/phase</topic>
+            <topic>suspension/tick</topic>
             <topic>motion_suspension/status</topic>
             <topic>motion_suspension/suspend_events</topic>
             <topic>viz/suspension</topic>
@@ -95,6 +95,7 @@
             <topic>pattern/body</topic>
             <topic>pattern/feet</topic>
             <topic>pattern/phase</topic>
+            <topic>pattern/tick</topic>
             <topic>servo/error</topic>
             <topic>zmp</topic>
           </topics>
@@ -136,6 +137,7 @@
             <topic>suspension/body</topic>
             <topic>suspension/feet</topic>
             <topic>suspension/phase</topic>
+            <topic>suspension/tick</topic>
           </topics>
           <topics publish="ALLOW" subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -165,6 +167,7 @@
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
             <topic>joint_states</topic>
+            <topic>sensors/tick</topic>
             <topic>stabilizer/joint_command</topic>
           </topics>
           <topics publish="ALLOW" subscribe="ALLOW">

@@ -13,7 +13,7 @@ from __future__ import annotations
 import array
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Collection, Hashable
 from typing import Any
 
 import numpy as np
@@ -23,7 +23,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, UInt8MultiArray
 
 from ..core.errors import ParameterError
 from ..core.robot import SIDES
@@ -37,13 +37,15 @@ from ..wire.cdr import (
     imu_from_cdr,
     joints_from_cdr,
     leading_stamp_ns,
+    references_cdr,
     references_from_cdr,
     sane_values,
     wrench_from_cdr,
 )
 from ..wire.convert import MessageError, part_types, to_ns
-from ..wire.qos import subscription
-from .common import declare_node_parameters, node_settings, own_values
+from ..wire.qos import publisher, subscription
+from ..wire.reference_tick import reference_tick_cdr, reference_tick_parts, tick_topic
+from .common import declare_node_parameters, heard, node_settings, own_values
 
 # motion_suspension's watchdog.reference_timeout default, from the parameter table
 _REFERENCE_TIMEOUT = param_spec("motion_suspension", "watchdog.reference_timeout").default
@@ -96,8 +98,11 @@ def _decode(topic: str, data: bytes) -> tuple[int, str, object]:
 
 
 class ReferenceAssembler:
-    """Subscribes ``<stage>/<part>`` for the five parts and calls ``on_reference`` with each
-    complete :class:`References` (in stamp order). Bad parts are counted and dropped."""
+    """Subscribes ``<stage>/tick`` (the five parts in one message, wire.reference_tick) and
+    ``<stage>/<part>`` for the five parts, and calls ``on_reference`` with each complete
+    :class:`References` (in stamp order). At the first tick bundle the parts' subscriptions go
+    (a writer that sends only the parts, a bag player, is read from them). Bad parts and
+    bundles are counted and dropped."""
 
     def __init__(self, node: Node, stage: str, on_reference: Callable[[References], None],
                  on_reject: Callable[[str, Exception], None]) -> None:
@@ -105,15 +110,46 @@ class ReferenceAssembler:
         self._on_reference = on_reference
         self._on_reject = on_reject
         self._node = node
-        self.subscriptions = []
+        self._stage = stage
+        self.bundled = False  # the bundles took over from the parts
+        self._parts_newest_ns = -1  # the newest stamp handed on from its parts
         # as bytes, decoded once a stamp's five are in (wire.cdr.references_from_cdr)
-        for part, msg_type in part_types().items():
-            self.subscriptions.append(subscription(node, msg_type, f"{stage}/{part}",
-                lambda msg, part=part: self._add(part, msg), raw=True))
+        self._part_subscriptions = [
+            subscription(node, msg_type, f"{stage}/{part}",
+                         lambda msg, part=part: self._add(part, msg), raw=True)
+            for part, msg_type in part_types().items()]
+        self._tick_subscription = subscription(node, UInt8MultiArray, tick_topic(stage),
+                                               self.take_tick, raw=True)
+        self.subscriptions = [*self._part_subscriptions, self._tick_subscription]
 
     def close(self) -> None:
         """Unsubscribe: the references come by a call from a node in this process."""
         _unsubscribe(self._node, self.subscriptions)
+        self._part_subscriptions.clear()
+
+    def take_tick(self, msg: bytes | object) -> None:
+        """One tick's bundle of the five parts."""
+        try:
+            parts = reference_tick_parts(as_cdr(msg))
+        except MessageError as exc:
+            self._on_reject("reference tick", exc)
+            return
+        if not self.bundled:
+            self.bundled = True
+            for sub in self._part_subscriptions:
+                self._node.destroy_subscription(sub)
+                self.subscriptions.remove(sub)
+            self._part_subscriptions.clear()
+            self._parts.clear()  # what came as parts comes in the bundles too
+            self._node.get_logger().info(
+                f"references from {tick_topic(self._stage)} (the five parts unsubscribed)")
+        key = leading_stamp_ns(parts["joint_reference"])
+        if key is None:
+            self._on_reject("reference tick", MessageError("no usable stamp"))
+            return
+        if key <= self._parts_newest_ns:
+            return  # handed on already, from its parts (before the switch)
+        self._hand_on(key, parts)
 
     MAX_PENDING = 64  # stamps with parts waiting for the rest (bounded: garbage stamps)
 
@@ -138,13 +174,46 @@ class ReferenceAssembler:
                 del self._parts[old]
                 self._on_reject("reference incomplete", MessageError(
                     f"the parts of {old / 1e9:.3f} s incomplete when {key / 1e9:.3f} s came"))
-            try:
-                ref = references_from_cdr(parts)
-            except MessageError as exc:
-                self._on_reject("reference unreadable",
-                                MessageError(f"the reference of {key / 1e9:.3f} s: {exc}"))
-                return
-            self._on_reference(ref)
+            self._parts_newest_ns = max(self._parts_newest_ns, key)
+            self._hand_on(key, parts)
+
+    def _hand_on(self, key: int, parts: dict[str, object]) -> None:
+        try:
+            ref = references_from_cdr(parts)
+        except MessageError as exc:
+            self._on_reject("reference unreadable",
+                            MessageError(f"the reference of {key / 1e9:.3f} s: {exc}"))
+            return
+        self._on_reference(ref)
+
+
+class ReferencePublisher:
+    """A stage's references out: ``<stage>/tick`` (the five parts in one message, for the next
+    stage in another process) and ``<stage>/<part>`` (for bags and tools). Each goes out only
+    while someone reads it, except that the parts always do while no one reads the bundle and
+    no node takes them by a call (a late subscriber then still gets their history)."""
+
+    def __init__(self, node: Node, stage: str) -> None:
+        self.parts = {part: publisher(node, t, f"{stage}/{part}")
+                      for part, t in part_types().items()}
+        self.tick = publisher(node, UInt8MultiArray, tick_topic(stage))
+
+    def publish(self, ref: References, by_call: bool, also: Collection[str] = ()
+                ) -> dict[str, bytes]:
+        """Send ``ref`` (``by_call``: the next stage in this process took it by a call);
+        returns the bytes built, those of the parts ``also`` too."""
+        bundle = heard(self.tick)
+        send = [part for part, pub in self.parts.items()
+                if heard(pub) or not (by_call or bundle)]
+        build = set(topics.REFERENCE_PARTS) if bundle else {*send, *also}
+        if not build:
+            return {}
+        msgs = references_cdr(ref, parts=build)
+        for part in send:
+            self.parts[part].publish(msgs[part])
+        if bundle:
+            self.tick.publish(reference_tick_cdr(msgs))
+        return msgs
 
 
 class SensorCache:
@@ -428,7 +497,8 @@ class ControllerNode(Node):
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__(name, **kwargs)
         values = declare_node_parameters(self, name)
-        self.lockstep = values["mode"] == "lockstep"
+        self.mode: str = values["mode"]
+        self.lockstep = self.mode == "lockstep"
         self.realtime_priority = int(values["realtime_priority"])
         self.cpu_latency_us = int(values["cpu_latency_us"])
         self.params = values

@@ -343,6 +343,9 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
         scheduling = f"{scheduling}; {latency}"
         for node in nodes:
             node.scheduling = scheduling
+            # a line for the user, and the logger's first message (its file, /rosout: 40-90
+            # ms) paid before the run, not inside a realtime tick
+            node.get_logger().info(f"up ({getattr(node, 'mode', 'no mode')}; {scheduling})")
         if executor_name == "events":
             from rclpy.experimental import EventsExecutor
 

@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from ..core.robot import RobotModel
 from ..core.servo import JointServo, ServoConfig
@@ -55,6 +56,7 @@ from ..core.servo_stop import STOP_LOG_MARK, ServoStop, ServoStopConfig
 from ..run_setup import RunSetup
 from ..spec import Settings
 from ..wire import topics
+from ..wire.bundle import bundle_from_cdr
 from ..wire.cdr import (
     as_cdr,
     effort_cdr,
@@ -113,6 +115,12 @@ class JointServoNode(ControllerNode):
         # as bytes: a 1 kHz message read in place, not built field by field (wire.cdr)
         self.joints_sub = subscription(self, JointState, topics.JOINT_STATES, self.on_joints,
                                        realtime=not self.lockstep, raw=True)
+        # the same samples a tick at a time from our bridge (wire.bundle): joint_states goes
+        # at the first bundle (a delivery per sample cost this process most of its time)
+        self.bundle_sub = subscription(self, Float64MultiArray, topics.SENSOR_BUNDLE,
+                                       self.on_bundle, realtime=not self.lockstep, raw=True)
+        self.bundled = False
+        self.last_sample_ns = -1  # the newest joint sample taken
         self.command_sub = subscription(self, JointState, topics.JOINT_COMMAND, self.on_command,
                                         realtime=not self.lockstep)
         # the motion suspension node in this process takes servo/error by a call (compose):
@@ -160,6 +168,7 @@ class JointServoNode(ControllerNode):
         ``servo/effort_command`` still, for bags and tools)."""
         self.deliver = deliver
         self.destroy_subscription(self.joints_sub)
+        self.destroy_subscription(self.bundle_sub)
 
     def on_command(self, msg: JointState) -> None:
         try:
@@ -200,8 +209,28 @@ class JointServoNode(ControllerNode):
             t_ns, q, dq = stamp, None, None
         self.push(t_ns, q, dq)
 
+    def on_bundle(self, data: bytes | Float64MultiArray) -> None:
+        """``sensors/tick``: the joint samples of a tick's steps, in order; a step whose joint
+        sample the hardware did not send is skipped, as a missing message would be."""
+        try:
+            steps = list(bundle_from_cdr(as_cdr(data)))
+        except MessageError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected {topics.SENSOR_BUNDLE}: {exc}",
+                                      throttle_duration_sec=1.0)
+            return
+        if not self.bundled:
+            self.bundled = True
+            self.destroy_subscription(self.joints_sub)
+            self.get_logger().info(f"joint samples from {topics.SENSOR_BUNDLE} "
+                                   f"({topics.JOINT_STATES} unsubscribed)")
+        for step in steps:
+            if step.joints is not None and step.stamp_ns > self.last_sample_ns:
+                self.push(step.stamp_ns, *step.joints)
+
     def push(self, t_ns: int, q: np.ndarray | None, dq: np.ndarray | None) -> None:
         """The joint sample of the physics step at ``t_ns`` (rad, rad/s)."""
+        self.last_sample_ns = max(self.last_sample_ns, t_ns)
         self.pending.append((t_ns, q, dq))
         self._drain()
 

@@ -24,10 +24,9 @@ from ..core.units import MotionSuspensionUnit
 from ..run_setup import RunSetup
 from ..spec import Settings
 from ..wire import topics
-from ..wire.cdr import references_cdr, status_cdr
+from ..wire.cdr import status_cdr
 from ..wire.convert import (
     MessageError,
-    part_types,
     seconds,
     servo_error_from_msg,
     stamp_ns,
@@ -37,14 +36,14 @@ from ..wire.convert import (
 )
 from ..wire.markers import MARKER_PERIOD_S, suspension_markers_msg
 from ..wire.qos import publisher, subscription
-from .base import ControllerNode
+from ..wire.reference_tick import KEPT_PARTS
+from .base import ControllerNode, ReferencePublisher
 from .common import exit_process, heard, run_node
 
 # the topics whose unreadable messages are the judge's sensor source
 _SENSOR_TOPICS = (topics.IMU, topics.JOINT_STATES, *topics.WRENCH.values(), topics.SENSOR_BUNDLE)
 
 # the parts the bridge keeps for the run log (part -> its key there)
-KEPT_PARTS = {"zmp_reference": "zmp", "body": "body", "phase": "phase"}
 
 
 class MotionSuspensionNode(ControllerNode):
@@ -67,8 +66,7 @@ class MotionSuspensionNode(ControllerNode):
         self.servo_errors: dict[int, tuple[float, bool]] = {}  # by stamp (lockstep)
         self.listen(topics.PATTERN)
         self.servo_sub = subscription(self, JointState, topics.SERVO_ERROR, self.on_servo)
-        self.pubs = {part: publisher(self, t, f"{topics.SUSPENSION}/{part}")
-                     for part, t in part_types().items()}
+        self.out = ReferencePublisher(self, topics.SUSPENSION)  # suspension/tick and the parts
         self.status_pub = publisher(self, DiagnosticArray, topics.STATUS)
         self.events_pub = publisher(self, Header, topics.SUSPEND_EVENTS)
         self.create_service(Trigger, topics.SUSPEND_SERVICE, self.on_suspend)
@@ -241,11 +239,8 @@ class MotionSuspensionNode(ControllerNode):
     def _send(self, out: References, msgs: dict[str, bytes]) -> None:
         """The tick's references (their bytes into ``msgs``, for :meth:`_send_status`): handed
         to the stabilizer by a call, the parts are for whoever else listens."""
-        send = [part for part, pub in self.pubs.items() if self.hand_to is None or heard(pub)]
         kept = KEPT_PARTS if self.keep_to is not None else {}
-        msgs.update(references_cdr(out, parts={*send, *kept}))
-        for part in send:
-            self.pubs[part].publish(msgs[part])
+        msgs.update(self.out.publish(out, by_call=self.hand_to is not None, also=kept))
 
     def _send_status(self, msgs: dict[str, bytes], status: bytes) -> None:
         """The status always goes out (a late subscriber gets the judge's latest state); after

@@ -41,7 +41,7 @@ from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray, Header, String
+from std_msgs.msg import Float64MultiArray, Header, String, UInt8MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from ..core.robot import SIDES, RobotModel
@@ -64,6 +64,7 @@ from ..startup import (
 from ..wire import topics
 from ..wire.bundle import StepSamples, bundle_cdr, bundle_row, step_messages
 from ..wire.cdr import (
+    as_cdr,
     clock_cdr,
     ground_truth_cdr,
     leading_stamp_ns,
@@ -80,6 +81,7 @@ from ..wire.convert import (
 )
 from ..wire.markers import MARKER_PERIOD_S, RobotMarkersEncoder
 from ..wire.qos import REALTIME_STREAMS, publisher, subscription
+from ..wire.reference_tick import KEPT_PARTS, reference_tick_parts, tick_topic
 from .base import steady_timer
 from .common import (
     EXECUTOR_TURN,
@@ -225,11 +227,9 @@ class MujocoBridgeNode(Node):
                                                         "phase": {}}
         self.kept_subs = [subscription(self, DiagnosticArray, topics.STATUS, self.on_status,
                                        raw=True)]
-        for part, msg_type, key in (("zmp_reference", PointStamped, "zmp"),
-                                    ("body", PoseArray, "body"), ("phase", Header, "phase")):
-            self.kept_subs.append(subscription(
-                self, msg_type, f"{topics.SUSPENSION}/{part}",
-                lambda data, key=key: self.keep(key, data), raw=True))
+        # the stop's references it logs, a tick's parts in one message (wire.reference_tick)
+        self.kept_subs.append(subscription(self, UInt8MultiArray, tick_topic(topics.SUSPENSION),
+                                           self.on_suspension_tick, raw=True))
         self.sensors = self.plant.read_sensors()
         self.servo_link: Any = None  # the JointServoNode of this process (attach_servo)
         self.sensor_link: Any = None  # the controllers' SensorCache here (hand_sensors_to)
@@ -462,14 +462,16 @@ class MujocoBridgeNode(Node):
             self.driver.set_torque_limit(
                 event.joint, event.fraction * self.settings.servo.torque_limit[event.joint])
 
-    def _heard_servo(self, t_ns: int) -> bool:
-        """The servo spoke (a torque or a setpoint for ``t_ns``): feeds the watchdog. False
-        once the run is over or the hold is on (a servo that comes back is not trusted)."""
+    def _heard_servo(self, t_ns: int, started: bool = True) -> bool:
+        """The servo spoke (a torque or a setpoint for ``t_ns``): feeds the watchdog, which
+        guards it from its first torque or joint command on (``started``; the holds of a servo
+        apart before the graph's first command are its start-up). False once the run is over
+        or the hold is on (a servo that comes back is not trusted)."""
         if self.finished or self.hold is not None:
             return False
         self.last_servo_wall = time.monotonic()
         self.last_servo_ns = max(self.last_servo_ns, t_ns)
-        self.servo_seen = True
+        self.servo_seen = self.servo_seen or started
         return True
 
     def _on_torque(self, t_ns: int, torque: np.ndarray) -> None:
@@ -495,7 +497,7 @@ class MujocoBridgeNode(Node):
     def take_setpoint(self, t_ns: int, q: np.ndarray | None) -> None:
         """The servo's setpoint for the step at ``t_ns``: the joint command its law moves to from
         then on (rad), or None, a hold (the last command stays)."""
-        if self.driver is None or not self._heard_servo(t_ns):
+        if self.driver is None or not self._heard_servo(t_ns, started=q is not None):
             return
         if self.mode == "realtime":
             if q is not None:  # a hold only says that the servo lives
@@ -673,6 +675,16 @@ class MujocoBridgeNode(Node):
 
     def on_status(self, data: bytes | DiagnosticArray) -> None:
         self.keep("status", data)
+
+    def on_suspension_tick(self, data: bytes | object) -> None:
+        """``suspension/tick``: the parts the run log keeps (zmp_reference, body, phase)."""
+        try:
+            parts = reference_tick_parts(as_cdr(data))
+        except MessageError:
+            self.rejected += 1
+            return
+        for part, key in KEPT_PARTS.items():
+            self.keep(key, parts[part])
 
     def keep(self, key: str, data: bytes | object) -> None:
         """A tick's controller output ``key`` (status, zmp, body, phase): its CDR bytes, or the

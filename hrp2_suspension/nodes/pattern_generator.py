@@ -15,11 +15,10 @@ from ..core.types import References
 from ..run_setup import RunSetup
 from ..sim.faults import REFERENCE_FAULTS
 from ..wire import topics
-from ..wire.cdr import references_cdr
-from ..wire.convert import part_types, stamp_ns, to_ns
-from ..wire.qos import publisher, subscription
-from .base import ControllerNode, SensorCache, steady_timer
-from .common import exit_process, heard, run_node
+from ..wire.convert import stamp_ns, to_ns
+from ..wire.qos import subscription
+from .base import ControllerNode, ReferencePublisher, SensorCache, steady_timer
+from .common import exit_process, run_node
 
 MAX_CLOCK_JUMP_NS = 1_000_000_000
 REALTIME_START_LEAD = 0.1  # s of references made at the first call in realtime
@@ -45,8 +44,7 @@ class PatternGeneratorNode(ControllerNode):
         self.start_lead_ns = self.lead_ns if self.lockstep else max(
             self.lead_ns, to_ns(REALTIME_START_LEAD))
         self.next_ns = 0
-        self.pubs = {part: publisher(self, t, f"{topics.PATTERN}/{part}")
-                     for part, t in part_types().items()}
+        self.out = ReferencePublisher(self, topics.PATTERN)  # pattern/tick and the parts
         self.fault = setup.fault_of(REFERENCE_FAULTS)
         self.delayed: list[tuple[int, References]] = []  # (publish at ns, reference)
         # the motion suspension node in this process takes each reference by a call
@@ -146,10 +144,7 @@ class PatternGeneratorNode(ControllerNode):
     def _publish(self, ref: References) -> None:
         # handed on by a call, the messages are for whoever else listens (a bag, a tool):
         # not built when no one does
-        send = [part for part, pub in self.pubs.items() if self.hand_to is None or heard(pub)]
-        if send:
-            for part, data in references_cdr(ref, parts=send).items():
-                self.pubs[part].publish(data)
+        self.out.publish(ref, by_call=self.hand_to is not None)
 
 
 def main() -> None:

@@ -68,6 +68,11 @@ SENSOR_BUNDLE_TYPE = "std_msgs/msg/Float64MultiArray"
 REFERENCE_PARTS = ("joint_reference", "zmp_reference", "body", "feet", "phase")
 PATTERN = "pattern"
 SUSPENSION = "suspension"
+# a tick's five reference parts in one message (wire.reference_tick), for the next stage apart;
+# not in TOPIC_TYPES either: bags record the parts
+PATTERN_TICK = f"{PATTERN}/tick"
+SUSPENSION_TICK = f"{SUSPENSION}/tick"
+REFERENCE_TICK_TYPE = "std_msgs/msg/UInt8MultiArray"
 
 # every topic of the graph with its message type (bags record exactly these)
 TOPIC_TYPES: dict[str, str] = {

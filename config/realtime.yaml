@@ -10,3 +10,6 @@
 /**:
   ros__parameters:
     realtime_priority: 80
+    # idle CPUs poll instead of halting while the node runs (/dev/cpu_dma_latency), as the
+    # graph's own realtime runs ask (hrp2_suspension/graph.py)
+    cpu_latency_us: 0

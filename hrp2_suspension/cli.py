@@ -258,9 +258,21 @@ def cmd_faults(args: argparse.Namespace) -> int:
                          f"{args.duration}")
     if args.mode == "realtime" and args.wiring == "in-process":
         raise UsageError("--mode realtime runs on the graph: drop --wiring in-process")
+    if args.processes != "single" and args.wiring == "in-process":
+        raise UsageError(f"--processes {args.processes} runs on the graph: drop --wiring "
+                         "in-process")
+    if not 0 <= args.realtime_priority <= 98:
+        raise UsageError(f"--realtime-priority must be 0-98 (SCHED_FIFO), got "
+                         f"{args.realtime_priority}")
+    priority = None
+    if args.realtime_priority:
+        from .params.table import NODES
+
+        priority = {n: {"realtime_priority": str(args.realtime_priority)} for n in NODES}
     return main_rows(kinds, tuple(args.speeds), args.wiring, args.duration,
                      Path(args.json) if args.json else None,
-                     Path(args.plot) if args.plot else None, args.mode)
+                     Path(args.plot) if args.plot else None, args.mode, args.processes,
+                     priority)
 
 
 def cmd_bringup(args: argparse.Namespace) -> int:
@@ -505,6 +517,13 @@ def build_parser() -> argparse.ArgumentParser:
     fm.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                     help="graph mode of the rows (realtime: the watchdogs on sim-time "
                          "timeouts, the bridge on the wall clock)")
+    fm.add_argument("--processes", choices=("single", "composed", "separate"),
+                    default="single",
+                    help="which nodes of the graph share a process (a killed node always "
+                         "runs alone)")
+    fm.add_argument("--realtime-priority", type=int, default=0, metavar="PRIO",
+                    help="every node's SCHED_FIFO priority (config/realtime.yaml's 80 for "
+                         "nodes by hand; 0: the normal scheduler)")
     fm.set_defaults(func=cmd_faults)
 
     up = sub.add_parser("bringup", help="start the five nodes (ROS_DOMAIN_ID default 42) and "

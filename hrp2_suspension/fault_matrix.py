@@ -104,10 +104,12 @@ def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: flo
 
 def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
             seed: int = 0, fault_at: float | None = None, mode: str = "lockstep",
-            settings: Settings | None = None) -> dict:
+            settings: Settings | None = None, layout: str = "single",
+            node_params: dict[str, dict[str, str]] | None = None) -> dict:
     """Run the walk with fault ``kind`` at ``speed`` km/h (at ``fault_at`` s, default the
     scenario's): ``graph`` (the five nodes, in ``mode``) or ``in-process`` (not for kill_*).
-    ``settings`` (default: config/*.yaml's) only for the in-process wiring."""
+    ``settings`` (default: config/*.yaml's) only for the in-process wiring; ``layout`` and
+    ``node_params`` for the graph (``run_graph``'s)."""
     from .sim.scenarios import ScenarioOptions
 
     if settings is not None and (wiring == "graph" or kind in KILL_FAULTS):
@@ -120,7 +122,7 @@ def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
         if wiring == "graph" or kind in KILL_FAULTS:
             from .graph import run_graph
 
-            result = run_graph(spec, mode)
+            result = run_graph(spec, mode, layout=layout, node_params=node_params)
             wiring = "graph"
         else:
             from .loop import ClosedLoop
@@ -138,11 +140,14 @@ def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
 def run_matrix(kinds: tuple[str, ...] = tuple(FAULTS), speeds: tuple[float, ...] = SPEEDS_KMH,
                wiring: str = "graph", duration: float = DURATION_S,
                on_row: Callable[[dict], None] | None = None,
-               mode: str = "lockstep") -> list[dict]:
+               mode: str = "lockstep", layout: str = "single",
+               node_params: dict[str, dict[str, str]] | None = None) -> list[dict]:
     rows = []
     for speed in speeds:
         for kind in kinds:
-            row = run_one(kind, speed, wiring, duration, mode=mode)
+            row = run_one(kind, speed, wiring, duration, mode=mode, layout=layout,
+                          node_params=node_params)
+            row["processes"] = layout
             rows.append(row)
             if on_row is not None:
                 on_row(row)
@@ -166,7 +171,7 @@ def markdown(rows: list[dict]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         extra = " / ".join(v for v in (r["killed"] and f"killed {r['killed']}", r["watchdog"],
-                                       r.get("servo_held") and "servo held last command")
+                                       r.get("servo_held") and "servo's own stop")
                            if v) or "-"
         lines.append("| " + " | ".join(_cell(v) for v in (
             r["fault"], r["speed_kmh"],
@@ -185,14 +190,15 @@ def write(rows: list[dict], path: Path) -> None:
 
 def main_rows(kinds: tuple[str, ...], speeds: tuple[float, ...], wiring: str,
               duration: float, json_path: Path | None, plot_path: Path | None = None,
-              mode: str = "lockstep") -> int:
+              mode: str = "lockstep", layout: str = "single",
+              node_params: dict[str, dict[str, str]] | None = None) -> int:
     """Run, print each row as it comes and the table at the end; 0 when every row holds."""
     def show(row: dict) -> None:
         print(f"[faults] {row['fault']} at {row['speed_kmh']} km/h ({row['mode']}): "
               f"{'ok' if row['ok'] else 'FAILED: ' + '; '.join(row['problems'])} "
               f"({row['wall_s']} s)", file=sys.stderr, flush=True)
 
-    rows = run_matrix(kinds, speeds, wiring, duration, show, mode)
+    rows = run_matrix(kinds, speeds, wiring, duration, show, mode, layout, node_params)
     if json_path is not None:
         write(rows, json_path)
     if plot_path is not None:

@@ -36,6 +36,9 @@ VENV_BIN = Path(sys.executable).parent
          "--fault-delay"),
         (["faults", "--duration", "3"], "--duration"),
         (["faults", "--speeds", "9"], "--speeds"),
+        (["faults", "--realtime-priority", "120"], "--realtime-priority must be 0-98"),
+        (["faults", "--processes", "separate", "--wiring", "in-process"],
+         "--processes separate runs on the graph"),
     ],
 )
 def test_bad_run_values_exit_2(argv, needle, capsys) -> None:

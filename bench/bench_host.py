@@ -35,7 +35,7 @@ from hrp2_suspension.nodes.common import (
     hold_cpu_latency,
     set_realtime_priority,
 )
-from hrp2_suspension.nodes.mujoco_bridge import LATE_START_S, steps_due
+from hrp2_suspension.sim.realtime import LATE_START_S, steps_due
 from hrp2_suspension.spec import Settings
 
 _SETTINGS = Settings()  # the periods every run starts from

@@ -33,6 +33,12 @@ SETTLE_S = 1.0  # everything found this long before the first step: every pair m
 REPORT_S = 1.0  # a line of what is missing this often while waiting
 EXIT_TIMEOUT = 1  # the bridge's exit code when a node never came up
 EXIT_MODE = 2  # ... when a node runs the other mode
+# realtime: a watchdog on a node's silence guards it from that node's ARM_AFTER-th message on
+# (0.1 s of a 5 ms stream). The first ticks of a cold process are slow (first deliveries on
+# each path, first log lines); counted from the first message, a stabilizer's 25 ms gap at
+# 5-30 ms started the servo's stop, whose work silenced the servo past the bridge's 50 ms
+# watchdog: a damped hold and a servo judgement at 0.055 s in a robot still standing
+ARM_AFTER = 20
 
 # the two 5 ms nodes of one process share one subscription per sensor stream (compose.link)
 _SENSOR_SHARERS = frozenset({"motion_suspension", "stabilizer"})

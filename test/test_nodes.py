@@ -52,7 +52,7 @@ from hrp2_suspension.params import ParameterError
 from hrp2_suspension.ros_env import default_ros_env
 from hrp2_suspension.run_setup import gait_parameters
 from hrp2_suspension.spec import RunSpec
-from hrp2_suspension.startup import graph_needs
+from hrp2_suspension.startup import ARM_AFTER, graph_needs
 from hrp2_suspension.wire import convert, topics
 from hrp2_suspension.wire.cdr import as_cdr, references_from_cdr, servo_error_cdr
 from hrp2_suspension.wire.convert import MessageError
@@ -972,12 +972,12 @@ def test_the_bridge_lets_a_servo_beside_it_decide_on_its_own_patience_first(ros)
 
     servo = ServoBeside()
     bridge.servo_link = servo
-    bridge.servo_seen = True
-    bridge.last_servo_wall = time.monotonic() - 2 * bridge.patience
+    bridge.servo_watch.seen = True
+    bridge.servo_watch.last_wall = time.monotonic() - 2 * bridge.servo_watch.patience_s
     bridge._watchdog()
     assert servo.polls == 1 and bridge.hold is None
     servo.answers = False
-    bridge.last_servo_wall = time.monotonic() - 2 * bridge.patience
+    bridge.servo_watch.last_wall = time.monotonic() - 2 * bridge.servo_watch.patience_s
     bridge._watchdog()
     assert servo.polls == 2 and bridge.hold is not None
     assert bridge.watchdog["action"] == "damped_hold"
@@ -1289,6 +1289,7 @@ def test_a_realtime_judge_counts_a_silent_or_unreadable_servo_as_failed(
         return tick(ref, reading, err, sat, **kwargs)
 
     node.unit.tick = spy
+    node.servo_errors_taken = ARM_AFTER - 2  # a servo that has run a while (armed at its 2nd)
     ms = 1_000_000
     node.on_references([dataclasses.replace(first_reference, t=k / 1000)
                         for k in range(5, 80, 5)])
@@ -1409,7 +1410,7 @@ def test_realtime_a_catch_up_gives_the_executor_a_turn_once_a_tick(ros) -> None:
     bridge, _, _, _ = _hardware_process(ros, layout, "realtime")
     bridge.started = True
     behind = 30
-    bridge.wall0 = time.perf_counter() - behind * bridge.settings.physics_dt
+    bridge.pacer.wall0 = time.perf_counter() - behind * bridge.settings.physics_dt
     turns = []  # the steps after which the executor had its turn
     bridge.on_deadline()
     while bridge.next_deadline() == EXECUTOR_TURN and len(turns) < 200:
@@ -1417,7 +1418,7 @@ def test_realtime_a_catch_up_gives_the_executor_a_turn_once_a_tick(ros) -> None:
         bridge.on_deadline()  # after the turn, on from the spin loop
     assert behind // bridge._steps_per_turn <= len(turns) < 200  # caught up
     assert turns == [bridge._steps_per_turn * (k + 1) for k in range(len(turns))]
-    assert bridge.next_deadline() == bridge.wall0 + bridge.step_index * bridge.settings.physics_dt
+    assert bridge.next_deadline() == bridge.pacer.deadline(bridge.step_index)
 
 
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
@@ -1437,14 +1438,14 @@ def test_all_five_in_one_loop_make_the_references_in_the_slack_in_realtime(
     assert pattern.hand_to is not None
     bridge._begin_step()  # the first step's sensors out: its references at once
     first = pattern.next_ns
-    assert first > 0 and not bridge.soon
+    assert first > 0 and not bridge.slack.soon
     bridge._advance(bridge.effort)  # the next step's
     if mode == "realtime":
         assert pattern.defer == bridge.defer_soon
-        assert pattern.next_ns == first and len(bridge.soon) == 1
+        assert pattern.next_ns == first and len(bridge.slack.soon) == 1
         bridge._use_slack(drain=True)
     else:
-        assert pattern.defer is _at_once and not bridge.soon
+        assert pattern.defer is _at_once and not bridge.slack.soon
     assert pattern.next_ns >= first
 
 
@@ -1483,11 +1484,11 @@ def test_realtime_the_pattern_beside_the_bridge_ticks_within_a_few_steps_without
     its step at the latest, ahead of the other deferred work; that waits for slack (or for
     more than LATER_MAX jobs). Behind them, a reference made 15 ms ahead reached the judge
     after it had given up on it."""
-    from hrp2_suspension.nodes.mujoco_bridge import SOON_STEPS
+    from hrp2_suspension.sim.realtime import SOON_STEPS
 
     layout = "mujoco_bridge+joint_servo+pattern_generator+stabilizer motion_suspension"
     bridge, _, pattern, _ = _hardware_process(ros, layout, "realtime")
-    bridge.wall0 = time.perf_counter() - 10.0  # every step 10 s late: no slack at all
+    bridge.pacer.wall0 = time.perf_counter() - 10.0  # every step 10 s late: no slack at all
     other: list[int] = []
     (listener,) = bridge.step_listeners
     for step in range(SOON_STEPS + 1):
@@ -1497,9 +1498,9 @@ def test_realtime_the_pattern_beside_the_bridge_ticks_within_a_few_steps_without
         bridge._use_slack()
         made = pattern.next_ns > 0
         assert made == (step >= SOON_STEPS), step
-    assert other == [] and len(bridge.later) == SOON_STEPS + 1
+    assert other == [] and len(bridge.slack.later) == SOON_STEPS + 1
     bridge._use_slack(drain=True)  # the end of the run: everything
-    assert other == list(range(SOON_STEPS + 1)) and not bridge.soon
+    assert other == list(range(SOON_STEPS + 1)) and not bridge.slack.soon
 
 
 def test_realtime_a_catch_up_runs_the_pattern_within_a_few_steps_of_each_of_its_steps(
@@ -1508,7 +1509,7 @@ def test_realtime_a_catch_up_runs_the_pattern_within_a_few_steps_of_each_of_its_
     generator's tick for each of them still runs within SOON_STEPS steps, between the steps of
     the catch-up. Run after the whole catch-up (up to RESYNC_STEPS steps), the references,
     made 15 ms ahead, ran out and the judge apart gave up on them."""
-    from hrp2_suspension.nodes.mujoco_bridge import SOON_STEPS
+    from hrp2_suspension.sim.realtime import SOON_STEPS
 
     layout = "mujoco_bridge+joint_servo+pattern_generator+stabilizer motion_suspension"
     bridge, _, pattern, _ = _hardware_process(ros, layout, "realtime")
@@ -1518,7 +1519,7 @@ def test_realtime_a_catch_up_runs_the_pattern_within_a_few_steps_of_each_of_its_
     from hrp2_suspension.nodes.common import EXECUTOR_TURN
 
     behind = 30
-    bridge.wall0 = time.perf_counter() - behind * bridge.settings.physics_dt
+    bridge.pacer.wall0 = time.perf_counter() - behind * bridge.settings.physics_dt
     bridge.on_deadline()
     while bridge.next_deadline() == EXECUTOR_TURN:  # a tick of steps per call, then a turn
         bridge.on_deadline()
@@ -1581,7 +1582,7 @@ def test_the_steal_meter_puts_late_steps_beside_the_seconds_the_hypervisor_took(
 def test_steps_due_counts_the_late_steps_and_resyncs_far_behind(
         monkeypatch: pytest.MonkeyPatch) -> None:
     from hrp2_suspension.nodes import mujoco_bridge
-    from hrp2_suspension.nodes.mujoco_bridge import RESYNC_STEPS, steps_due
+    from hrp2_suspension.sim.realtime import RESYNC_STEPS, steps_due
 
     now = [10.0]
     monkeypatch.setattr(mujoco_bridge.time, "perf_counter", lambda: now[0])

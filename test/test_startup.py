@@ -2,8 +2,9 @@
 shuffled order, seconds apart, each with nothing on its command line but parameter files,
 ``use_sim_time`` and the mode (docs/running.md, "The five nodes one by one"). The bridge's
 start-up gate (hrp2_suspension/startup.py) holds the robot until the last one is up; the run
-walks in real time, the operator stops it through the real service (``hrp2-suspension
-suspend``), and every process ends cleanly on SIGINT or SIGTERM. A node that never comes is a
+walks in real time, the operator stops it through the real service
+(``motion_suspension/suspend``, std_srvs/Trigger), and every process ends cleanly on SIGINT or
+SIGTERM. A node that never comes is a
 clear error naming it."""
 
 from __future__ import annotations
@@ -93,21 +94,41 @@ class ByHand:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_five_processes_by_hand_walk_in_realtime_and_stop_by_the_service(tmp_path: Path,
                                                                          sig: int) -> None:
+    """The operator's terminal is up before the walk: a DDS participant that joins the domain
+    during a realtime walk makes every node process its discovery, and once (a terminal
+    started at 9 s) the walk was judged by the posture source as the terminal came up."""
+    from std_srvs.srv import Trigger
+
+    from hrp2_suspension.graph import close_session, ros_session
+    from hrp2_suspension.wire import topics
+
     result = tmp_path / "result.json"
     params = _params(tmp_path, {"scenario": "walk", "duration": 12.0},
                      {"result_path": str(result)})
     order = list(NODES)
     random.Random(sig).shuffle(order)  # another order for each signal
     with ByHand(tmp_path, "realtime") as graph:
-        for name in order:
-            graph.start(name, params)
-            time.sleep(GAP_S)
-        graph.wait_for("mujoco_bridge", "graph connected; realtime run of 12.0 s", 30.0)
-        connected = time.monotonic()
-        time.sleep(3.0)  # the terminal takes 2-3 s to start and find the service
-        terminal = subprocess.run([str(BIN / "hrp2-suspension"), "suspend"], env=graph.env,
-                                  capture_output=True, text=True, timeout=30)
-        assert terminal.returncode == 0, terminal.stdout + terminal.stderr
+        session = ros_session(graph.env, "test_operator_terminal")
+        _, _, terminal, executor = session
+        try:
+            stop = terminal.create_client(Trigger, topics.SUSPEND_SERVICE)
+            for name in order:
+                graph.start(name, params)
+                time.sleep(GAP_S)
+            deadline = time.monotonic() + 30.0
+            while not stop.service_is_ready():
+                assert time.monotonic() < deadline, graph.log("motion_suspension")
+                executor.spin_once(timeout_sec=0.1)
+            graph.wait_for("mujoco_bridge", "graph connected; realtime run of 12.0 s", 30.0)
+            connected = time.monotonic()
+            time.sleep(5.0)  # two steps into the walk (it walks from 3 s)
+            answer = stop.call_async(Trigger.Request())
+            while not answer.done():
+                assert time.monotonic() < connected + 20.0, "no answer to the stop request"
+                executor.spin_once(timeout_sec=0.1)
+        finally:
+            close_session(*session)
+        assert answer.result().success and "new stop request" in answer.result().message
         assert graph.procs["mujoco_bridge"].wait(timeout=30) == 0, graph.log("mujoco_bridge")
         assert time.monotonic() - connected < 12.0 + 6.0  # on the wall clock, not slower
         # the bridge ended the run; the other four spin until they are told to stop
@@ -120,7 +141,8 @@ def test_five_processes_by_hand_walk_in_realtime_and_stop_by_the_service(tmp_pat
     record = json.loads(result.read_text())
     assert record["fell"] is False
     assert record["suspended"] is True and record["trigger"] == "operator", record
-    assert 3.0 <= record["t_judge"] <= 10.0, terminal.stdout
+    assert 4.5 <= record["t_judge"] <= 6.5
+    assert record["steps"] >= 2  # it walked before the stop
     assert record["steps_after_judge"] <= 1
     assert record["watchdog"] is None  # the servo answered throughout
     assert node_pids(graph.env["ROS_DOMAIN_ID"]) == []

@@ -55,6 +55,7 @@ from ..core.servo import JointServo, ServoConfig
 from ..core.servo_stop import STOP_LOG_MARK, ServoStop, ServoStopConfig
 from ..run_setup import RunSetup
 from ..spec import Settings
+from ..startup import ARM_AFTER
 from ..wire import topics
 from ..wire.bundle import bundle_from_cdr
 from ..wire.cdr import (
@@ -98,7 +99,8 @@ class JointServoNode(ControllerNode):
         self.patience = Patience(float(self.params["watchdog.lockstep_patience"]))
         self.command_timeout_ns = to_ns(float(self.params["watchdog.command_timeout"]))
         self.last_command_ns = 0  # stamp of the command in use
-        self.command_seen = False  # a joint command has come (the watchdog guards from then)
+        self.commands_taken = 0  # joint commands come (realtime: the watchdog guards from the
+        # ARM_AFTER-th on)
         self.holding = False  # the watchdog's stop is on (no commands)
         self.holds = 0  # times it started a stop
         self.stop_config = ServoStopConfig(
@@ -187,7 +189,7 @@ class JointServoNode(ControllerNode):
             self.rejected += 1  # late or repeated: its tick has gone
             return
         self.commands[t_ns] = q  # realtime: takes effect at its step (_apply_due)
-        self.command_seen = True
+        self.commands_taken += 1
         if not self.lockstep:  # the driver applies it at the same step
             self._send_setpoint(t_ns - self.tick_ns + self.command_delay_ns, q)
             self._sent_in_tick = True
@@ -255,8 +257,9 @@ class JointServoNode(ControllerNode):
             # realtime: each command takes effect at its own step (_apply_due); the previous
             # tick's should be in use by now, else it is more than one tick late
             self.late_ticks += self.last_command_ns < key - self.tick_ns
-            # the silence of a stabilizer counts from its first command, not from the start
-            if (not self.holding and self.command_seen
+            # the silence of a stabilizer counts once it has run a while, not from the start
+            # (startup.ARM_AFTER)
+            if (not self.holding and self.commands_taken >= ARM_AFTER
                     and key - self.last_command_ns > self.command_timeout_ns):
                 self._start_holding(key)
             q = self._stop_command(key) if self.holding else None

@@ -23,6 +23,7 @@ from ..core.types import References
 from ..core.units import MotionSuspensionUnit
 from ..run_setup import RunSetup
 from ..spec import Settings
+from ..startup import ARM_AFTER
 from ..wire import topics
 from ..wire.cdr import status_cdr
 from ..wire.convert import (
@@ -80,6 +81,7 @@ class MotionSuspensionNode(ControllerNode):
         self._sensor_rejects_seen = 0
         self.servo_absent = False  # no servo/error in time (lockstep): not waited for
         self.servo_seen = False  # a servo that never spoke is starting, not failed
+        self.servo_errors_taken = 0  # realtime: its silence counts from the ARM_AFTER-th on
         # the stabilizer in this process takes each output by a call (compose)
         self.hand_to: Callable[[References], None] | None = None
         # the bridge in this process takes the outputs it logs by a call (compose)
@@ -128,6 +130,7 @@ class MotionSuspensionNode(ControllerNode):
             self.servo_errors[t_ns] = (err, sat)
         self.servo_absent = False
         self.servo_seen = True
+        self.servo_errors_taken += 1
         self._try_tick()
 
     def apply_settings(self, settings: Settings) -> None:
@@ -171,7 +174,8 @@ class MotionSuspensionNode(ControllerNode):
         are at ``ns``; a servo that has spoken and then been silent for more than
         ``watchdog.servo_error_timeout`` is failing, as lockstep's absent servo: (inf, True)."""
         last = self.servo_error_ns  # None: the servo has not spoken yet (starting)
-        silent = last is not None and ns - self.physics_ns - last > self.servo_error_timeout_ns
+        silent = (last is not None and self.servo_errors_taken >= ARM_AFTER
+                  and ns - self.physics_ns - last > self.servo_error_timeout_ns)
         if silent != self.servo_silent:
             self.servo_silent = silent
             if silent:

@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -50,6 +50,7 @@ from ..core.types import SensorReading
 from ..params import ParameterError, noise_from_config
 from ..run_setup import RunSetup
 from ..sim.plant import GroundTruth, Plant
+from ..sim.realtime import Pacer, ServoSilence, SlackQueue
 from ..sim.scene import ShapePoser
 from ..spec import run_spec_from_json, run_spec_to_json
 from ..startup import (
@@ -94,28 +95,6 @@ from .common import (
     own_values,
     run_node,
 )
-
-LATE_START_S = 0.001  # realtime: a step started later than this after its instant is late
-RESYNC_STEPS = 100  # realtime: this far behind (0.1 s) the bridge re-syncs to the wall clock
-
-
-def steps_due(wall0: float, step_index: int, dt: float) -> tuple[int, float | None]:
-    """Realtime pacing: how many steps are due by now (``time.perf_counter()``) for a loop whose
-    step ``k`` is due at ``wall0 + k * dt`` (s) and that has run ``step_index`` steps (one,
-    unless a step started late), and the new ``wall0`` when it is more than RESYNC_STEPS
-    behind (too far to catch up: it goes on from now, one step due), else None."""
-    due = int((time.perf_counter() - wall0) / dt) + 1 - step_index
-    if due > RESYNC_STEPS:
-        return 1, time.perf_counter() - step_index * dt
-    return due, None
-# realtime, one loop: deferred work starts only with this much time left before the next step,
-# unless more than LATER_MAX jobs wait (some 50 ticks of outputs: they must not fall ever behind)
-LATER_SLACK_S = 0.0003
-LATER_MAX = 200
-# ... but work another process waits for (a judge apart waits for the pattern's references)
-# runs ahead of those, and within SOON_STEPS steps whatever the slack: behind 200 jobs of an
-# overloaded loop, a reference made 15 ms ahead reached its judge after it had given up
-SOON_STEPS = 3
 
 
 def _check_status(values: dict[str, str]) -> None:
@@ -162,16 +141,15 @@ class MujocoBridgeNode(Node):
         self.plant.settle(settle_servo)
         self.hw = self.plant.hw
         self.result_path = values["result_path"]
-        self.patience = float(values["watchdog.lockstep_patience"])
-        self.servo_timeout_ns = to_ns(float(values["watchdog.servo_timeout"]))
+        # the watchdog on the servo's silence (sim/realtime.py)
+        self.servo_watch = ServoSilence(to_ns(float(values["watchdog.servo_timeout"])),
+                                        float(values["watchdog.lockstep_patience"]))
         # the damped hold is the servo's own PD law on a fixed command, with more damping
         self.hold_config = dataclasses.replace(settings.servo, kd=tuple(
             float(v) * float(values["watchdog.hold_damping"]) for v in settings.servo.kd))
         self.hold: JointServo | None = None  # the damped hold, once it is on
         self.watchdog: dict | None = None  # what the watchdog did (result record)
         self.zero_torque_steps = 0
-        self.last_servo_ns = 0  # stamp of the servo's newest torque or setpoint
-        self.servo_seen = False  # the watchdog guards a servo that has started, not a slow start
         self.dt_ns = to_ns(settings.physics_dt)
         self.tick_ns = to_ns(settings.pattern.dt)
         self.n_steps = int(round(spec.duration / settings.physics_dt))
@@ -188,7 +166,7 @@ class MujocoBridgeNode(Node):
         self.finished = False
         self.exit_code = 0
         self.started = False
-        self.wall0 = 0.0
+        self.pacer = Pacer(settings.physics_dt)  # realtime: the steps on the wall clock
         self.last_progress = time.monotonic()
         rt = self.mode == "realtime"  # sensor streams best-effort then (wire.qos)
         self.pub_joints = publisher(self, JointState, topics.JOINT_STATES, rt)
@@ -236,8 +214,7 @@ class MujocoBridgeNode(Node):
         # called with each step's instant (ns) as its sensors go out, as /clock carries it
         self.step_listeners: list[Callable[[int], None]] = []
         # realtime, one loop: work that can wait for the slack between steps (defer)
-        self.later: deque[Callable[[], None]] = deque()
-        self.soon: deque[tuple[int, Callable[[], None]]] = deque()  # (step deferred at, job)
+        self.slack = SlackQueue()
         # start-up (startup.py): what the first step waits for follows from the layout and
         # the nodes linked to this one by calls (attach_servo, attach_controllers)
         self.layout = values["process_layout"]
@@ -258,8 +235,6 @@ class MujocoBridgeNode(Node):
         self._steps_per_turn: int | None = None  # steps between such turns (None: no limit)
         self._turn_taken = False  # stopped for the executor's turn, to go on after it
         self.deadline_missed = 0  # realtime: steps late or without the servo's torque
-        self.late_starts = 0  # realtime: steps started > 1 ms after their wall-clock instant
-        self.resyncs = 0  # realtime: times it fell > 0.1 s behind and re-synced
         # realtime: the hypervisor's stolen time, per second of steps
         self.steal = StealMeter(int(round(1.0 / self.settings.physics_dt)))
         # realtime: each step's own duration, the tick's steps apart
@@ -297,7 +272,7 @@ class MujocoBridgeNode(Node):
         self.sensor_link = cache
         cache.unsubscribe()
         if self.mode == "realtime":
-            self.defer = self.later.append
+            self.defer = self.slack.defer
             self.defer_soon = self._defer_soon
         self._steps_per_turn = self.tick_ns // self.dt_ns
 
@@ -342,14 +317,14 @@ class MujocoBridgeNode(Node):
         self.started = True
         self.destroy_timer(self.wait_timer)
         self.get_logger().info(f"graph connected; {self.mode} run of {self.spec.duration} s")
-        self.wall0 = time.perf_counter()
-        self.last_servo_wall = time.monotonic()
+        self.pacer.start(time.perf_counter())
+        self.servo_watch.restart_wall()
         self._begin_step()
         if self.mode == "realtime":
             # stepped by the spin loop at each step's instant (next_deadline), the first one
             # period from now: counted from before the first sensors went out, every step
             # would start that much late, half the 1 ms of slack gone before any jitter
-            self.wall0 = time.perf_counter() + self.settings.physics_dt
+            self.pacer.start(time.perf_counter() + self.settings.physics_dt)
             self.steal = StealMeter(self.steal.steps_per_second)  # from the first step
         else:
             # the watchdog's patience is wall seconds: a steady timer (use_sim_time or not)
@@ -410,21 +385,11 @@ class MujocoBridgeNode(Node):
         job()
 
     def _defer_soon(self, job: Callable[[], None]) -> None:
-        self.soon.append((self.step_index, job))
+        self.slack.defer_soon(self.step_index, job)
 
     def _use_slack(self, drain: bool = False) -> None:
-        """Deferred jobs, oldest first, while the next step is more than LATER_SLACK_S away
-        (or more than LATER_MAX wait), those of :meth:`defer_soon` before the others and once
-        SOON_STEPS old in any case; every one with ``drain`` (at the end). Each job has taken
-        its values when it was deferred: the order of the ticks is all it needs."""
-        deadline = self.wall0 + self.step_index * self.settings.physics_dt - LATER_SLACK_S
-        soon = self.soon
-        while soon and (drain or self.step_index - soon[0][0] >= SOON_STEPS
-                        or time.perf_counter() < deadline):
-            soon.popleft()[1]()
-        later = self.later
-        while later and (drain or len(later) > LATER_MAX or time.perf_counter() < deadline):
-            later.popleft()()
+        """The deferred jobs that fit before the next step (:class:`~..sim.realtime.SlackQueue`)."""
+        self.slack.run(self.step_index, self.pacer.deadline(self.step_index), drain)
 
     def _score(self, truth: GroundTruth, scored: SensorReading) -> None:
         self.plant.score(truth, scored)
@@ -469,9 +434,7 @@ class MujocoBridgeNode(Node):
         or the hold is on (a servo that comes back is not trusted)."""
         if self.finished or self.hold is not None:
             return False
-        self.last_servo_wall = time.monotonic()
-        self.last_servo_ns = max(self.last_servo_ns, t_ns)
-        self.servo_seen = self.servo_seen or started
+        self.servo_watch.heard(t_ns, started)
         return True
 
     def _on_torque(self, t_ns: int, torque: np.ndarray) -> None:
@@ -582,7 +545,7 @@ class MujocoBridgeNode(Node):
             return EXECUTOR_TURN
         if self.mode != "realtime" or not self.started or self.finished:
             return None
-        return self.wall0 + self.step_index * self.settings.physics_dt
+        return self.pacer.deadline(self.step_index)
 
     def on_deadline(self) -> None:
         """The steps due by now on the wall clock (one, unless a step started late); lockstep:
@@ -591,11 +554,7 @@ class MujocoBridgeNode(Node):
         if self.mode != "realtime":
             self._run_lockstep()
             return
-        dt = self.settings.physics_dt
-        due, resynced = steps_due(self.wall0, self.step_index, dt)
-        if resynced is not None:
-            self.resyncs += 1
-            self.wall0 = resynced
+        due = self.pacer.due(self.step_index)
         if self._steps_per_turn is not None and due > self._steps_per_turn:
             # a catch-up gives the executor a turn once a tick of steps: what another process
             # sends (a pattern generator's references to the judge here) comes in meanwhile;
@@ -607,8 +566,7 @@ class MujocoBridgeNode(Node):
             if self.finished:
                 return
             start, index = time.perf_counter(), self.step_index
-            late = start - (self.wall0 + index * dt) > LATE_START_S
-            self.late_starts += late
+            late = self.pacer.started_late(index, start)
             self.deadline_missed += late  # before the step: the last one writes the record
             missing = self._realtime_step()
             self.durations.add(index, time.perf_counter() - start)
@@ -617,14 +575,14 @@ class MujocoBridgeNode(Node):
             # the slack run (a reference made in the slack is due within SOON_STEPS steps,
             # and a catch-up of up to RESYNC_STEPS steps would run through the lead it has)
             self._use_slack()
-        self.steal.at_step(self.step_index, self.late_starts)
+        self.steal.at_step(self.step_index, self.pacer.late_starts)
 
     def _realtime_step(self) -> bool:
         """One step on the latest torque; True when the servo's torque for it was missing."""
         t_ns = self.step_index * self.dt_ns
-        if (self.hold is None and self.servo_seen
-                and t_ns - self.last_servo_ns > self.servo_timeout_ns):
-            self._start_hold(f"nothing from the servo for {self.servo_timeout_ns / 1e6:.0f} ms "
+        watch = self.servo_watch
+        if self.hold is None and watch.silent_for_sim(t_ns):
+            self._start_hold(f"nothing from the servo for {watch.timeout_ns / 1e6:.0f} ms "
                              "of sim time")
         if self.hold is not None:
             self._advance(self._hold_torque())
@@ -644,14 +602,15 @@ class MujocoBridgeNode(Node):
     def _watchdog(self) -> None:
         if self.finished or self.hold is not None:
             return
-        if self.servo_link is not None and time.monotonic() - self.last_servo_wall > self.patience:
+        watch = self.servo_watch
+        if self.servo_link is not None and watch.wall_waited() > watch.patience_s:
             # a servo beside waiting for its command decides on its own, shorter patience first:
             # after a stall of this process both are due, and the order of the two timers would
             # otherwise decide which one acts (its hold then keeps the torque coming)
             self.servo_link.poll()
-        if self.servo_seen and time.monotonic() - self.last_servo_wall > self.patience:
+        if watch.silent_for_wall():
             self._start_hold(f"nothing from the servo for step "
-                             f"{self.step_index * self.dt_ns * 1e-9:.3f} s in {self.patience} s")
+                             f"{self.step_index * self.dt_ns * 1e-9:.3f} s in {watch.patience_s} s")
             self.hold_timer = self.create_timer(0.001, self._hold_steps)
 
     # ------------------------------------------------------------------ the damped hold
@@ -726,7 +685,7 @@ class MujocoBridgeNode(Node):
         if self.finished:
             return
         self.finished = True
-        wall = time.perf_counter() - self.wall0
+        wall = time.perf_counter() - self.pacer.wall0
         self._use_slack(drain=True)
         kept = self._read_kept()
         last_status = kept["status"][max(kept["status"])] if kept["status"] else {}
@@ -734,10 +693,10 @@ class MujocoBridgeNode(Node):
         steps = max(self.step_index, 1)
         result["physics_steps"] = self.step_index
         result["torque_missing_steps"] = self.missed
-        result["late_start_steps"] = self.late_starts
-        result["resyncs"] = self.resyncs
+        result["late_start_steps"] = self.pacer.late_starts
+        result["resyncs"] = self.pacer.resyncs
         if self.mode == "realtime":
-            self.steal.at_step(self.step_index, self.late_starts)  # the last second's end
+            self.steal.at_step(self.step_index, self.pacer.late_starts)  # the last second's end
             result.update(self.steal.figures())
             result["step_duration_ms"] = self.durations.figures()
         result["scheduling"] = self.scheduling

@@ -1,0 +1,138 @@
+"""The bridge's realtime machinery, ROS-free (as ros2_control keeps its loop's timing in the
+controller manager, apart from the hardware interfaces): the wall-clock pacing of the physics
+steps, the queue of work deferred to the slack between steps, and the watchdog on the servo's
+silence. ``nodes/mujoco_bridge.py`` converts messages and wires these; ``test/test_realtime.py``
+tests them on their own.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+
+from ..startup import ARM_AFTER
+
+LATE_START_S = 0.001  # a step started later than this after its instant is late
+RESYNC_STEPS = 100  # this far behind (0.1 s) the pacing re-syncs to the wall clock
+# deferred work starts only with this much time left before the next step, unless more than
+# LATER_MAX jobs wait (some 50 ticks of outputs: they must not fall ever behind)
+LATER_SLACK_S = 0.0003
+LATER_MAX = 200
+# ... but work another process waits for (a judge apart waits for the pattern's references)
+# runs ahead of those, and within SOON_STEPS steps whatever the slack: behind 200 jobs of an
+# overloaded loop, a reference made 15 ms ahead reached its judge after it had given up
+SOON_STEPS = 3
+
+
+def steps_due(wall0: float, step_index: int, dt: float) -> tuple[int, float | None]:
+    """How many steps are due by now (``time.perf_counter()``) for a loop whose step ``k`` is
+    due at ``wall0 + k * dt`` (s) and that has run ``step_index`` steps (one, unless a step
+    started late), and the new ``wall0`` when it is more than RESYNC_STEPS behind (too far to
+    catch up: it goes on from now, one step due), else None."""
+    due = int((time.perf_counter() - wall0) / dt) + 1 - step_index
+    if due > RESYNC_STEPS:
+        return 1, time.perf_counter() - step_index * dt
+    return due, None
+
+
+class Pacer:
+    """Step ``k`` of a loop of period ``dt`` (s) at ``wall0 + k * dt`` on ``time.perf_counter``:
+    the steps due, the late starts and the re-syncs."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self.wall0 = time.perf_counter()
+        self.late_starts = 0  # steps started more than LATE_START_S after their instant
+        self.resyncs = 0  # times it fell more than RESYNC_STEPS behind
+
+    def start(self, at: float) -> None:
+        """Step 0 is due at ``at`` (perf_counter s)."""
+        self.wall0 = at
+
+    def deadline(self, step_index: int) -> float:
+        """The instant of step ``step_index``."""
+        return self.wall0 + step_index * self.dt
+
+    def due(self, step_index: int) -> int:
+        """The steps due now (a re-sync counted and applied)."""
+        due, resynced = steps_due(self.wall0, step_index, self.dt)
+        if resynced is not None:
+            self.resyncs += 1
+            self.wall0 = resynced
+        return due
+
+    def started_late(self, step_index: int, start: float) -> bool:
+        """Step ``step_index`` started at ``start``: late? (counted)"""
+        late = start - self.deadline(step_index) > LATE_START_S
+        self.late_starts += late
+        return late
+
+
+class SlackQueue:
+    """Work that is not a step's own (scoring, publishing for others), run in the slack before
+    a later step: :meth:`defer` for what no one waits for, :meth:`defer_soon` for what another
+    process waits for (first, and at most SOON_STEPS steps late whatever the slack)."""
+
+    def __init__(self) -> None:
+        self.later: deque[Callable[[], None]] = deque()
+        self.soon: deque[tuple[int, Callable[[], None]]] = deque()  # (step deferred at, job)
+
+    def defer(self, job: Callable[[], None]) -> None:
+        self.later.append(job)
+
+    def defer_soon(self, step_index: int, job: Callable[[], None]) -> None:
+        self.soon.append((step_index, job))
+
+    def run(self, step_index: int, next_step_at: float, drain: bool = False) -> None:
+        """Deferred jobs, oldest first, while ``next_step_at`` (perf_counter s) is more than
+        LATER_SLACK_S away (or more than LATER_MAX wait), those of :meth:`defer_soon` first and
+        once SOON_STEPS old in any case; every one with ``drain`` (at the end). Each job took
+        its values when it was deferred: the order of the ticks is all it needs."""
+        deadline = next_step_at - LATER_SLACK_S
+        soon = self.soon
+        while soon and (drain or step_index - soon[0][0] >= SOON_STEPS
+                        or time.perf_counter() < deadline):
+            soon.popleft()[1]()
+        later = self.later
+        while later and (drain or len(later) > LATER_MAX or time.perf_counter() < deadline):
+            later.popleft()()
+
+
+class ServoSilence:
+    """The bridge's watchdog on the servo, as a motor driver's: silent for ``timeout_ns`` of sim
+    time (realtime, from its ``arm_after``-th message with a torque or a command on:
+    ``startup.ARM_AFTER``) or ``patience_s`` of wall time (lockstep, from its first) once it
+    has started."""
+
+    def __init__(self, timeout_ns: int, patience_s: float, arm_after: int = ARM_AFTER) -> None:
+        self.timeout_ns = timeout_ns
+        self.patience_s = patience_s
+        self.arm_after = arm_after
+        self.started = 0  # messages with a torque or a command
+        self.seen = False  # it guards a servo that has started, not a slow start
+        self.last_ns = 0  # stamp of the servo's newest torque or setpoint
+        self.last_wall = time.monotonic()
+
+    def heard(self, t_ns: int, started: bool = True) -> None:
+        """The servo spoke for the step at ``t_ns``; ``started``: with a torque or a command
+        (a servo apart holding before the graph's first command is starting)."""
+        self.last_wall = time.monotonic()
+        self.last_ns = max(self.last_ns, t_ns)
+        self.started += started
+        self.seen = self.started > 0
+
+    def restart_wall(self) -> None:
+        """The wall-clock wait starts now (the run's first step)."""
+        self.last_wall = time.monotonic()
+
+    def silent_for_sim(self, t_ns: int) -> bool:
+        """Realtime: nothing for more than ``timeout_ns`` before step ``t_ns``."""
+        return self.started >= self.arm_after and t_ns - self.last_ns > self.timeout_ns
+
+    def wall_waited(self) -> float:
+        return time.monotonic() - self.last_wall
+
+    def silent_for_wall(self) -> bool:
+        """Lockstep: nothing for more than ``patience_s`` wall seconds."""
+        return self.seen and self.wall_waited() > self.patience_s

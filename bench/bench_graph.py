@@ -3,7 +3,9 @@
 Run: ``.venv/bin/python bench/bench_graph.py [--quick] [--json out/bench_graph.json]``.
 - realtime mode (the bridge on the wall clock), walk at 1.35 and 2.8 km/h, ``--seeds`` seeds of
   ``--realtime-s`` s each: fell, physics steps started > 1 ms late or without the servo's
-  torque, 5 ms ticks whose joint command came more than one tick late, sim time / wall time;
+  torque, 5 ms ticks whose joint command came more than one tick late, sim time / wall time,
+  each process's share of a core (``--processes separate``: per node; ``--realtime-priority``
+  gives every node that SCHED_FIFO priority, as config/realtime.yaml does);
 - lockstep real-time factor of a ``--lockstep-s`` s walk in each process layout (single, the
   default; composed; separate);
 - the one-process loop's real-time factor and a bare ``mj_step`` loop's, measured here too

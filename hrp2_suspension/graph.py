@@ -56,6 +56,7 @@ LAYOUTS: dict[str, tuple[tuple[str, ...], ...]] = {
     "separate": tuple((name,) for name in NODES),
 }
 DEFAULT_DOMAIN_ID = 42  # bringup and suspend must meet: a fixed default, overridable
+KILL_FALLBACK_S = 1.0  # sim s after a kill fault's time: SIGKILL from the runner if still alive
 STOP_GRACE_S = 3.0  # a stop asked for by a signal: SIGKILL after this (every child gone in 5 s)
 STACKS_S = 0.5  # a child that outlived its grace: time to write its stacks before SIGKILL
 END_GRACE_S = 7.0  # the end of a run: a loaded machine may need longer for a clean exit
@@ -426,12 +427,17 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
             if bridge_child.process.poll() is not None:
                 ended = True
                 break
-            if victim is not None and not killed and sim["t"] >= kill.t:
-                next(c for c in graph.children if c.name == victim).process.kill()  # SIGKILL
-                killed = True
-                if progress:
-                    print(f"  graph: SIGKILL to {victim} at sim time {sim['t']:.3f} s",
-                          file=sys.stderr)
+            if victim is not None and not killed:
+                # the victim SIGKILLs itself at the fault's sim time (ControllerNode.die_if_due:
+                # exact in lockstep); this runner's SIGKILL is the fallback a second later
+                proc = next(c for c in graph.children if c.name == victim).process
+                if proc.poll() is None and sim["t"] >= kill.t + KILL_FALLBACK_S:
+                    proc.kill()
+                if proc.poll() is not None:
+                    killed = True
+                    if progress:
+                        print(f"  graph: {victim} killed (sim time {sim['t']:.3f} s)",
+                              file=sys.stderr)
             dead = [c for c in graph.dead() if c.name not in (bridge_child.name, victim)]
             if dead:
                 c = dead[0]

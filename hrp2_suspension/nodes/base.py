@@ -11,6 +11,8 @@ again. What is missing is then seen by the judge (stale sensors, a lost referenc
 from __future__ import annotations
 
 import array
+import os
+import signal
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Collection, Hashable
@@ -29,6 +31,8 @@ from ..core.errors import ParameterError
 from ..core.robot import SIDES
 from ..core.types import FootWrench, References, SensorReading
 from ..params import NODE_PARAMS, param_spec, with_node_values
+from ..run_setup import RunSetup
+from ..sim.faults import KILL_FAULTS
 from ..spec import Settings, run_spec_from_json
 from ..wire import topics
 from ..wire.bundle import bundle_from_cdr, step_messages
@@ -508,6 +512,12 @@ class ControllerNode(Node):
         self.changed_parameters: dict[str, Any] = {}  # set on the running node, by name
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.spec = run_spec_from_json(values["run_spec"])
+        # a kill_<this node> fault: the node SIGKILLs itself at the fault's sim time, before
+        # that instant's work (the graph runner's kill landed whenever it saw /clock reach the
+        # time: in lockstep 1.6 s of sim late once, the row then judged at 6.9 s)
+        kill = RunSetup.from_spec(self.spec).fault_of(KILL_FAULTS)
+        self._kill_at_ns = (to_ns(kill.t) if kill is not None and kill.kind == f"kill_{name}"
+                            else None)
         self.rejected: dict[str, int] = {}
         self.pending: list[References] = []
         self.patience = Patience(float(values.get("watchdog.lockstep_patience", 1.0)))
@@ -693,7 +703,13 @@ class ControllerNode(Node):
                 f"behind: skipped the ticks of {first:.3f}-{last:.3f} s for the one of "
                 f"{pending[0].t:.3f} s ({self.skipped_ticks} skipped so far)")
 
+    def die_if_due(self, t_ns: int) -> None:
+        """The kill fault of this node, at sim time ``t_ns`` (ns) from its fault's time on."""
+        if self._kill_at_ns is not None and t_ns >= self._kill_at_ns:
+            os.kill(os.getpid(), signal.SIGKILL)
+
     def _run(self, ref: References | None, t_ns: int) -> None:
+        self.die_if_due(t_ns)
         self.last_t_ns = t_ns
         self.process(ref, t_ns)
 

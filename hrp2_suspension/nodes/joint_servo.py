@@ -357,6 +357,7 @@ class JointServoNode(ControllerNode):
             del self.commands[old]
 
     def _step(self, t_ns: int, q: np.ndarray | None, dq: np.ndarray | None) -> None:
+        self.die_if_due(t_ns)
         if not self.lockstep:
             self._apply_due(t_ns)
             if self._stop_due is not None and self._stop_due[0] <= t_ns:

@@ -111,6 +111,7 @@ class PatternGeneratorNode(ControllerNode):
         of more than a second is a broken clock: rejected, and the references stop). The
         references depend on time alone: made early, they wait for the sensors of their
         instant at the suspension system instead of the other way round."""
+        self.die_if_due(now)
         if now - self.next_ns > MAX_CLOCK_JUMP_NS:
             self.clock_rejected += 1
             self.get_logger().error(

@@ -172,7 +172,7 @@ def test_realtime_mode_walks_and_counts_deadlines() -> None:
     if not result["fell"]:
         assert result["sim_time_s"] == pytest.approx(2.0, abs=0.01)
         # the hypervisor's stolen time, second by second, where the kernel reports it
-        from hrp2_suspension.nodes.common import StealMeter
+        from hrp2_suspension.sim.realtime import StealMeter
 
         assert result["seconds_measured"] == (2 if StealMeter._read() is not None else 0)
     assert 0 <= result["seconds_with_cpu_steal"] <= result["seconds_measured"]

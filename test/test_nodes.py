@@ -1553,7 +1553,7 @@ def test_imu_samples_dropped_from_the_history_before_a_tick_are_counted_not_a_cr
 
 def test_the_steal_meter_puts_late_steps_beside_the_seconds_the_hypervisor_took(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    from hrp2_suspension.nodes.common import StealMeter
+    from hrp2_suspension.sim.realtime import StealMeter
 
     readings = iter([1000, 1000, 1040, 1040])  # steal ticks: none, 40 (0.4 s at 100 Hz), none
     monkeypatch.setattr(StealMeter, "_read", staticmethod(lambda: next(readings)))

@@ -14,12 +14,10 @@ import sys
 import threading
 import time
 import traceback
-from array import array
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
-import numpy as np
 import rclpy
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -131,91 +129,6 @@ def heard(pub: Publisher) -> bool:
     if isinstance(pub, ListenedPublisher):
         return pub.matched_readers > 0
     return pub.get_subscription_count() > 0
-
-
-class StealMeter:
-    """CPU time the hypervisor took from this machine (``steal`` of ``/proc/stat``), per second
-    of a realtime run, beside the steps started late in that second: a virtual machine's stolen
-    time stalls the loop where no profile of the process can see it. Inert where the kernel does
-    not report it."""
-
-    def __init__(self, steps_per_second: int = 1000) -> None:
-        self.hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-        self.seconds: list[tuple[int, int]] = []  # (stolen ticks, late steps) per second
-        self._last = self._read()
-        self._late = 0
-        self.steps_per_second = steps_per_second
-        self._next_step = steps_per_second  # the step that ends the next second
-
-    @staticmethod
-    def _read() -> int | None:
-        try:
-            with open("/proc/stat", "rb") as f:
-                return int(f.readline().split()[8])  # the machine's cpu line: steal, USER_HZ
-        except (OSError, IndexError, ValueError):
-            return None
-
-    def at_step(self, step_index: int, late_starts: int) -> None:
-        """After a run's step ``step_index``: a second is counted at each whole second of
-        steps (physics steps, so a re-sync does not make a second longer)."""
-        if step_index >= self._next_step:
-            self._next_step += self.steps_per_second
-            self.second(late_starts)
-
-    def second(self, late_starts: int) -> None:
-        """One more second run, ``late_starts`` the run's count of late steps so far."""
-        now = self._read()
-        if now is not None and self._last is not None:
-            self.seconds.append((now - self._last, late_starts - self._late))
-        self._last, self._late = now, late_starts
-
-    def figures(self) -> dict[str, float | int]:
-        """For the result record: stolen CPU time (s, all cores) and the late steps of the
-        seconds with and without any."""
-        stolen = [s for s in self.seconds if s[0] > 0]
-        return {
-            "cpu_steal_s": sum(t for t, _ in self.seconds) / self.hz,
-            "seconds_with_cpu_steal": len(stolen),
-            "seconds_measured": len(self.seconds),
-            "late_start_steps_in_seconds_with_steal": sum(n for _, n in stolen),
-        }
-
-
-class StepDurations:
-    """How long each realtime step took on the wall clock: its own work (the torque,
-    ``mj_step``, the next instant's sensors out and, with the 5 ms nodes beside the bridge,
-    their tick when that instant is a tick's: its torque is then the next step's), not the
-    slack after it, kept apart for the steps that carry a tick and the others. A step that
-    runs past the next step's instant by more than the 1 ms of grace makes that one start
-    late: the record says how close the loop's own work comes, and ``bench/bench_host.py``
-    replays the same profile on the host alone."""
-
-    KINDS = ("tick", "other")
-
-    def __init__(self, steps_per_tick: int) -> None:
-        if steps_per_tick < 1:
-            raise ValueError(f"steps_per_tick must be >= 1, got {steps_per_tick}")
-        self.steps_per_tick = steps_per_tick
-        self._seconds = {kind: array("d") for kind in self.KINDS}
-
-    def add(self, step_index: int, seconds: float) -> None:
-        """Step ``step_index`` (0: the first) took ``seconds``; it carries a tick when the
-        instant it ends at, ``step_index + 1``, is a tick's."""
-        kind = "tick" if (step_index + 1) % self.steps_per_tick == 0 else "other"
-        self._seconds[kind].append(seconds)
-
-    def figures(self) -> dict[str, dict[str, float | int]]:
-        """Per kind: the number of steps and their median, 99th percentile and longest
-        duration, ms (a kind without steps is left out)."""
-        out: dict[str, dict[str, float | int]] = {}
-        for kind, seconds in self._seconds.items():
-            if not seconds:
-                continue
-            ms = np.frombuffer(seconds, dtype=np.float64) * 1e3
-            out[kind] = {"steps": int(ms.size), "median": round(float(np.median(ms)), 4),
-                         "p99": round(float(np.percentile(ms, 99)), 4),
-                         "max": round(float(ms.max()), 4)}
-        return out
 
 
 COMMS_PRIORITY = 30  # SCHED_FIFO of a realtime process's other threads (set_realtime_priority)

@@ -50,7 +50,7 @@ from ..core.types import SensorReading
 from ..params import ParameterError, noise_from_config
 from ..run_setup import RunSetup
 from ..sim.plant import GroundTruth, Plant
-from ..sim.realtime import Pacer, ServoSilence, SlackQueue
+from ..sim.realtime import Pacer, ServoSilence, SlackQueue, StealMeter, StepDurations
 from ..sim.scene import ShapePoser
 from ..spec import run_spec_from_json, run_spec_to_json
 from ..startup import (
@@ -86,8 +86,6 @@ from ..wire.reference_tick import KEPT_PARTS, reference_tick_parts, tick_topic
 from .base import steady_timer
 from .common import (
     EXECUTOR_TURN,
-    StealMeter,
-    StepDurations,
     declare_node_parameters,
     exit_process,
     heard,

@@ -55,6 +55,8 @@ def test_killed_stabilizer_servo_stops_by_itself() -> None:
     # lockstep: the stop comes within the patience of the tick after the fault
     line = next(x for x in servo_log.splitlines() if STOP_LOG_MARK in x)
     assert "no joint command for 5.3" in line, line
+    stop = result["servo_stop"]  # the servo shares the bridge's process here
+    assert stop["mode"] == "land_and_hold" and 5.29 <= stop["t"] <= 5.4, stop
 
 
 def test_killed_joint_servo_bridge_switches_to_a_damped_hold_and_reports_it() -> None:

@@ -1597,7 +1597,7 @@ def test_steps_due_counts_the_late_steps_and_resyncs_far_behind(
 
 
 def test_step_durations_keep_the_ticks_steps_apart_and_refuse_no_tick() -> None:
-    from hrp2_suspension.nodes.common import StepDurations
+    from hrp2_suspension.sim.realtime import StepDurations
 
     durations = StepDurations(5)
     # steps 4 and 9 end at a tick's instant, whose tick they carry: 0.8 and 1.2 ms; the

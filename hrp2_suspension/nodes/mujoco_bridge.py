@@ -711,6 +711,9 @@ class MujocoBridgeNode(Node):
             result["commands_after_their_step"] = self.late_setpoints
         result["rejected_messages"] = self.rejected
         result["watchdog"] = self.watchdog
+        # the servo's own stop when its commands stopped (core/servo_stop.py), when the servo
+        # is in this process; apart, its log says it
+        result["servo_stop"] = getattr(self.servo_link, "stop_report", None)
         result["zero_torque_steps"] = self.zero_torque_steps
         if self.round_trips:
             rt = np.asarray(self.round_trips) * 1e3

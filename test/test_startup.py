@@ -27,6 +27,7 @@ from hrp2_suspension.ros_env import default_ros_env
 BIN = Path(sys.executable).parent
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 GAP_S = 1.0  # between two nodes' starts
+STOP_AT_S = 5.0  # sim s: the operator's request
 # a domain per test (50-57: not bringup's 42, nor test_wheel's 30-37): a SIGKILLed node of
 # one test stays discovered until its lease runs out, and the next test's bridge would count
 # it as up
@@ -113,7 +114,7 @@ def test_five_processes_by_hand_walk_and_stop_by_the_service(tmp_path: Path, mod
     step."""
     from std_srvs.srv import Trigger
 
-    from hrp2_suspension.graph import close_session, ros_session
+    from hrp2_suspension.graph import _sim_time_watch, close_session, ros_session
     from hrp2_suspension.wire import topics
 
     result = tmp_path / "result.json"
@@ -126,6 +127,8 @@ def test_five_processes_by_hand_walk_and_stop_by_the_service(tmp_path: Path, mod
         _, _, terminal, executor = session
         try:
             stop = terminal.create_client(Trigger, topics.SUSPEND_SERVICE)
+            sim = {"t": 0.0}
+            _sim_time_watch(terminal, sim, mode == "realtime")  # /clock
             for name in order:
                 graph.start(name, params)
                 time.sleep(GAP_S)
@@ -135,7 +138,9 @@ def test_five_processes_by_hand_walk_and_stop_by_the_service(tmp_path: Path, mod
                 executor.spin_once(timeout_sec=0.1)
             graph.wait_for("mujoco_bridge", f"graph connected; {mode} run of 12.0 s", 30.0)
             connected = time.monotonic()
-            time.sleep(5.0)  # two steps into the walk (it walks from 3 s)
+            while sim["t"] < STOP_AT_S:  # into the walk (it walks from 3 s)
+                assert time.monotonic() < connected + 30.0, sim
+                executor.spin_once(timeout_sec=0.01)
             answer = stop.call_async(Trigger.Request())
             while not answer.done():
                 assert time.monotonic() < connected + 20.0, "no answer to the stop request"
@@ -160,11 +165,12 @@ def test_five_processes_by_hand_walk_and_stop_by_the_service(tmp_path: Path, mod
     if mode == "realtime":
         assert record["real_time_factor"] == pytest.approx(1.0, abs=0.01)
         # the operator's, or a source that fired first (the bench counts those)
-        assert record["trigger"] == "operator" or record["t_judge"] < 6.5, record
+        assert record["trigger"] == "operator" or record["t_judge"] < STOP_AT_S + 0.5, record
     else:
         assert "new stop request" in answer.result().message
         assert record["trigger"] == "operator", record
-        assert 3.0 <= record["t_judge"] <= 10.0
+        # the request at the terminal's view of /clock, answered within a few ticks
+        assert STOP_AT_S <= record["t_judge"] <= STOP_AT_S + 0.5
         assert record["watchdog"] is None  # the servo answered throughout
     assert node_pids(graph.env["ROS_DOMAIN_ID"]) == []
 

@@ -76,20 +76,22 @@ DOMAIN_IN_PROCESS = _domain(177)
 
 
 # ---------------------------------------------------------------------------- processes
-def node_command(name: str, params_file: Path) -> list[str]:
+def node_command(name: str, params_file: Path, run_spec: str = RUN_SPEC) -> list[str]:
     """As graph.node_args of a process of its own: the module and its YAML."""
     return [sys.executable, "-m", f"hrp2_suspension.nodes.{name}", "--ros-args",
-            "--params-file", str(params_file), "-p", f"run_spec:='{RUN_SPEC}'"]
+            "--params-file", str(params_file), "-p", f"run_spec:='{run_spec}'"]
 
 
 class Proc:
     """One node process; stdout/stderr to files (no pipe to fill up)."""
 
-    def __init__(self, name: str, params_file: Path, env: dict[str, str], logs: Path) -> None:
+    def __init__(self, name: str, params_file: Path, env: dict[str, str], logs: Path,
+                 run_spec: str = RUN_SPEC) -> None:
         self.name = name
         self.out_path, self.err_path = logs / f"{name}.out", logs / f"{name}.err"
         with open(self.out_path, "wb") as out, open(self.err_path, "wb") as err:
-            self.p = subprocess.Popen(node_command(name, params_file), env=env, cwd=logs,
+            self.p = subprocess.Popen(node_command(name, params_file, run_spec), env=env,
+                                      cwd=logs,
                                       stdin=subprocess.DEVNULL, stdout=out, stderr=err)
 
     def output(self) -> tuple[str, str]:
@@ -176,7 +178,9 @@ def test_every_node_runs_and_exits_0_on_sigint(tmp_path) -> None:
     procs: dict[str, Proc] = {}
     try:
         for name in NODES:
-            procs[name] = Proc(name, CONFIG / f"{name}.yaml", env, tmp_path)
+            # a run longer than the test: a 5 s walk ended in 2.8 s, before the 3 s alive
+            procs[name] = Proc(name, CONFIG / f"{name}.yaml", env, tmp_path,
+                               run_spec='{"duration": 60.0}')
         _wait_constructed(procs, DOMAIN_GRAPH, timeout=45.0)
         bridge = procs["mujoco_bridge"]
         # the graph meets: SIGINT then lands in a lockstep run, in the middle of callbacks

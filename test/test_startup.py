@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -187,8 +188,9 @@ def test_a_node_that_never_comes_is_an_error_naming_it(tmp_path: Path) -> None:
     bridge_log = graph.log("mujoco_bridge")
     assert code == 1, bridge_log
     assert "waiting 1 s (of 3) for joint_servo: joint_servo: not discovered" in bridge_log
-    assert ("start-up: gave up after 3.0 s (startup_timeout 3 s), no step taken; still waiting "
-            "for joint_servo:") in bridge_log
+    # its timer looks every 50 ms: on a loaded machine it gives up a little after 3 s
+    assert re.search(r"start-up: gave up after 3\.\d s \(startup_timeout 3 s\), no step "
+                     r"taken; still waiting for joint_servo:", bridge_log), bridge_log
     assert "graph connected" not in bridge_log
     assert not (tmp_path / "result.json").exists()  # nothing moved, nothing to report
     assert all(c == 0 for n, c in codes.items() if n != "mujoco_bridge"), codes

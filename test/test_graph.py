@@ -120,7 +120,9 @@ def test_graph_log_is_complete_for_the_pictures(obstacle_pair) -> None:
 
 def test_operator_stop_through_the_service() -> None:
     domain = os.environ["ROS_DOMAIN_ID"]
-    spec = RunSpec(scenario="operator", speed_kmh=1.35, duration=6.5,
+    # 4 s of sim after the request: at 4.7x real time (a fast host) 1.6 s of sim was 0.35 s of
+    # wall, and the stop (at the next Aflag instant) had not started when the run ended
+    spec = RunSpec(scenario="operator", speed_kmh=1.35, duration=9.0,
                    options=ScenarioOptions(stop_at=4.9))
     result = run_graph(spec, "lockstep")
     assert result["trigger"] == "operator"

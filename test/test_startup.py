@@ -161,15 +161,17 @@ def test_five_processes_by_hand_walk_and_stop_by_the_service(tmp_path: Path, mod
         assert f"for {order[-1]}" in bridge_log or "every node is up" in bridge_log
     record = json.loads(result.read_text())
     assert record["fell"] is False and record["suspended"] is True
-    assert record["steps"] >= 1  # it walked before the stop
     assert record["steps_after_judge"] <= 1
     if mode == "realtime":
         assert record["real_time_factor"] == pytest.approx(1.0, abs=0.01)
         # the operator's, or a source that fired first (the bench counts those)
         assert record["trigger"] == "operator" or record["t_judge"] < STOP_AT_S + 0.5, record
+        # a step lands before the operator's stop (another source may stop it before any)
+        assert record["trigger"] != "operator" or record["steps"] >= 1, record
     else:
         assert "new stop request" in answer.result().message
         assert record["trigger"] == "operator", record
+        assert record["steps"] >= 1  # it walked before the stop
         # the request at the terminal's view of /clock, answered within a few ticks
         assert STOP_AT_S <= record["t_judge"] <= STOP_AT_S + 0.5
         assert record["watchdog"] is None  # the servo answered throughout

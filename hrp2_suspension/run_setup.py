@@ -99,6 +99,12 @@ class RunSetup:
             fault=fault_spec(spec.options, plan, spec.duration),
         )
 
+    @staticmethod
+    def fault_of_spec(spec: RunSpec) -> FaultSpec | None:
+        """The run's injected fault, as :meth:`from_spec` sets :attr:`fault`, without loading
+        the robot (what a node needs to know of it at start-up)."""
+        return fault_spec(spec.options, GaitPlan(gait_parameters(spec)), spec.duration)
+
     @property
     def initial_joints(self) -> np.ndarray:
         """The 12 joint angles of :attr:`initial`, rad."""

@@ -1000,6 +1000,9 @@ def test_sros2_policy_is_the_graph_contract(fuzz_nodes) -> None:
 
     for name, node in fuzz_nodes.items():
         io = NODE_IO[name]
+        if name == "motion_suspension":  # zmp: subscribed while its markers are heard
+            assert "/zmp" not in {s.topic_name for s in node.subscriptions}
+            node._follow_zmp(True)
         published = {p.topic_name for p in node.publishers} - {"/parameter_events", "/rosout"}
         subscribed = {s.topic_name for s in node.subscriptions} - {"/parameter_events"}
         assert published == absolute(io.publish), name
@@ -1685,12 +1688,13 @@ def test_realtime_commands_are_best_effort_as_the_sensors_lockstep_keeps_every_s
         assert qos_for(topic, realtime=True).reliability == ReliabilityPolicy.RELIABLE
 
 
-def test_the_measured_zmp_handed_to_the_judge_by_a_call_is_published_only_for_a_listener(
+def test_the_measured_zmp_is_built_only_for_a_listener_and_read_only_for_heard_markers(
         ros) -> None:
-    """docs/contracts.md, "Processes": with the judge beside it the stabilizer hands it the
-    measured ZMP by a call and builds ``zmp`` only while someone subscribes; with the judge
-    apart the topic is how it gets there."""
+    """docs/contracts.md, "Processes": the stabilizer builds ``zmp`` only while someone
+    subscribes (the judge beside it takes it by a call), and the judge apart subscribes it
+    only while its markers are heard (it is read for them alone), and drops it after."""
     from hrp2_suspension.nodes.common import heard
+    from hrp2_suspension.nodes.motion_suspension import MotionSuspensionNode
     from hrp2_suspension.nodes.stabilizer import StabilizerNode
 
     node = ros.add(StabilizerNode(context=ros.ctx))
@@ -1698,16 +1702,22 @@ def test_the_measured_zmp_handed_to_the_judge_by_a_call_is_published_only_for_a_
     node.zmp_pub.publish = sent.append  # type: ignore[method-assign]
     q_cmd, zmp = np.zeros(12), np.array([0.01, -0.02])
     node._publish(0.005, q_cmd, zmp)
-    assert len(sent) == 1  # apart: the judge listens on the topic
-    node.zmp_to = lambda t, xy: None
-    node._publish(0.010, q_cmd, zmp)
-    assert len(sent) == 1  # beside, no one else listens: not built
-    listener = ros.add(rclpy.create_node("zmp_listener", context=ros.ctx))
-    listener.create_subscription(PointStamped, topics.ZMP, lambda _: None, 10)
+    assert sent == []  # no one listens: not built
+    judge = ros.add(MotionSuspensionNode(context=ros.ctx))
+    assert judge.zmp_sub is None
+    assert judge._follow_zmp(True)  # a viewer hears the markers: the judge reads zmp
     # heard() counts the readers its publisher matched, as the executor delivers the event
     assert ros.spin_until(lambda: heard(node.zmp_pub))
+    node._publish(0.010, q_cmd, zmp)
+    assert len(sent) == 1
+    assert not judge._follow_zmp(False)
+    assert judge.zmp_sub is None
+    assert ros.spin_until(lambda: not heard(node.zmp_pub))
     node._publish(0.015, q_cmd, zmp)
-    assert len(sent) == 2
+    assert len(sent) == 1
+    judge.zmp_by_call = True  # the stabilizer beside it (compose): never a subscription
+    judge._follow_zmp(True)
+    assert judge.zmp_sub is None
 
 
 def test_a_bundle_of_a_ticks_samples_is_stored_as_its_streams_would_be(ros) -> None:

@@ -32,10 +32,9 @@ from ..core.robot import SIDES
 from ..core.types import FootWrench, References, SensorReading
 from ..params import NODE_PARAMS, param_spec, with_node_values
 from ..run_setup import RunSetup
-from ..sim.faults import KILL_FAULTS
 from ..spec import Settings, run_spec_from_json
 from ..wire import topics
-from ..wire.bundle import bundle_from_cdr, step_messages
+from ..wire.bundle import bundle_steps, bundle_table, row_samples, sane_table, step_messages
 from ..wire.cdr import (
     as_cdr,
     imu_from_cdr,
@@ -310,7 +309,7 @@ class SensorCache:
         sample already taken from its stream (before the first bundle) is not taken again.
         The first bundle ends the streams' subscriptions."""
         try:
-            steps = list(bundle_from_cdr(as_cdr(data)))
+            table = bundle_table(as_cdr(data))
         except MessageError as exc:
             for c in self._caches:
                 c._on_reject(topics.SENSOR_BUNDLE, exc)
@@ -321,15 +320,36 @@ class SensorCache:
             self.subscriptions = [self._bundle_subscription]
             self._node.get_logger().info(
                 f"sensors from {topics.SENSOR_BUNDLE} (the four streams unsubscribed)")
-        latest = self.latest_ns
-        for step in steps:
-            ns = step.stamp_ns
-            for topic, sample, encode in step_messages(step):
-                if ns > latest[_STREAMS[topic]]:
-                    self.take_sample(topic, ns, sample, encode)
-        if steps and steps[-1].joints is None:  # no joint sample came last to try the ticks
+        if sane_table(table):
+            self._take_sane_rows(table)
+        else:  # some value a decoder would refuse: sample by sample through their checks
+            latest = self.latest_ns
+            for step in bundle_steps(table):
+                ns = step.stamp_ns
+                for topic, sample, encode in step_messages(step):
+                    if ns > latest[_STREAMS[topic]]:
+                        self.take_sample(topic, ns, sample, encode)
+        if len(table) and table[-1, 4] == 0.0:  # no joint sample came last to try the ticks
             for c in self._caches:
                 c._on_any()
+
+    def _take_sane_rows(self, table: np.ndarray) -> None:
+        """The rows of a bundle whose every value is sane, as :meth:`take_sample` would take
+        them one by one, without building each sample's message view first (this was most of
+        a judge's Python time in a separate realtime walk): views into the table."""
+        latest = self.latest_ns
+        stamps = table[:, 0].astype(np.int64).tolist()
+        present = table[:, 1:5].tolist()
+        for row, ns, has in zip(table, stamps, present, strict=True):
+            imu, right, left, joints = row_samples(row)
+            if has[0] and ns > latest["imu"]:
+                self._deliver("imu", ns, imu, try_ticks=False)
+            if has[1] and ns > latest["right"]:
+                self._deliver("right", ns, right, try_ticks=False)
+            if has[2] and ns > latest["left"]:
+                self._deliver("left", ns, left, try_ticks=False)
+            if has[3] and ns > latest["joints"]:
+                self._deliver("joints", ns, joints)
 
     def take_sample(self, topic: str, ns: int,
                     sample: tuple[np.ndarray, np.ndarray] | FootWrench,
@@ -515,7 +535,7 @@ class ControllerNode(Node):
         # a kill_<this node> fault: the node SIGKILLs itself at the fault's sim time, before
         # that instant's work (the graph runner's kill landed whenever it saw /clock reach the
         # time: in lockstep 1.6 s of sim late once, the row then judged at 6.9 s)
-        kill = RunSetup.from_spec(self.spec).fault_of(KILL_FAULTS)
+        kill = RunSetup.fault_of_spec(self.spec)
         self._kill_at_ns = (to_ns(kill.t) if kill is not None and kill.kind == f"kill_{name}"
                             else None)
         self.rejected: dict[str, int] = {}

@@ -84,7 +84,7 @@ def link(nodes: list[Node]) -> None:
     if suspension is not None and stabilizer is not None:
         stabilizer.refs.close()
         suspension.hand_to = stabilizer.on_reference
-        suspension.destroy_subscription(suspension.zmp_sub)  # the measured ZMP, for markers
+        suspension.zmp_by_call = True  # the measured ZMP, for markers: no subscription
         stabilizer.zmp_to = suspension.take_zmp
     if servo is not None and stabilizer is not None:
         servo.destroy_subscription(servo.command_sub)

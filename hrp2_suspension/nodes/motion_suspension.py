@@ -75,7 +75,10 @@ class MotionSuspensionNode(ControllerNode):
         self.markers_pub = publisher(self, MarkerArray, topics.SUSPENSION_MARKERS)
         self.marker_ns = to_ns(MARKER_PERIOD_S)
         self.measured_zmp: bytes | tuple[float, np.ndarray] | None = None
-        self.zmp_sub = subscription(self, PointStamped, topics.ZMP, self.on_zmp, raw=True)
+        # subscribed only while someone hears the markers (:meth:`_follow_zmp`): read every
+        # tick for nothing, it was a delivery a tick here and a publish a tick in the stabilizer
+        self.zmp_sub: object | None = None
+        self.zmp_by_call = False  # the stabilizer in this process hands it on (compose)
         self.ticks = 0
         self.last_tick_ns = 0  # the tick time (ns) of the last tick run
         self._sensor_rejects_seen = 0
@@ -220,10 +223,23 @@ class MotionSuspensionNode(ControllerNode):
         msgs: dict[str, bytes] = {}
         self.defer(lambda: self._send(out, msgs))
         self.slack(lambda: self._send_status(msgs, status_cdr(out.t, fields)))
-        if t_ns % self.marker_ns == 0 and heard(self.markers_pub):
+        if t_ns % self.marker_ns == 0 and self._follow_zmp(heard(self.markers_pub)):
             overlay = suspension_overlay(out, state, fields["state"], self.geometry, self.z_c)
             zmp = self.measured_zmp
             self.slack(lambda: self._send_markers(overlay, zmp))
+
+    def _follow_zmp(self, markers_heard: bool) -> bool:
+        """Subscribe ``zmp`` while the markers are heard, drop it while they are not; returns
+        ``markers_heard``. The first markers after a viewer came show no measured ZMP."""
+        if self.zmp_by_call:
+            return markers_heard
+        if markers_heard and self.zmp_sub is None:
+            self.zmp_sub = subscription(self, PointStamped, topics.ZMP, self.on_zmp, raw=True)
+        elif not markers_heard and self.zmp_sub is not None:
+            self.destroy_subscription(self.zmp_sub)
+            self.zmp_sub = None
+            self.measured_zmp = None if isinstance(self.measured_zmp, bytes) else self.measured_zmp
+        return markers_heard
 
     def _status_fields(self, state: JudgeState) -> dict[str, str]:
         """The status's key/values: the judge as it stands now (an operator's request may

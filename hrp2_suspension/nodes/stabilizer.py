@@ -57,8 +57,9 @@ class StabilizerNode(ControllerNode):
     def _publish(self, t: float, q_cmd: np.ndarray, zmp: np.ndarray | None) -> None:
         if self.command_to is None or heard(self.command_pub):
             self.command_pub.publish(joint_command_cdr(t, q_cmd))
-        # the judge beside it takes the measured ZMP by a call (zmp_to): then for listeners only
-        if zmp is not None and (self.zmp_to is None or heard(self.zmp_pub)):
+        # for listeners only (the judge reads it for its markers, and only while they are
+        # heard; the judge beside it takes it by a call, zmp_to)
+        if zmp is not None and heard(self.zmp_pub):
             self.zmp_pub.publish(zmp_cdr(t, zmp))
 
 

@@ -33,7 +33,14 @@ from ..core.errors import MessageError
 from ..core.robot import N_JOINTS, SIDES
 from ..core.types import FootWrench
 from . import topics
-from .cdr import float64_array_cdr, imu_cdr, joint_state_cdr, message_from_cdr, wrench_cdr
+from .cdr import (
+    IMPLAUSIBLE,
+    float64_array_cdr,
+    imu_cdr,
+    joint_state_cdr,
+    message_from_cdr,
+    wrench_cdr,
+)
 
 STREAMS = ("imu", "right", "left", "joints")  # the presence flags, in column order
 COLUMNS: tuple[str, ...] = (
@@ -127,6 +134,13 @@ def bundle_cdr(rows: Iterable[np.ndarray]) -> bytes:
 def bundle_from_cdr(data: bytes) -> Iterator[StepSamples]:
     """The steps of a serialized bundle, in its order; MessageError for bytes that are no
     bundle of this layout (checked before any step is given)."""
+    return bundle_steps(bundle_table(data))
+
+
+def bundle_table(data: bytes) -> np.ndarray:
+    """The table (one row per step, :data:`COLUMNS`) of a serialized bundle, read in place
+    when the bytes are as :func:`bundle_cdr` writes them; MessageError for bytes that are no
+    bundle of this layout. Its stamps and presence flags are checked, not its values."""
     table = _as_written(data)
     if table is None:  # not as bundle_cdr writes it: read as any writer's message
         msg = message_from_cdr(data, Float64MultiArray)
@@ -147,7 +161,26 @@ def bundle_from_cdr(data: bytes) -> Iterator[StepSamples]:
         raise MessageError("sensor bundle: stamps not whole, increasing ns")
     if not np.all((flags == 0.0) | (flags == 1.0)):
         raise MessageError("sensor bundle: presence flags other than 0 and 1")
-    return _steps(table)
+    return table
+
+
+def row_samples(row: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], FootWrench,
+                                          FootWrench, tuple[np.ndarray, np.ndarray]]:
+    """A row's (gyro, accel), right and left wrench and (position, velocity) as views into
+    it, whatever its presence flags say (the caller reads them)."""
+    r, left = _WRENCH["right"], _WRENCH["left"]
+    return ((row[5:8], row[8:11]),
+            FootWrench(row[r.start:r.start + 3], row[r.start + 3:r.stop]),
+            FootWrench(row[left.start:left.start + 3], row[left.start + 3:left.stop]),
+            (row[23:23 + N_JOINTS], row[23 + N_JOINTS:_JOINTS.stop]))
+
+
+def sane_table(table: np.ndarray) -> bool:
+    """Every value of every row finite and within ``cdr.IMPLAUSIBLE`` (an absent stream's
+    columns are zeros): its samples can go on without their topics' checks one by one."""
+    values = table[:, 5:]
+    return bool(np.isfinite(values).all()) and (values.size == 0
+                                                or float(np.abs(values).max()) <= IMPLAUSIBLE)
 
 
 @functools.lru_cache(maxsize=16)
@@ -170,7 +203,8 @@ def _as_written(data: bytes) -> np.ndarray | None:
     return np.frombuffer(data, "<f8", offset=len(head)).reshape(rows, FIELDS)
 
 
-def _steps(table: np.ndarray) -> Iterator[StepSamples]:
+def bundle_steps(table: np.ndarray) -> Iterator[StepSamples]:
+    """The steps of a bundle's table (:func:`bundle_table`), each sample a copy."""
     for row in table:
         has = row[1:5].tolist()
         imu = (row[5:8].copy(), row[8:11].copy()) if has[0] else None

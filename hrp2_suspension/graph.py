@@ -30,6 +30,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
+
 from . import lifecycle
 from .core.errors import GraphError
 from .lifecycle import StopRequested, stop_signals
@@ -69,6 +71,22 @@ def config_dir(path: Path | None = None) -> Path:
     if found is None:
         raise GraphError("cannot find config/*.yaml (source tree or share/hrp2_suspension)")
     return found.parent
+
+
+def realtime_scheduling(name: str, layout: str, configs: Path) -> dict[str, str]:
+    """A realtime node's ``realtime_priority`` and ``cpu_latency_us`` in ``layout``. One
+    process per node: what ``realtime.yaml`` gives every node started by hand (of ``configs``,
+    else the package's), so that ``run --processes separate`` runs as README's ``ros2 run``
+    lines do (one priority for all five): what it measures is what a user gets. Otherwise
+    :data:`REALTIME_PRIORITY`: the hardware loop first."""
+    if layout == "separate":
+        path = configs / "realtime.yaml"
+        if not path.is_file():
+            path = config_dir() / "realtime.yaml"
+        values = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
+        return {key: str(values[key]) for key in ("realtime_priority", "cpu_latency_us")}
+    return {"realtime_priority": str(REALTIME_PRIORITY.get(name, 0)),
+            "cpu_latency_us": str(REALTIME_CPU_LATENCY_US)}
 
 
 def domain_id(env: dict[str, str] | None = None) -> int:
@@ -178,9 +196,9 @@ class Graph:
         args = {}
         for name in NODES:
             extra = dict(self.node_params.get(name, {}))
-            if self.mode == "realtime":  # the hardware loop first, then the controllers
-                extra.setdefault("realtime_priority", str(REALTIME_PRIORITY.get(name, 0)))
-                extra.setdefault("cpu_latency_us", str(REALTIME_CPU_LATENCY_US))
+            if self.mode == "realtime":
+                for key, value in realtime_scheduling(name, self.layout, configs).items():
+                    extra.setdefault(key, value)
             if name == "mujoco_bridge":
                 extra.update(self.bridge_params)
                 extra["process_layout"] = " ".join("+".join(g) for g in self.groups())

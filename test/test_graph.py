@@ -323,3 +323,22 @@ def test_children_that_outlive_their_grace_are_asked_for_stacks_together(tmp_pat
     stamps = [float((tmp_path / f"usr1_{k}").read_text().split()[0]) for k in range(4)]
     # together: within a fraction of STACKS_S (one after the other they were 0.5 s apart)
     assert max(stamps) - min(stamps) < 0.5 * STACKS_S
+
+
+def test_one_process_per_node_takes_the_scheduling_of_realtime_yaml(tmp_path) -> None:
+    """``run --processes separate`` schedules each node as README's ``ros2 run`` lines do
+    (config/realtime.yaml, one priority for all five; a --config folder's own file first);
+    the layouts with a hardware process put its loop above the controllers."""
+    from hrp2_suspension.graph import REALTIME_PRIORITY, config_dir, realtime_scheduling
+
+    shipped = realtime_scheduling("stabilizer", "separate", config_dir())
+    assert shipped == {"realtime_priority": "80", "cpu_latency_us": "0"}
+    assert realtime_scheduling("mujoco_bridge", "separate", tmp_path) == shipped  # no file: ours
+    (tmp_path / "realtime.yaml").write_text(
+        "/**:\n  ros__parameters:\n    realtime_priority: 60\n    cpu_latency_us: 10\n")
+    assert realtime_scheduling("joint_servo", "separate", tmp_path) == {
+        "realtime_priority": "60", "cpu_latency_us": "10"}
+    for layout in ("single", "composed"):
+        assert realtime_scheduling("mujoco_bridge", layout, tmp_path)["realtime_priority"] == str(
+            REALTIME_PRIORITY["mujoco_bridge"])
+    assert REALTIME_PRIORITY["mujoco_bridge"] > REALTIME_PRIORITY["stabilizer"]

@@ -29,13 +29,8 @@ from typing import Any
 
 from hrp2_suspension.cli import step_durations_text
 from hrp2_suspension.graph import REALTIME_CPU_LATENCY_US, REALTIME_PRIORITY
-from hrp2_suspension.nodes.common import (
-    StealMeter,
-    StepDurations,
-    hold_cpu_latency,
-    set_realtime_priority,
-)
-from hrp2_suspension.sim.realtime import LATE_START_S, steps_due
+from hrp2_suspension.nodes.common import hold_cpu_latency, set_realtime_priority
+from hrp2_suspension.sim.realtime import LATE_START_S, StealMeter, StepDurations, steps_due
 from hrp2_suspension.spec import Settings
 
 _SETTINGS = Settings()  # the periods every run starts from

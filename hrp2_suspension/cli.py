@@ -316,6 +316,15 @@ def cmd_suspend(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def cmd_release(args: argparse.Namespace) -> int:
+    from .graph import release
+
+    _positive("timeout", args.timeout)
+    ok, message = release(args.timeout)
+    print(message, file=sys.stdout if ok else sys.stderr)
+    return 0 if ok else 1
+
+
 def cmd_envelope(args: argparse.Namespace) -> int:
     from . import envelope
 
@@ -481,6 +490,12 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--rise-height", type=float, help="impact: step up by this much, m (0.02)")
     sc.add_argument("--drop-x", type=float, help="impact: where the floor level changes, m")
     sc.add_argument("--stop-at", type=float, help="operator: stop request time, s")
+    sc.add_argument("--release-after", type=float,
+                    help="operator: release the robot this long after it is at rest, s "
+                         "(it walks on from where it stopped)")
+    sc.add_argument("--stop-every", type=float,
+                    help="operator, with --release-after: stop again this long after each "
+                         "release, s")
     sc.add_argument("--push-at", type=float, help="push: when the shove begins, s")
     sc.add_argument("--push-impulse", type=float, default=20.0,
                     help="push: impulse, N s (the force acts 0.1 s)")
@@ -550,6 +565,12 @@ def build_parser() -> argparse.ArgumentParser:
                           "(motion_suspension/suspend)")
     stop.add_argument("--timeout", type=float, default=10.0, help="wait this long, s")
     stop.set_defaults(func=cmd_suspend)
+
+    go = sub.add_parser("release", help="the operator terminal: release the stopped robot, which "
+                        "walks on from where it stands (motion_suspension/release; refused while "
+                        "walking, stopping or with an error flag raised)")
+    go.add_argument("--timeout", type=float, default=10.0, help="wait this long, s")
+    go.set_defaults(func=cmd_release)
 
     rec = sub.add_parser("record", help="record the running graph's topics into an MCAP bag "
                          "until Ctrl-C")

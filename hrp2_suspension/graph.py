@@ -338,6 +338,22 @@ def _sim_time_watch(node: object, sim: dict[str, float], realtime: bool) -> None
     subscription(node, Clock, topics.CLOCK, on_clock, realtime=realtime, raw=True)
 
 
+def _judge_state_watch(node: object, judge: dict) -> None:
+    """Keep ``judge["state"]`` at the Motion Suspension System's state of its latest status
+    and ``judge["t"]`` at that status's time, s."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from .wire import topics
+    from .wire.convert import stamp_ns, status_values
+    from .wire.qos import subscription
+
+    def on_status(msg: DiagnosticArray) -> None:
+        judge["state"] = status_values(msg)["state"]
+        judge["t"] = stamp_ns(msg.header.stamp) / 1e9
+
+    subscription(node, DiagnosticArray, topics.STATUS, on_status)
+
+
 @contextlib.contextmanager
 def _work_folder(prefix: str, keep: Path | None
                  ) -> Iterator[tuple[lifecycle.StopSignals, Path]]:
@@ -414,6 +430,14 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     _sim_time_watch(node, sim, mode == "realtime")
     client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
     future = None
+    # the operator's releases (operator --release-after): asked by the judge's status
+    operator = setup.stop_and_go()
+    releases: list[dict] = []  # each release asked: sim time, granted, the judge's answer
+    judge = {"t": -1.0, "state": "walking"}
+    seen_t, release_call = -1.0, None
+    if operator is not None:
+        release_client = node.create_client(Trigger, topics.RELEASE_SERVICE)
+        _judge_state_watch(node, judge)
     cpu = CpuMeter()
     asked = 0.0  # wall time of the last request
     recorder = None
@@ -467,6 +491,18 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
                     and (future is None or (not future.done()
                                             and time.monotonic() - asked > 1.0))):
                 future, asked = client.call_async(Trigger.Request()), time.monotonic()
+            if operator is not None and judge["t"] > seen_t:
+                seen_t = judge["t"]
+                action = operator.action(seen_t, judge["state"])
+                if action == "stop":  # the next stop: the request above, sent again
+                    stop_at, future = sim["t"], None
+                elif action == "release" and release_client.service_is_ready():
+                    release_call = (seen_t, release_client.call_async(Trigger.Request()))
+            if release_call is not None and release_call[1].done():
+                answer = release_call[1].result()
+                releases.append({"t": release_call[0], "granted": bool(answer.success),
+                                 "message": str(answer.message)})
+                release_call = None
             if time.monotonic() - wall0 > timeout:
                 raise GraphError(f"the run did not finish within {timeout:.0f} s wall "
                                  f"(sim time {sim['t']:.3f} s)")
@@ -504,6 +540,8 @@ def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: Run
     result["killed"] = victim if killed else None
     result["exit_codes"] = codes
     result["process_cpu"] = cpu.shares()  # each process's cores while the run went on
+    if operator is not None:
+        result["release_requests"] = releases
     if keep:
         result["graph_log_dir"] = str(work)
     try:  # read now: the folder goes when the run returns
@@ -659,25 +697,37 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
 
 def suspend(timeout: float = 10.0) -> tuple[bool, str]:
     """Call ``motion_suspension/suspend`` (the operator terminal). Returns (success, message)."""
-    from std_srvs.srv import Trigger
-
     from .wire import topics
+
+    return _operator_call(topics.SUSPEND_SERVICE, "stop", timeout)
+
+
+def release(timeout: float = 10.0) -> tuple[bool, str]:
+    """Call ``motion_suspension/release`` (the operator terminal): granted at rest after a
+    stop, refused with the reason otherwise. Returns (success, message)."""
+    from .wire import topics
+
+    return _operator_call(topics.RELEASE_SERVICE, "release", timeout)
+
+
+def _operator_call(service: str, what: str, timeout: float) -> tuple[bool, str]:
+    from std_srvs.srv import Trigger
 
     env = default_ros_env(domain_id=domain_id())
     rclpy, context, node, executor = ros_session(env, "hrp2_operator_terminal")
     try:
-        client = node.create_client(Trigger, topics.SUSPEND_SERVICE)
+        client = node.create_client(Trigger, service)
         deadline = time.monotonic() + timeout
         while not client.service_is_ready():
             executor.spin_once(timeout_sec=0.1)
             if time.monotonic() > deadline:
-                return False, (f"no {topics.SUSPEND_SERVICE} service within {timeout:.0f} s "
+                return False, (f"no {service} service within {timeout:.0f} s "
                                f"(ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}): is the graph running?")
         future = client.call_async(Trigger.Request())
         while not future.done():
             executor.spin_once(timeout_sec=0.1)
             if time.monotonic() > deadline:
-                return False, "the stop request timed out"
+                return False, f"the {what} request timed out"
         response = future.result()
         return bool(response.success), str(response.message)
     finally:

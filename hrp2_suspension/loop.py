@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.errors import ScenarioError
+from .core.errors import ReleaseRefused, ScenarioError
 from .core.judge import JudgeState
 from .core.pattern import PatternGenerator
 from .core.robot import RobotModel
@@ -41,6 +41,10 @@ def judge_summary(system: MotionSuspensionSystem) -> dict:
         "state": system.state.value,
         "t_e_s": system.strategy.t_e,
         "stop_strategy": system.strategy.name,
+        # stops the operator released (the last stop is the one above)
+        "released_stops": [{"trigger": r.trigger, "t_judge": r.t_judge, "t_start": r.t_s,
+                            "t_release": r.t_release} for r in system.released],
+        "release_count": len(system.released),
     }
     if system.eq13 is not None:
         out.update(eq13_lhs_m=system.eq13.lhs, eq13_rhs_m=system.eq13.rhs,
@@ -103,6 +107,8 @@ class ClosedLoop:
         self.log = self.plant.log
         self.reference: References | None = None
         self._operator_request = False
+        self.stop_and_go = setup.stop_and_go()  # the operator's releases (--release-after)
+        self.refused_releases: list[str] = []
         self.zero_torque_steps = 0
         # references lost between the pattern generator and the suspension system
         self._reference_fault = setup.fault_of(REFERENCE_FAULTS)
@@ -126,6 +132,9 @@ class ClosedLoop:
 
     def control_tick(self, sensors: SensorReading) -> None:
         """One 5 ms period: Pattern Generator -> Motion Suspension System -> Stabilizer."""
+        if self.stop_and_go is not None and self.reference is not None:
+            self._operate(self.stop_and_go.action(self.reference.t,
+                                                  self.suspension.state.value))
         ref = self.pattern.tick()
         if self._operator_request:
             self.suspension_unit.request_stop()
@@ -143,6 +152,21 @@ class ClosedLoop:
         self.servo.set_command(q_cmd)
         record_judge(self.log, state, self.suspension.state.value, out, self.judge_kalman.angle)
         self._tick_outputs = (ref, out, state, q_cmd)
+
+    def _operate(self, action: str | None) -> None:
+        """The operator's release or next stop, before this tick's pattern reference: a
+        granted release walks the pattern on from where the robot stands."""
+        if action == "stop":
+            self._on_event(Event(self.reference.t, "operator_stop"))
+        elif action == "release":
+            try:
+                stance = self.suspension_unit.release()
+            except ReleaseRefused as exc:
+                self.refused_releases.append(f"{self.reference.t:.3f} s: {exc}")
+                return
+            self.pattern.restart(stance.soles, stance.body_pos)
+            if self.bag is not None:
+                self.bag.event(self.reference.t, "release (scenario operator request)")
 
     @property
     def fell(self) -> str | None:
@@ -191,4 +215,6 @@ class ClosedLoop:
     def result(self, wall: float) -> dict:
         result = self.plant.result(judge_summary(self.suspension), wall, "in-process")
         result["zero_torque_steps"] = self.zero_torque_steps
+        if self.stop_and_go is not None:
+            result["refused_releases"] = self.refused_releases
         return result

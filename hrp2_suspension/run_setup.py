@@ -18,7 +18,7 @@ from .core.gait import MAX_SPEED_KMH, GaitParameters, GaitPlan, default_gait, fa
 from .core.pattern import initial_configuration
 from .core.robot import RobotModel
 from .sim.faults import FaultSpec
-from .sim.scenarios import Event, ScenarioSetup, build_scenario, fault_spec
+from .sim.scenarios import Event, ScenarioSetup, StopAndGo, build_scenario, fault_spec, stop_and_go
 from .spec import RunSpec, Settings
 
 
@@ -92,6 +92,7 @@ class RunSetup:
         gait = gait_parameters(spec)
         plan = GaitPlan(gait)
         z_c = float(robot.stance(settings.pattern.body_height)["com"][2])
+        stop_and_go(spec.options, spec.scenario)  # its options checked before anything runs
         return cls(
             spec=spec, settings=settings, gait=gait, plan=plan,
             initial=initial_configuration(robot, plan, settings.pattern), z_c=z_c,
@@ -104,6 +105,10 @@ class RunSetup:
         """The run's injected fault, as :meth:`from_spec` sets :attr:`fault`, without loading
         the robot (what a node needs to know of it at start-up)."""
         return fault_spec(spec.options, GaitPlan(gait_parameters(spec)), spec.duration)
+
+    def stop_and_go(self) -> StopAndGo | None:
+        """A new operator of the run's releases (``--release-after``), or None."""
+        return stop_and_go(self.spec.options, self.spec.scenario)
 
     @property
     def initial_joints(self) -> np.ndarray:

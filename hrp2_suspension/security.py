@@ -56,13 +56,13 @@ NODE_IO: dict[str, NodeIO] = {
         subscribe=(topics.SERVO_SETPOINT, topics.SERVO_LAW, topics.STATUS,
                    topics.SUSPENSION_TICK)),
     "pattern_generator": NodeIO(publish=(*_parts(topics.PATTERN), topics.PATTERN_TICK),
-                                subscribe=(topics.CLOCK,)),
+                                subscribe=(topics.CLOCK, topics.RESTART)),
     "motion_suspension": NodeIO(
         publish=(*_parts(topics.SUSPENSION), topics.SUSPENSION_TICK, topics.STATUS,
-                 topics.SUSPEND_EVENTS, topics.SUSPENSION_MARKERS),
+                 topics.SUSPEND_EVENTS, topics.SUSPENSION_MARKERS, topics.RESTART),
         subscribe=(topics.CLOCK, *_SENSORS, topics.SENSOR_BUNDLE, *_parts(topics.PATTERN),
                    topics.PATTERN_TICK, topics.SERVO_ERROR, topics.ZMP),
-        reply=(topics.SUSPEND_SERVICE,)),
+        reply=(topics.SUSPEND_SERVICE, topics.RELEASE_SERVICE)),
     "stabilizer": NodeIO(publish=(topics.JOINT_COMMAND, topics.ZMP),
                          subscribe=(topics.CLOCK, *_SENSORS, topics.SENSOR_BUNDLE,
                                     *_parts(topics.SUSPENSION), topics.SUSPENSION_TICK)),
@@ -70,8 +70,9 @@ NODE_IO: dict[str, NodeIO] = {
                                    topics.SERVO_ERROR),
                           subscribe=(topics.CLOCK, topics.JOINT_STATES, topics.SENSOR_BUNDLE,
                                      topics.JOINT_COMMAND)),
-    # the operator terminal (hrp2-suspension suspend, ros2 service call): the stop, nothing else
-    OPERATOR: NodeIO(request=(topics.SUSPEND_SERVICE,)),
+    # the operator terminal (hrp2-suspension suspend / release, ros2 service call): the stop
+    # and the release, nothing else
+    OPERATOR: NodeIO(request=(topics.SUSPEND_SERVICE, topics.RELEASE_SERVICE)),
 }
 
 

@@ -1011,7 +1011,7 @@ def test_sros2_policy_is_the_graph_contract(fuzz_nodes) -> None:
         served = absolute(s.srv_name for s in node.services)
         assert own <= served, name
         assert served - own == absolute(io.reply), name
-    assert NODE_IO[OPERATOR].request == (topics.SUSPEND_SERVICE,)
+    assert NODE_IO[OPERATOR].request == (topics.SUSPEND_SERVICE, topics.RELEASE_SERVICE)
     assert NODE_IO[OPERATOR].publish == NODE_IO[OPERATOR].subscribe == ()
 
 

@@ -169,8 +169,8 @@ def test_a_users_best_effort_volatile_subscriber_hears_every_stream(tmp_path: Pa
     heard: dict[str, int] = {}
     user = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
-    # sent once (or when changed; transient-local) / per operator request
-    once = {topics.RUN_SPEC, topics.SERVO_LAW, topics.SUSPEND_EVENTS}
+    # sent once (or when changed; transient-local) / per operator request or release
+    once = {topics.RUN_SPEC, topics.SERVO_LAW, topics.SUSPEND_EVENTS, topics.RESTART}
     streams = {**topics.TOPIC_TYPES, topics.SENSOR_BUNDLE: topics.SENSOR_BUNDLE_TYPE}
     for topic, msgtype in streams.items():
         if topic in once:
@@ -187,7 +187,7 @@ def test_a_users_best_effort_volatile_subscriber_hears_every_stream(tmp_path: Pa
     for topic in (topics.RUN_SPEC, topics.SERVO_LAW):
         node.create_subscription(get_message_class(topics.TOPIC_TYPES[topic]), topic,
                                  lambda _, t=topic: heard.__setitem__(t, 1), late, raw=True)
-    wanted = set(streams) - {topics.SUSPEND_EVENTS}
+    wanted = set(streams) - {topics.SUSPEND_EVENTS, topics.RESTART}
     try:
         wait_for(proc, log, lambda text: "graph connected" in text, 90)
         deadline = time.monotonic() + 60

@@ -52,6 +52,7 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
+            <topic>motion_suspension/restart</topic>
           </topics>
           <topics publish="ALLOW" subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -81,6 +82,7 @@
             <topic>motion_suspension/status</topic>
             <topic>motion_suspension/suspend_events</topic>
             <topic>viz/suspension</topic>
+            <topic>motion_suspension/restart</topic>
             <topic>rosout</topic>
           </topics>
           <topics subscribe="ALLOW">
@@ -104,6 +106,7 @@
           </topics>
           <services reply="ALLOW">
             <service>motion_suspension/suspend</service>
+            <service>motion_suspension/release</service>
           </services>
           <services reply="ALLOW" request="ALLOW">
             <service>~/describe_parameters</service>
@@ -196,6 +199,7 @@
           </topics>
           <services request="ALLOW">
             <service>motion_suspension/suspend</service>
+            <service>motion_suspension/release</service>
           </services>
           <services reply="ALLOW" request="ALLOW">
             <service>~/describe_parameters</service>

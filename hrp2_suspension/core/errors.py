@@ -43,3 +43,8 @@ class ModelError(Hrp2Error, ValueError):
 
 class GraphError(Hrp2Error, RuntimeError):
     """A node process died, the graph never connected, or the run did not finish."""
+
+
+class ReleaseRefused(Hrp2Error, RuntimeError):
+    """An operator's release that cannot be granted now (the robot not at rest after a stop,
+    or an error flag still raised); the message says why."""

@@ -16,7 +16,7 @@ from enum import StrEnum
 import numpy as np
 
 from .bounds import bounded, check_fields
-from .robot import other_side
+from .robot import SIDES, other_side
 
 MAX_SPEED_KMH = 4.0  # the fastest walk a run may ask for, km/h: the fastest of FAST_GAITS
 
@@ -128,23 +128,45 @@ class GaitState:
 class GaitPlan:
     """Straight-walk footsteps and the ZMP / swing-foot references of the plan."""
 
-    def __init__(self, params: GaitParameters, origin: np.ndarray | None = None) -> None:
+    def __init__(self, params: GaitParameters, origin: np.ndarray | None = None,
+                 initial: dict[str, np.ndarray] | None = None, t0: float = 0.0,
+                 first_step: int = 0, initial_zmp: np.ndarray | None = None) -> None:
+        """A walk standing from ``t0`` (s) for ``params.stand_time``, then stepping until
+        ``params.walk_until`` (s, the same clock). The feet start ``foot_spacing`` apart about
+        ``origin``, or where ``initial`` puts them (sole positions, m: a walk on from where a
+        stop left the robot, the rear foot stepping first); ``first_step``: the steps taken
+        before (the plan's step indices go on from there); ``initial_zmp`` (x, y, m): the
+        standing ZMP reference, from which the first step's double support shifts it to the
+        support foot (a robot at rest elsewhere than over the middle of its feet: its CoM,
+        which then need not go to the middle first), else the middle."""
         self.params = params
         self.origin = np.zeros(3) if origin is None else np.asarray(origin, dtype=float)
-        half = params.foot_spacing / 2.0
-        self.initial = {
-            "right": self.origin + np.array([0.0, -half, 0.0]),
-            "left": self.origin + np.array([0.0, half, 0.0]),
-        }
+        self.t0 = float(t0)
+        self.first_step = int(first_step)
+        if initial is None:
+            half = params.foot_spacing / 2.0
+            self.initial = {
+                "right": self.origin + np.array([0.0, -half, 0.0]),
+                "left": self.origin + np.array([0.0, half, 0.0]),
+            }
+        else:
+            self.initial = {s: np.asarray(initial[s], dtype=float).copy() for s in SIDES}
+        self.initial_zmp = None if initial_zmp is None else np.asarray(initial_zmp, float)[:2]
         self.steps: list[Footstep] = []
         self._zmp_offset = np.array([params.zmp_offset_x, 0.0])
         self._plan()
 
+    @property
+    def t_first_step(self) -> float:
+        """When the standing ends and the first step's double support begins, s."""
+        return self.t0 + self.params.stand_time
+
     def _plan(self) -> None:
         p = self.params
         feet = {s: v.copy() for s, v in self.initial.items()}
-        t = p.stand_time
-        side = "right"
+        t = self.t_first_step
+        # the rear foot first (side by side: the right, as the paper's walks start)
+        side = "left" if feet["left"][0] < feet["right"][0] - 1e-9 else "right"
         if p.speed <= 0.0:
             self.t_end_walk = t
             return
@@ -172,9 +194,9 @@ class GaitPlan:
     def _step_at(self, t: float) -> int:
         """Index of the step whose period contains t (-1 before the first, len after the last)."""
         p = self.params
-        if t < p.stand_time:
+        if t < self.t_first_step:
             return -1
-        i = int((t - p.stand_time) // p.step_period)
+        i = int((t - self.t_first_step) // p.step_period)
         return min(i, len(self.steps))
 
     def _feet_before(self, i: int) -> dict[str, np.ndarray]:
@@ -190,12 +212,16 @@ class GaitPlan:
         i = self._step_at(t)
         if i < 0 or i >= len(self.steps):
             feet = self._feet_before(max(i, 0))
+            if i < 0 and self.initial_zmp is not None:
+                return self.initial_zmp.copy()
             return 0.5 * (feet["right"][:2] + feet["left"][:2])
         step = self.steps[i]
         feet = self._feet_before(i)
         support = other_side(step.side)
         p_support = feet[support][:2] + self._zmp_offset
-        if i == 0:
+        if i == 0 and self.initial_zmp is not None:
+            p_prev = self.initial_zmp  # from where the robot stood
+        elif i == 0:
             p_prev = 0.5 * (feet["right"][:2] + feet["left"][:2])
         else:
             # the previous support foot is the one about to swing
@@ -217,15 +243,16 @@ class GaitPlan:
         zmp = self.zmp_at(t)
         if i < 0:
             feet = self._feet_before(0)
-            return GaitState(Phase.STANDING, zmp, feet, _zero_vel(), 0, None)
+            return GaitState(Phase.STANDING, zmp, feet, _zero_vel(), self.first_step, None)
         if i >= len(self.steps):
             feet = self._feet_before(len(self.steps))
-            return GaitState(Phase.STANDING, zmp, feet, _zero_vel(), len(self.steps), None)
+            return GaitState(Phase.STANDING, zmp, feet, _zero_vel(),
+                             self.first_step + len(self.steps), None)
         step = self.steps[i]
         feet = self._feet_before(i)
         vel = _zero_vel()
         if t < step.t_lift:
-            return GaitState(Phase.DOUBLE, zmp, feet, vel, i + 1, None)
+            return GaitState(Phase.DOUBLE, zmp, feet, vel, self.first_step + i + 1, None)
         s = (t - step.t_lift) / (step.t_land - step.t_lift)
         pos, dpos = swing_trajectory(
             step.start, step.position, self.params.step_height, s, step.t_land - step.t_lift,
@@ -235,7 +262,7 @@ class GaitPlan:
         vel[step.side] = dpos
         support = other_side(step.side)
         phase = Phase.LEFT if support == "left" else Phase.RIGHT
-        return GaitState(phase, zmp, feet, vel, i + 1, support)
+        return GaitState(phase, zmp, feet, vel, self.first_step + i + 1, support)
 
     def soles_at(self, t: float) -> dict[str, np.ndarray]:
         """The sole positions of :meth:`state_at` alone (the pattern generator's IK needs

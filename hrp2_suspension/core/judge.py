@@ -192,6 +192,18 @@ class JudgeOfSuspension:
         self._note_jflag(Source.OPERATOR, self.state.t)
         return True
 
+    def raised(self) -> list[Source]:
+        """The sources whose Eflag the last tick raised (the operator's aside: its request is
+        an event, not a condition that lasts)."""
+        return [src for src, st in self.state.sources.items()
+                if st.eflag and src is not Source.OPERATOR]
+
+    def release(self) -> None:
+        """Clear every counter, Eflag, Jflag and Sflag and the first trigger, as at the start.
+        Eq 4's latch is never reset by the judge itself: only this call, the operator's release
+        of a robot at rest (:meth:`~.suspension.MotionSuspensionSystem.release`), clears it."""
+        self.state = JudgeState(t=self.state.t)
+
     def _note_jflag(self, source: Source, t: float) -> None:
         if self.state.trigger is None:
             self.state.trigger = source

@@ -102,7 +102,7 @@ class PatternGenerator:
     def __init__(self, robot: RobotModel, gait: GaitParameters, config: PatternConfig) -> None:
         self.robot = robot
         self.config = config
-        self.plan = GaitPlan(gait)
+        self.gait = gait
         stance = robot.stance(config.body_height)
         self.z_c = float(stance["com"][2])
         self.body_height = config.body_height
@@ -115,31 +115,54 @@ class PatternGenerator:
                 f"{(self.n1 + self.n2) * dt:.3f} s: the first step would fall inside the window"
             )
         self.gains1 = preview_gains(dt, self.z_c, q_e=config.q_e, r=config.r, horizon=self.n1)
-        mid = 0.5 * (self.plan.initial["right"] + self.plan.initial["left"])
-        self.stage1 = PreviewController(self.gains1, mid[:2])
-        self.stage2: PreviewController | None = None
-        if self.n2 > 0:
-            gains2 = preview_gains(dt, self.z_c, q_e=config.q_e, r=config.r, horizon=self.n2)
-            self.stage2 = PreviewController(gains2)
+        self.gains2 = (preview_gains(dt, self.z_c, q_e=config.q_e, r=config.r, horizon=self.n2)
+                       if self.n2 > 0 else None)
         self._rot = np.eye(3)
-        self._zmp_table = np.zeros((0, 2))
         self.k = 0  # output sample index
-        self.j1 = 0  # stage-1 sample index
-        lead = self.n2 + 1 if self.stage2 is not None else 0
+        plan = GaitPlan(gait)
+        mid = 0.5 * (plan.initial["right"] + plan.initial["left"])
+        self._start(plan, mid[:2], _standing_offset(robot, plan, config))
+        self.initial = self._output_configuration()
+
+    def _start(self, plan: GaitPlan, com_xy: np.ndarray, offset0: np.ndarray) -> None:
+        """Preview from sample :attr:`k` on: the CoM at rest at ``com_xy`` (m) over the
+        plan's feet, ``offset0`` the body's horizontal offset from it there (m)."""
+        self.plan = plan
+        self.stage1 = PreviewController(self.gains1, com_xy)
+        self.stage2 = PreviewController(self.gains2) if self.gains2 is not None else None
+        self._zmp_base = self.k  # sample index of the ZMP table's first row
+        self._zmp_table = np.zeros((0, 2))
+        self.j1 = self.k  # stage-1 sample index
+        lead = self.k + (self.n2 + 1 if self.stage2 is not None else 0)
         # stage-1 history for indices k .. j1: (cart state, q)
         self._s1: deque[tuple[np.ndarray, np.ndarray]] = deque()
         self._zmp_err = SlidingWindow(self.n2 + 2)  # e(j) = p_ref(j) - p_mb(j), j = k ..
         # body - CoM (horizontal) of the last two solves, per user, to extrapolate each guess
-        offset0 = _standing_offset(robot, self.plan, config)
         self._body_offset = {u: (offset0.copy(), offset0.copy()) for u in ("stage1", "output")}
-        q0 = self._solve(self.stage1.state[0], 0.0, "stage1")
+        q0 = self._solve(self.stage1.state[0], self.k * self.config.dt, "stage1")
         self._s1.append((self.stage1.state.copy(), q0))
         if self.stage2 is not None:
             self._zmp_err.append(np.zeros(2))  # e(0): standing still, the models agree
         while self.j1 < lead:
             self._advance_stage1()
         self._last_body: np.ndarray | None = None
-        self.initial = self._output_configuration()
+
+    def restart(self, soles: dict[str, np.ndarray], body_pos: np.ndarray) -> None:
+        """Walk on from a stance at rest: the feet at ``soles`` (sole positions, m, flat), the
+        body at ``body_pos`` (m, upright), at the time of the last :meth:`tick` (where a stop
+        left the robot, on an operator's release). The plan stands for ``stand_time`` and then
+        steps, the rear foot first; the preview starts from the stance's CoM at rest, so the
+        next references go on from the stance without a jump."""
+        t0 = self.k * self.config.dt
+        rot = self._rot
+        body = np.asarray(body_pos, dtype=float)
+        sole_frames = {s: (np.asarray(soles[s], dtype=float), rot) for s in SIDES}
+        q = self.robot.configuration(body, rot, self.robot.legs_ik(body, rot, sole_frames))
+        com = self.robot.com(q)[:2]
+        # the ZMP reference from the CoM at rest (where the robot's ZMP is) to the feet's middle
+        plan = GaitPlan(self.gait, initial=soles, t0=t0,
+                        first_step=self.plan.state_at(t0).step_index, initial_zmp=com)
+        self._start(plan, com, body[:2] - com)
 
     # ------------------------------------------------------------------ internals
     def _soles(self, t: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -160,16 +183,17 @@ class PatternGenerator:
 
     def _window(self, j: int, n: int) -> np.ndarray:
         """p^ref_j .. p^ref_{j+n}, from a table of the plan's ZMP filled in blocks."""
+        base = self._zmp_base
         end = j + n + 1
-        if end > self._zmp_table.shape[0]:
+        if end - base > self._zmp_table.shape[0]:
             dt = self.config.dt
-            start = self._zmp_table.shape[0]
+            start = base + self._zmp_table.shape[0]
             # a short block at a time: each costs its tick ~3.5 us per sample (2000 at once
             # stalled a realtime tick for 7 ms every 10 s)
             extra = np.array([self.plan.zmp_at(i * dt)
                               for i in range(start, end + ZMP_TABLE_BLOCK)])
             self._zmp_table = np.vstack([self._zmp_table, extra])
-        return self._zmp_table[j:end]
+        return self._zmp_table[j - base:end - base]
 
     def _advance_stage1(self) -> None:
         dt = self.config.dt

@@ -27,7 +27,7 @@ from typing import Protocol
 import numpy as np
 
 from .bounds import bounded, bounds_of, check_fields
-from .errors import ParameterError
+from .errors import ParameterError, ReleaseRefused
 from .gait import Phase
 from .judge import JudgeInputs, JudgeOfSuspension, JudgeState
 from .robot import GRAVITY, SIDES, RobotModel, other_side, rpy_to_matrix
@@ -311,6 +311,25 @@ class LinearDecelerationStop:
         return self._decel is not None and t >= self._decel[0] + self.t_e
 
 
+@dataclass(frozen=True)
+class Stance:
+    """Where a stop left the robot, at rest: what a walk starts again from (m, sim s)."""
+
+    t: float  # the tick of the release
+    soles: dict[str, np.ndarray]  # sole positions
+    body_pos: np.ndarray
+
+
+@dataclass(frozen=True)
+class StopRecord:
+    """One stop of a run that was released (the last stop stays in the judge's state)."""
+
+    trigger: str | None
+    t_judge: float | None
+    t_s: float | None
+    t_release: float
+
+
 class MotionSuspensionSystem:
     """Judge of Suspension + Suspension Motion Generator, between Pattern Generator and
     Stabilizer (Fig 3-4). One :meth:`step` per pattern tick."""
@@ -330,6 +349,7 @@ class MotionSuspensionSystem:
         self.completion: StepCompletion | None = None
         # set by the caller with the capture-point source on (Memorised's field of that name)
         self.measured_lateral_xi = 0.0
+        self.released: list[StopRecord] = []  # the stops released so far, oldest first
 
     @property
     def state(self) -> SuspensionState:
@@ -350,6 +370,44 @@ class MotionSuspensionSystem:
     def request_stop(self) -> bool:
         """The operator terminal's stop request; True if it was new."""
         return self.judge.request_stop()
+
+    def release_refusal(self) -> str | None:
+        """Why a release cannot be granted now, or None: granted only at rest after a stop
+        (state ``stopped``) with no error flag raised by the last tick (a stop by a fault is
+        released once the fault has cleared)."""
+        state = self.state
+        if state is not SuspensionState.STOPPED:
+            what = {SuspensionState.WALKING: "walking, not stopped",
+                    SuspensionState.JUDGED: "judged, the stop has not begun",
+                    SuspensionState.SUSPENDING: "still stopping"}[state]
+            return f"refused: {what} (state {state.value})"
+        raised = self.judge.raised()
+        if raised:
+            return ("refused: error flags still raised by "
+                    + ", ".join(src.value for src in raised))
+        return None
+
+    def release(self, strategy: StopStrategy) -> Stance:
+        """The operator's release (hrpsys-base's releaseMotion): the judge's counters, Jflags
+        and Sflag cleared, the stop forgotten, ``strategy`` (a fresh one) for the next stop.
+        Returns where the robot stands, for the Pattern Generator to walk on from. Raises
+        ReleaseRefused with :meth:`release_refusal`'s reason."""
+        reason = self.release_refusal()
+        if reason is not None:
+            raise ReleaseRefused(reason)
+        out = self.last_output
+        assert out is not None  # stopped: the stop's output exists
+        j = self.judge.state
+        self.released.append(StopRecord(j.trigger.value if j.trigger else None, j.t_judge,
+                                        j.t_s, j.t))
+        stance = Stance(t=j.t, soles={s: out.soles[s].copy() for s in SIDES},
+                        body_pos=out.body_pos.copy())
+        self.judge.release()
+        self.strategy = strategy
+        self.memorised = None
+        self.eq13 = None
+        self.completion = None
+        return stance
 
     def step(self, ref: References, inputs: JudgeInputs) -> tuple[References, JudgeState]:
         """References for the Stabilizer: the pattern's until t_s, the suspension's after."""

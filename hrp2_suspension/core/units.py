@@ -29,6 +29,7 @@ from .stabilizer import Stabilizer, StabilizerConfig
 from .suspension import (
     LinearDecelerationStop,
     MotionSuspensionSystem,
+    Stance,
     StepCompletion,
     StopStrategy,
     SuspensionConfig,
@@ -183,6 +184,14 @@ class MotionSuspensionUnit:
     def request_stop(self) -> bool:
         """The operator terminal's request; True if it was new."""
         return self.system.request_stop()
+
+    def release(self) -> Stance:
+        """The operator's release (:meth:`MotionSuspensionSystem.release`; ReleaseRefused
+        with the reason); the steps seen before the stop are forgotten."""
+        stance = self.system.release(make_strategy(self._robot, self.suspension_config,
+                                                   self._z_c))
+        self._support = self._ss_start = self._ss_duration = self._lift = None
+        return stance
 
     def _follow_steps(self, ref: References) -> None:
         """Remember when single supports begin and end and where the swing foot lifted."""

@@ -9,13 +9,14 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, PoseArray
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from ..core.errors import ReleaseRefused
 from ..core.judge import JudgeState
 from ..core.overlay import SuspensionOverlay, suspension_overlay
 from ..core.robot import RobotModel
@@ -28,6 +29,7 @@ from ..wire import topics
 from ..wire.cdr import status_cdr
 from ..wire.convert import (
     MessageError,
+    restart_msg,
     seconds,
     servo_error_from_msg,
     stamp_ns,
@@ -44,7 +46,13 @@ from .common import exit_process, heard, run_node
 # the topics whose unreadable messages are the judge's sensor source
 _SENSOR_TOPICS = (topics.IMU, topics.JOINT_STATES, *topics.WRENCH.values(), topics.SENSOR_BUNDLE)
 
-# the parts the bridge keeps for the run log (part -> its key there)
+# a release acts this long after it is granted (s): the Pattern Generator makes its references
+# ahead (realtime.reference_lead ticks; 0.1 s at its start), and its restarted ones must be the
+# first the judge passes on
+RELEASE_LEAD_S = 0.1
+RELEASE_LEAD_NS = to_ns(RELEASE_LEAD_S)
+# m: the restarted reference's soles and body this close to the stance, or no release (a jump)
+RESTART_TOLERANCE_M = 0.005
 
 
 class MotionSuspensionNode(ControllerNode):
@@ -71,6 +79,13 @@ class MotionSuspensionNode(ControllerNode):
         self.status_pub = publisher(self, DiagnosticArray, topics.STATUS)
         self.events_pub = publisher(self, Header, topics.SUSPEND_EVENTS)
         self.create_service(Trigger, topics.SUSPEND_SERVICE, self.on_suspend)
+        self.create_service(Trigger, topics.RELEASE_SERVICE, self.on_release)
+        self.restart_pub = publisher(self, PoseArray, topics.RESTART)
+        # a granted release: the reference time (ns) after which the pattern walks on, and
+        # the stance it walks on from (soles, body); the judge releases at the first tick past it
+        self.release_at_ns: int | None = None
+        self.release_stance: tuple[dict[str, np.ndarray], np.ndarray] | None = None
+        self.releases = 0  # released stops
         # viz/suspension: the measured ZMP is the stabilizer's (its latest, by its own stamp)
         self.markers_pub = publisher(self, MarkerArray, topics.SUSPENSION_MARKERS)
         self.marker_ns = to_ns(MARKER_PERIOD_S)
@@ -156,6 +171,59 @@ class MotionSuspensionNode(ControllerNode):
                                                   f"suspend new={new} state={state}"))
         return response
 
+    def on_release(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        """The operator's release: granted at rest after a stop with no error flag raised
+        (the reason otherwise). The Pattern Generator is told to walk on from the stance after
+        RELEASE_LEAD_S (``motion_suspension/restart``: it makes its references ahead, and those
+        of the walk it kept planning during the stop must not reach the stabilizer); the judge
+        clears its flags at the first tick of the restarted references."""
+        system = self.unit.system
+        reason = system.release_refusal()
+        if reason is None and self.release_at_ns is not None:
+            reason = f"refused: a release is under way (at {self.release_at_ns / 1e9:.3f} s)"
+        t = self.last_tick_ns / 1e9
+        if reason is not None:
+            response.success, response.message = False, reason
+            self.events_pub.publish(suspend_event_msg(t, f"release {reason}"))
+            return response
+        out = system.last_output
+        soles = {side: out.soles[side].copy() for side in out.soles}
+        self.release_stance = (soles, out.body_pos.copy())
+        self.release_at_ns = self.last_tick_ns + RELEASE_LEAD_NS
+        t_r = self.release_at_ns / 1e9
+        self.restart_pub.publish(restart_msg(t_r, soles, out.body_pos))
+        self.events_pub.publish(suspend_event_msg(t, f"release granted, walks on after "
+                                                     f"{t_r:.3f} s"))
+        self.get_logger().info(f"release granted at {t:.3f} s: the pattern walks on from the "
+                               f"stance after {t_r:.3f} s")
+        response.success = True
+        response.message = (f"release granted: the robot walks on from where it stands, with "
+                            f"the references after {t_r:.3f} s")
+        return response
+
+    def _complete_release(self, ref: References | None, t_ns: int) -> None:
+        """The first tick after a granted release's time: released if the pattern's reference
+        starts from the stance (the generator restarted) and nothing was raised since."""
+        soles, body = self.release_stance
+        self.release_at_ns = self.release_stance = None
+        t = t_ns / 1e9
+        if ref is None or any(np.linalg.norm(ref.soles[s] - soles[s]) > RESTART_TOLERANCE_M
+                              for s in soles) or np.linalg.norm(
+                                  ref.body_pos - body) > RESTART_TOLERANCE_M:
+            self.get_logger().error(
+                f"release at {t:.3f} s: the pattern's reference does not start from the "
+                "stance (the generator did not restart): still stopped")
+            return
+        try:
+            self.unit.release()
+        except ReleaseRefused as exc:
+            self.get_logger().error(f"release at {t:.3f} s: {exc}: still stopped")
+            return
+        self.releases += 1
+        self.get_logger().info(f"released at {t:.3f} s: counters, Jflags and Sflag cleared, "
+                               "walking on")
+
     # ------------------------------------------------------------------ the 5 ms tick
     def _sensors_ready(self, ns: int) -> bool:
         """Lockstep also needs the servo's error of the step before the tick's sensors (or,
@@ -196,6 +264,8 @@ class MotionSuspensionNode(ControllerNode):
         return new
 
     def process(self, ref: References | None, t_ns: int) -> None:
+        if self.release_at_ns is not None and t_ns > self.release_at_ns:
+            self._complete_release(ref, t_ns)
         reading = self.tick_reading(ref, t_ns)
         if self.lockstep:
             ns = t_ns - self.dt_ns
@@ -248,6 +318,7 @@ class MotionSuspensionNode(ControllerNode):
         extra["references_missed"] = str(self.unit.references_missed)
         extra["t_e_s"] = repr(self.unit.system.strategy.t_e)  # the T_e in use (eqs 10-11)
         extra["stop_strategy"] = self.unit.system.strategy.name
+        extra["releases"] = str(self.releases)  # stops the operator released
         for key, value in self.changed_parameters.items():  # set on the running node
             extra[f"param.{key}"] = str(value)
         return status_fields(state, self.unit.system.state.value, self.unit.system.eq13, extra)

@@ -7,6 +7,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+from geometry_msgs.msg import PoseArray
 from rosgraph_msgs.msg import Clock
 
 from ..core.pattern import PatternGenerator
@@ -15,7 +17,7 @@ from ..core.types import References
 from ..run_setup import RunSetup
 from ..sim.faults import REFERENCE_FAULTS
 from ..wire import topics
-from ..wire.convert import stamp_ns, to_ns
+from ..wire.convert import MessageError, restart_from_msg, stamp_ns, to_ns
 from ..wire.qos import subscription
 from .base import ControllerNode, ReferencePublisher, SensorCache, steady_timer
 from .common import exit_process, run_node
@@ -55,6 +57,10 @@ class PatternGeneratorNode(ControllerNode):
         self.clock_rejected = 0
         self.clock_sub = subscription(self, Clock, topics.CLOCK, self.on_clock,
                                       realtime=not self.lockstep)
+        # an operator's release: (reference time ns after which to walk on, soles, body)
+        self.restart: tuple[int, dict[str, np.ndarray], np.ndarray] | None = None
+        self.restarts = 0
+        self.restart_sub = subscription(self, PoseArray, topics.RESTART, self.on_restart)
         if not self.lockstep:
             self.start_timer = steady_timer(self, 0.01, self._send_start_lead)
 
@@ -102,6 +108,33 @@ class PatternGeneratorNode(ControllerNode):
         self.destroy_subscription(self.clock_sub)
         bridge.step_listeners.append(lambda ns: bridge.defer_soon(lambda: self.on_time(ns)))
 
+    def on_restart(self, msg: PoseArray) -> None:
+        """``motion_suspension/restart``: walk on from the stance with the references after
+        its time (:meth:`_restart_if_due`)."""
+        try:
+            self.restart = restart_from_msg(msg)
+        except MessageError as exc:
+            self._reject(topics.RESTART, exc)
+            return
+        self.get_logger().info(f"restart from the stance after {self.restart[0] / 1e9:.3f} s")
+
+    def _restart_if_due(self) -> None:
+        """Before the tick that makes the reference after the restart's time: the generator
+        walks on from the stance (core PatternGenerator.restart). One that came after those
+        references were made is an error (the judge then keeps the robot stopped)."""
+        t_ns, soles, body = self.restart
+        if self.next_ns < t_ns:
+            return
+        self.restart = None
+        if self.next_ns > t_ns:
+            self.get_logger().error(
+                f"restart after {t_ns / 1e9:.3f} s came with references made up to "
+                f"{self.next_ns / 1e9:.3f} s: not restarted")
+            return
+        self.pattern.restart(soles, body)
+        self.restarts += 1
+        self.get_logger().info(f"walking on from the stance after {t_ns / 1e9:.3f} s")
+
     def on_clock(self, msg: Clock) -> None:
         self.on_time(stamp_ns(msg.clock))
 
@@ -122,6 +155,8 @@ class PatternGeneratorNode(ControllerNode):
         lead = self.lead_ns if self.next_ns else self.start_lead_ns
         made: int | None = None
         while self.next_ns <= now + lead:  # sees the whole catch-up, not a gap in it
+            if self.restart is not None:
+                self._restart_if_due()
             ref = self.pattern.tick()
             made = to_ns(ref.t)
             f = self.fault

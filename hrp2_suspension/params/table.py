@@ -364,8 +364,9 @@ MODES: tuple[str, ...] = ("lockstep", "realtime")
 RUN_SPEC = ParamSpec(
     "run_spec", "str", "{}",
     "the run as JSON: scenario, speed_kmh, duration, seed, noise, step_period, ds_ratio, "
-    "options {obstacle_x, obstacle_height, drop_height, rise_height, drop_x, stop_at, slip_x, "
-    "friction, fault_at, fault_joint, fault_fraction}",
+    "options {obstacle_x, obstacle_height, drop_height, rise_height, drop_x, stop_at, "
+    "release_after, stop_every, slip_x, friction, fault_at, fault_joint, fault_fraction, "
+    "fault, fault_duration, fault_delay, push_at, push_impulse, push_direction}",
     read_only=True,
 )
 MODE = ParamSpec("mode", "str", "lockstep",

@@ -186,6 +186,16 @@ class RunRecorder:
         }
         if judge.get("eq13_v_y_mps") is not None:
             record["eq13_v_y_mps"] = judge["eq13_v_y_mps"]
+        if "release_count" in judge:  # stops the operator released (the last one above)
+            record["release_count"] = judge["release_count"]
+        if judge.get("released_stops"):
+            # each stop the operator released, with the steps between its judgement and the
+            # release (within one step: at most 1)
+            record["released_stops"] = [
+                {**r, "steps_after_judge": sum(
+                    1 for td in log.touchdowns
+                    if r["t_judge"] is not None and r["t_judge"] - 1e-9 <= td[0] <= r["t_release"])}
+                for r in judge["released_stops"]]
         t_judge, t_s = record["t_judge"], record["t_start"]
         if t_judge is not None:
             # t_judge is a reference time (the tick's sim time + one period): a touchdown seen

@@ -19,7 +19,8 @@ SCENARIOS: dict[str, str] = {
     "walk": "straight walk, no disturbance (Fig 7 / Fig 9)",
     "obstacle": "an unexpected 1 cm object under a landing foot (Fig 8)",
     "impact": "an excessive landing impact (Figs 10-11): an unexpected step up (default) or down",
-    "operator": "operator stop request at --stop-at s",
+    "operator": "operator stop request at --stop-at s (with --release-after: released that "
+                "long after rest, and stopped again --stop-every s after each release)",
     "slip": "a low-friction floor patch from --slip-x m",
     "imu_fault": "the IMU freezes at --fault-at s",
     "servo_fault": "one leg joint's torque limit drops to a fraction at --fault-at s",
@@ -42,6 +43,8 @@ class ScenarioOptions:
     rise_height: float | None = None  # m, step up at drop_x (default 0.02)
     drop_x: float | None = None  # m, where the floor level changes
     stop_at: float | None = None  # s, operator request
+    release_after: float | None = None  # s after rest, operator: the release (None: none)
+    stop_every: float | None = None  # s after each release, operator: the next stop request
     slip_x: float | None = None  # m, start of the low-friction patch
     friction: float = 0.05  # friction coefficient of the patch
     fault_at: float | None = None  # s
@@ -65,6 +68,51 @@ class Event:
     joint: int = -1
     fraction: float = 1.0
     force: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class StopAndGo:
+    """The operator of ``operator`` with ``--release-after``: stop (the scenario's first
+    request), release ``release_after`` s after the robot is at rest, stop again ``stop_every``
+    s after each release (None: walk on), and so on. Asked once per tick with the Motion
+    Suspension System's state; says what the operator does now."""
+
+    def __init__(self, release_after: float, stop_every: float | None) -> None:
+        self.release_after = release_after
+        self.stop_every = stop_every
+        self._rest_since: float | None = None
+        self._released_at: float | None = None
+
+    def action(self, t: float, state: str) -> str | None:
+        """``"release"``, ``"stop"`` or None at sim time ``t`` (s) in suspension ``state``."""
+        if state == "stopped":
+            if self._rest_since is None:
+                self._rest_since = t
+            if t - self._rest_since >= self.release_after - 1e-9:
+                self._rest_since = None
+                self._released_at = t
+                return "release"
+            return None
+        self._rest_since = None
+        if (state == "walking" and self._released_at is not None
+                and self.stop_every is not None
+                and t - self._released_at >= self.stop_every - 1e-9):
+            self._released_at = None
+            return "stop"
+        return None
+
+
+def stop_and_go(options: ScenarioOptions, name: str) -> StopAndGo | None:
+    """The scenario's operator releases, or None; ScenarioError for options that cannot run."""
+    if options.release_after is None:
+        if options.stop_every is not None:
+            raise ScenarioError("--stop-every needs --release-after (a stop is never released)")
+        return None
+    if name != "operator":
+        raise ScenarioError(f"--release-after is for the operator scenario, not '{name}'")
+    _check_positive("release-after", options.release_after)
+    if options.stop_every is not None:
+        _check_positive("stop-every", options.stop_every)
+    return StopAndGo(options.release_after, options.stop_every)
 
 
 @dataclass

@@ -276,6 +276,29 @@ def suspend_event_msg(t: float, text: str) -> Header:
     return header(t, text)
 
 
+def restart_msg(t: float, soles: dict[str, np.ndarray], body_pos: np.ndarray) -> PoseArray:
+    """``motion_suspension/restart``: the Pattern Generator walks on, from the references
+    after time ``t`` (s, the stamp), from where a stop left the robot: poses [0] the body,
+    [1] the right sole, [2] the left sole (positions, m; upright and flat)."""
+    msg = PoseArray(header=header(t, "world"))
+    msg.poses = [_pose(p, np.zeros(3)) for p in (body_pos, soles["right"], soles["left"])]
+    return msg
+
+
+def restart_from_msg(msg: PoseArray) -> tuple[int, dict[str, np.ndarray], np.ndarray]:
+    """(restart time ns, sole positions, body position) of :func:`restart_msg`; MessageError
+    for another layout or a non-finite or implausible position."""
+    if len(msg.poses) != 3:
+        raise MessageError(f"motion_suspension/restart: {len(msg.poses)} poses, expected 3 "
+                           "(body, right sole, left sole)")
+    body, right, left = (np.array([p.position.x, p.position.y, p.position.z])
+                         for p in msg.poses)
+    values = np.concatenate([body, right, left])
+    if not (np.all(np.isfinite(values)) and np.max(np.abs(values)) <= IMPLAUSIBLE):
+        raise MessageError(f"motion_suspension/restart: positions {values.tolist()}")
+    return stamp_ns(msg.header.stamp), {"right": right, "left": left}, body
+
+
 def zmp_msg(t: float, zmp: np.ndarray) -> PointStamped:
     """``zmp``: the measured ZMP (x, y) at reference time t, m."""
     return PointStamped(header=header(t, "world"),
@@ -428,6 +451,8 @@ def judge_summary_from_status(values: dict[str, str]) -> dict:
     }
     if "t_e_s" in values:  # the T_e in use (a recording made before it was carried has none)
         out["t_e_s"] = opt("t_e_s")
+    if values.get("releases", "").isdigit():  # stops released (a recording before: none)
+        out["release_count"] = int(values["releases"])
     if values.get("stop_strategy"):  # the strategy in use (a live change shows)
         out["stop_strategy"] = values["stop_strategy"]
     if "eq13_lhs_m" in values:

@@ -33,7 +33,10 @@ The simulator also publishes what only it knows, for scoring and bags: ``sim/gro
 (JointState whose ``name`` lists channels and ``position`` their values: waist pose, CoM, sole
 poses, contact flags, the MuJoCo qpos; every 5 ms) and ``sim/run_spec`` (String, JSON, once,
 transient-local). ``motion_suspension/suspend_events`` (Header: the sim time, a description in
-frame_id) marks each operator request.
+frame_id) marks each operator request (a stop or a release).
+``motion_suspension/restart`` (PoseArray: body, right sole, left sole; stamped with the time after
+which the references walk on) tells the Pattern Generator where to walk on from after an
+operator's release (``motion_suspension/release``).
 For viewers (RViz, Foxglove; :mod:`hrp2_suspension.wire.markers`): ``viz/robot`` (MarkerArray,
 from the bridge: the robot's bodies and the terrain) and ``viz/suspension`` (MarkerArray, from
 ``motion_suspension``: ZMP reference and measured, CoM, capture point, support polygon,
@@ -55,6 +58,10 @@ JOINT_COMMAND = "stabilizer/joint_command"
 ZMP = "zmp"
 STATUS = "motion_suspension/status"
 SUSPEND_SERVICE = "motion_suspension/suspend"
+RELEASE_SERVICE = "motion_suspension/release"  # std_srvs/Trigger: the operator's release
+# geometry_msgs/PoseArray, from motion_suspension on a granted release: where and from when the
+# Pattern Generator walks on (convert.restart_msg)
+RESTART = "motion_suspension/restart"
 CLOCK = "/clock"
 GROUND_TRUTH = "sim/ground_truth"  # JointState of named channels, see convert.ground_truth_msg
 RUN_SPEC = "sim/run_spec"  # std_msgs/String: the run's RunSpec as JSON (transient-local)
@@ -91,6 +98,7 @@ TOPIC_TYPES: dict[str, str] = {
     GROUND_TRUTH: "sensor_msgs/msg/JointState",
     RUN_SPEC: "std_msgs/msg/String",
     SUSPEND_EVENTS: "std_msgs/msg/Header",
+    RESTART: "geometry_msgs/msg/PoseArray",
     ROBOT_MARKERS: "visualization_msgs/msg/MarkerArray",
     SUSPENSION_MARKERS: "visualization_msgs/msg/MarkerArray",
 }

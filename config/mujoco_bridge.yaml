@@ -19,6 +19,10 @@ mujoco_bridge:
     # and writers, the servo's law heard; a line a second names what is missing); then an error
     # naming them and a non-zero exit, no step taken; (0.0, 86400.0]; read-only
     startup_timeout: 60.0
+    # sim seconds of 5 ms ticks the bridge keeps for the result record's per-tick fields and the
+    # pictures (a longer run keeps its last ones, in bounded memory; the whole-run figures are
+    # counted as it goes); [1.0, 86400.0]; read-only
+    log_window: 120.0
     # height of the floor plane, m; [-1.0, 1.0]; read-only
     floor_height: 0.0
     # sliding friction coefficient of the floor; [0.0, 5.0]; read-only

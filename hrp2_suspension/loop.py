@@ -25,7 +25,7 @@ from .run_setup import RunSetup
 from .sim.faults import KILL_FAULTS, REFERENCE_FAULTS
 from .sim.plant import Plant
 from .sim.scenarios import Event
-from .spec import Log, RunSpec, Settings
+from .spec import LOG_WINDOW_S, Log, RunSpec, Settings
 
 __all__ = ["ClosedLoop", "Log", "RunSpec", "Settings", "judge_summary"]
 
@@ -67,14 +67,16 @@ def record_judge(log: Log, state: JudgeState, system_state: str, ref: References
     log.aflag.append(state.aflag)
     log.sflag.append(state.sflag)
     log.state.append(system_state)
+    log.judge_ticks += 1
 
 
 class ClosedLoop:
     """Build every block for a :class:`RunSpec` and run it."""
 
     def __init__(self, spec: RunSpec, settings: Settings | None = None,
-                 bag: Path | None = None) -> None:
-        """``bag``: also record the run as the node graph would publish it (MCAP)."""
+                 bag: Path | None = None, log_window: float = LOG_WINDOW_S) -> None:
+        """``bag``: also record the run as the node graph would publish it (MCAP);
+        ``log_window``: the seconds of ticks the log keeps for the pictures."""
         self.spec = spec
         self.settings = settings or Settings()
         s = self.settings
@@ -86,7 +88,7 @@ class ClosedLoop:
                                 "--graph")
         self.gait = setup.gait
         self.pattern = PatternGenerator(self.robot, self.gait, setup.settings.pattern)
-        self.plant = Plant(setup, self.robot)
+        self.plant = Plant(setup, self.robot, log_window=log_window)
         self.hw = self.plant.hw
         self.scenario = self.plant.scenario
         self.servo = JointServo(s.servo, setup.initial_joints)
@@ -104,7 +106,6 @@ class ClosedLoop:
         self.monitor = self.suspension_unit.monitor
         self.slip_observer = self.suspension_unit.slip
         self.suspension = self.suspension_unit.system
-        self.log = self.plant.log
         self.reference: References | None = None
         self._operator_request = False
         self.stop_and_go = setup.stop_and_go()  # the operator's releases (--release-after)
@@ -167,6 +168,11 @@ class ClosedLoop:
             self.pattern.restart(stance.soles, stance.body_pos)
             if self.bag is not None:
                 self.bag.event(self.reference.t, "release (scenario operator request)")
+
+    @property
+    def log(self) -> Log:
+        """The run's log (a window of its last ticks while it runs; lists once it ended)."""
+        return self.plant.log
 
     @property
     def fell(self) -> str | None:

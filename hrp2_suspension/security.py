@@ -50,7 +50,7 @@ _SENSORS = (topics.JOINT_STATES, topics.IMU, *topics.WRENCH.values())
 NODE_IO: dict[str, NodeIO] = {
     "mujoco_bridge": NodeIO(
         publish=(topics.CLOCK, *_SENSORS, topics.SENSOR_BUNDLE, topics.GROUND_TRUTH,
-                 topics.RUN_SPEC, topics.ROBOT_MARKERS),
+                 topics.RUN_SPEC, topics.ROBOT_MARKERS, topics.DIAGNOSTICS),
         # the servo's setpoints and law (its driver); the judge's status and the stop's
         # references for the result record
         subscribe=(topics.SERVO_SETPOINT, topics.SERVO_LAW, topics.STATUS,

@@ -5,7 +5,9 @@ Shared by the one-process loop, the node graph and the benchmarks.
 
 from __future__ import annotations
 
+import itertools
 import json
+from collections import deque
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
@@ -83,9 +85,25 @@ def run_spec_to_json(spec: RunSpec) -> str:
     return json.dumps(asdict(spec))
 
 
+# s of per-tick history a run keeps for its pictures and the fields of its record that need the
+# ticks themselves (mujoco_bridge.log_window): about 200 MB at most (24000 ticks)
+LOG_WINDOW_S = 120.0
+# the per-tick series of a Log: the ground truth's (RunRecorder.add), the controllers' (the
+# judge and the references: the one-process loop's record_judge, the bridge's and a bag's
+# complete_tick), the judge's per source
+TRUTH_SERIES = ("t", "com", "zmp", "zmp_margin", "tilt", "contacts", "soles", "qpos")
+JUDGE_SERIES = ("com_ref", "zmp_ref", "attitude", "phase", "aflag", "sflag", "state")
+SOURCE_SERIES = ("value", "eflag", "count", "jflag")
+
+
 @dataclass
 class Log:
-    """Time series at the 5 ms control rate (ground truth and what the controllers saw)."""
+    """Time series at the 5 ms control rate (ground truth and what the controllers saw).
+
+    A run's log keeps the last ticks only (:func:`windowed_log`: each series a deque, a tick
+    in and the oldest out in constant time, whatever the length of the run) and hands its
+    consumers lists (:meth:`settled`). ``truth_ticks`` and ``judge_ticks`` count the ticks
+    ever appended to each group, so that a window's series line up by tick."""
 
     t: list[float] = field(default_factory=list)
     com: list[np.ndarray] = field(default_factory=list)
@@ -108,3 +126,62 @@ class Log:
     state: list[str] = field(default_factory=list)
     soles: list[dict[str, np.ndarray]] = field(default_factory=list)  # true sole positions
     qpos: list[np.ndarray] = field(default_factory=list)  # full MuJoCo state, for frames
+    truth_ticks: int = 0  # ticks ever appended to the ground truth's series
+    judge_ticks: int = 0  # ... to the controllers' series
+
+    def settled(self) -> Log:
+        """The log as lists, every series over the same ticks: the last ones each group still
+        holds (the whole run when nothing was dropped). A log of lists is its own."""
+        if not isinstance(self.t, deque):
+            return self
+        first_truth = self.truth_ticks - len(self.t)
+        first_judge = self.judge_ticks - len(self.state)
+        judged = self.judge_ticks > 0
+        first = max(first_truth, first_judge) if judged else first_truth
+        end = min(self.truth_ticks, self.judge_ticks) if judged else self.truth_ticks
+
+        def cut(series: deque, group_first: int) -> list:
+            if not series:
+                return []
+            return list(itertools.islice(series, first - group_first, end - group_first))
+
+        out = Log(**{name: cut(getattr(self, name), first_truth) for name in TRUTH_SERIES},
+                  **{name: cut(getattr(self, name), first_judge) for name in JUDGE_SERIES},
+                  **{name: {k: cut(v, first_judge) for k, v in getattr(self, name).items()}
+                     for name in SOURCE_SERIES})
+        t0 = out.t[0] if out.t else float("inf")
+        out.touchdowns = [td for td in self.touchdowns if td[0] >= t0 - 1e-9]
+        out.truth_ticks = out.judge_ticks = len(out.t)
+        return out
+
+
+def complete_tick(log: Log, st: dict[str, str], z: object | None, b: object | None,
+                  p: object | None) -> None:
+    """The references and judge flags of the next logged tick, from its status values ``st``
+    and the suspension's ``zmp_reference``, ``body`` and ``phase`` messages (None: not come;
+    NaN, empty or false in their place)."""
+    nan2 = np.full(2, np.nan)
+    log.zmp_ref.append(np.array([z.point.x, z.point.y]) if z else nan2)
+    log.com_ref.append(np.array([b.poses[3].position.x, b.poses[3].position.y,
+                                 b.poses[3].position.z]) if b else np.full(3, np.nan))
+    log.phase.append(p.frame_id if p else "")
+    log.attitude.append(nan2)
+    for source in log.value:
+        log.value[source].append(float(st.get(f"{source}.value", "nan")))
+        log.eflag[source].append(st.get(f"{source}.eflag") == "1")
+        log.count[source].append(int(st.get(f"{source}.count", "0")))
+        log.jflag[source].append(st.get(f"{source}.jflag") == "1")
+    log.aflag.append(st.get("aflag") == "1")
+    log.sflag.append(st.get("sflag") == "1")
+    log.state.append(st.get("state", ""))
+    log.judge_ticks += 1
+
+
+def windowed_log(ticks: int) -> Log:
+    """A Log whose series keep the last ``ticks`` ticks (and touchdowns)."""
+    if ticks < 1:
+        raise ParameterError(f"mujoco_bridge.log_window: {ticks} ticks; at least one")
+    return Log(**{name: deque(maxlen=ticks) for name in TRUTH_SERIES + JUDGE_SERIES},
+               **{name: {s.value: deque(maxlen=ticks) for s in Source}
+                  for name in SOURCE_SERIES},
+               touchdowns=deque(maxlen=ticks))

@@ -1577,7 +1577,7 @@ def test_the_steal_meter_puts_late_steps_beside_the_seconds_the_hypervisor_took(
     meter.hz = 100
     for step, late in ((999, 1), (1000, 2), (1500, 4), (2003, 7)):
         meter.at_step(step, late)
-    assert meter.seconds == [(3, 2), (0, 5)]
+    assert list(meter.recent) == [(3, 2), (0, 5)]
     # a kernel that stops reporting it: those seconds are not counted, nothing raises
     readings = iter([1000, None, 1010])
     meter = StealMeter()

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from hrp2_suspension.sim.realtime import (
     LATER_MAX,
     RESYNC_STEPS,
@@ -59,3 +61,26 @@ def test_servo_silence_guards_a_started_servo_only() -> None:
     watch.heard(15_000_000)
     watch.heard(20_000_000)
     assert not watch.silent_for_sim(70_000_000) and watch.silent_for_sim(70_000_001)
+
+
+def test_step_durations_beyond_the_exact_ones_go_into_a_histogram_of_bounded_size() -> None:
+    """Past EXACT steps of a kind the durations are binned (1 us): the median and p99 to the
+    bin, the longest exact, the memory no longer growing with the run."""
+    from hrp2_suspension.sim.realtime import StepDurations
+
+    class Few(StepDurations):
+        EXACT = 100
+
+    rng = np.random.default_rng(0)
+    seconds = rng.uniform(0.1e-3, 0.9e-3, 5000)
+    seconds[1234] = 0.25  # a stall past the last bin
+    binned, exact = Few(5), StepDurations(5)
+    for i, s in enumerate(seconds):
+        binned.add(5 * i + 4, float(s))  # every one a tick's step
+        exact.add(5 * i + 4, float(s))
+    got, want = binned.figures()["tick"], exact.figures()["tick"]
+    assert got["steps"] == want["steps"] == 5000
+    assert got["max"] == want["max"] == 250.0
+    assert abs(got["median"] - want["median"]) <= 0.001  # ms: within a bin
+    assert abs(got["p99"] - want["p99"]) <= 0.001
+    assert len(binned._seconds["tick"]) == 100  # the exact ones stopped there

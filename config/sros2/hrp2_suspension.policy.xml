@@ -15,6 +15,7 @@
             <topic>sim/ground_truth</topic>
             <topic>sim/run_spec</topic>
             <topic>viz/robot</topic>
+            <topic>/diagnostics</topic>
             <topic>rosout</topic>
           </topics>
           <topics subscribe="ALLOW">

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..core.robot import SIDES, RobotModel
 from ..core.types import SensorReading
-from ..spec import Log, RunSpec, run_spec_from_json
+from ..spec import Log, RunSpec, complete_tick, run_spec_from_json
 from ..wire import topics
 from ..wire.convert import (
     MessageError,
@@ -36,23 +36,11 @@ def complete_log(log: Log, status: dict[int, dict[str, str]], zmp: dict[int, obj
                  body: dict[int, object], phase: dict[int, object], tick_ns: int) -> None:
     """Fill the references and judge flags of each logged tick from messages kept by stamp
     (references and status of the tick at t are stamped t + one period)."""
-    nan2 = np.full(2, np.nan)
+    # the controllers' series begin at the first tick the log still holds
+    log.judge_ticks = log.truth_ticks - len(log.t)
     for t in log.t:
         key = to_ns(t) + tick_ns
-        z, b, p, st = zmp.get(key), body.get(key), phase.get(key), status.get(key, {})
-        log.zmp_ref.append(np.array([z.point.x, z.point.y]) if z else nan2)
-        log.com_ref.append(np.array([b.poses[3].position.x, b.poses[3].position.y,
-                                     b.poses[3].position.z]) if b else np.full(3, np.nan))
-        log.phase.append(p.frame_id if p else "")
-        log.attitude.append(nan2)
-        for source in log.value:
-            log.value[source].append(float(st.get(f"{source}.value", "nan")))
-            log.eflag[source].append(st.get(f"{source}.eflag") == "1")
-            log.count[source].append(int(st.get(f"{source}.count", "0")))
-            log.jflag[source].append(st.get(f"{source}.jflag") == "1")
-        log.aflag.append(st.get("aflag") == "1")
-        log.sflag.append(st.get("sflag") == "1")
-        log.state.append(st.get("state", ""))
+        complete_tick(log, status.get(key, {}), zmp.get(key), body.get(key), phase.get(key))
 
 
 def report(path: Path) -> tuple[dict, Log, RunSpec]:

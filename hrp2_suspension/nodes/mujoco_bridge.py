@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -52,7 +53,7 @@ from ..run_setup import RunSetup
 from ..sim.plant import GroundTruth, Plant
 from ..sim.realtime import Pacer, ServoSilence, SlackQueue, StealMeter, StepDurations
 from ..sim.scene import ShapePoser
-from ..spec import run_spec_from_json, run_spec_to_json
+from ..spec import complete_tick, run_spec_from_json, run_spec_to_json
 from ..startup import (
     GRAPH_NODES,
     Endpoint,
@@ -74,6 +75,7 @@ from ..wire.cdr import (
 )
 from ..wire.convert import (
     MessageError,
+    health_msg,
     judge_summary_from_status,
     servo_law_from_msg,
     setpoint_from_msg,
@@ -93,6 +95,23 @@ from .common import (
     own_values,
     run_node,
 )
+
+# s of sim time after a tick before its controllers' outputs go into the log (they come within
+# a tick or two; one not come by then leaves its fields empty)
+# lockstep: the ticks whose round trip (sensors out -> torque back) the record's
+# tick_round_trip_ms covers: the first 500 s of ticks
+ROUND_TRIPS_KEPT = 100_000
+HEALTH_NS = 1_000_000_000  # /diagnostics once a second of sim time
+FOLD_LAG_S = 0.1
+FOLD_LAG_NS = to_ns(FOLD_LAG_S)
+
+def resident_mb() -> float:
+    """This process's resident memory, MB (/proc/self/statm; 0 where there is none)."""
+    try:
+        with open("/proc/self/statm", "rb") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+    except (OSError, IndexError, ValueError):
+        return 0.0
 
 
 def _check_status(values: dict[str, str]) -> None:
@@ -134,7 +153,7 @@ class MujocoBridgeNode(Node):
         self.settings = settings
         robot = RobotModel()
         setup = RunSetup.from_spec(spec, settings, robot)
-        self.plant = Plant(setup, robot, noise=noise)
+        self.plant = Plant(setup, robot, noise=noise, log_window=float(values["log_window"]))
         settle_servo = JointServo(settings.servo, setup.initial_joints)
         self.plant.settle(settle_servo)
         self.hw = self.plant.hw
@@ -180,6 +199,7 @@ class MujocoBridgeNode(Node):
         self.pub_truth = publisher(self, JointState, topics.GROUND_TRUTH)
         self.pub_spec = publisher(self, String, topics.RUN_SPEC)
         self.pub_markers = publisher(self, MarkerArray, topics.ROBOT_MARKERS)
+        self.pub_health = publisher(self, DiagnosticArray, topics.DIAGNOSTICS)
         self.poser = ShapePoser(self.hw.model)
         self.markers_encoder = RobotMarkersEncoder(self.poser.shapes)
         self.marker_ns = to_ns(MARKER_PERIOD_S)
@@ -197,10 +217,12 @@ class MujocoBridgeNode(Node):
                          realtime=self.mode == "realtime"),
             subscription(self, JointState, topics.SERVO_LAW, self.on_servo_law)]
         # what the controllers did, kept by stamp as it came (CDR bytes; a message when handed
-        # over by a call) and read when the run ends, to complete the run's log (plots,
-        # report): a decode at 200 Hz here would take its time from the 1 kHz steps
+        # over by a call) until its tick goes into the run's log (plots, report) FOLD_LAG_S
+        # later, decoded in the work deferred after a tick (_fold_kept): kept to the end, an
+        # hour's statuses were gigabytes and minutes of decoding
         self.by_stamp: dict[str, dict[int, object]] = {"status": {}, "zmp": {}, "body": {},
                                                         "phase": {}}
+        self._last_status: tuple[int, dict[str, str]] = (-1, {})  # the newest read, by stamp
         self.kept_subs = [subscription(self, DiagnosticArray, topics.STATUS, self.on_status,
                                        raw=True)]
         # the stop's references it logs, a tick's parts in one message (wire.reference_tick)
@@ -343,6 +365,8 @@ class MujocoBridgeNode(Node):
                 return
             if t_ns % self.marker_ns == 0 and heard(self.pub_markers):
                 self.defer(lambda: self._publish_markers(t, truth.qpos))
+            if t_ns % HEALTH_NS == 0 and heard(self.pub_health):
+                self.defer(lambda: self._publish_health(t))
         if t_ns % self.clock_ns == 0 and heard(self.pub_clock):  # not made for no one
             self.pub_clock.publish(clock_cdr(t))
         for listener in self.step_listeners:
@@ -391,10 +415,29 @@ class MujocoBridgeNode(Node):
 
     def _score(self, truth: GroundTruth, scored: SensorReading) -> None:
         self.plant.score(truth, scored)
+        self._fold_kept()
         if heard(self.pub_truth):  # scored here: the topic is for bags and tools
             self.pub_truth.publish(ground_truth_cdr(truth))
         if self.plant.fell:
             self._finish()
+
+    def _publish_health(self, t: float) -> None:
+        """``/diagnostics``: the run's timing so far and this process's memory (a soak reads
+        them a minute apart: bench/bench_soak.py)."""
+        if self.servo_link is not None:
+            late, ticks = self.servo_link.late_ticks, self.servo_link.ticks
+        else:
+            late, ticks = self.late_setpoint_ticks, self.setpoint_ticks
+        values = {
+            "mode": self.mode, "sim_time_s": f"{t:.3f}",
+            "wall_time_s": f"{time.perf_counter() - self.pacer.wall0:.3f}",
+            "physics_steps": str(self.step_index), "late_start_steps": str(self.pacer.late_starts),
+            "resyncs": str(self.pacer.resyncs), "command_ticks": str(ticks),
+            "late_command_ticks": str(late),
+            "cpu_steal_s": f"{self.steal.stolen_ticks / self.steal.hz:.2f}",
+            "rss_mb": f"{resident_mb():.1f}",
+        }
+        self.pub_health.publish(health_msg(t, values))
 
     def _publish_markers(self, t: float, qpos: np.ndarray) -> None:
         """``viz/robot`` for the state ``qpos`` at sim time ``t`` (the ground truth's)."""
@@ -467,7 +510,7 @@ class MujocoBridgeNode(Node):
         if t_ns < self.step_index * self.dt_ns or t_ns % self.tick_ns:
             self.rejected += 1  # lockstep: one per tick, for a step still to come
             return
-        if t_ns == self.step_index * self.dt_ns:
+        if t_ns == self.step_index * self.dt_ns and len(self.round_trips) < ROUND_TRIPS_KEPT:
             self.round_trips.append(time.perf_counter() - self._sent_at)
         self.setpoints[t_ns] = q
         self._run_lockstep()
@@ -656,27 +699,49 @@ class MujocoBridgeNode(Node):
             return
         self.by_stamp[key][ns] = data
 
-    def _read_kept(self) -> dict[str, dict[int, object]]:
-        """The kept outputs decoded (statuses as their values); what cannot be read, or a
-        status the result record could not use, is counted as rejected and left out."""
+    def _fold_kept(self, final: bool = False) -> None:
+        """Complete the log's ticks with the controllers' outputs of their stamp (the tick at
+        t is stamped t + one period), those FOLD_LAG_S old or more (``final``: all), and drop
+        what was kept for them. An output that cannot be read, or a status the result record
+        could not use, is counted as rejected and left out; one that never came leaves its
+        tick's fields empty, as a bag's report does."""
+        log = self.plant.log
+        if not log.t:
+            return
+        first = log.truth_ticks - len(log.t)  # the tick of log.t[0]
+        log.judge_ticks = max(log.judge_ticks, first)  # (a window never drops unfolded ticks)
+        newest = to_ns(log.t[-1])
+        while log.judge_ticks < log.truth_ticks:
+            t_ns = to_ns(log.t[log.judge_ticks - first])
+            if not final and t_ns + FOLD_LAG_NS > newest:
+                break
+            key = t_ns + self.tick_ns
+            status = self._take_kept("status", key)
+            complete_tick(log, status or {}, self._take_kept("zmp", key),
+                          self._take_kept("body", key), self._take_kept("phase", key))
+            for kept in self.by_stamp.values():  # older ones no logged tick will use
+                while kept and next(iter(kept)) <= key:
+                    del kept[next(iter(kept))]
+
+    def _take_kept(self, key: str, ns: int) -> object | None:
+        """The kept output ``key`` stamped ``ns``, decoded (statuses as their values), and
+        gone from the store; None if none came or it cannot be read."""
+        data = self.by_stamp[key].pop(ns, None)
+        if data is None:
+            return None
         types = {"status": DiagnosticArray, "zmp": PointStamped, "body": PoseArray,
                  "phase": Header}
-        out: dict[str, dict[int, object]] = {}
-        for key, kept in self.by_stamp.items():
-            out[key] = {}
-            for ns in sorted(kept):
-                try:
-                    msg = kept[ns]
-                    if isinstance(msg, bytes):
-                        msg = message_from_cdr(msg, types[key])
-                    if key == "status":
-                        msg = status_values(msg)
-                        _check_status(msg)
-                except MessageError:
-                    self.rejected += 1
-                    continue
-                out[key][ns] = msg
-        return out
+        try:
+            msg = message_from_cdr(data, types[key]) if isinstance(data, bytes) else data
+            if key == "status":
+                msg = status_values(msg)
+                _check_status(msg)
+        except MessageError:
+            self.rejected += 1
+            return None
+        if key == "status" and ns > self._last_status[0]:
+            self._last_status = (ns, msg)
+        return msg
 
     # ------------------------------------------------------------------ the end
     def _finish(self) -> None:
@@ -685,9 +750,12 @@ class MujocoBridgeNode(Node):
         self.finished = True
         wall = time.perf_counter() - self.pacer.wall0
         self._use_slack(drain=True)
-        kept = self._read_kept()
-        last_status = kept["status"][max(kept["status"])] if kept["status"] else {}
-        result = self.plant.result(judge_summary_from_status(last_status), wall, self.mode)
+        self._fold_kept(final=True)
+        for ns in sorted(self.by_stamp["status"], reverse=True):  # past the last logged tick
+            if ns > self._last_status[0] and self._take_kept("status", ns) is not None:
+                break
+        result = self.plant.result(judge_summary_from_status(self._last_status[1]), wall,
+                                   self.mode)
         steps = max(self.step_index, 1)
         result["physics_steps"] = self.step_index
         result["torque_missing_steps"] = self.missed
@@ -719,10 +787,6 @@ class MujocoBridgeNode(Node):
             rt = np.asarray(self.round_trips) * 1e3
             result["tick_round_trip_ms"] = {  # sensors out -> controllers -> servo -> here
                 "median": float(np.median(rt)), "p99": float(np.percentile(rt, 99))}
-        from ..bags.report import complete_log
-
-        complete_log(self.plant.log, kept["status"], kept["zmp"], kept["body"], kept["phase"],
-                     self.tick_ns)
         if self.result_path:
             path = Path(self.result_path)
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -32,6 +32,7 @@ from ..core.servo_stop import STOP_MODES, ServoStopConfig
 from ..core.stabilizer import StabilizerConfig
 from ..core.suspension import GATES, STRATEGIES, SuspensionConfig
 from ..sim.hardware import SensorNoise
+from ..spec import LOG_WINDOW_S
 from .declaration import ParamSpec
 
 NODES: tuple[str, ...] = (
@@ -137,6 +138,11 @@ _BRIDGE: tuple[ParamSpec, ...] = (
               "its readers and writers, the servo's law heard; a line a second names what is "
               "missing); then an error naming them and a non-zero exit, no step taken",
               minimum=0.0, maximum=86400.0, exclusive_minimum=True, read_only=True),
+    ParamSpec("log_window", "float", LOG_WINDOW_S,
+              "sim seconds of 5 ms ticks the bridge keeps for the result record's per-tick "
+              "fields and the pictures (a longer run keeps its last ones, in bounded memory; "
+              "the whole-run figures are counted as it goes)",
+              minimum=1.0, maximum=86400.0, read_only=True),
     ParamSpec("floor_height", "float", 0.0, "height of the floor plane, m", minimum=-1.0,
               maximum=1.0, read_only=True),
     ParamSpec("floor_friction", "float", 1.0, "sliding friction coefficient of the floor",

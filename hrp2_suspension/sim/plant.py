@@ -22,7 +22,7 @@ from ..core.geometry import signed_distance, support_polygon
 from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
 from ..core.types import SensorReading
-from ..spec import Log, RunSpec, Settings
+from ..spec import LOG_WINDOW_S, Log, RunSpec, Settings, windowed_log
 from .faults import SensorFaults
 from .hardware import MujocoRobot, SensorNoise
 from .scenarios import Event
@@ -58,7 +58,9 @@ class RunRecorder:
     def __init__(self, spec: RunSpec, settings: Settings, gait: GaitParameters,
                  nominal_waist: float, ground_height: float,
                  initial_soles: dict[str, np.ndarray], sole_half: tuple[float, float],
-                 ankle_height: float) -> None:
+                 ankle_height: float, log_window: float = LOG_WINDOW_S) -> None:
+        """``log_window`` (s): the ticks the log keeps (the record's whole-run figures are
+        counted as the run goes)."""
         self.spec = spec
         self.settings = settings
         self.gait = gait
@@ -66,7 +68,14 @@ class RunRecorder:
         self.ground_height = ground_height
         self.sole_half = sole_half
         self.ankle_height = ankle_height
-        self.log = Log()
+        self.log_window = log_window
+        self.log = windowed_log(max(1, round(log_window / settings.pattern.dt)))
+        # the whole run's figures, counted tick by tick (the log keeps a window)
+        self.first_com: np.ndarray | None = None
+        self.margins_valid = 0  # ticks with a measured ZMP over a support polygon
+        self.margins_inside = 0  # ... inside it
+        self.max_tilt = 0.0  # rad
+        self.steps = 0  # touchdowns
         self.fell: str | None = None
         self.t_fall: float | None = None
         self.t_disturbance: float | None = None
@@ -124,10 +133,20 @@ class RunRecorder:
                     and float(np.hypot(*(landing[:2] - lifted[:2]))) >= 0.05
                 ):
                     log.touchdowns.append((t, side, landing.copy()))
+                    self.steps += 1
                 self._off_since[side] = None
                 self._lift_pos[side] = landing.copy()
+        com = np.asarray(truth.com, dtype=float).copy()
+        if self.first_com is None:
+            self.first_com = com
+        if math.isfinite(margin):
+            self.margins_valid += 1
+            self.margins_inside += margin >= 0.0
+        # as np.max over the ticks: a NaN stays
+        if not tilt <= self.max_tilt and not math.isnan(self.max_tilt):
+            self.max_tilt = tilt
         log.t.append(t)
-        log.com.append(np.asarray(truth.com, dtype=float).copy())
+        log.com.append(com)
         log.zmp.append(zmp)
         log.zmp_margin.append(margin)
         log.tilt.append(tilt)
@@ -135,17 +154,23 @@ class RunRecorder:
         log.soles.append({side: poses[side][0].copy() for side in SIDES})
         if truth.qpos is not None:
             log.qpos.append(truth.qpos.copy())
+        log.truth_ticks += 1
+
+    def settle_log(self) -> Log:
+        """The log as lists over the ticks it kept (:meth:`Log.settled`), from now on."""
+        self.log = self.log.settled()
+        return self.log
 
     # ------------------------------------------------------------------ the result record
     def result(self, judge: dict, wall: float, mode: str) -> dict:
         """The result record (docs/contracts.md, "The result record") from the ground truth
         and the judge's summary (``suspended``, ``trigger``, ``t_judge``, ``t_start``...)."""
-        log = self.log
+        dropped = self.log.truth_ticks - len(self.log.t)  # ticks older than the window
+        log = self.settle_log()
         t = np.asarray(log.t)
         com = np.asarray(log.com)
         margins = np.asarray(log.zmp_margin)
-        valid = np.isfinite(margins)
-        inside = float(np.mean(margins[valid] >= 0.0)) if valid.any() else 0.0
+        inside = self.margins_inside / self.margins_valid if self.margins_valid else 0.0
         sim_time = float(t[-1]) if len(t) else 0.0
         walk_time = max(0.0, sim_time - self.gait.stand_time)
         record = {
@@ -159,12 +184,12 @@ class RunRecorder:
             "fell": self.fell is not None,
             "fall_reason": self.fell,
             "t_fall": self.t_fall,
-            "distance_m": float(com[-1, 0] - com[0, 0]) if len(com) else 0.0,
+            "distance_m": float(com[-1, 0] - self.first_com[0]) if len(com) else 0.0,
             "walking_time_s": walk_time,
             "commanded_distance_m": self.gait.speed * walk_time,
-            "steps": len(log.touchdowns),
+            "steps": self.steps,
             "zmp_inside_ratio": inside,
-            "max_tilt_deg": float(np.rad2deg(np.max(log.tilt))) if log.tilt else 0.0,
+            "max_tilt_deg": float(np.rad2deg(self.max_tilt)) if log.tilt else 0.0,
             "suspended": bool(judge.get("suspended", False)),
             "trigger": judge.get("trigger"),
             "t_disturbance": self.t_disturbance,
@@ -186,6 +211,10 @@ class RunRecorder:
         }
         if judge.get("eq13_v_y_mps") is not None:
             record["eq13_v_y_mps"] = judge["eq13_v_y_mps"]
+        if dropped > 0 and len(t):
+            # a run longer than its log window: the fields below that need the ticks
+            # themselves (steps after the judgement, rest, margins) cover these seconds only
+            record["log_from_s"] = float(t[0])
         if "release_count" in judge:  # stops the operator released (the last one above)
             record["release_count"] = judge["release_count"]
         if judge.get("released_stops"):
@@ -194,7 +223,8 @@ class RunRecorder:
             record["released_stops"] = [
                 {**r, "steps_after_judge": sum(
                     1 for td in log.touchdowns
-                    if r["t_judge"] is not None and r["t_judge"] - 1e-9 <= td[0] <= r["t_release"])}
+                    if r["t_judge"] is not None
+                    and r["t_judge"] - 1e-9 <= td[0] <= r["t_release"])}
                 for r in judge["released_stops"]]
         t_judge, t_s = record["t_judge"], record["t_start"]
         if t_judge is not None:
@@ -203,7 +233,7 @@ class RunRecorder:
             record["steps_after_judge"] = sum(
                 1 for td in log.touchdowns if td[0] >= t_judge - 1e-9
             )
-        if t_s is not None and len(t):
+        if t_s is not None and len(t) and t_s >= t[0] - 1e-9:
             i_s = int(np.searchsorted(t, t_s))
             t_rest = rest_time(t, com, log.contacts, i_s)
             record["t_stopped"] = t_rest
@@ -221,9 +251,11 @@ class Plant:
     """The simulated robot and world of one run."""
 
     def __init__(self, setup: RunSetup, robot: RobotModel,
-                 noise: SensorNoise | None = None) -> None:
+                 noise: SensorNoise | None = None, log_window: float = LOG_WINDOW_S) -> None:
         """The robot starts at ``setup.initial``; ``noise`` is the sensor noise when
-        ``setup.spec.noise`` is on (default: :class:`SensorNoise`)."""
+        ``setup.spec.noise`` is on (default: :class:`SensorNoise`); ``log_window``: the
+        seconds of ticks the log keeps."""
+        self.log_window = log_window
         spec, settings = setup.spec, setup.settings
         self.spec = spec
         self.settings = settings
@@ -249,7 +281,7 @@ class Plant:
         self.recorder = RunRecorder(
             self.spec, self.settings, self.plan.params, self.nominal_waist,
             self.scenario.ground_height, {side: self.hw.sole_pose(side)[0] for side in SIDES},
-            (g.sole_half_length, g.sole_half_width), g.ankle_height)
+            (g.sole_half_length, g.sole_half_width), g.ankle_height, self.log_window)
 
     def settle(self, servo: JointServo) -> None:
         """The robot stands on ``servo`` for the settle time, then the clock restarts at 0."""

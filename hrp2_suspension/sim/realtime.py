@@ -28,6 +28,7 @@ LATER_MAX = 200
 # runs ahead of those, and within SOON_STEPS steps whatever the slack: behind 200 jobs of an
 # overloaded loop, a reference made 15 ms ahead reached its judge after it had given up
 SOON_STEPS = 3
+RECENT_SECONDS = 120  # StealMeter: the seconds kept one by one (the run's in its counters)
 
 
 def steps_due(wall0: float, step_index: int, dt: float) -> tuple[int, float | None]:
@@ -151,7 +152,12 @@ class StealMeter:
 
     def __init__(self, steps_per_second: int = 1000) -> None:
         self.hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-        self.seconds: list[tuple[int, int]] = []  # (stolen ticks, late steps) per second
+        # (stolen ticks, late steps) of the last seconds; the whole run's in the counters
+        self.recent: deque[tuple[int, int]] = deque(maxlen=RECENT_SECONDS)
+        self.stolen_ticks = 0
+        self.seconds_measured = 0
+        self.seconds_with_steal = 0
+        self.late_in_stolen_seconds = 0
         self._last = self._read()
         self._late = 0
         self.steps_per_second = steps_per_second
@@ -176,18 +182,23 @@ class StealMeter:
         """One more second run, ``late_starts`` the run's count of late steps so far."""
         now = self._read()
         if now is not None and self._last is not None:
-            self.seconds.append((now - self._last, late_starts - self._late))
+            stolen, late = now - self._last, late_starts - self._late
+            self.recent.append((stolen, late))
+            self.stolen_ticks += stolen
+            self.seconds_measured += 1
+            if stolen > 0:
+                self.seconds_with_steal += 1
+                self.late_in_stolen_seconds += late
         self._last, self._late = now, late_starts
 
     def figures(self) -> dict[str, float | int]:
         """For the result record: stolen CPU time (s, all cores) and the late steps of the
         seconds with and without any."""
-        stolen = [s for s in self.seconds if s[0] > 0]
         return {
-            "cpu_steal_s": sum(t for t, _ in self.seconds) / self.hz,
-            "seconds_with_cpu_steal": len(stolen),
-            "seconds_measured": len(self.seconds),
-            "late_start_steps_in_seconds_with_steal": sum(n for _, n in stolen),
+            "cpu_steal_s": self.stolen_ticks / self.hz,
+            "seconds_with_cpu_steal": self.seconds_with_steal,
+            "seconds_measured": self.seconds_measured,
+            "late_start_steps_in_seconds_with_steal": self.late_in_stolen_seconds,
         }
 
 
@@ -201,28 +212,61 @@ class StepDurations:
     replays the same profile on the host alone."""
 
     KINDS = ("tick", "other")
+    EXACT = 600_000  # durations kept one by one per kind (10 min of steps, 4.8 MB); beyond,
+    BIN_S = 1e-6  # ... all of them in a histogram of 1 us bins
+    BINS = 100_000  # up to 100 ms (the last bin takes the longer ones; the longest is exact)
 
     def __init__(self, steps_per_tick: int) -> None:
         if steps_per_tick < 1:
             raise ValueError(f"steps_per_tick must be >= 1, got {steps_per_tick}")
         self.steps_per_tick = steps_per_tick
         self._seconds = {kind: array("d") for kind in self.KINDS}
+        self._hist: dict[str, np.ndarray] = {}
+        self._max = {kind: 0.0 for kind in self.KINDS}
 
     def add(self, step_index: int, seconds: float) -> None:
         """Step ``step_index`` (0: the first) took ``seconds``; it carries a tick when the
         instant it ends at, ``step_index + 1``, is a tick's."""
         kind = "tick" if (step_index + 1) % self.steps_per_tick == 0 else "other"
-        self._seconds[kind].append(seconds)
+        exact = self._seconds[kind]
+        if len(exact) < self.EXACT:
+            exact.append(seconds)
+            return
+        hist = self._hist.get(kind)
+        if hist is None:  # from now on in bins, the exact ones first
+            hist = self._hist[kind] = np.zeros(self.BINS, dtype=np.int64)
+            np.add.at(hist, self._bin(np.frombuffer(exact, dtype=np.float64)), 1)
+            self._max[kind] = max(exact)
+        hist[min(int(seconds / self.BIN_S), self.BINS - 1)] += 1
+        if seconds > self._max[kind]:
+            self._max[kind] = seconds
+
+    def _bin(self, seconds: np.ndarray) -> np.ndarray:
+        return np.minimum((seconds / self.BIN_S).astype(np.int64), self.BINS - 1)
 
     def figures(self) -> dict[str, dict[str, float | int]]:
         """Per kind: the number of steps and their median, 99th percentile and longest
-        duration, ms (a kind without steps is left out)."""
+        duration, ms (a kind without steps is left out); past :data:`EXACT` steps the median
+        and percentile to the bin (1 us), the longest still exact."""
         out: dict[str, dict[str, float | int]] = {}
         for kind, seconds in self._seconds.items():
             if not seconds:
                 continue
-            ms = np.frombuffer(seconds, dtype=np.float64) * 1e3
-            out[kind] = {"steps": int(ms.size), "median": round(float(np.median(ms)), 4),
-                         "p99": round(float(np.percentile(ms, 99)), 4),
-                         "max": round(float(ms.max()), 4)}
+            hist = self._hist.get(kind)
+            if hist is None:
+                ms = np.frombuffer(seconds, dtype=np.float64) * 1e3
+                out[kind] = {"steps": int(ms.size), "median": round(float(np.median(ms)), 4),
+                             "p99": round(float(np.percentile(ms, 99)), 4),
+                             "max": round(float(ms.max()), 4)}
+                continue
+            total = int(hist.sum())
+            cumulative = np.cumsum(hist)
+
+            def quantile(q: float, cumulative: np.ndarray = cumulative, total: int = total
+                         ) -> float:
+                i = int(np.searchsorted(cumulative, q * total))
+                return round((i + 0.5) * self.BIN_S * 1e3, 4)
+
+            out[kind] = {"steps": total, "median": quantile(0.5), "p99": quantile(0.99),
+                         "max": round(self._max[kind] * 1e3, 4)}
         return out

@@ -401,6 +401,7 @@ def status_fields(state: JudgeState, system_state: str, eq13: object | None,
 
 STATUS_NAME = "motion_suspension"  # the DiagnosticStatus of the judge
 STATUS_HARDWARE_ID = "hrp2c"
+HEALTH_NAME = "mujoco_bridge"  # the DiagnosticStatus of the bridge on /diagnostics
 
 
 def status_level_message(values: dict[str, str]) -> tuple[bytes, str]:
@@ -411,6 +412,24 @@ def status_level_message(values: dict[str, str]) -> tuple[bytes, str]:
     trigger = values["trigger"]
     return (DiagnosticStatus.WARN if warn else DiagnosticStatus.OK,
             values["state"] + (f" ({trigger})" if trigger else ""))
+
+
+def health_msg(t: float, values: dict[str, str]) -> DiagnosticArray:
+    """``/diagnostics`` from the bridge (ROS's diagnostics topic), once a second of sim time:
+    how the run keeps time (``values``: steps, late starts, late commands, sim and wall time,
+    its process's memory), stamped with sim time ``t`` (s)."""
+    status = DiagnosticStatus(
+        level=DiagnosticStatus.OK, name=HEALTH_NAME, hardware_id=STATUS_HARDWARE_ID,
+        message="running", values=[KeyValue(key=k, value=v) for k, v in values.items()])
+    return DiagnosticArray(header=header(t, ""), status=[status])
+
+
+def health_values(msg: DiagnosticArray) -> dict[str, str] | None:
+    """The bridge's values of a ``/diagnostics`` message, None for another node's."""
+    for status in msg.status:
+        if status.name == HEALTH_NAME:
+            return {kv.key: kv.value for kv in status.values}
+    return None
 
 
 def status_msg_of(t: float, values: dict[str, str]) -> DiagnosticArray:

@@ -62,6 +62,9 @@ RELEASE_SERVICE = "motion_suspension/release"  # std_srvs/Trigger: the operator'
 # geometry_msgs/PoseArray, from motion_suspension on a granted release: where and from when the
 # Pattern Generator walks on (convert.restart_msg)
 RESTART = "motion_suspension/restart"
+# diagnostic_msgs/DiagnosticArray, ROS's diagnostics topic: the bridge's timing and memory once a
+# second of sim time (convert.health_msg), while someone listens
+DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"
 GROUND_TRUTH = "sim/ground_truth"  # JointState of named channels, see convert.ground_truth_msg
 RUN_SPEC = "sim/run_spec"  # std_msgs/String: the run's RunSpec as JSON (transient-local)
@@ -99,6 +102,7 @@ TOPIC_TYPES: dict[str, str] = {
     RUN_SPEC: "std_msgs/msg/String",
     SUSPEND_EVENTS: "std_msgs/msg/Header",
     RESTART: "geometry_msgs/msg/PoseArray",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     ROBOT_MARKERS: "visualization_msgs/msg/MarkerArray",
     SUSPENSION_MARKERS: "visualization_msgs/msg/MarkerArray",
 }

@@ -242,6 +242,7 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
     nodes: list[Node] = []
     code = 0
     latency_fd = None
+    executor = None
     try:
         rclpy.init(args=sys.argv if init_args is None else init_args,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -311,6 +312,13 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
         code = 1
     finally:
         stop.hold()  # the clean-up runs to its end, whatever arrives now
+        if executor is not None:
+            # the executor lets go of the nodes' entities before they are destroyed: a node
+            # destroyed under it waited once for an event handler the executor still held
+            # (a pattern generator hung at its exit until SIGKILL, in the full test suite)
+            for node in nodes:
+                executor.remove_node(node)
+            executor.shutdown()
         for node in nodes:
             close = getattr(node, "close", None)
             if close is not None:

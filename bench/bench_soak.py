@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from hrp2_suspension.graph import close_session, ros_session
-from hrp2_suspension.lifecycle import node_pids
+from hrp2_suspension.lifecycle import node_pids, stop_signals
 from hrp2_suspension.ros_env import default_ros_env
 
 MINUTE_S = 60.0
@@ -161,12 +161,32 @@ def main() -> int:
             lambda m: operator.on_status(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
                                          status_values(m)), 50)
     rows: list[dict] = []
-    previous: dict[str, float] | None = None
     start = time.monotonic()
+    with stop_signals(raising=False) as stop:  # Ctrl-C / SIGTERM: the summary so far
+        code = _soak(stop, executor, operator, proc, log_path, health, rows, domain, start,
+                     duration)
+    close_session(rclpy, context, node, executor)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    log_path.unlink(missing_ok=True)
+    return _summary(args, rows, operator, code)
+
+
+def _soak(stop: object, executor: object, operator: Operator | None, proc: subprocess.Popen,
+          log_path: Path, health: dict[str, str], rows: list[dict], domain: int, start: float,
+          duration: float) -> int:
+    """The minute rows (into ``rows``) until ``duration`` or a stop; the exit code."""
+    previous: dict[str, float] | None = None
     next_row = start + MINUTE_S
     code = 0
+    shown = -1  # the second of the last progress line
     try:
-        while time.monotonic() - start < duration:
+        while time.monotonic() - start < duration and not stop.requested:
             executor.spin_once(timeout_sec=0.05)
             if operator is not None:
                 operator.answers()
@@ -199,22 +219,20 @@ def main() -> int:
                           flush=True)
                 previous = counts
                 rows.append(row)
-            elif int(now - start) % 10 == 0:
+            elif int(now - start) % 10 == 0 and int(now - start) != shown:
+                shown = int(now - start)
                 left = duration - (now - start)
                 print(f"\r  soak: {now - start:6.0f} s of {duration:.0f} s ({left:.0f} s left)",
                       end="", file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         code = 130
-    finally:
-        close_session(rclpy, context, node, executor)
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        log_path.unlink(missing_ok=True)
+    if stop.requested:
+        code = 130
+    return code
+
+
+def _summary(args: argparse.Namespace, rows: list[dict], operator: Operator | None,
+             code: int) -> int:
     print(file=sys.stderr)
     summary: dict = {"minutes": len(rows), "processes": args.processes,
                      "speed_kmh": args.speed_kmh}

@@ -192,7 +192,11 @@ class PatternGenerator:
             # stalled a realtime tick for 7 ms every 10 s)
             extra = np.array([self.plan.zmp_at(i * dt)
                               for i in range(start, end + ZMP_TABLE_BLOCK)])
-            self._zmp_table = np.vstack([self._zmp_table, extra])
+            # the rows before the stage-1 sample's predecessor are never asked for again: gone,
+            # or the table grows with the run (and each block copies it whole)
+            drop = max(0, min(j, self.j1) - 1 - base)
+            self._zmp_table = np.vstack([self._zmp_table[drop:], extra])
+            self._zmp_base = base = base + drop
         return self._zmp_table[j - base:end - base]
 
     def _advance_stage1(self) -> None:

@@ -189,3 +189,25 @@ def test_the_node_graph_releases_through_the_service_and_walks_on() -> None:
     assert result["t_judge"] >= granted[0]["t"] + 4.0 - 0.011
     assert result["steps_after_judge"] <= 1
     assert result["state"] == "stopped"
+
+
+def test_a_restart_far_down_the_floor_starts_at_rest() -> None:
+    """A walk restarted 97 m from the world's origin: the preview works relative to the
+    stance, so its CoM stays at rest through the standing and the walk goes on (from the
+    world's origin the truncated gains' residual times 97 m flung the CoM 24 cm in 0.2 s, a
+    leg out of reach: found by bench/bench_soak.py at 262 s of a walk)."""
+    from hrp2_suspension.core.pattern import PatternGenerator
+    from hrp2_suspension.core.robot import RobotModel
+
+    spec = RunSpec(scenario="walk", speed_kmh=1.35, duration=272.0)
+    robot = RobotModel()
+    setup = RunSetup.from_spec(spec, None, robot)
+    pattern = PatternGenerator(robot, setup.gait, setup.settings.pattern)
+    soles = {"right": np.array([96.9, -0.06, 0.0]), "left": np.array([97.2, 0.06, 0.0])}
+    body = np.array([97.1242567, 0.0332872579, 0.7])
+    pattern.restart(soles, body)
+    refs = [pattern.tick() for _ in range(1200)]  # 3 s standing, then 3 s of steps
+    standing = np.array([r.body_pos for r in refs[:400]])
+    assert np.max(np.abs(np.diff(standing, axis=0))) < 1e-4
+    assert np.max(np.abs(standing - body)) < 2e-3
+    assert refs[-1].com[0] > 98.0  # walked on

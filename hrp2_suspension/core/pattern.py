@@ -124,11 +124,17 @@ class PatternGenerator:
         self._start(plan, mid[:2], _standing_offset(robot, plan, config))
         self.initial = self._output_configuration()
 
-    def _start(self, plan: GaitPlan, com_xy: np.ndarray, offset0: np.ndarray) -> None:
+    def _start(self, plan: GaitPlan, com_xy: np.ndarray, offset0: np.ndarray,
+               origin: np.ndarray | None = None) -> None:
         """Preview from sample :attr:`k` on: the CoM at rest at ``com_xy`` (m) over the
-        plan's feet, ``offset0`` the body's horizontal offset from it there (m)."""
+        plan's feet, ``offset0`` the body's horizontal offset from it there (m). The stage-1
+        preview works relative to ``origin`` (m; the world's by default): its truncated gains
+        balance a constant reference only up to a small residual, which multiplies the
+        distance from its origin (a preview started at rest 97 m down the floor flung the CoM
+        24 cm in 0.2 s; walking there from the start, its integral had absorbed it)."""
         self.plan = plan
-        self.stage1 = PreviewController(self.gains1, com_xy)
+        self._origin = np.zeros(2) if origin is None else np.asarray(origin, dtype=float)[:2]
+        self.stage1 = PreviewController(self.gains1, com_xy - self._origin)
         self.stage2 = PreviewController(self.gains2) if self.gains2 is not None else None
         self._zmp_base = self.k  # sample index of the ZMP table's first row
         self._zmp_table = np.zeros((0, 2))
@@ -139,8 +145,9 @@ class PatternGenerator:
         self._zmp_err = SlidingWindow(self.n2 + 2)  # e(j) = p_ref(j) - p_mb(j), j = k ..
         # body - CoM (horizontal) of the last two solves, per user, to extrapolate each guess
         self._body_offset = {u: (offset0.copy(), offset0.copy()) for u in ("stage1", "output")}
-        q0 = self._solve(self.stage1.state[0], self.k * self.config.dt, "stage1")
-        self._s1.append((self.stage1.state.copy(), q0))
+        state = self._world(self.stage1.state)
+        q0 = self._solve(state[0], self.k * self.config.dt, "stage1")
+        self._s1.append((state, q0))
         if self.stage2 is not None:
             self._zmp_err.append(np.zeros(2))  # e(0): standing still, the models agree
         while self.j1 < lead:
@@ -162,7 +169,7 @@ class PatternGenerator:
         # the ZMP reference from the CoM at rest (where the robot's ZMP is) to the feet's middle
         plan = GaitPlan(self.gait, initial=soles, t0=t0,
                         first_step=self.plan.state_at(t0).step_index, initial_zmp=com)
-        self._start(plan, com, body[:2] - com)
+        self._start(plan, com, body[:2] - com, origin=com)
 
     # ------------------------------------------------------------------ internals
     def _soles(self, t: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -191,7 +198,7 @@ class PatternGenerator:
             # a short block at a time: each costs its tick ~3.5 us per sample (2000 at once
             # stalled a realtime tick for 7 ms every 10 s)
             extra = np.array([self.plan.zmp_at(i * dt)
-                              for i in range(start, end + ZMP_TABLE_BLOCK)])
+                              for i in range(start, end + ZMP_TABLE_BLOCK)]) - self._origin
             # the rows before the stage-1 sample's predecessor are never asked for again: gone,
             # or the table grows with the run (and each block copies it whole)
             drop = max(0, min(j, self.j1) - 1 - base)
@@ -199,12 +206,18 @@ class PatternGenerator:
             self._zmp_base = base = base + drop
         return self._zmp_table[j - base:end - base]
 
+    def _world(self, state: np.ndarray) -> np.ndarray:
+        """A copy of a stage-1 cart state (position, velocity, acceleration) in the world."""
+        out = state.copy()
+        out[0] += self._origin
+        return out
+
     def _advance_stage1(self) -> None:
         dt = self.config.dt
-        state = self.stage1.step(self._window(self.j1, self.n1))
+        state = self._world(self.stage1.step(self._window(self.j1, self.n1)))
         self.j1 += 1
         q = self._solve(state[0], self.j1 * dt, "stage1")
-        self._s1.append((state.copy(), q))
+        self._s1.append((state, q))
         if self.stage2 is not None and len(self._s1) >= 3:
             q0, q1, q2 = self._s1[-3][1], self._s1[-2][1], self._s1[-1][1]
             model = self.robot.model
@@ -212,7 +225,7 @@ class PatternGenerator:
             a = (pin.difference(model, q1, q2) - pin.difference(model, q0, q1)) / dt**2
             j = self.j1 - 1
             p_mb = multibody_zmp(self.robot, q1, v, a)
-            self._zmp_err.append(self._window(j, 0)[0] - p_mb)
+            self._zmp_err.append(self._window(j, 0)[0] + self._origin - p_mb)
 
     def _output_configuration(self) -> np.ndarray:
         """q at output index k (stage 1 plus the stage-2 correction)."""

@@ -25,19 +25,11 @@ import time
 from pathlib import Path
 
 from hrp2_suspension.graph import close_session, ros_session
-from hrp2_suspension.lifecycle import node_pids, stop_signals
+from hrp2_suspension.lifecycle import node_pids, resident_mb, stop_signals
 from hrp2_suspension.ros_env import default_ros_env
 
 MINUTE_S = 60.0
 AFTER_RELEASE_S = 2.0  # a judgement this soon after a release is a false one
-
-
-def rss_mb(pid: int) -> float | None:
-    try:
-        with open(f"/proc/{pid}/statm", "rb") as f:
-            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
-    except (OSError, IndexError, ValueError):
-        return None
 
 
 def process_name(pid: int) -> str:
@@ -201,7 +193,7 @@ def _soak(stop: object, executor: object, operator: Operator | None, proc: subpr
                 counts = {k: float(health[k]) for k in (
                     "sim_time_s", "wall_time_s", "physics_steps", "late_start_steps",
                     "command_ticks", "late_command_ticks", "cpu_steal_s", "resyncs")}
-                rss = {process_name(p): rss_mb(p) for p in node_pids(domain)}
+                rss = {process_name(p): resident_mb(p) for p in node_pids(domain)}
                 row = {"minute": len(rows) + 1, **counts, "rss_mb": rss}
                 if previous is not None:
                     d = {k: counts[k] - previous[k] for k in counts}

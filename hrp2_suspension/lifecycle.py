@@ -184,6 +184,16 @@ def node_process_setup() -> None:
             os._exit(0)
 
 
+def resident_mb(pid: int | str = "self") -> float | None:
+    """Resident memory of process ``pid`` (this one by default), MB, from /proc; None where
+    it cannot be read (the process gone, no /proc)."""
+    try:
+        with open(f"/proc/{pid}/statm", "rb") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def node_pids(domain_id: int | str) -> list[int]:
     """Pids of the project's node processes running on ROS domain ``domain_id`` (read from
     /proc: what a stop left behind, if anything)."""

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -48,6 +47,7 @@ from visualization_msgs.msg import MarkerArray
 from ..core.robot import SIDES, RobotModel
 from ..core.servo import JointServo
 from ..core.types import SensorReading
+from ..lifecycle import resident_mb
 from ..params import ParameterError, noise_from_config
 from ..run_setup import RunSetup
 from ..sim.plant import GroundTruth, Plant
@@ -96,22 +96,16 @@ from .common import (
     run_node,
 )
 
-# s of sim time after a tick before its controllers' outputs go into the log (they come within
-# a tick or two; one not come by then leaves its fields empty)
 # lockstep: the ticks whose round trip (sensors out -> torque back) the record's
 # tick_round_trip_ms covers: the first 500 s of ticks
 ROUND_TRIPS_KEPT = 100_000
 HEALTH_NS = 1_000_000_000  # /diagnostics once a second of sim time
+# s of sim time after a tick before its controllers' outputs go into the log (they come within
+# a tick or two; one not come by then leaves its fields empty)
 FOLD_LAG_S = 0.1
 FOLD_LAG_NS = to_ns(FOLD_LAG_S)
-
-def resident_mb() -> float:
-    """This process's resident memory, MB (/proc/self/statm; 0 where there is none)."""
-    try:
-        with open("/proc/self/statm", "rb") as f:
-            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
-    except (OSError, IndexError, ValueError):
-        return 0.0
+# the message type of each kept controller output (_take_kept)
+KEPT_TYPES = {"status": DiagnosticArray, "zmp": PointStamped, "body": PoseArray, "phase": Header}
 
 
 def _check_status(values: dict[str, str]) -> None:
@@ -435,7 +429,7 @@ class MujocoBridgeNode(Node):
             "resyncs": str(self.pacer.resyncs), "command_ticks": str(ticks),
             "late_command_ticks": str(late),
             "cpu_steal_s": f"{self.steal.stolen_ticks / self.steal.hz:.2f}",
-            "rss_mb": f"{resident_mb():.1f}",
+            "rss_mb": f"{resident_mb() or 0.0:.1f}",
         }
         self.pub_health.publish(health_msg(t, values))
 
@@ -729,10 +723,8 @@ class MujocoBridgeNode(Node):
         data = self.by_stamp[key].pop(ns, None)
         if data is None:
             return None
-        types = {"status": DiagnosticArray, "zmp": PointStamped, "body": PoseArray,
-                 "phase": Header}
         try:
-            msg = message_from_cdr(data, types[key]) if isinstance(data, bytes) else data
+            msg = message_from_cdr(data, KEPT_TYPES[key]) if isinstance(data, bytes) else data
             if key == "status":
                 msg = status_values(msg)
                 _check_status(msg)

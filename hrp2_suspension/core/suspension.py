@@ -387,6 +387,15 @@ class MotionSuspensionSystem:
                     + ", ".join(src.value for src in raised))
         return None
 
+    def stance(self) -> Stance:
+        """Where the stop's output holds the robot now (soles, body): what a walk goes on
+        from after a release."""
+        out = self.last_output
+        if out is None:
+            raise ReleaseRefused("refused: no tick has run yet")
+        return Stance(t=self.judge.state.t, soles={s: out.soles[s].copy() for s in SIDES},
+                      body_pos=out.body_pos.copy())
+
     def release(self, strategy: StopStrategy) -> Stance:
         """The operator's release (hrpsys-base's releaseMotion): the judge's counters, Jflags
         and Sflag cleared, the stop forgotten, ``strategy`` (a fresh one) for the next stop.
@@ -395,13 +404,10 @@ class MotionSuspensionSystem:
         reason = self.release_refusal()
         if reason is not None:
             raise ReleaseRefused(reason)
-        out = self.last_output
-        assert out is not None  # stopped: the stop's output exists
+        stance = self.stance()
         j = self.judge.state
         self.released.append(StopRecord(j.trigger.value if j.trigger else None, j.t_judge,
                                         j.t_s, j.t))
-        stance = Stance(t=j.t, soles={s: out.soles[s].copy() for s in SIDES},
-                        body_pos=out.body_pos.copy())
         self.judge.release()
         self.strategy = strategy
         self.memorised = None

@@ -85,7 +85,6 @@ class MotionSuspensionNode(ControllerNode):
         # the stance it walks on from (soles, body); the judge releases at the first tick past it
         self.release_at_ns: int | None = None
         self.release_stance: tuple[dict[str, np.ndarray], np.ndarray] | None = None
-        self.releases = 0  # released stops
         # viz/suspension: the measured ZMP is the stabilizer's (its latest, by its own stamp)
         self.markers_pub = publisher(self, MarkerArray, topics.SUSPENSION_MARKERS)
         self.marker_ns = to_ns(MARKER_PERIOD_S)
@@ -187,12 +186,11 @@ class MotionSuspensionNode(ControllerNode):
             response.success, response.message = False, reason
             self.events_pub.publish(suspend_event_msg(t, f"release {reason}"))
             return response
-        out = system.last_output
-        soles = {side: out.soles[side].copy() for side in out.soles}
-        self.release_stance = (soles, out.body_pos.copy())
+        stance = system.stance()
+        self.release_stance = (stance.soles, stance.body_pos)
         self.release_at_ns = self.last_tick_ns + RELEASE_LEAD_NS
         t_r = self.release_at_ns / 1e9
-        self.restart_pub.publish(restart_msg(t_r, soles, out.body_pos))
+        self.restart_pub.publish(restart_msg(t_r, stance.soles, stance.body_pos))
         self.events_pub.publish(suspend_event_msg(t, f"release granted, walks on after "
                                                      f"{t_r:.3f} s"))
         self.get_logger().info(f"release granted at {t:.3f} s: the pattern walks on from the "
@@ -220,7 +218,6 @@ class MotionSuspensionNode(ControllerNode):
         except ReleaseRefused as exc:
             self.get_logger().error(f"release at {t:.3f} s: {exc}: still stopped")
             return
-        self.releases += 1
         self.get_logger().info(f"released at {t:.3f} s: counters, Jflags and Sflag cleared, "
                                "walking on")
 
@@ -318,7 +315,7 @@ class MotionSuspensionNode(ControllerNode):
         extra["references_missed"] = str(self.unit.references_missed)
         extra["t_e_s"] = repr(self.unit.system.strategy.t_e)  # the T_e in use (eqs 10-11)
         extra["stop_strategy"] = self.unit.system.strategy.name
-        extra["releases"] = str(self.releases)  # stops the operator released
+        extra["releases"] = str(len(self.unit.system.released))  # stops the operator released
         for key, value in self.changed_parameters.items():  # set on the running node
             extra[f"param.{key}"] = str(value)
         return status_fields(state, self.unit.system.state.value, self.unit.system.eq13, extra)

@@ -59,7 +59,6 @@ class PatternGeneratorNode(ControllerNode):
                                       realtime=not self.lockstep)
         # an operator's release: (reference time ns after which to walk on, soles, body)
         self.restart: tuple[int, dict[str, np.ndarray], np.ndarray] | None = None
-        self.restarts = 0
         self.restart_sub = subscription(self, PoseArray, topics.RESTART, self.on_restart)
         if not self.lockstep:
             self.start_timer = steady_timer(self, 0.01, self._send_start_lead)
@@ -132,7 +131,6 @@ class PatternGeneratorNode(ControllerNode):
                 f"{self.next_ns / 1e9:.3f} s: not restarted")
             return
         self.pattern.restart(soles, body)
-        self.restarts += 1
         self.get_logger().info(f"walking on from the stance after {t_ns / 1e9:.3f} s")
 
     def on_clock(self, msg: Clock) -> None:

@@ -204,13 +204,11 @@ def _as_written(data: bytes) -> np.ndarray | None:
 
 
 def bundle_steps(table: np.ndarray) -> Iterator[StepSamples]:
-    """The steps of a bundle's table (:func:`bundle_table`), each sample a copy."""
+    """The steps of a bundle's table (:func:`bundle_table`), each sample a view into a copy
+    of its row (not into the message's bytes)."""
     for row in table:
         has = row[1:5].tolist()
-        imu = (row[5:8].copy(), row[8:11].copy()) if has[0] else None
-        wrenches = {side: FootWrench(row[c.start:c.start + 3].copy(),
-                                     row[c.start + 3:c.stop].copy()) if has[1 + i] else None
-                    for i, (side, c) in enumerate(_WRENCH.items())}
-        joints = ((row[23:23 + N_JOINTS].copy(), row[23 + N_JOINTS:_JOINTS.stop].copy())
-                  if has[3] else None)
-        yield StepSamples(int(row[0]), imu, wrenches, joints)
+        imu, right, left, joints = row_samples(row.copy())
+        yield StepSamples(int(row[0]), imu if has[0] else None,
+                          {"right": right if has[1] else None, "left": left if has[2] else None},
+                          joints if has[3] else None)

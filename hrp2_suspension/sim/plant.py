@@ -221,18 +221,14 @@ class RunRecorder:
             # each stop the operator released, with the steps between its judgement and the
             # release (within one step: at most 1)
             record["released_stops"] = [
-                {**r, "steps_after_judge": sum(
-                    1 for td in log.touchdowns
-                    if r["t_judge"] is not None
-                    and r["t_judge"] - 1e-9 <= td[0] <= r["t_release"])}
+                {**r, "steps_after_judge": 0 if r["t_judge"] is None
+                 else _steps_between(log, r["t_judge"], r["t_release"])}
                 for r in judge["released_stops"]]
         t_judge, t_s = record["t_judge"], record["t_start"]
         if t_judge is not None:
             # t_judge is a reference time (the tick's sim time + one period): a touchdown seen
             # at that instant comes after the decision
-            record["steps_after_judge"] = sum(
-                1 for td in log.touchdowns if td[0] >= t_judge - 1e-9
-            )
+            record["steps_after_judge"] = _steps_between(log, t_judge)
         if t_s is not None and len(t) and t_s >= t[0] - 1e-9:
             i_s = int(np.searchsorted(t, t_s))
             t_rest = rest_time(t, com, log.contacts, i_s)
@@ -379,6 +375,12 @@ class Plant:
             ):
                 return True
         return False
+
+def _steps_between(log: Log, t0: float, t1: float = math.inf) -> int:
+    """Touchdowns the log holds from ``t0`` (a reference time: one seen at that instant comes
+    after it) to ``t1``, s."""
+    return sum(1 for td in log.touchdowns if t0 - 1e-9 <= td[0] <= t1)
+
 
 def rest_time(
     t: np.ndarray, com: np.ndarray, contacts: list[tuple[str, ...]], start: int,

@@ -212,20 +212,16 @@ class GaitPlan:
         i = self._step_at(t)
         if i < 0 or i >= len(self.steps):
             feet = self._feet_before(max(i, 0))
-            if i < 0 and self.initial_zmp is not None:
-                return self.initial_zmp.copy()
+            if i < 0:
+                return self._standing_zmp(feet)
             return 0.5 * (feet["right"][:2] + feet["left"][:2])
         step = self.steps[i]
         feet = self._feet_before(i)
         support = other_side(step.side)
         p_support = feet[support][:2] + self._zmp_offset
-        if i == 0 and self.initial_zmp is not None:
-            p_prev = self.initial_zmp  # from where the robot stood
-        elif i == 0:
-            p_prev = 0.5 * (feet["right"][:2] + feet["left"][:2])
-        else:
-            # the previous support foot is the one about to swing
-            p_prev = feet[step.side][:2] + self._zmp_offset
+        # from where the robot stood, or the previous support foot: the one about to swing
+        p_prev = (self._standing_zmp(feet) if i == 0
+                  else feet[step.side][:2] + self._zmp_offset)
         if t < step.t_lift:
             s = (t - (step.t_lift - self.params.t_ds)) / self.params.t_ds
             return p_prev + s * (p_support - p_prev)
@@ -236,6 +232,13 @@ class GaitPlan:
             mid = 0.5 * (feet[support][:2] + step.position[:2])
             return p_support + min(max(s - 0.5, 0.0) * 2.0, 1.0) * (mid - p_support)
         return p_support.copy()
+
+    def _standing_zmp(self, feet: dict[str, np.ndarray]) -> np.ndarray:
+        """The ZMP reference before the first step: ``initial_zmp`` (where the robot stood),
+        else the middle of the feet."""
+        if self.initial_zmp is not None:
+            return self.initial_zmp.copy()
+        return 0.5 * (feet["right"][:2] + feet["left"][:2])
 
     def state_at(self, t: float) -> GaitState:
         """Phase, ZMP reference and sole positions/velocities at time t."""

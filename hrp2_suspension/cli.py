@@ -185,7 +185,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.graph:
         RunSetup.from_spec(spec, settings)  # the one-process run's checks, before any process
         return _run_graph(args, spec, settings)
-    loop = ClosedLoop(spec, settings, Path(args.bag) if args.bag else None)
+    loop = ClosedLoop(spec, settings, _bag_target(args.bag, args) if args.bag else None)
     result = loop.run()
     return _write_outputs(args, result, loop.log, loop.hw.model, loop.settings)
 
@@ -232,7 +232,8 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
     keep = Path(args.keep_logs) if args.keep_logs else None
     try:
         result = run_graph(spec, args.mode, configs, progress=sys.stderr.isatty(),
-                           node_params=params, bag=Path(args.bag) if args.bag else None,
+                           node_params=params,
+                           bag=_bag_target(args.bag, args) if args.bag else None,
                            keep_logs=keep, layout=args.processes)
     except GraphError as exc:
         print(f"hrp2-suspension: the node graph failed: {exc}", file=sys.stderr)
@@ -406,7 +407,26 @@ def cmd_docs(args: argparse.Namespace) -> int:
 def cmd_record(args: argparse.Namespace) -> int:
     from .graph import record
 
-    return record(Path(args.output), args.topics or None, args.mode == "realtime")
+    return record(_bag_target(args.output, args), args.topics or None,
+                  args.mode == "realtime", args.max_rate)
+
+
+def _bag_split_arguments(parser: argparse.ArgumentParser) -> None:
+    """rosbag2's split options (``ros2 bag record -b / -d``)."""
+    parser.add_argument("--max-bag-size", type=int, default=0, metavar="BYTES",
+                        help="split the bag: a new file once one holds this many bytes "
+                             "(rosbag2's folder layout; 0: no limit)")
+    parser.add_argument("--max-bag-duration", type=float, default=0.0, metavar="S",
+                        help="split the bag: a new file once one spans this much time, s "
+                             "(0: no limit)")
+
+
+def _bag_target(path: str, args: argparse.Namespace) -> object:
+    """The bag to write: one file, or a folder split by ``--max-bag-size/-duration``
+    (a bad value is a BagError naming it: exit 2)."""
+    from .bags.folder import BagTarget
+
+    return BagTarget(Path(path), args.max_bag_size, args.max_bag_duration)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -479,7 +499,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="with --graph: which nodes share a process: all five (single, "
                           "default), the hardware side and the controllers (composed), or one "
                           "process per node (separate)")
-    run.add_argument("--bag", metavar="PATH", help="record every topic into this MCAP file")
+    run.add_argument("--bag", metavar="PATH", help="record every topic into this MCAP file "
+                     "(a folder with --max-bag-size or --max-bag-duration)")
+    _bag_split_arguments(run)
     run.add_argument("--keep-logs", metavar="DIR",
                      help="with --graph: keep the nodes' logs (and the bridge's files) in DIR "
                           "(default: a temp folder, removed at the end)")
@@ -574,14 +596,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     rec = sub.add_parser("record", help="record the running graph's topics into an MCAP bag "
                          "until Ctrl-C")
-    rec.add_argument("--output", default="run.mcap", help="bag file to write")
+    rec.add_argument("--output", default="run.mcap", help="bag file to write (a folder with "
+                     "--max-bag-size or --max-bag-duration)")
+    _bag_split_arguments(rec)
     rec.add_argument("--topics", nargs="*", help="topics to record (default: all of the graph)")
+    rec.add_argument("--max-rate", type=float, default=0.0, metavar="HZ",
+                     help="keep at most HZ messages a second per topic (200: the 1 kHz streams "
+                          "at the 5 ms ticks, what report needs; 0: every message)")
     rec.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                      help="the graph's mode (realtime: its sensor streams are best-effort)")
     rec.set_defaults(func=cmd_record)
 
     rep = sub.add_parser("replay", help="publish a bag's messages with their timing and /clock")
-    rep.add_argument("bag", help="MCAP file")
+    rep.add_argument("bag", help="MCAP file or bag folder")
     rep.add_argument("--rate", type=float, default=1.0, help="speed factor (inf: as fast as "
                      "possible)")
     rep.add_argument("--topics", nargs="*", help="only these topics")
@@ -609,7 +636,7 @@ def build_parser() -> argparse.ArgumentParser:
     env.set_defaults(func=cmd_envelope)
 
     rpt = sub.add_parser("report", help="result record and pictures from a bag alone")
-    rpt.add_argument("bag", help="MCAP file")
+    rpt.add_argument("bag", help="MCAP file or bag folder")
     rpt.add_argument("--json", metavar="PATH")
     rpt.add_argument("--plot", metavar="PATH")
     rpt.add_argument("--frames", metavar="PATH",

@@ -29,6 +29,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
 
@@ -37,6 +38,9 @@ from .core.errors import GraphError
 from .lifecycle import StopRequested, stop_signals
 from .ros_env import default_ros_env, find_share_file
 from .spec import RunSpec, run_spec_to_json
+
+if TYPE_CHECKING:
+    from .bags.folder import BagTarget
 
 NODES = ("mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer", "joint_servo")
 # which nodes share a process (nodes/compose.py links the nodes of one process by calls, as
@@ -375,7 +379,7 @@ def _work_folder(prefix: str, keep: Path | None
 def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
               timeout: float | None = None, progress: bool = False,
               node_params: dict[str, dict[str, str]] | None = None,
-              bag: Path | None = None, keep_logs: Path | None = None,
+              bag: BagTarget | Path | None = None, keep_logs: Path | None = None,
               layout: str = "single") -> GraphResult:
     """Run ``spec`` on the node graph and return the result record (``mode`` set).
 
@@ -402,7 +406,7 @@ def run_graph(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None
 def _run_graph_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSpec,
                   mode: str, configs: Path | None, timeout: float | None, progress: bool,
                   node_params: dict[str, dict[str, str]] | None,
-                  bag: Path | None, layout: str) -> GraphResult:
+                  bag: BagTarget | Path | None, layout: str) -> GraphResult:
     """run_graph, its work folder given."""
     from std_srvs.srv import Trigger
 
@@ -734,18 +738,20 @@ def _operator_call(service: str, what: str, timeout: float) -> tuple[bool, str]:
         close_session(rclpy, context, node, executor)
 
 
-def record(output: Path, topic_names: list[str] | None = None, realtime: bool = False) -> int:
+def record(output: BagTarget | Path, topic_names: list[str] | None = None,
+           realtime: bool = False, max_rate_hz: float = 0.0) -> int:
     """Record the running graph (ROS_DOMAIN_ID default 42; ``realtime``: a graph in realtime
     mode, whose sensor streams are best-effort) until SIGINT (Ctrl-C) or SIGTERM, then close
     the bag."""
     with stop_signals():
         try:
-            return _record_in(output, topic_names, realtime)
+            return _record_in(output, topic_names, realtime, max_rate_hz)
         except StopRequested:  # before the bag was open: nothing to close
             return 0
 
 
-def _record_in(output: Path, topic_names: list[str] | None, realtime: bool) -> int:
+def _record_in(output: BagTarget | Path, topic_names: list[str] | None, realtime: bool,
+               max_rate_hz: float) -> int:
     from .bags.recorder import DEFAULT_TOPICS, BagRecorder
 
     env = default_ros_env(domain_id=domain_id())
@@ -760,10 +766,10 @@ def _record_in(output: Path, topic_names: list[str] | None, realtime: bool) -> i
         wanted = {k: v for k, v in DEFAULT_TOPICS.items()
                   if k.lstrip("/") in {t.lstrip("/") for t in topic_names}}
     recorder = BagRecorder(output, wanted, use_sim_time=True, realtime=realtime, progress=True,
-                           context=context)
+                           max_rate_hz=max_rate_hz, context=context)
     executor.add_node(recorder)
-    print(f"[record] writing {output} (ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}); Ctrl-C to stop",
-          flush=True)
+    print(f"[record] writing {recorder.path} (ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}); "
+          "Ctrl-C to stop", flush=True)
     try:
         lifecycle.hold()  # a flag while spinning, checked on each turn (see StopSignals.hold)
         while True:
@@ -774,7 +780,9 @@ def _record_in(output: Path, topic_names: list[str] | None, realtime: bool) -> i
     finally:
         lifecycle.hold()  # the bag is closed whatever arrives now
         recorder.close()
-        print(f"[record] {recorder.message_count} messages in {output}", flush=True)
+        left = sum(recorder.left_out.values())
+        print(f"[record] {recorder.message_count} messages in {recorder.path}"
+              + (f" ({left} left out by --max-rate)" if left else ""), flush=True)
         recorder.destroy_node()
         close_session(rclpy, context, node, executor)
     return 0
@@ -847,13 +855,14 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
                 configs: Path | None, timeout: float) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from .bags.mcap_io import BagReader, require_topics
+    from .bags.folder import open_bag
+    from .bags.mcap_io import require_topics
     from .bags.replay import BagPlayer
     from .wire import topics
     from .wire.convert import judge_summary_from_status, stamp_ns, status_values, to_ns
     from .wire.qos import subscription
 
-    with BagReader(bag) as reader:
+    with open_bag(bag) as reader:
         require_topics(reader, JUDGE_INPUTS)
         # the operator's requests, replayed as service calls at their sim time
         requests = [t_ns for topic, _, t_ns, _ in reader.messages([topics.SUSPEND_EVENTS])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,6 +27,9 @@ from .sim.faults import KILL_FAULTS, REFERENCE_FAULTS
 from .sim.plant import Plant
 from .sim.scenarios import Event
 from .spec import LOG_WINDOW_S, Log, RunSpec, Settings
+
+if TYPE_CHECKING:
+    from .bags.folder import BagTarget
 
 __all__ = ["ClosedLoop", "Log", "RunSpec", "Settings", "judge_summary"]
 
@@ -74,7 +78,8 @@ class ClosedLoop:
     """Build every block for a :class:`RunSpec` and run it."""
 
     def __init__(self, spec: RunSpec, settings: Settings | None = None,
-                 bag: Path | None = None, log_window: float = LOG_WINDOW_S) -> None:
+                 bag: BagTarget | Path | None = None,
+                 log_window: float = LOG_WINDOW_S) -> None:
         """``bag``: also record the run as the node graph would publish it (MCAP);
         ``log_window``: the seconds of ticks the log keeps for the pictures."""
         self.spec = spec

@@ -487,3 +487,59 @@ def test_replay_synthesises_clock(tmp_path: Path, ros: RosContext) -> None:
     assert wait_for(lambda: len(clocks) == 11 and len(phases) == 2)
     assert clocks[0].clock.nanosec == 15_000_000 and clocks[-1].clock.nanosec == 25_000_000
     player.destroy_node()
+
+
+def test_a_split_recording_replays_from_its_folder(tmp_path: Path, ros: RosContext) -> None:
+    from geometry_msgs.msg import PointStamped
+    from rosgraph_msgs.msg import Clock
+
+    from hrp2_suspension.bags.folder import BagTarget, open_bag
+    from hrp2_suspension.bags.recorder import BagRecorder, qos_for_topic
+    from hrp2_suspension.bags.replay import BagPlayer
+
+    n, folder = 20, tmp_path / 'split'
+    recorder = BagRecorder(
+        BagTarget(folder, max_duration_s=0.005),
+        {T.CLOCK: 'rosgraph_msgs/msg/Clock', T.ZMP: 'geometry_msgs/msg/PointStamped'},
+        use_sim_time=True, context=ros.context,
+    )
+    ros.executor.add_node(recorder)
+    thin = BagRecorder(  # beside it, at most 500 messages a second per topic
+        tmp_path / 'thin.mcap',
+        {T.CLOCK: 'rosgraph_msgs/msg/Clock', T.ZMP: 'geometry_msgs/msg/PointStamped'},
+        use_sim_time=True, max_rate_hz=500.0, context=ros.context, node_name='thin_recorder',
+    )
+    ros.executor.add_node(thin)
+    src = ros.node('source')
+    clock_pub = src.create_publisher(Clock, T.CLOCK, qos_for_topic(T.CLOCK))
+    zmp_pub = src.create_publisher(PointStamped, T.ZMP, qos_for_topic(T.ZMP))
+    # (a node on sim time subscribes /clock too)
+    assert wait_for(lambda: clock_pub.get_subscription_count() >= 2 and
+                    zmp_pub.get_subscription_count() == 2)
+    for i in range(1, n + 1):
+        clock = Clock()
+        clock.clock.nanosec = i * 1_000_000
+        clock_pub.publish(clock)
+        msg = sample('geometry_msgs/msg/PointStamped', i)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 0, i * 1_000_000
+        zmp_pub.publish(msg)
+    assert wait_for(lambda: recorder.message_count == 2 * n)
+    recorder.close()
+    # 1 ms, then one of each 2 ms period from 2 ms: 11 of 20 per topic, the 9 others counted
+    assert wait_for(lambda: thin.message_count + sum(thin.left_out.values()) == 2 * n)
+    assert thin.message_count == 22 and thin.left_out == {'/clock': 9, '/zmp': 9}
+    thin.close()
+    assert recorder.path == folder
+    assert len(list(folder.glob('split_*.mcap'))) == 4  # 5 ms a file
+    with open_bag(folder) as bag:
+        assert {t: c for t, (_, c) in bag.topics().items()} == {'/clock': n, '/zmp': n}
+    sink = ros.node('sink')
+    got: list[PointStamped] = []
+    sink.create_subscription(PointStamped, T.ZMP, got.append,
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    player = BagPlayer(folder, rate=math.inf, topics=[T.ZMP], context=ros.context)
+    assert player.wait_for_subscribers(10.0)
+    assert player.play() == 2 * n
+    assert wait_for(lambda: len(got) == n)
+    assert [m.header.stamp.nanosec for m in got] == [i * 1_000_000 for i in range(1, n + 1)]
+    player.destroy_node()

@@ -18,6 +18,7 @@ the problem before anything uses it.
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -51,6 +52,9 @@ _COMPRESSION = {
     'none': CompressionType.NONE,
     '': CompressionType.NONE,
 }
+CHUNK_SIZE = 1024 * 1024  # bytes before compression, as rosbag2's MCAP storage
+
+
 def qos_yaml(reliability: str, durability: str, depth: int) -> str:
     """``offered_qos_profiles`` channel metadata in rosbag2 Jazzy's YAML form (one profile).
 
@@ -73,7 +77,7 @@ def qos_yaml(reliability: str, durability: str, depth: int) -> str:
     )
 
 
-class _ClosingContext:
+class ClosingContext:
     """``with`` support for a class with ``close()``: the file is closed (a written bag
     finalised) also when the block raises."""
 
@@ -84,7 +88,7 @@ class _ClosingContext:
         self.close()
 
 
-class BagWriter(_ClosingContext):
+class BagWriter(ClosingContext):
     """Write raw CDR messages to an MCAP file in rosbag2's layout (a context manager).
 
     Example::
@@ -94,12 +98,14 @@ class BagWriter(_ClosingContext):
             bag.write('/clock', t_ns, raw_bytes)
     """
 
-    def __init__(self, path: str | Path, compression: str = 'zstd') -> None:
+    def __init__(self, path: str | Path, compression: str = 'zstd',
+                 chunk_size: int = CHUNK_SIZE) -> None:
         """Create (truncate) ``path`` and write the MCAP header.
 
         Args:
             path: output file.
             compression: chunk compression, ``zstd`` (default), ``lz4`` or ``none``.
+            chunk_size: bytes of messages gathered (uncompressed) before a chunk is written.
 
         Raises:
             BagError: unknown compression, or the file cannot be created.
@@ -111,7 +117,8 @@ class BagWriter(_ClosingContext):
             self._stream = open(self.path, 'wb')  # noqa: SIM115 - closed in close()
         except OSError as exc:
             raise BagError(f'{self.path}: cannot create bag: {exc}') from None
-        self._writer = Writer(self._stream, compression=_COMPRESSION[compression])
+        self._writer = Writer(self._stream, compression=_COMPRESSION[compression],
+                              chunk_size=chunk_size)
         self._writer.start(profile=PROFILE, library='hrp2_suspension.bags.mcap_io')
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}
@@ -163,9 +170,13 @@ class BagWriter(_ClosingContext):
         self.counts[topic] = 0
 
     def write(
-        self, topic: str, log_time_ns: int, data: bytes, publish_time_ns: int | None = None
+        self, topic: str, log_time_ns: int, data: bytes, publish_time_ns: int | None = None,
+        sequence: int | None = None,
     ) -> None:
         """Append one raw serialized CDR message of an added topic.
+
+        ``sequence``: the message's number on its topic (default: this file's count of the
+        topic's messages, from 1); a bag split over files numbers on across them.
 
         Raises:
             BagError: topic not added, bag closed, or not CDR bytes.
@@ -177,7 +188,8 @@ class BagWriter(_ClosingContext):
             raise BagError(f'{self.path}: write to topic {topic} that was not added')
         if len(data) < 4:
             raise BagError(f'{self.path}: {topic}: {len(data)} bytes is not a CDR message')
-        seq = self._sequence[topic] = self._sequence[topic] + 1
+        seq = self._sequence[topic] = (self._sequence[topic] + 1 if sequence is None
+                                       else sequence)
         self._writer.add_message(
             channel_id=entry[0],
             log_time=int(log_time_ns),
@@ -191,6 +203,12 @@ class BagWriter(_ClosingContext):
     def message_count(self) -> int:
         """Messages written so far."""
         return sum(self.counts.values())
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes in the file so far (the open chunk, up to ``chunk_size`` before compression,
+        is not counted until it is written)."""
+        return self._stream.tell()
 
     def close(self) -> None:
         """Write the summary and close the file (idempotent)."""
@@ -207,6 +225,40 @@ class BagWriter(_ClosingContext):
             raise BagError(f'{self.path}: bag is closed')
 
 
+class Decimator:
+    """At most ``max_rate_hz`` messages a second of log time per topic: the first of each
+    ``1 / max_rate_hz`` period is kept (at 200 Hz, the 1 kHz streams' samples at the 5 ms
+    ticks), the rest counted in :attr:`left_out`; ``0``: every message kept."""
+
+    def __init__(self, max_rate_hz: float = 0.0) -> None:
+        """Raises:
+            BagError: ``max_rate_hz`` is not a finite rate >= 0.
+        """
+        if not (math.isfinite(max_rate_hz) and max_rate_hz >= 0):
+            raise BagError(f'max rate must be a finite rate >= 0 Hz (0: every message), '
+                           f'got {max_rate_hz!r}')
+        self._period_ns = round(1e9 / max_rate_hz) if max_rate_hz else 0
+        self._kept: dict[str, int] = {}  # per topic: the last period a message was kept in
+        self.left_out: dict[str, int] = {}
+
+    def keep(self, topic: str, log_time_ns: int) -> bool:
+        """Whether the message of ``topic`` at ``log_time_ns`` is kept (a kept one is counted
+        as its period's)."""
+        if not self._period_ns:
+            return True
+        period = log_time_ns // self._period_ns
+        if period <= self._kept.get(topic, -1):
+            self.left_out[topic] = self.left_out.get(topic, 0) + 1
+            return False
+        self._kept[topic] = period
+        return True
+
+    @property
+    def left_out_total(self) -> int:
+        """Messages left out, all topics."""
+        return sum(self.left_out.values())
+
+
 # Damaged input makes the mcap reader, zstandard, lz4 and struct raise many unrelated types
 # (McapError, EndOfFile, ZstdError, RuntimeError, struct.error, ValueError, KeyError, ...): any
 # Exception while reading becomes a BagError (BagError itself is re-raised unchanged first).
@@ -218,7 +270,7 @@ def _why(exc: BaseException) -> str:
     return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
 
 
-class BagReader(_ClosingContext):
+class BagReader(ClosingContext):
     """Open and fully validate an MCAP bag; iterate and decode its raw messages.
 
     Attributes:

@@ -23,9 +23,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from hrp2_suspension.bags.folder import BagTarget
 from hrp2_suspension.bags.mcap_io import (
     BagError,
-    BagWriter,
+    Decimator,
     decode_clock_ns,
     full_msgtype,
     get_message_class,
@@ -71,33 +72,40 @@ class BagRecorder(Node):
 
     def __init__(
         self,
-        path: str | Path,
+        path: BagTarget | str | Path,
         topics: Mapping[str, str] | None = None,
         *,
         use_sim_time: bool | None = None,
         realtime: bool = False,
         progress: bool = False,
         compression: str = 'zstd',
+        max_rate_hz: float = 0.0,
         node_name: str = 'bag_recorder',
         **node_kwargs: Any,
     ) -> None:
         """Open the bag and subscribe.
 
         Args:
-            path: output ``.mcap`` file (overwritten).
+            path: output ``.mcap`` file (overwritten), or a split bag's folder and limits.
             topics: ``{topic: msgtype}`` to record; default :data:`DEFAULT_TOPICS`.
             use_sim_time: set the node's ``use_sim_time`` parameter (None: leave it as given by
                 ``parameter_overrides`` / the command line; default false).
             realtime: the graph runs in realtime mode (its sensor streams are best-effort).
             progress: print messages written and sim time on stderr every 2 s wall.
             compression: chunk compression (``zstd``, ``lz4``, ``none``).
+            max_rate_hz: keep at most this many messages a second of log time per topic (the
+                first of each 1/max_rate period: at 200 Hz the 1 kHz streams keep the samples
+                at the 5 ms ticks); 0: every message. What it leaves out is counted
+                (:attr:`left_out`).
             node_name: node name.
             **node_kwargs: passed to :class:`rclpy.node.Node` (``context``,
                 ``parameter_overrides``, ...).
 
         Raises:
-            BagError: the file cannot be created or a message type is unknown.
+            BagError: the file cannot be created, a message type is unknown or
+                ``max_rate_hz`` is not a finite rate >= 0.
         """
+        self._decimator = Decimator(max_rate_hz)
         if use_sim_time is not None:
             overrides = list(node_kwargs.pop('parameter_overrides', None) or [])
             overrides.append(Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time))
@@ -113,7 +121,7 @@ class BagRecorder(Node):
                     f'{path}: topic {topic}: unknown message type {msgtype}: {exc}'
                 ) from None
         self._lock = threading.Lock()
-        self._writer = BagWriter(path, compression=compression)
+        self._writer = BagTarget.of(path).writer(compression)
         self.path = self._writer.path
         self.progress = progress
         self._sim = bool(self.get_parameter('use_sim_time').value)
@@ -169,6 +177,8 @@ class BagRecorder(Node):
     def _write(self, topic: str, log_time_ns: int, data: bytes) -> None:
         if self._writer.closed:
             return
+        if not self._decimator.keep(topic, log_time_ns):
+            return
         self._writer.write(topic, log_time_ns, data)
         if self.progress and time.monotonic() >= self._next_progress:
             self._next_progress = time.monotonic() + PROGRESS_PERIOD_S
@@ -187,6 +197,12 @@ class BagRecorder(Node):
             return dict(self._writer.counts)
 
     @property
+    def left_out(self) -> dict[str, int]:
+        """Messages per topic that ``max_rate_hz`` left out."""
+        with self._lock:
+            return dict(self._decimator.left_out)
+
+    @property
     def message_count(self) -> int:
         """Messages written in total."""
         with self._lock:
@@ -196,7 +212,9 @@ class BagRecorder(Node):
         n = self._writer.message_count
         t = self.log_time_ns() * 1e-9
         clock = f'sim time {t:.3f} s' if self._sim else f'time {t:.3f} s'
-        print(f'[record] {self.path}: {n} messages, {clock}', file=sys.stderr, flush=True)
+        left = self._decimator.left_out_total
+        out = f', {left} left out by the max rate' if left else ''
+        print(f'[record] {self.path}: {n} messages{out}, {clock}', file=sys.stderr, flush=True)
 
     def close(self) -> None:
         """Stop recording and finalise the bag (idempotent); the node stays alive."""

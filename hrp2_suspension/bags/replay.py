@@ -22,7 +22,8 @@ from typing import Any
 
 from rclpy.node import Node
 
-from hrp2_suspension.bags.mcap_io import BagError, BagReader, get_message_class, require_topics
+from hrp2_suspension.bags.folder import open_bag
+from hrp2_suspension.bags.mcap_io import BagError, get_message_class, require_topics
 from hrp2_suspension.wire import topics as T
 from hrp2_suspension.wire.qos import qos_for
 from hrp2_suspension.wire.topics import normalize_topic
@@ -67,7 +68,7 @@ class BagPlayer(Node):
             BagError: bad file, missing topics, unknown types or invalid options; the message
                 names the file and the problem.
         """
-        reader = BagReader(path)  # full validation: header, summary, every chunk and message
+        reader = open_bag(path)  # full validation: header, summary, every chunk and message
         self.path = reader.path
         try:
             have = reader.topics()

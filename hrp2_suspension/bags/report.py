@@ -25,7 +25,8 @@ from ..wire.convert import (
     to_ns,
     wrench_from_msg,
 )
-from .mcap_io import BagError, BagReader, require_topics
+from .folder import open_bag
+from .mcap_io import BagError, require_topics
 
 NEEDED = (topics.RUN_SPEC, topics.GROUND_TRUTH, topics.WRENCH["right"], topics.WRENCH["left"],
           topics.STATUS, f"{topics.SUSPENSION}/zmp_reference", f"{topics.SUSPENSION}/body",
@@ -49,7 +50,7 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
     from ..run_setup import RunSetup
     from ..sim.plant import RunRecorder
 
-    with BagReader(path) as reader:
+    with open_bag(path) as reader:
         require_topics(reader, NEEDED)
         spec: RunSpec | None = None
         wrenches: dict[int, dict[str, object]] = {}
@@ -117,7 +118,7 @@ def marker_frames(path: Path, times: list[float]) -> list[tuple[float, list, lis
     if not times:
         raise ValueError("no frame times given")
     arrays: dict[str, dict[int, bytes]] = {t: {} for t in MARKER_TOPICS}
-    with BagReader(path) as reader:
+    with open_bag(path) as reader:
         require_topics(reader, MARKER_TOPICS)
         msgtype = reader.msgtype(topics.ROBOT_MARKERS)
         for topic, _, log_ns, data in reader.messages(topics=list(MARKER_TOPICS)):

@@ -36,17 +36,19 @@ from ..wire.convert import (
     zmp_msg,
 )
 from ..wire.markers import MARKER_PERIOD_S, RobotMarkersEncoder, suspension_markers_msg
-from .mcap_io import BagWriter, MessageEncoder
+from .folder import BagTarget
+from .mcap_io import MessageEncoder
 
 
 class RunBag:
     """Writes what the graph's nodes would publish, message for message."""
 
-    def __init__(self, path: Path, spec: RunSpec, model: mujoco.MjModel, geometry: LegGeometry,
-                 z_c: float) -> None:
-        """``model``: the simulator's (the robot markers are drawn from it and the ground
-        truth's qpos); ``geometry``, ``z_c``: the robot's soles and pendulum height (m)."""
-        self.writer = BagWriter(path)
+    def __init__(self, path: BagTarget | Path, spec: RunSpec, model: mujoco.MjModel,
+                 geometry: LegGeometry, z_c: float) -> None:
+        """``path``: a ``.mcap`` file, or a split bag's folder and limits; ``model``: the
+        simulator's (the robot markers are drawn from it and the ground truth's qpos);
+        ``geometry``, ``z_c``: the robot's soles and pendulum height (m)."""
+        self.writer = BagTarget.of(path).writer()
         self.encoder = MessageEncoder()
         for topic, msgtype in topics.TOPIC_TYPES.items():
             self.writer.add_topic(topic, msgtype)

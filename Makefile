@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo demo-walk test lint docs bench sweep envelope faults clean distclean
+.PHONY: install demo demo-walk test long-test lint docs bench sweep envelope faults clean distclean
 
 install: $(STAMP)
 
@@ -34,6 +34,10 @@ demo-walk: install
 
 test: install lint
 	$(BIN)/python -m pytest -q test
+
+# the nodes' containers over 10^5 ticks (test_long_runs.py; about 10 minutes): nothing grows
+long-test: install
+	HRP2_LONG_TICKS=100000 $(BIN)/python -m pytest -q test/test_long_runs.py -k no_node
 
 lint: install
 	$(BIN)/ruff check hrp2_suspension test bench

@@ -3,6 +3,8 @@ window, not by the length of the run), its record's whole-run figures counted as
 
 from __future__ import annotations
 
+import os
+from array import array
 from collections import deque
 
 import numpy as np
@@ -81,3 +83,128 @@ def test_the_bridge_folds_the_controllers_outputs_into_a_window_as_it_goes() -> 
     np.testing.assert_array_equal(np.asarray(short.log.com_ref),
                                   np.asarray(full.log.com_ref[-400:]))
     assert short["trigger"] == full["trigger"] and short["t_judge"] == full["t_judge"]
+
+
+# ------------------------------------------------------------------ nothing else grows
+LONG_TICKS = int(os.environ.get("HRP2_LONG_TICKS", "4000"))  # make long-test: 10^5
+SLACK = 16  # a queue may hold a few items more at one instant than at another
+
+
+def grew(before: int, after: int) -> bool:
+    """More than a queue's slack, and by more than SLACK items or by half (a list taking an
+    item a step, 0.8 s, grows by half between the checkpoints of the shortest run)."""
+    return after > SLACK and (after - before > SLACK or after > 1.5 * before)
+
+
+def container_sizes(root: object, name: str, depth: int = 5) -> dict[str, int]:
+    """The length of every list, dict, set, deque, array and bytearray reachable from
+    ``root`` through the attributes of this package's objects (and the values of their dicts):
+    ``{attribute path: length}``; a deque with a ``maxlen`` is bounded by it, left out."""
+    sizes: dict[str, int] = {}
+    seen: set[int] = set()
+
+    def ours(obj: object) -> bool:
+        return type(obj).__module__.startswith("hrp2_suspension")
+
+    def walk(obj: object, path: str, left: int) -> None:
+        if id(obj) in seen or left < 0:
+            return
+        seen.add(id(obj))
+        if isinstance(obj, (list, dict, set, frozenset, deque, array, bytearray)):
+            if not (isinstance(obj, deque) and obj.maxlen is not None):
+                sizes[path] = len(obj)
+            if isinstance(obj, dict):
+                for key, value in list(obj.items())[:64]:
+                    walk(value, f"{path}[{key!r}]", left - 1)
+            elif isinstance(obj, (list, deque)) and obj and ours(obj[0]):
+                walk(obj[0], f"{path}[0]", left - 1)
+            return
+        if ours(obj) and hasattr(obj, "__dict__"):
+            for key, value in list(vars(obj).items()):
+                walk(value, f"{path}.{key}", left - 1)
+
+    walk(root, name, depth)
+    return sizes
+
+
+def capped(nodes: list) -> dict[str, int]:
+    """The containers that fill up to a cap of their own (a short run may not reach it):
+    ``{attribute path: cap}``."""
+    from hrp2_suspension.nodes.mujoco_bridge import ROUND_TRIPS_KEPT
+    from hrp2_suspension.sim.realtime import StepDurations
+
+    caps = {"mujoco_bridge.round_trips": ROUND_TRIPS_KEPT}
+    for kind in StepDurations.KINDS:  # then a histogram
+        caps[f"mujoco_bridge.durations._seconds[{kind!r}]"] = StepDurations.EXACT
+    for node in nodes:
+        sensors = getattr(node, "sensors", None)
+        for stream in getattr(sensors, "history", {}):
+            caps[f"{node.get_name()}.sensors.history[{stream!r}]"] = sensors.history_limit
+    return caps
+
+
+@pytest.mark.parametrize(("layout", "mode"), [("linked", "lockstep"), ("apart", "lockstep"),
+                                            ("linked", "realtime")])
+def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
+    """The five nodes in this process on the lockstep graph (linked by calls as in the single
+    layout, or apart, every message through DDS): between a checkpoint past the log window
+    (2 s) and the end of the run, no list, dict, set or array of any node grows (:func:`grew`),
+    and those with a cap of their own stay within it.
+    ``HRP2_LONG_TICKS`` 5 ms ticks (4000, apart a quarter; ``make long-test``: 10^5)."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from hrp2_suspension.graph import config_dir, node_args
+    from hrp2_suspension.nodes.common import spin_nodes
+    from hrp2_suspension.nodes.compose import _node_classes, link
+
+    ticks = LONG_TICKS if layout == "linked" else max(1200, LONG_TICKS // 4)
+    if mode == "realtime":  # on the wall clock
+        ticks = max(1200, LONG_TICKS // 2)
+    spec = RunSpec(scenario="walk", speed_kmh=1.35, duration=ticks * 0.005 + 1.0, seed=2)
+    configs = config_dir()
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=60 + os.getpid() % 40,
+               signal_handler_options=SignalHandlerOptions.NO)
+    nodes = []
+    executor = None
+    try:
+        for name, cls in _node_classes().items():
+            extra = {"log_window": "2.0"} if name == "mujoco_bridge" else {}
+            nodes.append(cls(cli_args=node_args(name, spec, mode, configs, extra),
+                             context=context))
+        if layout == "linked":
+            link(nodes)
+        bridge = nodes[0]
+        executor = EventsExecutor(context=context)
+        for node in nodes:
+            executor.add_node(node)
+        checkpoints = []
+        for fraction in (0.4, 1.0):
+            target = int(ticks * fraction) * 5  # 1 ms steps
+            spin_nodes(executor, nodes, lambda target=target: bridge.step_index >= target
+                       or bridge.finished)
+            assert not bridge.finished, "the run ended before its checkpoint"
+            sizes: dict[str, int] = {}
+            for node in nodes:
+                sizes.update(container_sizes(node, node.get_name()))
+            checkpoints.append(sizes)
+        first, last = checkpoints
+        caps = capped(nodes)
+        assert {p: n for p, n in last.items() if p in caps and n > caps[p]} == {}
+        grown = {path: (first.get(path, 0), n) for path, n in last.items()
+                 if path not in caps and grew(first.get(path, 0), n)}
+        assert grown == {}, f"grew between ticks {int(ticks * 0.4)} and {ticks}: {grown}"
+        assert len(bridge.plant.log.t) == 400  # the 2 s window, full
+    finally:
+        if executor is not None:
+            for node in nodes:
+                executor.remove_node(node)
+            executor.shutdown()
+        for node in nodes:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.shutdown(context=context)

@@ -26,6 +26,7 @@ from rcl_interfaces.msg import (
     ParameterType,
 )
 from rclpy.exceptions import ParameterException
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
@@ -218,6 +219,35 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
     return run_nodes([factory], executor_name)
 
 
+def spin_nodes(executor: Executor, nodes: list[Node], done: Callable[[], bool]) -> None:
+    """Run the nodes' callbacks, and the deadlines of those that pace themselves, until
+    ``done()`` (looked at every 0.05 s at least): the loop of :func:`run_nodes`, also for a
+    test that runs nodes in its own process."""
+    # the executor runs callbacks for up to 0.05 s per call (a call per callback cost as
+    # much again in Python as the executor itself), or until the deadline of a node that
+    # paces itself (the realtime bridge's next step); then the flags are looked at.
+    # It returns when ``ended`` is set, by a timer among the other events: a process whose
+    # callbacks never run out (all five nodes in lockstep) never reaches the timeout of its wait
+    ended = Future()
+    timer = nodes[0].create_timer(
+        0.05, lambda: done() and not ended.done() and ended.set_result(1))
+    paced = [n for n in nodes if hasattr(n, "next_deadline")]
+    try:
+        while not done():
+            due = [d for n in paced if (d := n.next_deadline()) is not None]
+            wait = 0.05 if not due else min(0.05, min(due) - time.perf_counter())
+            if wait > 0.0:
+                executor.spin_until_future_complete(ended, timeout_sec=wait)
+            elif EXECUTOR_TURN in due:  # whatever is ready, then on
+                executor.spin_until_future_complete(ended, timeout_sec=0.0)
+            for node in paced:
+                deadline = node.next_deadline()
+                if deadline is not None and deadline <= time.perf_counter():
+                    node.on_deadline()
+    finally:
+        nodes[0].destroy_timer(timer)
+
+
 def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events",
               link: Callable[[list[Node]], None] | None = None,
               init_args: list[str] | None = None) -> int:
@@ -271,30 +301,9 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
         for node in nodes:
             executor.add_node(node)
         stop.hold()  # from here on a flag (see above)
-        # the executor runs callbacks for up to 0.05 s per call (a call per callback cost as
-        # much again in Python as the executor itself), or until the deadline of a node that
-        # paces itself (the realtime bridge's next step); then the flags are looked at
-        def done() -> bool:
-            return (stop.requested or not rclpy.ok()
-                    or any(getattr(node, "finished", False) for node in nodes))
-
-        # the executor returns when this is done, set by a timer among the other events: a
-        # process whose callbacks never run out (all five nodes in lockstep) never reaches the
-        # timeout of its wait
-        ended = Future()
-        nodes[0].create_timer(0.05, lambda: done() and not ended.done() and ended.set_result(1))
-        paced = [n for n in nodes if hasattr(n, "next_deadline")]
-        while not done():
-            due = [d for n in paced if (d := n.next_deadline()) is not None]
-            wait = 0.05 if not due else min(0.05, min(due) - time.perf_counter())
-            if wait > 0.0:
-                executor.spin_until_future_complete(ended, timeout_sec=wait)
-            elif EXECUTOR_TURN in due:  # whatever is ready, then on
-                executor.spin_until_future_complete(ended, timeout_sec=0.0)
-            for node in paced:
-                deadline = node.next_deadline()
-                if deadline is not None and deadline <= time.perf_counter():
-                    node.on_deadline()
+        spin_nodes(executor, nodes, lambda: (
+            stop.requested or not rclpy.ok()
+            or any(getattr(node, "finished", False) for node in nodes)))
         code = max(int(getattr(node, "exit_code", 0)) for node in nodes)
         if not stop.requested:
             # what the nodes of this process published to each other before the end is still

@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from array import array
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -171,7 +172,7 @@ class MujocoBridgeNode(Node):
         self.efforts: dict[int, np.ndarray] = {}
         self.missed = 0
         # lockstep, servo apart: wall s from a tick's sensors out to its setpoint in
-        self.round_trips: list[float] = []
+        self.round_trips = array("d")  # s, at most ROUND_TRIPS_KEPT (0.8 MB)
         self._sent_at = 0.0
         self.rejected = 0
         self.finished = False

@@ -8,6 +8,7 @@ wirings simulate, disturb and score a run the same way.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -155,6 +156,9 @@ class RunRecorder:
         if truth.qpos is not None:
             log.qpos.append(truth.qpos.copy())
         log.truth_ticks += 1
+        if isinstance(log.touchdowns, deque):  # a window: the touchdowns of the ticks it holds
+            while log.touchdowns and log.touchdowns[0][0] < log.t[0] - 1e-9:
+                log.touchdowns.popleft()
 
     def settle_log(self) -> Log:
         """The log as lists over the ticks it kept (:meth:`Log.settled`), from now on."""

@@ -212,7 +212,9 @@ class StepDurations:
     replays the same profile on the host alone."""
 
     KINDS = ("tick", "other")
-    EXACT = 600_000  # durations kept one by one per kind (10 min of steps, 4.8 MB); beyond,
+    # durations kept one by one per kind (0.8 MB each: a 100 s run's steps, the realtime
+    # benches' and tests' runs); beyond, a long run's memory stays flat:
+    EXACT = 100_000
     BIN_S = 1e-6  # ... all of them in a histogram of 1 us bins
     BINS = 100_000  # up to 100 ms (the last bin takes the longer ones; the longest is exact)
 

@@ -15,12 +15,15 @@ Run: ``.venv/bin/python bench/bench_soak.py --minutes 60 [--processes separate] 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,6 +32,7 @@ from hrp2_suspension.lifecycle import node_pids, resident_mb, stop_signals
 from hrp2_suspension.ros_env import default_ros_env
 
 MINUTE_S = 60.0
+END_WAIT_S = 60.0  # for the run to end by itself after the soak's last minute
 AFTER_RELEASE_S = 2.0  # a judgement this soon after a release is a false one
 
 
@@ -47,20 +51,21 @@ def process_name(pid: int) -> str:
 
 
 class Operator:
-    """The operator of ``--stops``: a stop at each of the given sim instants, a release
-    ``release_after`` s after the robot is at rest, and a watch on the 2 s after it."""
+    """The operator of ``--stops``, through the services: a stop at each of the given sim
+    instants, a release ``release_after`` s after the robot is at rest (the run's own
+    :class:`~hrp2_suspension.sim.scenarios.StopAndGo` decides when), and a watch on the 2 s
+    after each release for a judgement."""
 
     def __init__(self, node: object, stops: list[float], release_after: float) -> None:
         from std_srvs.srv import Trigger
 
+        from hrp2_suspension.sim.scenarios import StopAndGo
         from hrp2_suspension.wire import topics
 
         self.trigger = Trigger
-        self.suspend = node.create_client(Trigger, topics.SUSPEND_SERVICE)
-        self.release = node.create_client(Trigger, topics.RELEASE_SERVICE)
-        self.stops = list(stops)
-        self.release_after = release_after
-        self.rest_since: float | None = None
+        self.clients = {"stop": node.create_client(Trigger, topics.SUSPEND_SERVICE),
+                        "release": node.create_client(Trigger, topics.RELEASE_SERVICE)}
+        self.plan = StopAndGo(release_after, None, stops_at=stops)
         self.released_at: float | None = None
         self.walking_since: float | None = None  # walking again after the last release
         self.calls: list[tuple[str, float, object]] = []  # (kind, sim t, future)
@@ -74,21 +79,17 @@ class Operator:
             elif (self.walking_since is not None and t - self.walking_since <= AFTER_RELEASE_S
                   and values.get("trigger")):
                 self.events[-1]["false_judgement_after_release"] = values["trigger"]
-        if self.stops and state == "walking" and t >= self.stops[0]:
-            self.stops.pop(0)
-            self.calls.append(("stop", t, self.suspend.call_async(self.trigger.Request())))
+        if state == "stopped" and self.events and "judged_s" not in self.events[-1]:
+            self.events[-1].update(judged_s=float(values.get("t_judge") or "nan"),
+                                   trigger=values.get("trigger"))
+        action = self.plan.action(t, state)
+        if action is None:
+            return
+        self.calls.append((action, t, self.clients[action].call_async(self.trigger.Request())))
+        if action == "stop":
             self.events.append({"asked_s": t})
-        if state == "stopped":
-            if self.events and "judged_s" not in self.events[-1]:
-                self.events[-1].update(judged_s=float(values.get("t_judge") or "nan"),
-                                       trigger=values.get("trigger"))
-            self.rest_since = t if self.rest_since is None else self.rest_since
-            if t - self.rest_since >= self.release_after:
-                self.calls.append(("release", t, self.release.call_async(self.trigger.Request())))
-                self.rest_since = None
-                self.released_at, self.walking_since = t, None
         else:
-            self.rest_since = None
+            self.released_at, self.walking_since = t, None
 
     def answers(self) -> None:
         for kind, t, future in list(self.calls):
@@ -98,6 +99,11 @@ class Operator:
                 if kind == "release" and self.events:
                     self.events[-1].update(released_s=t, granted=bool(answer.success),
                                            release_answer=str(answer.message))
+
+
+def folder_mb(path: Path) -> float:
+    """Megabytes of the files under ``path``."""
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 1e6
 
 
 def main() -> int:
@@ -117,11 +123,24 @@ def main() -> int:
         parser.error("--minutes and --release-after must be positive, --stops >= 0")
     duration = args.minutes * MINUTE_S
     domain = 150 + os.getpid() % 50
+    # the nodes' output, the ROS log files and the result record: measured, then removed
+    work = Path(tempfile.mkdtemp(prefix="bench_soak_"))
+    try:
+        return _soak_in(args, duration, domain, work)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _soak_in(args: argparse.Namespace, duration: float, domain: int, work: Path) -> int:
     env = default_ros_env(domain_id=domain)
+    env["ROS_LOG_DIR"] = str(work / "ros_log")
+    result_path = work / "result.json"
+    # the run ends by itself at the soak's end (the bridge then writes its record)
     cmd = [sys.executable, "-m", "hrp2_suspension.cli", "bringup", "--mode", "realtime",
            "--processes", args.processes, "--speed-kmh", str(args.speed_kmh),
-           "--duration", str(duration + 30.0), "--seed", str(args.seed)]
-    log_path = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_soak_{os.getpid()}.log"
+           "--duration", str(duration), "--seed", str(args.seed),
+           "--keep-logs", str(work / "logs"), "--json", str(result_path)]
+    log_path = work / "bringup.log"
     with open(log_path, "w") as log_file:
         proc = subprocess.Popen(cmd, env=env, stdout=log_file, stderr=subprocess.STDOUT)
     rclpy, context, node, executor = ros_session(env, "hrp2_soak")
@@ -158,6 +177,9 @@ def main() -> int:
         code = _soak(stop, executor, operator, proc, log_path, health, rows, domain, start,
                      duration)
     close_session(rclpy, context, node, executor)
+    if code == 0:  # the run's last seconds (it started after the soak's clock did)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=END_WAIT_S)
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
         try:
@@ -165,8 +187,10 @@ def main() -> int:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-    log_path.unlink(missing_ok=True)
-    return _summary(args, rows, operator, code)
+    record = json.loads(result_path.read_text()) if result_path.is_file() else None
+    logs = {"nodes_output_mb": round(folder_mb(work / "logs"), 3),
+            "ros_log_mb": round(folder_mb(work / "ros_log"), 3)}
+    return _summary(args, rows, operator, code, record, logs)
 
 
 def _soak(stop: object, executor: object, operator: Operator | None, proc: subprocess.Popen,
@@ -224,10 +248,21 @@ def _soak(stop: object, executor: object, operator: Operator | None, proc: subpr
 
 
 def _summary(args: argparse.Namespace, rows: list[dict], operator: Operator | None,
-             code: int) -> int:
+             code: int, record: dict | None, logs: dict[str, float]) -> int:
     print(file=sys.stderr)
     summary: dict = {"minutes": len(rows), "processes": args.processes,
-                     "speed_kmh": args.speed_kmh}
+                     "speed_kmh": args.speed_kmh, **logs}
+    if record is None:
+        print("no result record: the run did not reach its end", file=sys.stderr)
+        code = code or 1
+    else:
+        released = record.get("released_stops", [])
+        summary.update(
+            fell=record["fell"], distance_m=record["distance_m"], steps=record["steps"],
+            releases=len(released), refused_releases=len(record.get("refused_releases", [])),
+            max_steps_after_judge=max(
+                [r.get("steps_after_judge") or 0 for r in released]
+                + [record.get("steps_after_judge") or 0]))
     if len(rows) >= 2:
         first, last = rows[0], rows[-1]
         summary["rss_growth_after_minute_1_mb"] = {
@@ -239,7 +274,7 @@ def _summary(args: argparse.Namespace, rows: list[dict], operator: Operator | No
             (last["sim_time_s"] - first["sim_time_s"])
             / max(last["wall_time_s"] - first["wall_time_s"], 1e-9))
         summary["resyncs"] = int(last["resyncs"])
-        print(json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
     if operator is not None:
         summary["stops"] = operator.events
         print(f"{sum(1 for e in operator.events if e.get('granted'))} of {len(operator.events)} "

@@ -290,7 +290,8 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     params_file = _params_file(args.params_file) if args.params_file else None
     return bringup(spec, args.mode, Path(args.config) if args.config else None,
                    keep_logs=Path(args.keep_logs) if args.keep_logs else None,
-                   layout=args.processes, params_file=params_file)
+                   layout=args.processes, params_file=params_file,
+                   result=Path(args.json) if args.json else None)
 
 
 def _params_file(text: str) -> Path:
@@ -581,6 +582,9 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--keep-logs", metavar="DIR",
                     help="keep the nodes' logs in DIR (default: a temp folder, removed at the "
                          "end)")
+    up.add_argument("--json", metavar="PATH",
+                    help="the run's result record, written by the bridge when the run ends "
+                         "(--duration; not after Ctrl-C)")
     up.set_defaults(func=cmd_bringup)
 
     stop = sub.add_parser("suspend", help="the operator terminal: ask the running graph to stop "

@@ -600,15 +600,17 @@ def close_session(rclpy, context, node, executor) -> None:
 
 def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
             connect_timeout: float = 60.0, keep_logs: Path | None = None,
-            layout: str = "single", params_file: Path | None = None) -> int:
+            layout: str = "single", params_file: Path | None = None,
+            result: Path | None = None) -> int:
     """Start the five nodes, report the judge's state changes, stop them all on SIGINT (Ctrl-C)
     or SIGTERM or when the run ends. Returns the exit code (0, or 1 when a node died or exited
     non-zero). The nodes' output goes to ``keep_logs`` if given, else to a temp folder removed
-    at the end (a dead node's last lines are printed either way)."""
+    at the end (a dead node's last lines are printed either way). ``result``: where the bridge
+    writes the run's result record when the run ends."""
     try:
         with _work_folder("hrp2_bringup_", keep_logs) as (stop, work):
             return _bringup_in(work, keep_logs is not None, stop, spec, mode, configs,
-                               connect_timeout, layout, params_file)
+                               connect_timeout, layout, params_file, result)
     except StopRequested as exc:  # before anything started: nothing to stop
         print(f"[bringup] {exc.name}: stopped", flush=True)
         return 0
@@ -616,7 +618,7 @@ def bringup(spec: RunSpec, mode: str = "lockstep", configs: Path | None = None,
 
 def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSpec, mode: str,
                 configs: Path | None, connect_timeout: float, layout: str,
-                params_file: Path | None = None) -> int:
+                params_file: Path | None = None, result: Path | None = None) -> int:
     """bringup, its work folder given."""
     from diagnostic_msgs.msg import DiagnosticArray
 
@@ -625,7 +627,10 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
     from .wire.qos import subscription
 
     env = default_ros_env(domain_id=domain_id())
-    graph = Graph(spec, mode, configs, env, work, layout=layout, params_file=params_file)
+    made = work / "result.json"  # the bridge's (with its log beside it), copied to result
+    bridge = {} if result is None else {"result_path": str(made)}
+    graph = Graph(spec, mode, configs, env, work, bridge, layout=layout,
+                  params_file=params_file)
     sim = {"t": -1.0}
     last = {"state": None}
 
@@ -696,6 +701,13 @@ def _bringup_in(work: Path, keep: bool, stop: lifecycle.StopSignals, spec: RunSp
     if bad and code == 0:
         print(f"[bringup] nodes exited non-zero: {bad}", file=sys.stderr)
         code = 1
+    if result is not None:
+        if made.is_file():
+            result.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(made, result)
+            print(f"[bringup] result record in {result}", flush=True)
+        else:
+            print("[bringup] no result record: the run did not reach its end", flush=True)
     return code
 
 

@@ -3,7 +3,9 @@ window, not by the length of the run), its record's whole-run figures counted as
 
 from __future__ import annotations
 
+import gc
 import os
+import sys
 from array import array
 from collections import deque
 
@@ -149,7 +151,8 @@ def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
     """The five nodes in this process on the lockstep graph (linked by calls as in the single
     layout, or apart, every message through DDS): between a checkpoint past the log window
     (2 s) and the end of the run, no list, dict, set or array of any node grows (:func:`grew`),
-    and those with a cap of their own stay within it.
+    those with a cap of their own stay within it, and the process holds no more Python
+    objects.
     ``HRP2_LONG_TICKS`` 5 ms ticks (4000, apart a quarter; ``make long-test``: 10^5)."""
     import rclpy
     from rclpy.experimental import EventsExecutor
@@ -159,9 +162,9 @@ def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
     from hrp2_suspension.nodes.common import spin_nodes
     from hrp2_suspension.nodes.compose import _node_classes, link
 
-    ticks = LONG_TICKS if layout == "linked" else max(1200, LONG_TICKS // 4)
+    ticks = LONG_TICKS if layout == "linked" else max(2000, LONG_TICKS // 4)
     if mode == "realtime":  # on the wall clock
-        ticks = max(1200, LONG_TICKS // 2)
+        ticks = max(2000, LONG_TICKS // 2)
     spec = RunSpec(scenario="walk", speed_kmh=1.35, duration=ticks * 0.005 + 1.0, seed=2)
     configs = config_dir()
     context = rclpy.Context()
@@ -180,8 +183,8 @@ def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
         executor = EventsExecutor(context=context)
         for node in nodes:
             executor.add_node(node)
-        checkpoints = []
-        for fraction in (0.4, 1.0):
+        checkpoints, blocks = [], []
+        for fraction in (0.5, 1.0):
             target = int(ticks * fraction) * 5  # 1 ms steps
             spin_nodes(executor, nodes, lambda target=target: bridge.step_index >= target
                        or bridge.finished)
@@ -190,12 +193,18 @@ def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
             for node in nodes:
                 sizes.update(container_sizes(node, node.get_name()))
             checkpoints.append(sizes)
+            gc.collect()
+            blocks.append(sys.getallocatedblocks())
         first, last = checkpoints
+        # Python objects nothing holds (a leak in C: rclpy's EventsExecutor kept one per
+        # spin_until_future_complete, 1-5 a tick): none for the last half of the run
+        per_tick = (blocks[1] - blocks[0]) / (ticks / 2)
+        assert per_tick < 0.3, f"{per_tick:.2f} Python objects more per tick"
         caps = capped(nodes)
         assert {p: n for p, n in last.items() if p in caps and n > caps[p]} == {}
         grown = {path: (first.get(path, 0), n) for path, n in last.items()
                  if path not in caps and grew(first.get(path, 0), n)}
-        assert grown == {}, f"grew between ticks {int(ticks * 0.4)} and {ticks}: {grown}"
+        assert grown == {}, f"grew between ticks {ticks // 2} and {ticks}: {grown}"
         assert len(bridge.plant.log.t) == 400  # the 2 s window, full
     finally:
         if executor is not None:

@@ -138,6 +138,20 @@ def test_a_stop_by_a_fault_is_released_only_once_the_fault_has_cleared() -> None
     assert all("error flags still raised by sensor" in r for r in result["refused_releases"])
 
 
+def test_an_operator_at_given_instants_stops_only_a_walking_robot_and_releases_at_rest(
+) -> None:
+    """bench_soak's operator: a stop at each instant that finds the robot walking (one that
+    comes while it is stopped waits for the walk), a release 3 s after rest."""
+    plan = StopAndGo(3.0, None, stops_at=[12.0, 10.0, 13.0])
+    states = [(9.9, "walking"), (10.0, "walking"), (10.1, "stopping"), (11.0, "stopped"),
+              (12.5, "stopped"), (14.0, "stopped"), (14.1, "walking"), (14.2, "walking"),
+              (14.3, "walking")]
+    actions = [(t, plan.action(t, state)) for t, state in states]
+    assert [a for a in actions if a[1]] == [(10.0, "stop"), (14.0, "release"),
+                                            (14.1, "stop"), (14.2, "stop")]
+    assert plan.stops_at == []
+
+
 def test_release_options_are_checked_before_the_run() -> None:
     with pytest.raises(ScenarioError, match="--release-after is for the operator scenario"):
         RunSetup.from_spec(RunSpec(scenario="walk", options=ScenarioOptions(release_after=1.0)))

@@ -221,31 +221,26 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
 
 def spin_nodes(executor: Executor, nodes: list[Node], done: Callable[[], bool]) -> None:
     """Run the nodes' callbacks, and the deadlines of those that pace themselves, until
-    ``done()`` (looked at every 0.05 s at least): the loop of :func:`run_nodes`, also for a
-    test that runs nodes in its own process."""
-    # the executor runs callbacks for up to 0.05 s per call (a call per callback cost as
-    # much again in Python as the executor itself), or until the deadline of a node that
-    # paces itself (the realtime bridge's next step); then the flags are looked at.
-    # It returns when ``ended`` is set, by a timer among the other events: a process whose
-    # callbacks never run out (all five nodes in lockstep) never reaches the timeout of its wait
-    ended = Future()
-    timer = nodes[0].create_timer(
-        0.05, lambda: done() and not ended.done() and ended.set_result(1))
+    ``done()`` (looked at after each callback, and every 0.05 s at least): the loop of
+    :func:`run_nodes`, also for a test that runs nodes in its own process."""
+    # one callback per call, then the deadlines and ``done`` are looked at; a call waits
+    # until the deadline of a node that paces itself (the realtime bridge's next step), 0.05 s
+    # at most. Not spin_until_future_complete, which ran many callbacks per call: rclpy's
+    # EventsExecutor keeps one Python object per call of it (measured: 1.00 allocated block
+    # per call, with a new or the same future, none per spin_once), 4-5 a tick in this loop,
+    # a realtime run's memory growing 3 MB a minute; spin_once ran lockstep as fast
     paced = [n for n in nodes if hasattr(n, "next_deadline")]
-    try:
-        while not done():
-            due = [d for n in paced if (d := n.next_deadline()) is not None]
-            wait = 0.05 if not due else min(0.05, min(due) - time.perf_counter())
-            if wait > 0.0:
-                executor.spin_until_future_complete(ended, timeout_sec=wait)
-            elif EXECUTOR_TURN in due:  # whatever is ready, then on
-                executor.spin_until_future_complete(ended, timeout_sec=0.0)
-            for node in paced:
-                deadline = node.next_deadline()
-                if deadline is not None and deadline <= time.perf_counter():
-                    node.on_deadline()
-    finally:
-        nodes[0].destroy_timer(timer)
+    while not done():
+        due = [d for n in paced if (d := n.next_deadline()) is not None]
+        wait = 0.05 if not due else min(0.05, min(due) - time.perf_counter())
+        if wait > 0.0:
+            executor.spin_once(timeout_sec=wait)
+        elif EXECUTOR_TURN in due:  # whatever is ready, then on
+            executor.spin_once(timeout_sec=0.0)
+        for node in paced:
+            deadline = node.next_deadline()
+            if deadline is not None and deadline <= time.perf_counter():
+                node.on_deadline()
 
 
 def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events",

@@ -73,12 +73,16 @@ class Event:
 class StopAndGo:
     """The operator of ``operator`` with ``--release-after``: stop (the scenario's first
     request), release ``release_after`` s after the robot is at rest, stop again ``stop_every``
-    s after each release (None: walk on), and so on. Asked once per tick with the Motion
-    Suspension System's state; says what the operator does now."""
+    s after each release (None: walk on), and so on; or stop at each of the instants
+    ``stops_at`` (s) that finds the robot walking (a long run's operator, bench_soak). Asked
+    once per tick with the Motion Suspension System's state; says what the operator does
+    now."""
 
-    def __init__(self, release_after: float, stop_every: float | None) -> None:
+    def __init__(self, release_after: float, stop_every: float | None,
+                 stops_at: list[float] | None = None) -> None:
         self.release_after = release_after
         self.stop_every = stop_every
+        self.stops_at = sorted(stops_at or [])
         self._rest_since: float | None = None
         self._released_at: float | None = None
 
@@ -93,6 +97,9 @@ class StopAndGo:
                 return "release"
             return None
         self._rest_since = None
+        if state == "walking" and self.stops_at and t >= self.stops_at[0] - 1e-9:
+            self.stops_at.pop(0)
+            return "stop"
         if (state == "walking" and self._released_at is not None
                 and self.stop_every is not None
                 and t - self._released_at >= self.stop_every - 1e-9):

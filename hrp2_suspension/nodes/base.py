@@ -48,7 +48,7 @@ from ..wire.cdr import (
 from ..wire.convert import MessageError, part_types, to_ns
 from ..wire.qos import publisher, subscription
 from ..wire.reference_tick import reference_tick_cdr, reference_tick_parts, tick_topic
-from .common import declare_node_parameters, heard, node_settings, own_values
+from .common import CountingNode, declare_node_parameters, heard, node_settings, own_values
 
 # motion_suspension's watchdog.reference_timeout default, from the parameter table
 _REFERENCE_TIMEOUT = param_spec("motion_suspension", "watchdog.reference_timeout").default
@@ -492,7 +492,7 @@ def _at_once(job: Callable[[], None]) -> None:
     job()
 
 
-class ControllerNode(Node):
+class ControllerNode(CountingNode):
     """What the four controller nodes share: their parameters (with ``run_spec`` and ``mode``)
     and settings; for the two 5 ms nodes also the reference assembly, the sensor cache, the
     choice of the samples a tick uses and the lockstep patience.

@@ -219,24 +219,71 @@ def run_node(factory: Callable[[], Node], executor_name: str = "events") -> int:
     return run_nodes([factory], executor_name)
 
 
+DRAIN_CALLS = 256  # callbacks an executor turn that drains takes at most
+DRAIN_EVERY = 8  # executor turns: one of them drains what is ready, the others take one
+# callbacks of the graph's nodes run in this process (CountingNode), so that an executor turn
+# knows when a spin_once ran none
+CALLBACKS_RUN = [0]
+
+
+class CountingNode(Node):
+    """A node whose subscription, timer and service callbacks are counted in
+    :data:`CALLBACKS_RUN` (:func:`spin_nodes` drains an executor turn by it)."""
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
+                            qos_profile: Any, **kwargs: Any) -> Any:
+        def counted(msg: Any) -> None:
+            CALLBACKS_RUN[0] += 1
+            callback(msg)
+
+        return super().create_subscription(msg_type, topic, counted, qos_profile, **kwargs)
+
+    def create_timer(self, timer_period_sec: float, callback: Callable[[], None],
+                     *args: Any, **kwargs: Any) -> Any:
+        def counted() -> None:  # no parameter: the executor then gives it no TimerInfo
+            CALLBACKS_RUN[0] += 1
+            callback()
+
+        return super().create_timer(timer_period_sec, counted, *args, **kwargs)
+
+    def create_service(self, srv_type: Any, srv_name: str, callback: Callable[[Any, Any], Any],
+                       **kwargs: Any) -> Any:
+        def counted(request: Any, response: Any) -> Any:
+            CALLBACKS_RUN[0] += 1
+            return callback(request, response)
+
+        return super().create_service(srv_type, srv_name, counted, **kwargs)
+
+
 def spin_nodes(executor: Executor, nodes: list[Node], done: Callable[[], bool]) -> None:
     """Run the nodes' callbacks, and the deadlines of those that pace themselves, until
     ``done()`` (looked at after each callback, and every 0.05 s at least): the loop of
     :func:`run_nodes`, also for a test that runs nodes in its own process."""
-    # one callback per call, then the deadlines and ``done`` are looked at; a call waits
-    # until the deadline of a node that paces itself (the realtime bridge's next step), 0.05 s
-    # at most. Not spin_until_future_complete, which ran many callbacks per call: rclpy's
-    # EventsExecutor keeps one Python object per call of it (measured: 1.00 allocated block
-    # per call, with a new or the same future, none per spin_once), 4-5 a tick in this loop,
-    # a realtime run's memory growing 3 MB a minute; spin_once ran lockstep as fast
+    # rclpy's EventsExecutor: spin_once runs one callback (or waits up to its timeout for
+    # one); spin_until_future_complete runs every ready one, but keeps a Python object per
+    # call (measured: 1.00 allocated block per call, with a new or the same future; none per
+    # spin_once): called on every turn it grew a realtime run by 3 MB a minute. So a turn
+    # waits with spin_once until the next deadline of a node that paces itself (the realtime
+    # bridge's next step), 0.05 s at most, and an executor turn takes the ready callbacks one
+    # spin_once each: the first one always, all of them (until one runs none of the nodes'
+    # callbacks: CountingNode) every DRAIN_EVERY turns. Finding the end costs a spin_once that
+    # runs nothing, ~85 us (the executor's own wait): every turn, it slowed a lockstep walk in
+    # one process by a quarter; one callback a turn alone fell behind what several nodes in a
+    # process get by DDS (a judge beside the bridge ran 2 s behind it)
     paced = [n for n in nodes if hasattr(n, "next_deadline")]
+    turns = 0
     while not done():
         due = [d for n in paced if (d := n.next_deadline()) is not None]
         wait = 0.05 if not due else min(0.05, min(due) - time.perf_counter())
         if wait > 0.0:
             executor.spin_once(timeout_sec=wait)
         elif EXECUTOR_TURN in due:  # whatever is ready, then on
-            executor.spin_once(timeout_sec=0.0)
+            turns += 1
+            for _ in range(DRAIN_CALLS if turns % DRAIN_EVERY == 0 else 1):
+                before = CALLBACKS_RUN[0]
+                executor.spin_once(timeout_sec=0.0)
+                if CALLBACKS_RUN[0] == before:
+                    break
         for node in paced:
             deadline = node.next_deadline()
             if deadline is not None and deadline <= time.perf_counter():

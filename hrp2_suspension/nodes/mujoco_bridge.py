@@ -38,7 +38,6 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseArray, WrenchStamped
-from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -89,6 +88,7 @@ from ..wire.reference_tick import KEPT_PARTS, reference_tick_parts, tick_topic
 from .base import steady_timer
 from .common import (
     EXECUTOR_TURN,
+    CountingNode,
     declare_node_parameters,
     exit_process,
     heard,
@@ -123,7 +123,7 @@ def _check_status(values: dict[str, str]) -> None:
             raise MessageError(f"status: {key} = {value[:40]!r} is not a number") from exc
 
 
-class MujocoBridgeNode(Node):
+class MujocoBridgeNode(CountingNode):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("mujoco_bridge", **kwargs)

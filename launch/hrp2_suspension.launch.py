@@ -5,8 +5,9 @@
 
 The arguments are ``hrp2-suspension bringup``'s options one to one (``--mode``, ``--scenario``,
 ``--speed-kmh``, ``--duration``, ``--seed``, ``--params-file``; an empty ``speed_kmh`` is the
-scenario's own speed); bringup's ``--config``, ``--processes`` and ``--keep-logs`` have no launch
-counterpart (launch starts one process per node and keeps its own logs). Each node loads
+scenario's own speed); bringup's ``--config``, ``--processes``, ``--keep-logs`` and ``--json`` have
+no launch counterpart (launch starts one process per node and keeps its own logs; the bridge's
+``result_path`` parameter writes the result record). Each node loads
 ``share/hrp2_suspension/config/<node>.yaml``, then ``params_file`` if given, and gets ``mode``
 and ``run_spec`` (the run as JSON, see ``hrp2_suspension.params.table.RUN_SPEC``), and
 ``config_dir`` and ``params_file``, where it reads the other nodes' values it depends on

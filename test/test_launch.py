@@ -102,7 +102,7 @@ def test_arguments_are_bringups_options_one_to_one(description) -> None:
     sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
     bringup = sub.choices["bringup"]
     options = {a.dest for a in bringup._actions if a.dest != "help"}
-    launch_only_not = {"config", "processes", "keep_logs"}  # bringup's alone (docstring)
+    launch_only_not = {"config", "processes", "keep_logs", "json"}  # bringup's (docstring)
     args = {a.args[0] for a in _of(description, "DeclareLaunchArgument")}
     assert args == options - launch_only_not
     defaults = {a.dest: a.default for a in bringup._actions}

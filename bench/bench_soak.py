@@ -219,7 +219,11 @@ def _soak(stop: object, executor: object, operator: Operator | None, proc: subpr
                     "command_ticks", "late_command_ticks", "cpu_steal_s", "resyncs")}
                 rss = {process_name(p): resident_mb(p) for p in node_pids(domain)}
                 row = {"minute": len(rows) + 1, **counts, "rss_mb": rss}
-                if previous is not None:
+                rss_text = ", ".join(f"{k} {v:.0f} MB" for k, v in rss.items() if v)
+                if previous is None:
+                    print(f"\rminute {row['minute']:3d}: sim {counts['sim_time_s']:.0f} s, "
+                          f"RSS {rss_text}" + " " * 10, flush=True)
+                else:
                     d = {k: counts[k] - previous[k] for k in counts}
                     row.update(
                         late_steps=int(d["late_start_steps"]), steps=int(d["physics_steps"]),
@@ -227,12 +231,10 @@ def _soak(stop: object, executor: object, operator: Operator | None, proc: subpr
                         commands=int(d["command_ticks"]), stolen_s=round(d["cpu_steal_s"], 2),
                         sim_per_wall=d["sim_time_s"] / d["wall_time_s"] if d["wall_time_s"]
                         else None)
-                    print(f"minute {row['minute']:3d}: sim/wall {row['sim_per_wall']:.4f}, "
+                    print(f"\rminute {row['minute']:3d}: sim/wall {row['sim_per_wall']:.4f}, "
                           f"late steps {row['late_steps']} of {row['steps']}, late commands "
                           f"{row['late_commands']} of {row['commands']}, stolen "
-                          f"{row['stolen_s']} s, RSS "
-                          + ", ".join(f"{k} {v:.0f} MB" for k, v in rss.items() if v),
-                          flush=True)
+                          f"{row['stolen_s']} s, RSS {rss_text}", flush=True)
                 previous = counts
                 rows.append(row)
             elif int(now - start) % 10 == 0 and int(now - start) != shown:
@@ -257,12 +259,15 @@ def _summary(args: argparse.Namespace, rows: list[dict], operator: Operator | No
         code = code or 1
     else:
         released = record.get("released_stops", [])
+        counted = [r["steps_after_judge"] for r in released
+                   if r.get("steps_after_judge") is not None]
         summary.update(
             fell=record["fell"], distance_m=record["distance_m"], steps=record["steps"],
-            releases=len(released), refused_releases=len(record.get("refused_releases", [])),
-            max_steps_after_judge=max(
-                [r.get("steps_after_judge") or 0 for r in released]
-                + [record.get("steps_after_judge") or 0]))
+            releases=record.get("release_count", len(released)),
+            refused_releases=len(record.get("refused_releases", [])),
+            max_steps_after_judge=max(counted + [record.get("steps_after_judge") or 0]),
+            # stops whose steps the bridge could not count (none while its window held them)
+            uncounted_stops=len(released) - len(counted))
     if len(rows) >= 2:
         first, last = rows[0], rows[-1]
         summary["rss_growth_after_minute_1_mb"] = {

@@ -115,6 +115,9 @@ class ClosedLoop:
         self._operator_request = False
         self.stop_and_go = setup.stop_and_go()  # the operator's releases (--release-after)
         self.refused_releases: list[str] = []
+        # each released stop's steps from its judgement to its release, counted at the release
+        # (the log's window may have lost them by the end of a long run)
+        self.release_steps: list[int | None] = []
         self.zero_torque_steps = 0
         # references lost between the pattern generator and the suspension system
         self._reference_fault = setup.fault_of(REFERENCE_FAULTS)
@@ -171,6 +174,9 @@ class ClosedLoop:
                 self.refused_releases.append(f"{self.reference.t:.3f} s: {exc}")
                 return
             self.pattern.restart(stance.soles, stance.body_pos)
+            stop = self.suspension.released[-1]
+            self.release_steps.append(self.plant.recorder.steps_between(stop.t_judge,
+                                                                        stop.t_release))
             if self.bag is not None:
                 self.bag.event(self.reference.t, "release (scenario operator request)")
 
@@ -224,7 +230,10 @@ class ClosedLoop:
         return self.result(wall)
 
     def result(self, wall: float) -> dict:
-        result = self.plant.result(judge_summary(self.suspension), wall, "in-process")
+        judge = judge_summary(self.suspension)
+        for stop, steps in zip(judge["released_stops"], self.release_steps, strict=True):
+            stop["steps_after_judge"] = steps
+        result = self.plant.result(judge, wall, "in-process")
         result["zero_torque_steps"] = self.zero_torque_steps
         if self.stop_and_go is not None:
             result["refused_releases"] = self.refused_releases

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import itertools
 import json
+import sys
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
@@ -100,10 +102,10 @@ SOURCE_SERIES = ("value", "eflag", "count", "jflag")
 class Log:
     """Time series at the 5 ms control rate (ground truth and what the controllers saw).
 
-    A run's log keeps the last ticks only (:func:`windowed_log`: each series a deque, a tick
-    in and the oldest out in constant time, whatever the length of the run) and hands its
-    consumers lists (:meth:`settled`). ``truth_ticks`` and ``judge_ticks`` count the ticks
-    ever appended to each group, so that a window's series line up by tick."""
+    A run's log keeps the last ticks only (:func:`windowed_log`: each series a :class:`Ring`
+    or a deque, a tick in and the oldest out in constant time, whatever the length of the
+    run) and hands its consumers lists (:meth:`settled`). ``truth_ticks`` and ``judge_ticks``
+    count the ticks ever appended to each group, so that a window's series line up by tick."""
 
     t: list[float] = field(default_factory=list)
     com: list[np.ndarray] = field(default_factory=list)
@@ -132,7 +134,7 @@ class Log:
     def settled(self) -> Log:
         """The log as lists, every series over the same ticks: the last ones each group still
         holds (the whole run when nothing was dropped). A log of lists is its own."""
-        if not isinstance(self.t, deque):
+        if isinstance(self.t, list):
             return self
         first_truth = self.truth_ticks - len(self.t)
         first_judge = self.judge_ticks - len(self.state)
@@ -140,7 +142,7 @@ class Log:
         first = max(first_truth, first_judge) if judged else first_truth
         end = min(self.truth_ticks, self.judge_ticks) if judged else self.truth_ticks
 
-        def cut(series: deque, group_first: int) -> list:
+        def cut(series: Ring | deque, group_first: int) -> list:
             if not series:
                 return []
             return list(itertools.islice(series, first - group_first, end - group_first))
@@ -164,7 +166,8 @@ def complete_tick(log: Log, st: dict[str, str], z: object | None, b: object | No
     log.zmp_ref.append(np.array([z.point.x, z.point.y]) if z else nan2)
     log.com_ref.append(np.array([b.poses[3].position.x, b.poses[3].position.y,
                                  b.poses[3].position.z]) if b else np.full(3, np.nan))
-    log.phase.append(p.frame_id if p else "")
+    # interned: a window holds one string per phase and state, not one a tick
+    log.phase.append(sys.intern(p.frame_id) if p else "")
     log.attitude.append(nan2)
     for source in log.value:
         log.value[source].append(float(st.get(f"{source}.value", "nan")))
@@ -173,15 +176,77 @@ def complete_tick(log: Log, st: dict[str, str], z: object | None, b: object | No
         log.jflag[source].append(st.get(f"{source}.jflag") == "1")
     log.aflag.append(st.get("aflag") == "1")
     log.sflag.append(st.get("sflag") == "1")
-    log.state.append(st.get("state", ""))
+    log.state.append(sys.intern(st.get("state", "")))
     log.judge_ticks += 1
+
+
+class Ring:
+    """The last ``maxlen`` values of a numeric series in one array, the oldest overwritten.
+
+    A window's numbers and vectors at their own size (8 bytes a float): a deque of small
+    arrays and boxed floats costs about 4 times that, 0.5 MB a simulated second for a whole
+    Log. Takes what the series holds (a number, an array of a fixed shape, or a dict of
+    arrays with fixed keys, as the soles) and gives the same kind back: a Python number, a
+    copy of the row, a dict of copies. The array is allocated zeroed at the first value, so
+    its pages become resident as the window fills."""
+
+    def __init__(self, maxlen: int, dtype: type = float) -> None:
+        self.maxlen = maxlen
+        self.dtype = np.dtype(dtype)
+        self._rows: np.ndarray | None = None
+        self._keys: tuple[str, ...] | None = None  # a dict series: its keys, in row order
+        self._next = 0  # the row the next value goes to
+        self._len = 0
+
+    def append(self, value: object) -> None:
+        if isinstance(value, dict):
+            if self._keys is None and self._rows is None:
+                self._keys = tuple(value)
+            if self._keys is None or tuple(value) != self._keys:
+                raise ValueError(f"Ring: keys {tuple(value)}, expected {self._keys}")
+            value = np.stack([np.asarray(value[k], dtype=self.dtype) for k in self._keys])
+        row = np.asarray(value, dtype=self.dtype)
+        if self._rows is None:
+            self._rows = np.zeros((self.maxlen, *row.shape), dtype=self.dtype)
+        self._rows[self._next] = row  # a row of another shape: numpy's ValueError
+        self._next = (self._next + 1) % self.maxlen
+        self._len = min(self._len + 1, self.maxlen)
+
+    def __len__(self) -> int:
+        return self._len
+
+    def _out(self, row: np.ndarray) -> object:
+        if self._keys is not None:
+            return {k: row[i].copy() for i, k in enumerate(self._keys)}
+        if row.ndim:
+            return row.copy()
+        return row.item()
+
+    def __getitem__(self, i: int) -> object:
+        if not -self._len <= i < self._len:
+            raise IndexError(f"Ring index {i} out of range ({self._len} values)")
+        return self._out(self._rows[(self._next - self._len + i % self._len) % self.maxlen])
+
+    def __iter__(self) -> Iterator[object]:
+        for i in range(self._len):
+            yield self._out(self._rows[(self._next - self._len + i) % self.maxlen])
+
+
+# the Log series a window keeps in a Ring (numbers and vectors), and their dtype; the others
+# (strings, contact tuples, flags) are references to shared objects, kept in deques
+RING_SERIES = {"t": float, "com": float, "zmp": float, "zmp_margin": float, "tilt": float,
+               "soles": float, "qpos": float, "com_ref": float, "zmp_ref": float,
+               "attitude": float, "value": float, "count": np.int64}
 
 
 def windowed_log(ticks: int) -> Log:
     """A Log whose series keep the last ``ticks`` ticks (and touchdowns)."""
     if ticks < 1:
         raise ParameterError(f"mujoco_bridge.log_window: {ticks} ticks; at least one")
-    return Log(**{name: deque(maxlen=ticks) for name in TRUTH_SERIES + JUDGE_SERIES},
-               **{name: {s.value: deque(maxlen=ticks) for s in Source}
-                  for name in SOURCE_SERIES},
+
+    def series(name: str) -> Ring | deque:
+        return Ring(ticks, RING_SERIES[name]) if name in RING_SERIES else deque(maxlen=ticks)
+
+    return Log(**{name: series(name) for name in TRUTH_SERIES + JUDGE_SERIES},
+               **{name: {s.value: series(name) for s in Source} for name in SOURCE_SERIES},
                touchdowns=deque(maxlen=ticks))

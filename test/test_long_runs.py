@@ -14,7 +14,7 @@ import pytest
 
 from hrp2_suspension.core.errors import ParameterError
 from hrp2_suspension.loop import ClosedLoop
-from hrp2_suspension.spec import Log, RunSpec, complete_tick, windowed_log
+from hrp2_suspension.spec import Log, Ring, RunSpec, complete_tick, windowed_log
 
 WHOLE_RUN = ("distance_m", "steps", "zmp_inside_ratio", "max_tilt_deg", "sim_time_s", "fell")
 
@@ -31,7 +31,7 @@ def test_a_windowed_log_lines_its_series_up_by_tick() -> None:
             log.touchdowns.append((i * 0.005, "right", np.zeros(3)))
     for i in range(4):  # one tick behind
         complete_tick(log, {"state": f"s{i}"}, None, None, None)
-    assert isinstance(log.t, deque) and len(log.t) == 3 and len(log.state) == 3
+    assert isinstance(log.t, Ring) and len(log.t) == 3 and len(log.state) == 3
     out = log.settled()
     assert out.t == pytest.approx([0.01, 0.015])  # ticks 2 and 3: held by both groups
     assert out.state == ["s2", "s3"]
@@ -43,6 +43,32 @@ def test_a_windowed_log_lines_its_series_up_by_tick() -> None:
     assert plain.settled() is plain
     with pytest.raises(ParameterError, match="log_window"):
         windowed_log(0)
+
+
+def test_a_ring_gives_back_what_it_took_the_oldest_overwritten() -> None:
+    """Numbers, rows and dicts of rows come back as they went in, in order, the last
+    ``maxlen`` of them; a value of another shape or other keys is an error."""
+    numbers, rows, soles = Ring(3), Ring(3), Ring(3)
+    for i in range(5):
+        numbers.append(i * 0.5)
+        rows.append(np.array([i, -i, np.nan]))
+        soles.append({"right": np.full(3, i), "left": np.full(3, -i)})
+    assert list(numbers) == [1.0, 1.5, 2.0] and isinstance(numbers[0], float)
+    assert numbers[-1] == 2.0 and len(numbers) == 3
+    assert [r[0] for r in rows] == [2, 3, 4] and np.isnan(rows[1][2])
+    kept = rows[0]
+    kept[0] = 99.0  # a copy: the ring is not changed through it
+    assert rows[0][0] == 2
+    assert [d["left"][0] for d in soles] == [-2, -3, -4] and list(soles[0]) == ["right", "left"]
+    counts = Ring(2, np.int64)
+    counts.append(7)
+    assert counts[0] == 7 and isinstance(counts[0], int)
+    with pytest.raises(IndexError):
+        numbers[3]
+    with pytest.raises(ValueError):
+        rows.append(np.zeros(2))
+    with pytest.raises(ValueError, match="keys"):
+        soles.append({"left": np.zeros(3)})
 
 
 @pytest.fixture(scope="module")

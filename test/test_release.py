@@ -199,10 +199,29 @@ def test_the_node_graph_releases_through_the_service_and_walks_on() -> None:
     assert len(granted) == 1, result["release_requests"]
     assert granted[0]["message"].startswith("release granted")
     assert result["release_count"] == 1
+    (stop,) = result["released_stops"]  # read from the judge's statuses by the bridge
+    assert stop["trigger"] == "operator" and stop["steps_after_judge"] <= 1
+    assert stop["t_judge"] < stop["t_release"] == pytest.approx(granted[0]["t"] + 0.1, abs=0.05)
     assert result["suspended"] and result["trigger"] == "operator"
     assert result["t_judge"] >= granted[0]["t"] + 4.0 - 0.011
     assert result["steps_after_judge"] <= 1
     assert result["state"] == "stopped"
+
+
+def test_the_released_stops_are_read_from_the_statuses() -> None:
+    """A status whose release count went up closes the stop the one before it carried; an
+    older status than the last is ignored."""
+    from hrp2_suspension.wire.convert import ReleaseWatch
+
+    watch = ReleaseWatch()
+    stopped = {"releases": "0", "trigger": "operator", "t_judge": "5.3", "t_s": "5.305"}
+    assert not watch.see(10, {"releases": "0"})
+    assert not watch.see(20, stopped)
+    assert not watch.see(15, {"releases": "1"})  # older: ignored
+    assert watch.see(30_000_000_000, {"releases": "1", "trigger": ""})
+    assert watch.released == [{"trigger": "operator", "t_judge": 5.3, "t_start": 5.305,
+                               "t_release": 30.0}]
+    assert not watch.see(40_000_000_000, {"releases": "1"})
 
 
 def test_a_restart_far_down_the_floor_starts_at_rest() -> None:

@@ -18,6 +18,7 @@ from ..spec import Log, RunSpec, complete_tick, run_spec_from_json
 from ..wire import topics
 from ..wire.convert import (
     MessageError,
+    ReleaseWatch,
     ground_truth_from_msg,
     judge_summary_from_status,
     stamp_ns,
@@ -60,6 +61,7 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
         kept: dict[str, dict[int, object]] = {
             f"{topics.SUSPENSION}/{part}": {} for part in ("zmp_reference", "body", "phase")}
         last_status: dict[str, str] = {}
+        releases = ReleaseWatch()
         for topic, msgtype, _, data in reader.messages():
             name = topic.lstrip("/")
             if name == topics.RUN_SPEC:
@@ -78,6 +80,7 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
                 except MessageError as exc:
                     raise BagError(f"{path}: bad status message: {exc}") from exc
                 status[stamp_ns(msg.header.stamp)] = last_status
+                releases.see(stamp_ns(msg.header.stamp), last_status)
             elif name in kept:  # phase is a bare Header, the others carry one
                 msg = reader.decode(msgtype, data)
                 kept[name][stamp_ns(getattr(msg, "header", msg).stamp)] = msg
@@ -103,7 +106,9 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
     if scenario.events and recorder.t_disturbance is None:
         recorder.t_disturbance = scenario.events[0].t
     complete_log(recorder.log, status, *kept.values(), to_ns(settings.pattern.dt))
-    result = recorder.result(judge_summary_from_status(last_status), 0.0, "bag")
+    judge = judge_summary_from_status(last_status)
+    judge["released_stops"] = releases.released
+    result = recorder.result(judge, 0.0, "bag")
     result["bag"] = str(path)
     return result, recorder.log, spec
 

@@ -75,6 +75,7 @@ from ..wire.cdr import (
 )
 from ..wire.convert import (
     MessageError,
+    ReleaseWatch,
     health_msg,
     judge_summary_from_status,
     servo_law_from_msg,
@@ -218,6 +219,7 @@ class MujocoBridgeNode(CountingNode):
         self.by_stamp: dict[str, dict[int, object]] = {"status": {}, "zmp": {}, "body": {},
                                                         "phase": {}}
         self._last_status: tuple[int, dict[str, str]] = (-1, {})  # the newest read, by stamp
+        self.releases = ReleaseWatch()  # the operator's released stops, for the result record
         self.kept_subs = [subscription(self, DiagnosticArray, topics.STATUS, self.on_status,
                                        raw=True)]
         # the stop's references it logs, a tick's parts in one message (wire.reference_tick)
@@ -734,6 +736,10 @@ class MujocoBridgeNode(CountingNode):
             return None
         if key == "status" and ns > self._last_status[0]:
             self._last_status = (ns, msg)
+            if self.releases.see(ns, msg):  # a stop released: its steps, while the window has them
+                stop = self.releases.released[-1]
+                stop["steps_after_judge"] = self.plant.recorder.steps_between(
+                    stop["t_judge"], stop["t_release"])
         return msg
 
     # ------------------------------------------------------------------ the end
@@ -747,8 +753,9 @@ class MujocoBridgeNode(CountingNode):
         for ns in sorted(self.by_stamp["status"], reverse=True):  # past the last logged tick
             if ns > self._last_status[0] and self._take_kept("status", ns) is not None:
                 break
-        result = self.plant.result(judge_summary_from_status(self._last_status[1]), wall,
-                                   self.mode)
+        judge = judge_summary_from_status(self._last_status[1])
+        judge["released_stops"] = self.releases.released
+        result = self.plant.result(judge, wall, self.mode)
         steps = max(self.step_index, 1)
         result["physics_steps"] = self.step_index
         result["torque_missing_steps"] = self.missed

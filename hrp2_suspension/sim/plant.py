@@ -36,6 +36,10 @@ RECORD_MIN_LOAD = 50.0
 the floor) gives no ZMP and no margin for that tick rather than one from noise."""
 
 
+# the sets of soles in contact a log holds, each one tuple (a window keeps references to them)
+_CONTACT_SETS: dict[tuple[str, ...], tuple[str, ...]] = {}
+
+
 @dataclass
 class GroundTruth:
     """What only the simulator knows at one instant (scored, never fed to a controller)."""
@@ -151,7 +155,8 @@ class RunRecorder:
         log.zmp.append(zmp)
         log.zmp_margin.append(margin)
         log.tilt.append(tilt)
-        log.contacts.append(tuple(sorted(soles_in_contact)))
+        contact = tuple(sorted(soles_in_contact))
+        log.contacts.append(_CONTACT_SETS.setdefault(contact, contact))  # one tuple per set
         log.soles.append({side: poses[side][0].copy() for side in SIDES})
         if truth.qpos is not None:
             log.qpos.append(truth.qpos.copy())
@@ -159,6 +164,16 @@ class RunRecorder:
         if isinstance(log.touchdowns, deque):  # a window: the touchdowns of the ticks it holds
             while log.touchdowns and log.touchdowns[0][0] < log.t[0] - 1e-9:
                 log.touchdowns.popleft()
+
+    def steps_between(self, t0: float | None, t1: float = math.inf) -> int | None:
+        """Touchdowns from ``t0`` (a reference time: one seen at that instant comes after it)
+        to ``t1``, s: 0 for no ``t0``, None when ``t0`` is older than the log's window."""
+        if t0 is None:
+            return 0
+        log = self.log
+        if log.truth_ticks > len(log.t) and (not log.t or t0 < log.t[0] - 1e-9):
+            return None
+        return sum(1 for td in log.touchdowns if t0 - 1e-9 <= td[0] <= t1)
 
     def settle_log(self) -> Log:
         """The log as lists over the ticks it kept (:meth:`Log.settled`), from now on."""
@@ -225,14 +240,14 @@ class RunRecorder:
             # each stop the operator released, with the steps between its judgement and the
             # release (within one step: at most 1)
             record["released_stops"] = [
-                {**r, "steps_after_judge": 0 if r["t_judge"] is None
-                 else _steps_between(log, r["t_judge"], r["t_release"])}
+                r if "steps_after_judge" in r else
+                {**r, "steps_after_judge": self.steps_between(r["t_judge"], r["t_release"])}
                 for r in judge["released_stops"]]
         t_judge, t_s = record["t_judge"], record["t_start"]
         if t_judge is not None:
             # t_judge is a reference time (the tick's sim time + one period): a touchdown seen
             # at that instant comes after the decision
-            record["steps_after_judge"] = _steps_between(log, t_judge)
+            record["steps_after_judge"] = self.steps_between(t_judge)
         if t_s is not None and len(t) and t_s >= t[0] - 1e-9:
             i_s = int(np.searchsorted(t, t_s))
             t_rest = rest_time(t, com, log.contacts, i_s)
@@ -379,12 +394,6 @@ class Plant:
             ):
                 return True
         return False
-
-def _steps_between(log: Log, t0: float, t1: float = math.inf) -> int:
-    """Touchdowns the log holds from ``t0`` (a reference time: one seen at that instant comes
-    after it) to ``t1``, s."""
-    return sum(1 for td in log.touchdowns if t0 - 1e-9 <= td[0] <= t1)
-
 
 def rest_time(
     t: np.ndarray, com: np.ndarray, contacts: list[tuple[str, ...]], start: int,

@@ -449,6 +449,33 @@ def status_values(msg: DiagnosticArray) -> dict[str, str]:
     raise MessageError("status: no motion_suspension entry")
 
 
+class ReleaseWatch:
+    """The stops the operator released, read from the judge's statuses in stamp order: a
+    status whose ``releases`` count went up closes the stop the status before it carried
+    (trigger, t_judge, t_s); its stamp is the release's time. What the one-process loop's
+    record holds as ``released_stops``, for a node graph or a bag, where only statuses come."""
+
+    def __init__(self) -> None:
+        self.released: list[dict] = []
+        self._last: tuple[int, dict[str, str]] = (-1, {})
+
+    def see(self, ns: int, values: dict[str, str]) -> bool:
+        """A status stamped ``ns`` (one older than the last seen is ignored); True when it
+        closed a stop (the last of :attr:`released`)."""
+        last_ns, last = self._last
+        if ns <= last_ns:
+            return False
+        closed = False
+        count, before = values.get("releases", ""), last.get("releases", "")
+        if last and count.isdigit() and before.isdigit() and int(count) > int(before):
+            summary = judge_summary_from_status(last)
+            self.released.append({"trigger": summary["trigger"], "t_judge": summary["t_judge"],
+                                  "t_start": summary["t_start"], "t_release": ns / 1e9})
+            closed = True
+        self._last = (ns, values)
+        return closed
+
+
 def judge_summary_from_status(values: dict[str, str]) -> dict:
     """The judge's part of the result record from the last status (MessageError for a time or
     eq 13 field that is neither empty nor a number)."""

@@ -101,9 +101,10 @@ class Operator:
                                            release_answer=str(answer.message))
 
 
-def folder_mb(path: Path) -> float:
-    """Megabytes of the files under ``path``."""
-    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 1e6
+def folder_mb(path: Path, suffixes: tuple[str, ...] | None = None) -> float:
+    """Megabytes of the files under ``path`` (those ending in one of ``suffixes``, if given)."""
+    return sum(f.stat().st_size for f in path.rglob("*")
+               if f.is_file() and (suffixes is None or f.name.endswith(suffixes))) / 1e6
 
 
 def main() -> int:
@@ -188,7 +189,9 @@ def _soak_in(args: argparse.Namespace, duration: float, domain: int, work: Path)
             proc.kill()
             proc.wait()
     record = json.loads(result_path.read_text()) if result_path.is_file() else None
-    logs = {"nodes_output_mb": round(folder_mb(work / "logs"), 3),
+    # the nodes' output (their .log files) apart from the bridge's record and log window
+    logs = {"nodes_output_mb": round(folder_mb(work / "logs", (".log", ".txt")), 3),
+            "record_and_window_mb": round(folder_mb(work / "logs", (".json", ".pkl")), 3),
             "ros_log_mb": round(folder_mb(work / "ros_log"), 3)}
     return _summary(args, rows, operator, code, record, logs)
 
@@ -216,7 +219,8 @@ def _soak(stop: object, executor: object, operator: Operator | None, proc: subpr
                 next_row += MINUTE_S
                 counts = {k: float(health[k]) for k in (
                     "sim_time_s", "wall_time_s", "physics_steps", "late_start_steps",
-                    "command_ticks", "late_command_ticks", "cpu_steal_s", "resyncs")}
+                    "command_ticks", "late_command_ticks", "cpu_steal_s", "resyncs",
+                    "late_start_steps_in_seconds_with_steal")}
                 rss = {process_name(p): resident_mb(p) for p in node_pids(domain)}
                 row = {"minute": len(rows) + 1, **counts, "rss_mb": rss}
                 rss_text = ", ".join(f"{k} {v:.0f} MB" for k, v in rss.items() if v)
@@ -227,12 +231,16 @@ def _soak(stop: object, executor: object, operator: Operator | None, proc: subpr
                     d = {k: counts[k] - previous[k] for k in counts}
                     row.update(
                         late_steps=int(d["late_start_steps"]), steps=int(d["physics_steps"]),
+                        # ... of them, those in seconds without stolen CPU: the loop's own
+                        late_steps_unstolen=int(d["late_start_steps"]
+                                                - d["late_start_steps_in_seconds_with_steal"]),
                         late_commands=int(d["late_command_ticks"]),
                         commands=int(d["command_ticks"]), stolen_s=round(d["cpu_steal_s"], 2),
                         sim_per_wall=d["sim_time_s"] / d["wall_time_s"] if d["wall_time_s"]
                         else None)
                     print(f"\rminute {row['minute']:3d}: sim/wall {row['sim_per_wall']:.4f}, "
-                          f"late steps {row['late_steps']} of {row['steps']}, late commands "
+                          f"late steps {row['late_steps']} of {row['steps']} "
+                          f"({row['late_steps_unstolen']} outside stolen seconds), late commands "
                           f"{row['late_commands']} of {row['commands']}, stolen "
                           f"{row['stolen_s']} s, RSS {rss_text}", flush=True)
                 previous = counts
@@ -275,6 +283,8 @@ def _summary(args: argparse.Namespace, rows: list[dict], operator: Operator | No
             if v and last["rss_mb"].get(k)}
         summary["worst_minute_late_step_ratio"] = max(
             r["late_steps"] / max(r["steps"], 1) for r in rows[1:])
+        summary["worst_minute_late_step_ratio_outside_stolen_seconds"] = max(
+            r["late_steps_unstolen"] / max(r["steps"], 1) for r in rows[1:])
         summary["sim_per_wall_over_the_run"] = (
             (last["sim_time_s"] - first["sim_time_s"])
             / max(last["wall_time_s"] - first["wall_time_s"], 1e-9))

@@ -199,18 +199,30 @@ class Ring:
         self._len = 0
 
     def append(self, value: object) -> None:
-        if isinstance(value, dict):
-            if self._keys is None and self._rows is None:
-                self._keys = tuple(value)
-            if self._keys is None or tuple(value) != self._keys:
-                raise ValueError(f"Ring: keys {tuple(value)}, expected {self._keys}")
-            value = np.stack([np.asarray(value[k], dtype=self.dtype) for k in self._keys])
-        row = np.asarray(value, dtype=self.dtype)
         if self._rows is None:
-            self._rows = np.zeros((self.maxlen, *row.shape), dtype=self.dtype)
-        self._rows[self._next] = row  # a row of another shape: numpy's ValueError
-        self._next = (self._next + 1) % self.maxlen
-        self._len = min(self._len + 1, self.maxlen)
+            self._allocate(value)
+        rows, i = self._rows, self._next
+        if self._keys is not None:
+            if len(value) != len(self._keys):
+                raise ValueError(f"Ring: keys {tuple(value)}, expected {self._keys}")
+            for k, key in enumerate(self._keys):
+                try:
+                    rows[i, k] = value[key]
+                except (KeyError, TypeError) as exc:
+                    raise ValueError(f"Ring: keys {tuple(value)}, expected {self._keys}") from exc
+        else:
+            rows[i] = value  # a value of another shape: numpy's ValueError
+        self._next = 0 if i + 1 == self.maxlen else i + 1
+        if self._len < self.maxlen:
+            self._len += 1
+
+    def _allocate(self, first: object) -> None:
+        if isinstance(first, dict):
+            self._keys = tuple(first)
+            shape = (len(self._keys), *np.shape(next(iter(first.values()))))
+        else:
+            shape = np.shape(first)
+        self._rows = np.zeros((self.maxlen, *shape), dtype=self.dtype)
 
     def __len__(self) -> int:
         return self._len
@@ -232,11 +244,12 @@ class Ring:
             yield self._out(self._rows[(self._next - self._len + i) % self.maxlen])
 
 
-# the Log series a window keeps in a Ring (numbers and vectors), and their dtype; the others
-# (strings, contact tuples, flags) are references to shared objects, kept in deques
+# the Log series a window keeps in a Ring (numbers, vectors, flags), and their dtype; the
+# others (phases, states, contact tuples) are references to shared objects, kept in deques
 RING_SERIES = {"t": float, "com": float, "zmp": float, "zmp_margin": float, "tilt": float,
                "soles": float, "qpos": float, "com_ref": float, "zmp_ref": float,
-               "attitude": float, "value": float, "count": np.int64}
+               "attitude": float, "value": float, "count": np.int64, "eflag": bool,
+               "jflag": bool, "aflag": bool, "sflag": bool}
 
 
 def windowed_log(ticks: int) -> Log:

@@ -432,6 +432,8 @@ class MujocoBridgeNode(CountingNode):
             "resyncs": str(self.pacer.resyncs), "command_ticks": str(ticks),
             "late_command_ticks": str(late),
             "cpu_steal_s": f"{self.steal.stolen_ticks / self.steal.hz:.2f}",
+            # the late steps of the seconds the hypervisor stole from (not the loop's own)
+            "late_start_steps_in_seconds_with_steal": str(self.steal.late_in_stolen_seconds),
             "rss_mb": f"{resident_mb() or 0.0:.1f}",
         }
         self.pub_health.publish(health_msg(t, values))

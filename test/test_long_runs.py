@@ -118,6 +118,24 @@ LONG_TICKS = int(os.environ.get("HRP2_LONG_TICKS", "4000"))  # make long-test: 1
 SLACK = 16  # a queue may hold a few items more at one instant than at another
 
 
+def malloc_in_use() -> int | None:
+    """Bytes of glibc's heap in use (``mallinfo2``), or None on another C library."""
+    import ctypes
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [(name, ctypes.c_size_t) for name in (
+            "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+            "fordblks", "keepcost")]
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallinfo2.restype = MallInfo2
+    except (OSError, AttributeError):
+        return None
+    info = libc.mallinfo2()
+    return int(info.uordblks + info.hblkhd)
+
+
 def grew(before: int, after: int) -> bool:
     """More than a queue's slack, and by more than SLACK items or by half (a list taking an
     item a step, 0.8 s, grows by half between the checkpoints of the shortest run)."""
@@ -159,9 +177,10 @@ def capped(nodes: list) -> dict[str, int]:
     """The containers that fill up to a cap of their own (a short run may not reach it):
     ``{attribute path: cap}``."""
     from hrp2_suspension.nodes.mujoco_bridge import ROUND_TRIPS_KEPT
-    from hrp2_suspension.sim.realtime import StepDurations
+    from hrp2_suspension.sim.realtime import LATER_MAX, StepDurations
 
-    caps = {"mujoco_bridge.round_trips": ROUND_TRIPS_KEPT}
+    # the slack's deferred jobs: a backlog at a checkpoint, run at once past LATER_MAX
+    caps = {"mujoco_bridge.round_trips": ROUND_TRIPS_KEPT, "mujoco_bridge.slack.later": LATER_MAX}
     for kind in StepDurations.KINDS:  # then a histogram
         caps[f"mujoco_bridge.durations._seconds[{kind!r}]"] = StepDurations.EXACT
     for node in nodes:
@@ -209,8 +228,8 @@ def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
         executor = EventsExecutor(context=context)
         for node in nodes:
             executor.add_node(node)
-        checkpoints, blocks = [], []
-        for fraction in (0.5, 1.0):
+        checkpoints, blocks, malloced = [], [], []
+        for fraction in (0.5, 0.75, 1.0):
             target = int(ticks * fraction) * 5  # 1 ms steps
             spin_nodes(executor, nodes, lambda target=target: bridge.step_index >= target
                        or bridge.finished)
@@ -221,11 +240,32 @@ def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
             checkpoints.append(sizes)
             gc.collect()
             blocks.append(sys.getallocatedblocks())
-        first, last = checkpoints
+            heap = malloc_in_use()
+            # less the capped arrays of exact step durations and round trips (filling: 40
+            # bytes a tick on the wall clock)
+            capped_bytes = sum(sys.getsizeof(a) for a in bridge.durations._seconds.values())
+            malloced.append(None if heap is None
+                            else heap - capped_bytes - sys.getsizeof(bridge.round_trips))
+        first, last = checkpoints[0], checkpoints[-1]
         # Python objects nothing holds (a leak in C: rclpy's EventsExecutor kept one per
         # spin_until_future_complete, 1-5 a tick): none for the last half of the run
-        per_tick = (blocks[1] - blocks[0]) / (ticks / 2)
-        assert per_tick < 0.3, f"{per_tick:.2f} Python objects more per tick"
+        # the smaller growth of the two quarters: a leak grows both, a queue that happens to
+        # be longer at one checkpoint (on the wall clock) only one
+        def growth(samples: list[int]) -> float:
+            return min(samples[1] - samples[0], samples[2] - samples[1]) / (ticks / 4)
+
+        per_tick = growth(blocks)
+        # on the wall clock the count swings by up to 5 a tick between two checkpoints (objects
+        # in flight: measured 4000-tick runs, -5.2 to +5.5), both ways: a bound above that
+        bound = 0.3 if mode == "lockstep" else 6.0
+        assert per_tick < bound, f"{per_tick:.2f} Python objects more per tick"
+        # memory of C code (a binding's leak: pinocchio.Quaternion(matrix) kept 80 bytes a
+        # call, 250 bytes a tick): glibc's heap in use, where the platform reports it. Linked
+        # only: apart, the DDS writers' histories (5000 samples a stream, wire/qos.py) still
+        # fill at this length, 10 kB a tick
+        if malloced[0] is not None and layout == "linked":
+            per_tick = growth(malloced)
+            assert per_tick < 50, f"{per_tick:.0f} bytes more of the C heap per tick"
         caps = capped(nodes)
         assert {p: n for p, n in last.items() if p in caps and n > caps[p]} == {}
         grown = {path: (first.get(path, 0), n) for path, n in last.items()

@@ -14,6 +14,7 @@ from hrp2_suspension.core.robot import (
     KinematicsError,
     RobotModel,
     model_path,
+    quaternion_xyzw,
     rpy_to_matrix,
 )
 
@@ -192,3 +193,17 @@ def test_stance_and_body_for_com(robot: RobotModel) -> None:
     com = robot.com(robot.configuration(body, np.eye(3), joints))
     np.testing.assert_allclose(com[:2], target[:2], atol=1e-6)
     assert body[2] == pytest.approx(0.70)
+
+
+def test_the_quaternion_of_a_rotation_is_pinocchios_bit_for_bit() -> None:
+    """``quaternion_xyzw`` replaces ``pinocchio.Quaternion(matrix)`` (which leaks 80 bytes a
+    call): the same numbers, raw and normalized, over rotations of every size and branch."""
+    rng = np.random.default_rng(5)
+    rotations = [np.eye(3), rpy_to_matrix(np.array([0.0, 0.0, np.pi]))]
+    rotations += [rpy_to_matrix(rng.uniform(-3.2, 3.2, 3)) for _ in range(3000)]
+    rotations += [rpy_to_matrix(rng.normal(0.0, 0.05, 3)) for _ in range(1000)]
+    for rot in rotations:
+        quat = pin.Quaternion(rot)
+        assert quaternion_xyzw(rot) == tuple(quat.coeffs())
+        quat.normalize()
+        assert quaternion_xyzw(rot, normalize=True) == tuple(quat.coeffs())

@@ -110,6 +110,46 @@ def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
     ).reshape(3, 3)
 
 
+def quaternion_xyzw(rot: np.ndarray, normalize: bool = False) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation matrix, by Eigen's own algorithm (the largest of the trace
+    and the diagonal first), so that the numbers are those ``pinocchio.Quaternion(rot)`` gives,
+    bit for bit (``normalize``: then divided by their norm, as ``Quaternion.normalize``).
+
+    Written out because ``pinocchio.Quaternion(matrix)`` leaks 80 bytes a call (measured with
+    glibc's mallinfo2: eigenpy's constructor from a matrix), several calls a tick: 3 MB a
+    minute of a walk, in every node that builds poses."""
+    m = rot.tolist() if isinstance(rot, np.ndarray) else [list(r) for r in rot]
+    trace = m[0][0] + (m[1][1] + m[2][2])  # as Eigen sums the diagonal
+    q = [0.0, 0.0, 0.0, 0.0]  # x y z w
+    if trace > 0.0:
+        t = math.sqrt(trace + 1.0)
+        q[3] = 0.5 * t
+        t = 0.5 / t
+        q[0] = (m[2][1] - m[1][2]) * t
+        q[1] = (m[0][2] - m[2][0]) * t
+        q[2] = (m[1][0] - m[0][1]) * t
+    else:
+        i = 0
+        if m[1][1] > m[0][0]:
+            i = 1
+        if m[2][2] > m[i][i]:
+            i = 2
+        j = (i + 1) % 3
+        k = (j + 1) % 3
+        t = math.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
+        q[i] = 0.5 * t
+        t = 0.5 / t
+        q[3] = (m[k][j] - m[j][k]) * t
+        q[j] = (m[j][i] + m[i][j]) * t
+        q[k] = (m[k][i] + m[i][k]) * t
+    if normalize:
+        # Eigen's squared norm of a 4-vector, in pairs (x, y) + (z, w) as its SSE2 sum goes
+        norm = math.sqrt((q[0] * q[0] + q[2] * q[2]) + (q[1] * q[1] + q[3] * q[3]))
+        if norm > 0.0:
+            q = [v / norm for v in q]
+    return q[0], q[1], q[2], q[3]
+
+
 def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
     """Inverse of :func:`rpy_to_matrix` (roll, pitch, yaw), rad."""
     pitch = np.arcsin(np.clip(-rot[2, 0], -1.0, 1.0))
@@ -173,9 +213,7 @@ class RobotModel:
         if key is not None and key == _quat_cache[0]:
             coeffs = _quat_cache[1]
         else:
-            quat = pin.Quaternion(body_rot)
-            quat.normalize()
-            coeffs = quat.coeffs().copy()
+            coeffs = np.array(quaternion_xyzw(body_rot, normalize=True))
             _quat_cache[0], _quat_cache[1] = key, coeffs
         return np.concatenate([body_pos, coeffs, joints])
 

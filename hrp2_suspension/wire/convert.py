@@ -16,7 +16,7 @@ from std_msgs.msg import Header
 from ..core.errors import MessageError
 from ..core.gait import Phase
 from ..core.judge import JudgeState
-from ..core.robot import JOINT_NAMES, SIDES, matrix_to_rpy, rpy_to_matrix
+from ..core.robot import JOINT_NAMES, SIDES, matrix_to_rpy, quaternion_xyzw, rpy_to_matrix
 from ..core.types import FootWrench, References
 
 NS_PER_S = 1_000_000_000
@@ -98,11 +98,8 @@ def _point(v: np.ndarray) -> Point:
 def pose_of(pos: np.ndarray, rpy: np.ndarray) -> tuple[float, ...]:
     """(x, y, z, qx, qy, qz, qw) of a position and roll-pitch-yaw: the numbers of a reference's
     pose, for its message (:func:`references_to_msgs`) and its bytes (``cdr.references_cdr``)."""
-    import pinocchio as pin
-
-    q = pin.Quaternion(rpy_to_matrix(rpy))
-    return (float(pos[0]), float(pos[1]), float(pos[2]),
-            float(q.x), float(q.y), float(q.z), float(q.w))
+    qx, qy, qz, qw = quaternion_xyzw(rpy_to_matrix(rpy))
+    return (float(pos[0]), float(pos[1]), float(pos[2]), qx, qy, qz, qw)
 
 
 def _pose(pos: np.ndarray, rpy: np.ndarray) -> Pose:
@@ -522,9 +519,7 @@ def ground_truth_names(nq: int) -> list[str]:
 
 def _quat(rot: np.ndarray) -> list[float]:
     """(x, y, z, w) of a rotation matrix."""
-    import pinocchio as pin
-
-    return pin.Quaternion(np.asarray(rot, dtype=float)).coeffs().tolist()
+    return list(quaternion_xyzw(np.asarray(rot, dtype=float)))
 
 
 def _rot(xyzw: np.ndarray) -> np.ndarray:

@@ -387,6 +387,16 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_robot_check(args: argparse.Namespace) -> int:
+    from .robots.check import check
+
+    if not (0.0 <= args.stand <= 60.0):
+        raise ParameterError(f"--stand: {args.stand} s; between 0 and 60")
+    text, stood = check(args.robot, args.stand)
+    print(text)
+    return 0 if stood else 1
+
+
 def cmd_docs(args: argparse.Namespace) -> int:
     """docs/parameters.md and the comments of config/*.yaml from the parameter table (the
     YAML values stay as they are); ``--check``: exit 1 naming the stale files, writing none."""
@@ -647,6 +657,16 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a PNG strip drawn from the bag's viz/robot and viz/suspension markers")
     rpt.add_argument("--frame-dt", type=float, default=0.25, help="time between frames, s")
     rpt.set_defaults(func=cmd_report)
+
+    rob = sub.add_parser("robot", help="robot files (config/robots, docs/new-robot.md)")
+    rob_sub = rob.add_subparsers(dest="robot_command", required=True)
+    chk = rob_sub.add_parser("check", help="what a robot file gives (mass, CoM, legs, soles, "
+                             "the joint map), and a stand in MuJoCo; exit 2 naming the field "
+                             "of a bad file, 1 if the robot does not stand")
+    chk.add_argument("robot", help="a shipped robot's name (hrp2c) or a robot file's path")
+    chk.add_argument("--stand", type=float, default=2.0, metavar="S",
+                     help="seconds to stand it in MuJoCo (0: none)")
+    chk.set_defaults(func=cmd_robot_check)
 
     dcs = sub.add_parser("docs", help="write docs/parameters.md and the comments of "
                          "config/*.yaml from the parameter table (make docs)")

@@ -88,7 +88,7 @@ def run_spec_to_json(spec: RunSpec) -> str:
 
 
 # s of per-tick history a run keeps for its pictures and the fields of its record that need the
-# ticks themselves (mujoco_bridge.log_window): about 200 MB at most (24000 ticks)
+# ticks themselves (mujoco_bridge.log_window): about 12 MB (24000 ticks of 490 bytes)
 LOG_WINDOW_S = 120.0
 # the per-tick series of a Log: the ground truth's (RunRecorder.add), the controllers' (the
 # judge and the references: the one-process loop's record_judge, the bridge's and a bag's

@@ -61,3 +61,13 @@ def offscreen_gl() -> None:
     reason = _no_offscreen_gl()
     if reason is not None:
         pytest.skip(reason)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def robot_model_cache(tmp_path_factory):
+    """The MJCF models built from URDFs (``robots.mjcf``) go to a cache of the session's, not
+    the user's ``~/.cache``: every session builds them from scratch, and leaves nothing."""
+    folder = tmp_path_factory.mktemp("xdg_cache")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("XDG_CACHE_HOME", str(folder))
+        yield folder / "hrp2_suspension" / "robots"

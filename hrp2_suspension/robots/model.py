@@ -115,14 +115,28 @@ def load_kinematics(desc: RobotDescription) -> Kinematics:
             raise DescriptionError(src, field_name, f"{name} is not on {what}")
         return fid
 
-    soles = {side: frame_on(desc.soles[side].frame, f"soles.{side}.frame", ids[side][-1],
-                            f"the {side} foot (after {desc.legs[side][-1]})")
+    soles = {side: _sole_frame(model, desc, side,
+                               frame_on(desc.soles[side].frame, f"soles.{side}.frame",
+                                        ids[side][-1],
+                                        f"the {side} foot (after {desc.legs[side][-1]})"))
              for side in SIDE_NAMES}
     fts = {side: frame_on(desc.force_torque[side], f"force_torque.{side}", ids[side][-1],
                           f"the {side} foot (after {desc.legs[side][-1]})")
            for side in SIDE_NAMES}
     imu = frame_on(desc.imu, "imu", ROOT_JOINT, f"the base ({desc.base})")
     return Kinematics(desc, model, len(movable), ids, soles, fts, imu)
+
+
+def _sole_frame(model: pin.Model, desc: RobotDescription, side: str, frame: int) -> int:
+    """The sole's own frame (the file's frame moved by its offset), added to ``model`` as
+    ``sole_<side>``: the one place the offset is applied."""
+    offset = np.array(desc.soles[side].offset)
+    if not offset.any():
+        return frame
+    parent = model.frames[frame]
+    placement = parent.placement * pin.SE3(np.eye(3), offset)
+    return model.addFrame(pin.Frame(f"sole_{side}", parent.parentJoint, frame, placement,
+                                    pin.FrameType.OP_FRAME))
 
 
 @dataclass(frozen=True)
@@ -152,12 +166,9 @@ def leg_figures(kin: Kinematics) -> LegFigures:
     pin.forwardKinematics(model, data, q)
     pin.updateFramePlacements(model, data)
     com = pin.centerOfMass(model, data, q)
-    desc = kin.description
     soles = {}
     for side in SIDE_NAMES:
-        placement = data.oMf[kin.sole_frames[side]]
-        soles[side] = placement.translation + placement.rotation @ np.array(
-            desc.soles[side].offset)
+        soles[side] = data.oMf[kin.sole_frames[side]].translation
     floor = min(float(s[2]) for s in soles.values())
     thigh, shank, ankle, reach, axes = {}, {}, {}, {}, {}
     hips = {}

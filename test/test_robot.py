@@ -207,3 +207,60 @@ def test_the_quaternion_of_a_rotation_is_pinocchios_bit_for_bit() -> None:
         assert quaternion_xyzw(rot) == tuple(quat.coeffs())
         quat.normalize()
         assert quaternion_xyzw(rot, normalize=True) == tuple(quat.coeffs())
+
+
+def _round_trip(robot: RobotModel, body_height: float, seed: int) -> float:
+    """Largest joint error of IK(FK(q)) over postures around the stance (each solve warm
+    started at the stance, as a walk's ticks start at the last one)."""
+    stance = robot.stance(body_height)
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for _ in range(50):
+        joints = stance["joints"] + rng.normal(0.0, 0.1, 12)
+        robot.forward(robot.configuration(stance["body"], np.eye(3), joints))
+        soles = {side: robot.sole_pose(side) for side in ("right", "left")}
+        robot.legs_ik(stance["body"], np.eye(3),
+                      {side: (stance[side], np.eye(3)) for side in ("right", "left")})
+        worst = max(worst, float(np.abs(robot.legs_ik(stance["body"], np.eye(3), soles)
+                                        - joints).max()))
+    return worst
+
+
+def test_the_numerical_ik_of_any_leg_inverts_the_kinematics(tmp_path) -> None:
+    """JVRC-1 (pitch-roll-yaw hip, knee and ankle offsets) and a third URDF (its left leg first
+    in the file) go through Newton's IK; HRP-2's legs through the closed form, and Newton's on
+    them gives the closed form's angles."""
+    from test_robot_description import other_humanoid_file
+
+    from hrp2_suspension.robots.description import load_description
+
+    jvrc = RobotModel(load_description("jvrc1"))
+    other = RobotModel(load_description(other_humanoid_file(tmp_path)))
+    hrp2 = RobotModel()
+    assert hrp2.analytic_ik and not jvrc.analytic_ik and not other.analytic_ik
+    assert _round_trip(jvrc, 0.80, 1) < 1e-8
+    assert _round_trip(other, 0.75, 2) < 1e-8
+    newton = RobotModel()
+    newton.analytic_ik = False
+    assert _round_trip(newton, 0.75, 3) < 1e-8
+    stance = hrp2.stance(0.75)
+    soles = {side: (stance[side] + [0.05, 0.0, 0.03], np.eye(3)) for side in ("right", "left")}
+    np.testing.assert_allclose(newton.legs_ik(stance["body"], np.eye(3), soles),
+                               hrp2.legs_ik(stance["body"], np.eye(3), soles), atol=1e-9)
+
+
+def test_an_unreachable_target_is_a_clear_error_for_the_numerical_ik() -> None:
+    from hrp2_suspension.robots.description import load_description
+
+    jvrc = RobotModel(load_description("jvrc1"))
+    stance = jvrc.stance(0.80)
+    soles = {side: (stance[side], np.eye(3)) for side in ("right", "left")}
+    soles["left"] = (stance["left"] - [0.0, 0.0, 0.2], np.eye(3))
+    with pytest.raises(KinematicsError, match="left leg target out of reach"):
+        jvrc.legs_ik(stance["body"], np.eye(3), soles)
+    loose = jvrc.legs_ik(stance["body"], np.eye(3), soles, strict=False)
+    jvrc.forward(jvrc.configuration(stance["body"], np.eye(3), loose))
+    reached = jvrc.sole_pose("left")[0]
+    assert stance["left"][2] - 0.2 < reached[2] < stance["left"][2] - 0.05  # stretched to it
+    with pytest.raises(KinematicsError, match="non-finite"):
+        jvrc.legs_ik(stance["body"] * np.nan, np.eye(3), soles)

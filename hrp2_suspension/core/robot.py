@@ -16,11 +16,15 @@ import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from .errors import ModelError
+
+if TYPE_CHECKING:
+    from ..robots.description import RobotDescription
 
 LEG_JOINTS: tuple[str, ...] = ("HIP_Y", "HIP_R", "HIP_P", "KNEE", "ANKLE_P", "ANKLE_R")
 """Leg joint order of HRP-2: hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll."""
@@ -68,16 +72,19 @@ def model_path() -> Path:
 
 @dataclass(frozen=True)
 class LegGeometry:
-    """Leg dimensions, metres, read from the model (right leg; the left mirrors y)."""
+    """Leg dimensions, metres, read from the model at its zero posture (legs straight)."""
 
-    hip_offset: np.ndarray  # hip joint centre in the body frame (right leg)
-    thigh: float  # hip pitch axis to knee axis
-    shank: float  # knee axis to ankle axes
-    ankle_height: float  # ankle axes above the sole
+    hip_offset: np.ndarray  # the right hip (its first joint's centre) in the body frame
+    thigh: float  # the hip's last joint to the knee (joint 4), right leg
+    shank: float  # the knee to the ankle's first joint (joint 5)
+    ankle_height: float  # the ankle's last joint above the sole's face
     sole_half_length: float
     sole_half_width: float
+    left_hip_offset: np.ndarray | None = None  # None: the right one mirrored in y
 
     def hip(self, side: str) -> np.ndarray:
+        if side == "left" and self.left_hip_offset is not None:
+            return self.left_hip_offset.copy()
         h = self.hip_offset.copy()
         if side == "left":
             h[1] = -h[1]
@@ -158,56 +165,122 @@ def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
     return np.array([roll, pitch, yaw])
 
 
-def _sole_half_size(path: Path) -> tuple[float, float]:
-    """Half length and width of the sole boxes (the MJCF's ``sole`` default class)."""
-    import xml.etree.ElementTree as ET
-
-    for default in ET.parse(path).getroot().iter("default"):
-        if default.get("class") == "sole":
-            geom = default.find("geom")
-            if geom is not None and geom.get("size"):
-                hx, hy, _ = (float(v) for v in geom.get("size").split())
-                return hx, hy
-    raise KinematicsError(f"{path}: no 'sole' default class with a box size")
+DEFAULT_ROBOT = "hrp2c"  # the robot file (config/robots) a run drives unless told
+IK_TOLERANCE = 1e-20  # squared norm of the sole's pose error (m, rad) the numerical IK stops at
+IK_REACHED = 1e-12  # squared error (1e-6 m, rad) beyond which a strict IK target is unreachable
+IK_MAX_ITERATIONS = 50
+IK_DAMPING = 1e-10  # Levenberg-Marquardt's lambda^2: steps across a straight knee stay finite
+HRP2_AXES = ("z", "x", "y", "y", "y", "x")  # hip yaw, roll, pitch, knee, ankle pitch, roll
 
 
 class RobotModel:
-    """Pinocchio model of the shipped MJCF plus the analytic leg IK of HRP-2-type legs."""
+    """Pinocchio model of a robot file (:mod:`hrp2_suspension.robots`) and its legs' IK.
 
-    def __init__(self, path: Path | None = None) -> None:
-        self.path = path or model_path()
-        self.model: pin.Model = pin.buildModelFromMJCF(str(self.path))
+    The IK is Kajita's closed form where a leg is HRP-2's (hip yaw-roll-pitch on one point,
+    hip, knee and ankle on one vertical line, the sole straight below the ankle, the legs
+    mirrored), else Newton's method on Pinocchio's sole Jacobian (any six revolute joints,
+    offsets and axis order); :attr:`analytic_ik` says which.
+    """
+
+    def __init__(self, description: RobotDescription | None = None) -> None:
+        from ..robots.description import load_description
+        from ..robots.model import load_kinematics
+
+        self.description = description or load_description(DEFAULT_ROBOT)
+        kin = load_kinematics(self.description)
+        self.kinematics = kin
+        self.model: pin.Model = kin.model
         self.data: pin.Data = self.model.createData()
         self.mass = float(sum(inertia.mass for inertia in self.model.inertias))
-        names = [self.model.names[i] for i in range(2, self.model.njoints)]
-        if tuple(names) != JOINT_NAMES:
-            raise KinematicsError(f"model joints {names} are not in HRP-2 order {JOINT_NAMES}")
-        self.sole_frame = {s: self.model.getFrameId(f"{s[0]}_sole_site") for s in SIDES}
-        self.ft_frame = {s: self.model.getFrameId(f"{s[0]}_ft") for s in SIDES}
+        self.joint_names: tuple[str, ...] = self.description.joint_names
+        # where each joint of the package's order (right leg, left leg, hip to ankle) sits in
+        # Pinocchio's q: the model's own order may differ (the left leg first in a URDF)
+        self._q_index = np.array([self.model.idx_qs[self.model.getJointId(n)]
+                                  for n in self.joint_names])
+        self._q_in_order = bool(np.array_equal(self._q_index, np.arange(7, 7 + N_JOINTS)))
+        self.sole_frame = dict(kin.sole_frames)
+        self.ft_frame = dict(kin.ft_frames)
+        self.analytic_ik = self._legs_are_hrp2()
         self.geometry = self._read_geometry()
         self._hip_right = self.geometry.hip("right")
         self._hip_left = self.geometry.hip("left")
+        self._ik_data = self.model.createData()
+        self._ik_q = {side: self._ik_seed(side) for side in SIDES}
+
+    @property
+    def name(self) -> str:
+        return self.description.name
+
+    def _hips(self) -> dict[str, np.ndarray]:
+        """Each hip's first joint in the base frame (the base link is the free joint's)."""
+        ids = self.kinematics.leg_joint_ids
+        return {side: np.array(self.model.jointPlacements[ids[side][0]].translation,
+                               dtype=float) for side in SIDES}
 
     def _read_geometry(self) -> LegGeometry:
-        m = self.model
-        hip_y = m.jointPlacements[m.getJointId("RLEG_HIP_Y")].translation
-        knee = m.jointPlacements[m.getJointId("RLEG_KNEE")].translation
-        ankle = m.jointPlacements[m.getJointId("RLEG_ANKLE_P")].translation
-        sole = m.frames[self.sole_frame["right"]].placement.translation
-        half_length, half_width = _sole_half_size(self.path)
+        length, width = self.description.sole_size
+        hips = self._hips()
+        if self.analytic_ik:  # the lengths straight from the placements, as the closed form
+            m = self.model
+            ids = self.kinematics.leg_joint_ids["right"]
+            knee = m.jointPlacements[ids[3]].translation
+            ankle = m.jointPlacements[ids[4]].translation
+            sole = m.frames[self.sole_frame["right"]].placement.translation
+            return LegGeometry(hip_offset=hips["right"], thigh=float(-knee[2]),
+                               shank=float(-ankle[2]), ankle_height=float(-sole[2]),
+                               sole_half_length=length / 2, sole_half_width=width / 2)
+        from ..robots.model import leg_figures
+
+        figures = leg_figures(self.kinematics)
+        mirrored = bool(np.allclose(hips["left"], hips["right"] * [1.0, -1.0, 1.0],
+                                    atol=1e-12))
         return LegGeometry(
-            hip_offset=np.array(hip_y, dtype=float),
-            thigh=float(-knee[2]),
-            shank=float(-ankle[2]),
-            ankle_height=float(-sole[2]),
-            sole_half_length=half_length,
-            sole_half_width=half_width,
-        )
+            hip_offset=hips["right"], thigh=figures.thigh["right"],
+            shank=figures.shank["right"], ankle_height=figures.ankle_height["right"],
+            sole_half_length=length / 2, sole_half_width=width / 2,
+            left_hip_offset=None if mirrored else hips["left"])
+
+    def _legs_are_hrp2(self) -> bool:
+        """The closed form's assumptions, checked on the model at zero (legs straight)."""
+        from ..robots.model import leg_figures
+
+        m, kin = self.model, self.kinematics
+        hips = self._hips()
+        if not np.array_equal(hips["left"], hips["right"] * [1.0, -1.0, 1.0]):
+            return False
+        axes = leg_figures(kin).axes
+        for side in SIDES:
+            if axes[side] != HRP2_AXES:
+                return False
+            ids = kin.leg_joint_ids[side]
+            steps = [m.jointPlacements[j] for j in ids[1:]]
+            if any(not np.allclose(p.rotation, np.eye(3), atol=1e-12) for p in steps):
+                return False
+            hip_r, hip_p, knee, ankle_p, ankle_r = (p.translation for p in steps)
+            if np.any(hip_r != 0.0) or np.any(hip_p != 0.0) or np.any(ankle_r != 0.0):
+                return False  # the hip's three axes on one point, the ankle's two
+            if np.any(knee[:2] != 0.0) or np.any(ankle_p[:2] != 0.0):
+                return False  # hip, knee and ankle on one vertical line
+            sole = m.frames[self.sole_frame[side]]
+            if (sole.parentJoint != ids[-1] or np.any(sole.placement.translation[:2] != 0.0)
+                    or not np.allclose(sole.placement.rotation, np.eye(3), atol=1e-12)):
+                return False  # the sole straight below the ankle
+        return True
+
+    def _ik_seed(self, side: str) -> np.ndarray:
+        """Where the numerical IK starts: the knee bent the way its limits allow."""
+        q = pin.neutral(self.model)
+        knee = self.kinematics.leg_joint_ids[side][3]
+        k = self.model.idx_qs[knee]
+        lower, upper = self.model.lowerPositionLimit[k], self.model.upperPositionLimit[k]
+        q[k] = 0.5 if upper >= -lower else -0.5
+        return q
 
     # ------------------------------------------------------------------ configuration helpers
-    @staticmethod
-    def configuration(body_pos: np.ndarray, body_rot: np.ndarray, joints: np.ndarray) -> np.ndarray:
-        """Pinocchio q (x y z qx qy qz qw, joints) from a body pose and joint angles."""
+    def configuration(self, body_pos: np.ndarray, body_rot: np.ndarray,
+                      joints: np.ndarray) -> np.ndarray:
+        """Pinocchio q (x y z qx qy qz qw, joints in the model's order) from a body pose and
+        the joint angles in the package's order (:attr:`joint_names`)."""
         body_rot = np.asarray(body_rot)
         key = body_rot.tobytes() if body_rot.dtype == np.float64 else None
         if key is not None and key == _quat_cache[0]:
@@ -215,7 +288,15 @@ class RobotModel:
         else:
             coeffs = np.array(quaternion_xyzw(body_rot, normalize=True))
             _quat_cache[0], _quat_cache[1] = key, coeffs
-        return np.concatenate([body_pos, coeffs, joints])
+        if self._q_in_order:
+            return np.concatenate([body_pos, coeffs, joints])
+        q = np.concatenate([body_pos, coeffs, np.zeros(N_JOINTS)])
+        q[self._q_index] = joints
+        return q
+
+    def joints_of(self, q: np.ndarray) -> np.ndarray:
+        """The joint angles of a Pinocchio q, in the package's order (a copy)."""
+        return q[7:].copy() if self._q_in_order else q[self._q_index]
 
     def forward(self, q: np.ndarray) -> None:
         # a finite sum means finite terms; otherwise (or on an overflow) every term is looked at
@@ -256,7 +337,70 @@ class RobotModel:
         """
         return np.array(self._leg_ik(side, body_pos, body_rot, sole_pos, sole_rot, strict))
 
-    def _leg_ik(
+    def _leg_ik(self, side: str, body_pos: np.ndarray, body_rot: np.ndarray,
+                sole_pos: np.ndarray, sole_rot: np.ndarray, strict: bool) -> list[float]:
+        if self.analytic_ik:
+            return self._leg_ik_hrp2(side, body_pos, body_rot, sole_pos, sole_rot, strict)
+        return self._leg_ik_newton(side, body_pos, body_rot, sole_pos, sole_rot, strict)
+
+    def _leg_ik_newton(self, side: str, body_pos: np.ndarray, body_rot: np.ndarray,
+                       sole_pos: np.ndarray, sole_rot: np.ndarray, strict: bool) -> list[float]:
+        """Any six revolute joints: Newton's steps on the sole's pose error (its log in the
+        sole frame) with the leg's 6x6 Jacobian, damped so that a straight knee stays finite,
+        from the last solution of this leg (a tick's target is near the last one). Strict: a
+        target not reached to 1e-6 raises; else the closest pose found is returned."""
+        body_pos = np.asarray(body_pos, dtype=float)
+        body_rot = np.asarray(body_rot, dtype=float)
+        if not (np.all(np.isfinite(sole_pos)) and np.all(np.isfinite(body_pos))
+                and np.all(np.isfinite(sole_rot)) and np.all(np.isfinite(body_rot))):
+            raise KinematicsError("non-finite leg target")
+        # the target in the base frame: the base stands at the origin in the IK's model
+        target = pin.SE3(body_rot.T @ np.asarray(sole_rot, dtype=float),
+                         body_rot.T @ (np.asarray(sole_pos, dtype=float) - body_pos))
+        model, data, frame = self.model, self._ik_data, self.sole_frame[side]
+        ids = self.kinematics.leg_joint_ids[side]
+        cols = [model.idx_vs[j] for j in ids]
+        rows = [model.idx_qs[j] for j in ids]
+
+        def pose_error(q: np.ndarray) -> tuple[np.ndarray, float]:
+            pin.forwardKinematics(model, data, q)
+            err = pin.log6(pin.updateFramePlacement(model, data, frame).actInv(target)).vector
+            return err, float(err @ err)
+
+        # from the last solution; if that does not reach the target, once more from the seed
+        for q in (self._ik_q[side], self._ik_seed(side)):
+            err, error = pose_error(q)
+            for _ in range(IK_MAX_ITERATIONS):
+                if error < IK_TOLERANCE:
+                    break
+                pin.computeJointJacobians(model, data, q)
+                jac = pin.getFrameJacobian(model, data, frame, pin.ReferenceFrame.LOCAL)
+                jac = jac[:, cols]
+                step = np.linalg.solve(jac.T @ jac + IK_DAMPING * np.eye(6), jac.T @ err)
+                for _ in range(12):  # halved until the error falls: Newton's step may overshoot
+                    trial = q.copy()
+                    trial[rows] += step
+                    trial_err, trial_error = pose_error(trial)
+                    if trial_error < error:
+                        break
+                    step *= 0.5
+                else:
+                    break  # no step lowers the error: the closest pose (out of reach)
+                q, err, error = trial, trial_err, trial_error
+            if error <= IK_REACHED:
+                break
+        self._ik_q[side] = q
+        if not math.isfinite(error) or not np.all(np.isfinite(q[rows])):
+            self._ik_q[side] = self._ik_seed(side)
+            raise KinematicsError(f"{side} leg IK diverged")
+        if error > IK_REACHED and strict:
+            gap = math.sqrt(error)
+            self._ik_q[side] = self._ik_seed(side)
+            raise KinematicsError(f"{side} leg target out of reach: {gap:.4f} (m, rad) from "
+                                  "the closest pose")
+        return q[rows].tolist()
+
+    def _leg_ik_hrp2(
         self,
         side: str,
         body_pos: np.ndarray,

@@ -11,7 +11,7 @@ pattern_generator:
     preview_time: 1.6
     # stage-2 preview horizon, s (0 disables it); [0.0, 5.0]; read-only
     second_stage_time: 0.8
-    # waist height above the floor, m; [0.5, 0.76]; read-only
+    # waist height above the floor, m; [0.3, 1.5]; read-only
     body_height: 0.7
     # preview-control weight on the ZMP tracking error, 1/m^2; > 0.0; read-only
     q_e: 1.0

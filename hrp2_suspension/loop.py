@@ -21,7 +21,7 @@ from .core.servo import JointServo
 from .core.suspension import MotionSuspensionSystem
 from .core.types import References, SensorReading
 from .core.units import MotionSuspensionUnit, StabilizerUnit
-from .params import check_periods
+from .params import check_periods, robot_settings
 from .run_setup import RunSetup
 from .sim.faults import KILL_FAULTS, REFERENCE_FAULTS
 from .sim.plant import Plant
@@ -83,10 +83,10 @@ class ClosedLoop:
         """``bag``: also record the run as the node graph would publish it (MCAP);
         ``log_window``: the seconds of ticks the log keeps for the pictures."""
         self.spec = spec
-        self.settings = settings or Settings()
+        self.robot = RobotModel(spec.robot)
+        self.settings = settings or robot_settings(self.robot.description)
         s = self.settings
         self.substeps = check_periods(s.periods())
-        self.robot = RobotModel()
         self.setup = setup = RunSetup.from_spec(spec, s, self.robot)
         if setup.fault_of(KILL_FAULTS) is not None:
             raise ScenarioError(f"fault {setup.fault.kind} kills a node process: run it with "

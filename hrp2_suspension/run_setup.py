@@ -22,10 +22,11 @@ from .sim.scenarios import Event, ScenarioSetup, StopAndGo, build_scenario, faul
 from .spec import RunSpec, Settings
 
 
-def gait_parameters(spec: RunSpec) -> GaitParameters:
+def gait_parameters(spec: RunSpec, robot: RobotModel | None = None) -> GaitParameters:
     """The walk of a run: the spec's values, the step period and double-support share from
-    the speed where the spec leaves them automatic. Raises ParameterError for a speed above
-    the fastest gait measured to walk the model."""
+    the speed where the spec leaves them automatic, the feet as far apart as ``robot``'s hips
+    (default: hrp2c's 0.12 m). Raises ParameterError for a speed above the fastest gait
+    measured to walk the model."""
     if spec.speed_kmh > MAX_SPEED_KMH:
         raise ParameterError(f"speed_kmh: {spec.speed_kmh:g} km/h is above the maximum "
                              f"{MAX_SPEED_KMH:g} km/h, the fastest gait measured to walk this "
@@ -42,6 +43,7 @@ def gait_parameters(spec: RunSpec) -> GaitParameters:
         swing_margin=spec.swing_margin,
         zmp_offset_x=spec.zmp_offset_x,
         start_steps=start_steps,
+        **({} if robot is None else {"foot_spacing": robot.hip_width}),
     )
 
 
@@ -75,6 +77,7 @@ class RunSetup:
 
     spec: RunSpec
     settings: Settings
+    robot: RobotModel
     gait: GaitParameters
     plan: GaitPlan
     initial: np.ndarray
@@ -88,13 +91,13 @@ class RunSetup:
         """Raises ParameterError (gait values) or ScenarioError (scenario, fault) naming the
         value that cannot run."""
         settings = walking_settings(spec, settings or Settings())
-        robot = robot or RobotModel()
-        gait = gait_parameters(spec)
+        robot = robot or RobotModel(spec.robot)
+        gait = gait_parameters(spec, robot)
         plan = GaitPlan(gait)
         z_c = float(robot.stance(settings.pattern.body_height)["com"][2])
         stop_and_go(spec.options, spec.scenario)  # its options checked before anything runs
         return cls(
-            spec=spec, settings=settings, gait=gait, plan=plan,
+            spec=spec, settings=settings, robot=robot, gait=gait, plan=plan,
             initial=initial_configuration(robot, plan, settings.pattern), z_c=z_c,
             scenario=build_scenario(spec.scenario, spec.options, plan, spec.duration),
             fault=fault_spec(spec.options, plan, spec.duration),
@@ -113,7 +116,7 @@ class RunSetup:
     @property
     def initial_joints(self) -> np.ndarray:
         """The 12 joint angles of :attr:`initial`, rad."""
-        return self.initial[7:].copy()
+        return self.robot.joints_of(self.initial)
 
     def events(self, kind: str) -> list[Event]:
         """The scenario's events of one kind, in time order."""

@@ -52,6 +52,7 @@ class RunSpec:
 
     scenario: str = "walk"
     speed_kmh: float = 1.35
+    robot: str = "hrp2c"  # a shipped robot's name or a robot file's path (config/robots)
     duration: float = 20.0
     seed: int = 0
     noise: bool = True

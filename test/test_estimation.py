@@ -11,10 +11,9 @@ from hrp2_suspension.core.estimation import (
     AttitudeKalmanFilter,
     EstimationError,
     KalmanConfig,
-    foot_cop,
     zmp_from_feet,
 )
-from hrp2_suspension.core.robot import GRAVITY, rpy_to_matrix
+from hrp2_suspension.core.robot import GRAVITY, rpy_to_matrix, sole_cop
 
 DT = 0.001
 
@@ -208,12 +207,12 @@ def _wrench_of_point_force(force: np.ndarray, cop: np.ndarray, depth: float):
 def test_foot_cop_recovers_point_of_application(force, cop) -> None:
     depth = 0.105
     f, tau = _wrench_of_point_force(np.array(force), np.array(cop), depth)
-    np.testing.assert_allclose(foot_cop(f, tau, depth), cop, atol=1e-12)
+    np.testing.assert_allclose(sole_cop(f, tau, (0.0, 0.0, depth)), cop, atol=1e-12)
 
 
 def test_foot_cop_unloaded() -> None:
-    assert foot_cop(np.array([0.0, 0.0, 0.5]), np.array([1.0, 1.0, 0.0]), 0.105) is None
-    assert foot_cop(np.array([5.0, 0.0, -100.0]), np.zeros(3), 0.105) is None
+    assert sole_cop(np.array([0.0, 0.0, 0.5]), np.array([1.0, 1.0, 0.0]), (0, 0, 0.105)) is None
+    assert sole_cop(np.array([5.0, 0.0, -100.0]), np.zeros(3), (0.0, 0.0, 0.105)) is None
 
 
 def test_zmp_from_feet_weighted_mean() -> None:

@@ -166,7 +166,7 @@ BAD_VALUES = [
     ("joint_servo", {"kp": [5000.0] * 11}, "joint_servo.kp", "expected 12 values, got 11"),
     ("joint_servo", {"kd": [1.0] * 11 + [-1.0]}, "joint_servo.kd[11]", "below the minimum"),
     ("stabilizer", {"damping_gain": 0.0}, "stabilizer.damping_gain", "below the minimum 1.0"),
-    ("pattern_generator", {"body_height": 0.9}, "pattern_generator.body_height", "maximum"),
+    ("pattern_generator", {"body_height": 1.6}, "pattern_generator.body_height", "maximum"),
     ("pattern_generator", {"speed_kmh": 0.0}, "pattern_generator.speed_kmh", "not above"),
     ("pattern_generator", {"step_period": 0.1}, "pattern_generator.step_period", "automatic"),
     ("pattern_generator", {"ds_ratio": 0.7}, "pattern_generator.ds_ratio", "maximum"),
@@ -180,8 +180,6 @@ BAD_VALUES = [
     ("stabilizer", {"damping_time": "0.5"}, "stabilizer.damping_time", "expected a float"),
     ("stabilizer", {"damping_gain": 50}, "stabilizer.damping_gain", "ROS 2 refuses"),
     ("joint_servo", {"kp": 5000.0}, "joint_servo.kp", "expected a list"),
-    ("joint_servo", {"joint_names": list(reversed(JOINT_NAMES))}, "joint_servo.joint_names",
-     "joint order"),
     ("mujoco_bridge", {"timestep": 0.002}, "mujoco_bridge.timestep", "model's timestep"),
     ("mujoco_bridge", {"clock_period": 0.0025}, "mujoco_bridge.clock_period",
      "whole number of timesteps"),
@@ -190,6 +188,19 @@ BAD_VALUES = [
     ("motion_suspension", {"kalman": {"gyro_noise": -1.0}},
      "motion_suspension.kalman.gyro_noise", "below the minimum"),
 ]
+
+
+def test_a_joint_order_other_than_the_robots_names_the_parameter(tmp_path: Path) -> None:
+    """The servo's joint order is the robot file's: any other is refused once the robot is
+    known (hrp2c by default, JVRC-1's names for hrp2c too)."""
+    from hrp2_suspension.robots.description import load_description
+
+    for names in (list(reversed(JOINT_NAMES)), list(load_description("jvrc1").joint_names)):
+        _write(tmp_path, "joint_servo", {"joint_names": names})
+        with pytest.raises(ParameterError, match=r"^joint_servo.joint_names: must be the "
+                                                 r"robot's joint order \['RLEG_HIP_Y'"):
+            P.settings_from_config(tmp_path)
+    assert P.settings_from_config(tmp_path, robot="jvrc1").servo.kp[0] == 5000.0
 
 
 @pytest.mark.parametrize(("node", "values", "where", "what"), BAD_VALUES)

@@ -53,3 +53,6 @@ servo:  # per leg joint, hip to ankle (hip pitch, roll, yaw, knee, ankle roll, p
   kp: [5000.0, 5000.0, 5000.0, 6000.0, 3000.0, 3000.0]  # Nm/rad
   kd: [30.0, 30.0, 30.0, 50.0, 20.0, 20.0]  # Nm s/rad
   torque_limit: [300.0, 300.0, 200.0, 400.0, 200.0, 300.0]  # Nm
+parameters:  # what this robot needs other than the nodes' config/*.yaml
+  pattern_generator:
+    body_height: 0.80  # waist (hip) height, m: at 0.75 m the bent knees needed 400 Nm

@@ -94,7 +94,7 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
     g = robot.geometry
     recorder = RunRecorder(spec, settings, setup.gait, float(setup.initial[2]),
                            scenario.ground_height, {s: first.soles[s][0] for s in SIDES},
-                           (g.sole_half_length, g.sole_half_width), g.ankle_height)
+                           (g.sole_half_length, g.sole_half_width), robot.ft_in_sole)
     for t_ns, msg in truths:
         w = wrenches.get(t_ns, {})
         if len(w) != 2:

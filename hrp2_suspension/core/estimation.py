@@ -167,21 +167,6 @@ class AttitudeKalmanFilter:
         return self.angle.copy()
 
 
-def foot_cop(force: np.ndarray, torque: np.ndarray, sensor_height: float) -> np.ndarray | None:
-    """Centre of pressure in the foot frame from a wrench measured ``sensor_height`` m above
-    the sole (force and torque that the ground applies to the foot, about the sensor point).
-
-    p_x = (-tau_y - f_x d) / f_z,  p_y = (tau_x - f_y d) / f_z.  None when unloaded.
-    """
-    # plain floats: the same arithmetic without numpy scalars (4 calls per tick)
-    fx, fy, fz = force.tolist() if isinstance(force, np.ndarray) else force[:3]
-    if fz <= 1.0:
-        return None
-    tx, ty = (torque.tolist() if isinstance(torque, np.ndarray) else torque)[:2]
-    d = sensor_height
-    return np.array([(-ty - fx * d) / fz, (tx - fy * d) / fz])
-
-
 MIN_ZMP_LOAD = 1.0
 """N: below this total normal force no foot is loaded (airborne, or a dead sensor): no ZMP."""
 

@@ -34,7 +34,7 @@ class PatternConfig:
     # stage-1 preview horizon, s (HRP-2: 1.6 s)
     preview_time: float = bounded(1.6, 0.0, 5.0, exclusive_minimum=True)
     second_stage_time: float = bounded(0.8, 0.0, 5.0)  # stage-2 horizon, s; 0 disables it
-    body_height: float = bounded(0.70, 0.5, 0.76)  # waist height, m (knee bent at 2.8 km/h)
+    body_height: float = bounded(0.70, 0.3, 1.5)  # waist height, m (within reach: the IK)
     q_e: float = bounded(1.0, 0.0, exclusive_minimum=True)
     r: float = bounded(1e-6, 0.0, exclusive_minimum=True)
     second_stage_gain: float = bounded(1.0, 0.0, 2.0)  # share of the stage-2 correction
@@ -254,7 +254,7 @@ class PatternGenerator:
         t = round(self.k * dt * 1e6) * 1000 / 1e9
         q = self._output_configuration()
         body = q[:3].copy()
-        joints = q[7:].copy()
+        joints = self.robot.joints_of(q)
         state1 = self._s1[0][0]
         com_state = state1.copy()
         if self.stage2 is not None:

@@ -157,6 +157,27 @@ def quaternion_xyzw(rot: np.ndarray, normalize: bool = False) -> tuple[float, fl
     return q[0], q[1], q[2], q[3]
 
 
+def sole_cop(force: np.ndarray, torque: np.ndarray,
+             sensor_in_sole: tuple[float, float, float]) -> np.ndarray | None:
+    """Centre of pressure (x, y) in the sole frame from an F/T wrench (force and torque that
+    the ground applies to the foot, about the sensor point) measured at ``sensor_in_sole``
+    (x, y, d: d its height above the sole's face, m; the sensor's axes the sole's).
+
+    p_x = x + (-tau_y - f_x d) / f_z,  p_y = y + (tau_x - f_y d) / f_z.  None when unloaded.
+    """
+    # plain floats: the same arithmetic without numpy scalars (4 calls per tick)
+    fx, fy, fz = force.tolist() if isinstance(force, np.ndarray) else force[:3]
+    if fz <= 1.0:
+        return None
+    tx, ty = (torque.tolist() if isinstance(torque, np.ndarray) else torque)[:2]
+    x, y, d = sensor_in_sole
+    cop = np.array([(-ty - fx * d) / fz, (tx - fy * d) / fz])
+    if x != 0.0 or y != 0.0:
+        cop[0] += x
+        cop[1] += y
+    return cop
+
+
 def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
     """Inverse of :func:`rpy_to_matrix` (roll, pitch, yaw), rad."""
     pitch = np.arcsin(np.clip(-rot[2, 0], -1.0, 1.0))
@@ -182,11 +203,15 @@ class RobotModel:
     offsets and axis order); :attr:`analytic_ik` says which.
     """
 
-    def __init__(self, description: RobotDescription | None = None) -> None:
+    def __init__(self, description: RobotDescription | str | Path | None = None) -> None:
+        """``description``: a robot file's, or a shipped robot's name or a file's path
+        (default: :data:`DEFAULT_ROBOT`)."""
         from ..robots.description import load_description
         from ..robots.model import load_kinematics
 
-        self.description = description or load_description(DEFAULT_ROBOT)
+        if description is None or isinstance(description, (str, Path)):
+            description = load_description(description or DEFAULT_ROBOT)
+        self.description = description
         kin = load_kinematics(self.description)
         self.kinematics = kin
         self.model: pin.Model = kin.model
@@ -202,6 +227,7 @@ class RobotModel:
         self.ft_frame = dict(kin.ft_frames)
         self.analytic_ik = self._legs_are_hrp2()
         self.geometry = self._read_geometry()
+        self.ft_in_sole = {side: self._ft_in_sole(side) for side in SIDES}
         self._hip_right = self.geometry.hip("right")
         self._hip_left = self.geometry.hip("left")
         self._ik_data = self.model.createData()
@@ -210,6 +236,17 @@ class RobotModel:
     @property
     def name(self) -> str:
         return self.description.name
+
+    @property
+    def path(self) -> Path:
+        """The model file the kinematics come from (the robot file's MJCF or URDF)."""
+        return self.description.model.resolve(self.description.source)
+
+    @property
+    def hip_width(self) -> float:
+        """Lateral distance between the two hips (their first joints), m: where the gait puts
+        the feet apart."""
+        return float(self.geometry.hip("left")[1] - self.geometry.hip("right")[1])
 
     def _hips(self) -> dict[str, np.ndarray]:
         """Each hip's first joint in the base frame (the base link is the free joint's)."""
@@ -239,6 +276,26 @@ class RobotModel:
             shank=figures.shank["right"], ankle_height=figures.ankle_height["right"],
             sole_half_length=length / 2, sole_half_width=width / 2,
             left_hip_offset=None if mirrored else hips["left"])
+
+    def _ft_in_sole(self, side: str) -> tuple[float, float, float]:
+        """The F/T sensor's point in the sole frame, m (its height above the sole's face in
+        z); its axes must be the sole's (the wrench is read in the sole's axes)."""
+        m = self.model
+        sole, ft = m.frames[self.sole_frame[side]], m.frames[self.ft_frame[side]]
+        relative = sole.placement.actInv(ft.placement)
+        if not np.allclose(relative.rotation, np.eye(3), atol=1e-9):
+            from ..robots.description import DescriptionError
+
+            raise DescriptionError(self.description.source, f"force_torque.{side}",
+                                   f"{self.description.force_torque[side]}'s axes are turned "
+                                   "from the sole's: a rotated F/T frame is not supported yet")
+        x, y, z = (float(v) for v in relative.translation)
+        return x, y, z
+
+    def foot_cop(self, side: str, force: np.ndarray, torque: np.ndarray) -> np.ndarray | None:
+        """Centre of pressure (x, y) in ``side``'s sole frame from its F/T wrench
+        (:func:`sole_cop` at the sensor's point :attr:`ft_in_sole`), None when unloaded."""
+        return sole_cop(force, torque, self.ft_in_sole[side])
 
     def _legs_are_hrp2(self) -> bool:
         """The closed form's assumptions, checked on the model at zero (legs straight)."""

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .estimation import CoMEstimator, foot_cop, zmp_from_feet
+from .estimation import CoMEstimator, zmp_from_feet
 from .geometry import clip_to_polygon, inside_rectangle, support_polygon
 from .robot import SIDES, RobotModel, _is_identity, matrix_to_rpy, rot_x, rot_y, rpy_to_matrix
 from .types import FootWrench, References
@@ -119,14 +119,13 @@ class Stabilizer:
         vel_x, vel_y = self.com_estimator.velocity.tolist()
         self.act_com = act_com
         # --- actual ZMP from the foot F/T sensors ------------------------------------------
-        h = robot.geometry.ankle_height
         cops: dict[str, np.ndarray | None] = {}
         fz: dict[str, float] = {}
         local_cop: dict[str, np.ndarray | None] = {}
         for s in SIDES:
             pos, rot = soles_b[s]
             w = wrenches[s]
-            cop = None if s in stand_in else foot_cop(w.force, w.torque, h)
+            cop = None if s in stand_in else robot.foot_cop(s, w.force, w.torque)
             local_cop[s] = cop
             f_world = rot @ w.force
             fz[s] = float(f_world[2])

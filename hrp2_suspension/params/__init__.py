@@ -15,6 +15,8 @@ from .loading import (
     model_timestep,
     noise_from_config,
     param_spec,
+    robot_settings,
+    robot_values,
     settings_from_config,
     validate,
     with_node_values,
@@ -25,6 +27,7 @@ __all__ = [
     "DECLARED_PARAMS", "GAIT_FIELDS", "MODES", "NODES", "NODE_PARAMS", "WIRING_PARAMS", "Kind",
     "ParamSpec", "ParameterError", "check_periods",
     "config_file", "defaults", "flatten", "gait_defaults_from_config", "load_config", "load_yaml",
-    "model_timestep", "noise_from_config", "param_spec", "settings_from_config", "validate",
+    "model_timestep", "noise_from_config", "param_spec", "robot_settings", "robot_values",
+    "settings_from_config", "validate",
     "with_node_values",
 ]

@@ -9,7 +9,7 @@ import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -19,13 +19,16 @@ from ..core.estimation import KalmanConfig
 from ..core.gait import GaitParameters
 from ..core.judge import JudgeConfig
 from ..core.pattern import PatternConfig
-from ..core.robot import JOINT_NAMES, model_path
+from ..core.robot import DEFAULT_ROBOT, model_path
 from ..core.servo import ServoConfig
 from ..core.stabilizer import StabilizerConfig
 from ..core.suspension import SuspensionConfig
 from ..sim.hardware import SensorNoise
 from ..spec import Settings
 from .declaration import ParamSpec
+
+if TYPE_CHECKING:
+    from ..robots.description import RobotDescription
 from .table import GAIT_FIELDS, NODE_PARAMS, NODES
 
 _PERIOD_TOLERANCE = 1e-9
@@ -129,10 +132,6 @@ def _check_node(node: str, v: dict[str, Any]) -> None:
                     bounds_of(GaitParameters, name).check(f"pattern_generator.{name}", v[name])
                 except ParameterError as err:
                     raise ParameterError(f"{err} (0: automatic from the speed)") from None
-    elif node == "joint_servo" and tuple(v["joint_names"]) != JOINT_NAMES:
-        raise ParameterError(
-            f"joint_servo.joint_names: must be the model's joint order {list(JOINT_NAMES)}"
-        )
 
 
 def model_timestep() -> float:
@@ -277,12 +276,39 @@ def config_file(node: str, config_dir: Path | None = None) -> Path | None:
     return find_share_file(f"config/{node}.yaml")
 
 
+def robot_values(robot: RobotDescription | str | Path | None = None
+                 ) -> dict[str, dict[str, Any]]:
+    """What a robot file sets of the nodes' parameters: the joint servo's ``joint_names``,
+    ``kp``, ``kd`` and ``torque_limit`` (its ``servo`` block, for both legs) and its
+    ``parameters`` block (e.g. the pattern generator's ``body_height``); checked as any
+    parameter, each error naming the robot file."""
+    from ..robots.description import RobotDescription, load_description
+
+    desc = robot if isinstance(robot, RobotDescription) else load_description(
+        robot or DEFAULT_ROBOT)
+    out: dict[str, dict[str, Any]] = {"joint_servo": {
+        "joint_names": list(desc.joint_names), "kp": list(desc.kp + desc.kp),
+        "kd": list(desc.kd + desc.kd), "torque_limit": list(desc.torque_limit * 2)}}
+    for node, values in desc.parameters.items():
+        if node not in NODES:
+            raise ParameterError(f"{desc.source}: parameters.{node}: not a node "
+                                 f"({', '.join(NODES)})")
+        out.setdefault(node, {}).update(flatten(values))
+    for node, values in out.items():
+        try:
+            validate(node, values)
+        except ParameterError as exc:
+            raise ParameterError(f"{desc.source}: parameters: {exc}") from None
+    return out
+
+
 def load_config(
     config_dir: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None,
-    params_file: Path | None = None,
+    params_file: Path | None = None, robot: RobotDescription | str | Path | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Every node's parameters: ``config/<node>.yaml`` where present, then ``params_file``,
-    then ``overrides``.
+    """Every node's parameters: ``config/<node>.yaml`` where present and what the robot file
+    sets (:func:`robot_values`: over the package's files, under a ``config_dir``'s), then
+    ``params_file``, then ``overrides``.
 
     Args:
         config_dir: Folder holding ``<node>.yaml`` files; default: the package's ``config/``
@@ -292,6 +318,8 @@ def load_config(
             integers are accepted for floats).
         params_file: A ROS 2 parameter file of any nodes, over their ``<node>.yaml`` (what
             ``bringup --params-file`` gives every node); only the values it names count.
+        robot: The robot (a description, a shipped robot's name or a file's path; default
+            hrp2c): its joints, servo gains and ``parameters`` over the files.
 
     Returns:
         ``{node: {parameter: value}}`` for all of :data:`NODES`, validated, periods checked.
@@ -317,11 +345,20 @@ def load_config(
     overrides = overrides or {}
     for node in overrides:
         _node(node)
+    from_robot = robot_values(robot)
+    # the robot's values over the package's own files (made for hrp2c), under a folder of
+    # the user's (whose values are for the robot they run)
+    below, above = (from_robot, {}) if config_dir is not None else ({}, from_robot)
     params = {
-        node: validate(node, {**files.get(node, {}), **flatten(given.get(node, {})),
+        node: validate(node, {**below.get(node, {}), **files.get(node, {}),
+                              **above.get(node, {}), **flatten(given.get(node, {})),
                               **flatten(overrides.get(node, {}))})
         for node in NODES
     }
+    names = params["joint_servo"]["joint_names"]
+    if tuple(names) != tuple(from_robot["joint_servo"]["joint_names"]):
+        raise ParameterError("joint_servo.joint_names: must be the robot's joint order "
+                             f"{list(from_robot['joint_servo']['joint_names'])}")
     check_periods(params)
     return params
 
@@ -351,7 +388,7 @@ def _build(node: str, cls: type, values: dict[str, Any]) -> Any:
 
 def settings_from_config(
     config_dir: Path | None = None, overrides: Mapping[str, Mapping[str, Any]] | None = None,
-    params_file: Path | None = None,
+    params_file: Path | None = None, robot: RobotDescription | str | Path | None = None,
 ) -> Settings:
     """The one-process loop's :class:`~hrp2_suspension.spec.Settings` from the node configs.
 
@@ -359,15 +396,25 @@ def settings_from_config(
         config_dir: See :func:`load_config`.
         overrides: See :func:`load_config`.
         params_file: See :func:`load_config`.
+        robot: See :func:`load_config`.
 
     Raises:
         ParameterError: See :func:`load_config`.
     """
-    p = load_config(config_dir, overrides, params_file)
+    p = load_config(config_dir, overrides, params_file, robot)
     return Settings(**{field: _build(node, cls, _subset(p[node], cls, prefix))
                        for node, sections in _SECTIONS.items()
                        for field, cls, prefix in sections},
                     physics_dt=p["mujoco_bridge"]["timestep"])
+
+
+def robot_settings(robot: RobotDescription | str | Path | None = None) -> Settings:
+    """The code's default :class:`~hrp2_suspension.spec.Settings` with what the robot file sets
+    (:func:`robot_values`): what a run of that robot uses when no configuration is given."""
+    settings = Settings()
+    for node, values in robot_values(robot).items():
+        settings = with_node_values(settings, node, values)
+    return settings
 
 
 def with_node_values(settings: Settings, node: str, values: Mapping[str, Any]) -> Settings:

@@ -20,6 +20,9 @@ A file holds:
 - ``locked``: every other movable joint and the angle it is held at, rad.
 - ``servo``: ``kp`` (Nm/rad), ``kd`` (Nm s/rad) and ``torque_limit`` (Nm), six values each, in
   the legs' kinematic order, for both legs.
+- ``parameters`` (optional): node parameters the robot needs other than the code's defaults,
+  ``{node: {parameter: value}}`` (e.g. the pattern generator's ``body_height``); over the
+  nodes' ``config/<node>.yaml``, under a parameter file or a value set on the command line.
 """
 
 from __future__ import annotations
@@ -111,6 +114,7 @@ class RobotDescription:
     kp: tuple[float, ...] = ()  # per leg joint, kinematic order, Nm/rad
     kd: tuple[float, ...] = ()  # Nm s/rad
     torque_limit: tuple[float, ...] = ()  # Nm
+    parameters: dict[str, dict[str, object]] = field(default_factory=dict)  # node -> values
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -161,7 +165,7 @@ def description_from_dict(data: object, source: str,
     reader = _Reader(source)
     top = reader.mapping(data, "file", required=("name", "model", "base", "legs", "soles",
                                                   "force_torque", "imu", "servo"),
-                         optional=("locked", "comment"))
+                         optional=("locked", "comment", "parameters"))
     model = reader.mapping(top["model"], "model", optional=MODEL_KINDS)
     kinds = [k for k in MODEL_KINDS if k in model]
     if len(kinds) != 1:
@@ -194,13 +198,16 @@ def description_from_dict(data: object, source: str,
     servo = reader.mapping(top["servo"], "servo", required=("kp", "kd", "torque_limit"))
     gains = {key: reader.numbers(servo[key], f"servo.{key}", LEG_DOF, non_negative=True)
              for key in ("kp", "kd", "torque_limit")}
+    nodes = reader.mapping(top.get("parameters") or {}, "parameters", any_keys=True)
+    parameters = {str(node): dict(reader.mapping(values, f"parameters.{node}", any_keys=True))
+                  for node, values in nodes.items()}
     return RobotDescription(
         name=reader.text(top["name"], "name"), source=source,
         model=ModelSource(kind, value, folder), base=reader.text(top["base"], "base"),
         legs=legs, soles=soles, sole_size=(size[0], size[1]),
         force_torque={side: reader.text(ft[side], f"force_torque.{side}")
                       for side in SIDE_NAMES},
-        imu=reader.text(top["imu"], "imu"), locked=locked, **gains)
+        imu=reader.text(top["imu"], "imu"), locked=locked, parameters=parameters, **gains)
 
 
 class _Reader:

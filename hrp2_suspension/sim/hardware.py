@@ -13,8 +13,10 @@ import mujoco
 import numpy as np
 
 from ..core.errors import PhysicsError
-from ..core.robot import JOINT_NAMES, SIDES, model_path
+from ..core.robot import SIDES
 from ..core.types import FootWrench, SensorReading
+from ..robots.description import RobotDescription
+from ..robots.mjcf import simulation_model
 
 
 @dataclass(frozen=True)
@@ -62,8 +64,15 @@ class MujocoRobot:
         terrain: tuple[TerrainBox, ...] = (),
         floor_height: float = 0.0,
         floor_friction: float = 1.0,
+        description: RobotDescription | None = None,
     ) -> None:
-        spec = mujoco.MjSpec.from_file(str(model_path()))
+        """``description``: the robot (default: the shipped hrp2c)."""
+        if description is None:
+            from ..robots.description import load_description
+
+            description = load_description("hrp2c")
+        self.description = description
+        spec = mujoco.MjSpec.from_file(str(simulation_model(description)))
         floor = spec.geom("floor")
         floor.pos = [0.0, 0.0, floor_height]
         floor.friction = [floor_friction, 0.005, 0.0001]
@@ -103,9 +112,10 @@ class MujocoRobot:
         self._sigma_any = bool(np.any(self._sigma > 0))
         self._imu_frozen: np.ndarray | None = None
         m = self.model
-        self._qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in JOINT_NAMES])
-        self._dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in JOINT_NAMES])
-        self._act = np.array([m.actuator(n).id for n in JOINT_NAMES])
+        names = description.joint_names
+        self._qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in names])
+        self._dadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in names])
+        self._act = np.array([m.actuator(n).id for n in names])
         self.torque_limit = np.array([m.actuator_ctrlrange[a, 1] for a in self._act])
         # slices where the addresses are consecutive (they are in the shipped model): a slice
         # copy costs a fraction of a fancy-index gather at 1 kHz
@@ -142,7 +152,7 @@ class MujocoRobot:
         self._sensor_parts = tuple(parts)
         self.floor_geoms = {m.geom("floor").id} | {m.geom(b.name).id for b in terrain}
         self.sole_geoms = {m.geom("r_sole").id, m.geom("l_sole").id}
-        self._waist = m.body("waist").id
+        self._waist = m.body(description.base).id
         self._sole_site = {s: m.site(f"{s[0]}_sole_site").id for s in SIDES}
         self._sole_geom = {s: m.geom(f"{s[0]}_sole").id for s in SIDES}
 

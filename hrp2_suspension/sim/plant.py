@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..core.errors import ParameterError
-from ..core.estimation import foot_cop, zmp_from_feet
+from ..core.estimation import zmp_from_feet
 from ..core.fall import FallState, fall_reason, tilt_of
 from ..core.gait import GaitParameters
 from ..core.geometry import signed_distance, support_polygon
-from ..core.robot import SIDES, RobotModel
+from ..core.robot import SIDES, RobotModel, sole_cop
 from ..core.servo import JointServo
 from ..core.types import SensorReading
 from ..spec import LOG_WINDOW_S, Log, RunSpec, Settings, windowed_log
@@ -63,16 +63,18 @@ class RunRecorder:
     def __init__(self, spec: RunSpec, settings: Settings, gait: GaitParameters,
                  nominal_waist: float, ground_height: float,
                  initial_soles: dict[str, np.ndarray], sole_half: tuple[float, float],
-                 ankle_height: float, log_window: float = LOG_WINDOW_S) -> None:
-        """``log_window`` (s): the ticks the log keeps (the record's whole-run figures are
-        counted as the run goes)."""
+                 ft_in_sole: dict[str, tuple[float, float, float]],
+                 log_window: float = LOG_WINDOW_S) -> None:
+        """``ft_in_sole``: each F/T sensor's point in its sole frame, m (the robot's
+        :attr:`~hrp2_suspension.core.robot.RobotModel.ft_in_sole`); ``log_window`` (s): the
+        ticks the log keeps (the record's whole-run figures are counted as the run goes)."""
         self.spec = spec
         self.settings = settings
         self.gait = gait
         self.nominal_waist = nominal_waist
         self.ground_height = ground_height
         self.sole_half = sole_half
-        self.ankle_height = ankle_height
+        self.ft_in_sole = ft_in_sole
         self.log_window = log_window
         self.log = windowed_log(max(1, round(log_window / settings.pattern.dt)))
         # the whole run's figures, counted tick by tick (the log keeps a window)
@@ -107,7 +109,7 @@ class RunRecorder:
         for side in SIDES:
             pos, rot = poses[side]
             w = sensors.wrenches[side]
-            cop = foot_cop(w.force, w.torque, self.ankle_height)
+            cop = sole_cop(w.force, w.torque, self.ft_in_sole[side])
             fz[side] = float((rot @ w.force)[2])
             cops[side] = None if cop is None else pos + rot @ np.array([cop[0], cop[1], 0.0])
         zmp = zmp_from_feet(cops, fz, RECORD_MIN_LOAD)
@@ -280,12 +282,14 @@ class Plant:
         self.fault = setup.fault
         self.sensor_faults = SensorFaults(self.fault)
         noise = (noise or SensorNoise()) if spec.noise else SensorNoise.off()
-        self.hw = MujocoRobot(spec.seed, noise, self.scenario.terrain, self.scenario.floor_height)
+        self.hw = MujocoRobot(spec.seed, noise, self.scenario.terrain, self.scenario.floor_height,
+                              description=robot.description)
         if abs(self.hw.dt - settings.physics_dt) > 1e-12:
             raise ParameterError(f"mujoco_bridge.timestep: {settings.physics_dt} s differs from "
                                  f"the model's timestep {self.hw.dt} s")
         q0 = setup.initial
-        self.hw.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]), q0[7:])
+        self.hw.set_configuration(q0[:3], np.array([q0[6], q0[3], q0[4], q0[5]]),
+                                  robot.joints_of(q0))
         self.nominal_waist = float(q0[2])
         self._make_recorder()
         self._events = sorted(self.scenario.events, key=lambda e: e.t)
@@ -296,7 +300,7 @@ class Plant:
         self.recorder = RunRecorder(
             self.spec, self.settings, self.plan.params, self.nominal_waist,
             self.scenario.ground_height, {side: self.hw.sole_pose(side)[0] for side in SIDES},
-            (g.sole_half_length, g.sole_half_width), g.ankle_height, self.log_window)
+            (g.sole_half_length, g.sole_half_width), self.robot.ft_in_sole, self.log_window)
 
     def settle(self, servo: JointServo) -> None:
         """The robot stands on ``servo`` for the settle time, then the clock restarts at 0."""

@@ -1,7 +1,7 @@
-# Joint Servo: 1 kHz PD torque law (ServoConfig.nominal()). Every parameter at its code default
-# (test/test_parameter_docs.py); hrp2_suspension.params checks names, types and ranges. The comments
-# are made from hrp2_suspension/params/table.py by `make docs`: change a value here, a description
-# there. docs/parameters.md says what each one does and how to set it on a running node.
+# Joint Servo: 1 kHz PD torque law (joints, gains, limits: the robot file). Every parameter at its
+# code default (test/test_parameter_docs.py); hrp2_suspension.params checks names, types and ranges.
+# The comments are made from hrp2_suspension/params/table.py by `make docs`: change a value here, a
+# description there. docs/parameters.md says what each one does and how to set it on a running node.
 joint_servo:
   ros__parameters:
     # joint order of every joint vector (right leg then left leg); 12 values; read-only

@@ -51,6 +51,23 @@ def _param(option: str, node: str, name: str, value: object) -> None:
         raise UsageError(f"--{option}: {exc}") from exc
 
 
+def robot_of(value: str) -> str:
+    """A ``--robot`` value as every process reads it: a shipped robot's name as it is, a
+    robot file's path made absolute; the file read and checked (its error names the field)."""
+    from .robots.description import load_description, robot_file
+
+    path = robot_file(value)  # DescriptionError: no such robot or file
+    load_description(path)
+    is_name = "/" not in value and not value.endswith((".yaml", ".yml"))
+    return value if is_name else str(path.resolve())
+
+
+def add_robot_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--robot", default="hrp2c", metavar="NAME|FILE",
+                        help="the robot: a shipped one (hrp2c, jvrc1) or a robot file "
+                             "(docs/new-robot.md); default hrp2c")
+
+
 def _speed(option: str, value: float) -> None:
     _param(option, "pattern_generator", "speed_kmh", value)
 
@@ -132,7 +149,8 @@ def step_durations_text(durations: dict[str, dict[str, float]]) -> str:
 def summary(result: dict) -> str:
     """A short human-readable account of a run (and of its stop, if any)."""
     lines = [
-        f"{result['scenario']} at {result['speed_kmh']:.2f} km/h, seed {result['seed']} "
+        f"{result['scenario']} of {Path(result.get('robot', 'hrp2c')).stem} at "
+        f"{result['speed_kmh']:.2f} km/h, seed {result['seed']} "
         f"({result['mode']}): {result['sim_time_s']:.2f} s simulated"
         + (f" in {result['wall_time_s']:.1f} s ({result['real_time_factor']:.1f}x real time)"
            if result.get("real_time_factor") else ""),
@@ -175,10 +193,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     # every scenario knob is a `run` option of the same name
     options = ScenarioOptions(**{f.name: getattr(args, f.name) for f in fields(ScenarioOptions)})
+    robot = robot_of(args.robot)
     spec = RunSpec(scenario=args.scenario, speed_kmh=args.speed_kmh, duration=args.duration,
                    seed=args.seed, noise=not args.no_noise, step_period=args.step_period,
-                   ds_ratio=args.ds_ratio, options=options)
-    settings = settings_from_config(Path(args.config) if args.config else None)
+                   ds_ratio=args.ds_ratio, options=options, robot=robot)
+    settings = settings_from_config(Path(args.config) if args.config else None, robot=robot)
     settings.suspension = replace(settings.suspension, **_stop_options(args))
     if args.capture_point_source:
         settings.judge = replace(settings.judge, capture_point_source=True)
@@ -242,7 +261,7 @@ def _run_graph(args: argparse.Namespace, spec: object, settings: object) -> int:
         return 1
     model = None
     if args.frames:  # the world of the run, for rendering only
-        robot = RobotModel()
+        robot = RobotModel(spec.robot)
         model = Plant(RunSetup.from_spec(spec, settings, robot), robot).hw.model
     return _write_outputs(args, result, result.log, model, settings)
 
@@ -285,7 +304,7 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     speed = _speed_of(args)
     _positive("duration", args.duration)
     spec = RunSpec(scenario=args.scenario, speed_kmh=speed, duration=args.duration,
-                   seed=args.seed, options=ScenarioOptions())
+                   seed=args.seed, options=ScenarioOptions(), robot=robot_of(args.robot))
     RunSetup.from_spec(spec)
     params_file = _params_file(args.params_file) if args.params_file else None
     return bringup(spec, args.mode, Path(args.config) if args.config else None,
@@ -479,6 +498,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="walking speed, km/h (default 1.35; impact: 2.8)")
     run.add_argument("--duration", type=float, default=20.0, help="simulated time, s")
     run.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    add_robot_option(run)
     run.add_argument("--no-noise", action="store_true", help="turn sensor noise off")
     run.add_argument("--step-period", type=float, default=None,
                      help="step period, s (0 or none: from the speed)")
@@ -546,7 +566,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="how long the fault lasts, s (default: the kind's own)")
     sc.add_argument("--fault-delay", type=float, default=None,
                     help="ref_delay: how late the references arrive, s (default 0.05)")
-    sc.add_argument("--fault-joint", default="RLEG_KNEE", help="servo_fault: joint name")
+    sc.add_argument("--fault-joint", default="",
+                    help="servo_fault: a leg joint's name (default: the right knee)")
     sc.add_argument("--fault-fraction", type=float, default=0.25,
                     help="servo_fault: remaining share of the torque limit")
     run.set_defaults(func=cmd_run)
@@ -581,6 +602,7 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--speed-kmh", type=float, default=None, help="walking speed, km/h")
     up.add_argument("--duration", type=float, default=120.0, help="simulated time, s")
     up.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    add_robot_option(up)
     up.add_argument("--config", metavar="DIR", help="folder of <node>.yaml parameter files")
     up.add_argument("--params-file", metavar="FILE",
                     help="a ROS 2 parameter file (a section per node) over those files, as "

@@ -200,8 +200,19 @@ _MARKER_WORLD = """
 </mujoco>
 """
 # visualization_msgs/Marker type constants (the message's own values)
-_CUBE, _SPHERE, _CYLINDER, _LINE_STRIP, _TEXT = 1, 2, 3, 4, 9
+_CUBE, _SPHERE, _CYLINDER, _LINE_STRIP, _TEXT, _MESH_RESOURCE = 1, 2, 3, 4, 9, 10
 _ADD = 0
+
+
+def _marker_world(uris: list[str]) -> mujoco.MjModel:
+    """The empty world, with the mesh files of ``uris`` (``file://``) loaded as its meshes
+    ``mesh0``, ``mesh1``... in that order (what a MESH_RESOURCE marker is drawn with)."""
+    spec = mujoco.MjSpec.from_string(_MARKER_WORLD)
+    for i, uri in enumerate(uris):
+        if not uri.startswith("file://"):
+            raise ValueError(f"mesh marker {uri!r}: only file:// meshes are drawn here")
+        spec.add_mesh(name=f"mesh{i}", file=uri[len("file://"):])
+    return spec.compile()
 
 
 def _add_geom(scene: mujoco.MjvScene, kind: int, size: np.ndarray, pos: np.ndarray,
@@ -223,11 +234,18 @@ def _add_line(scene: mujoco.MjvScene, a: np.ndarray, b: np.ndarray, width: float
     scene.ngeom += 1
 
 
-def add_markers(scene: mujoco.MjvScene, markers: list, alpha: float = 1.0) -> list[str]:
+def add_markers(scene: mujoco.MjvScene, markers: list, alpha: float = 1.0,
+                model: mujoco.MjModel | None = None) -> list[str]:
     """Draw ``visualization_msgs/Marker``-like objects (rclpy or rosbags messages) into a
-    MuJoCo scene: cubes, spheres (ellipsoids when unequal), cylinders and line strips, their
-    opacity times ``alpha``; the texts are returned (for the caption), other types raise
-    ValueError (not silently left out)."""
+    MuJoCo scene: cubes, spheres (ellipsoids when unequal), cylinders, line strips and the
+    meshes ``model`` holds (:func:`_marker_world`), their opacity times ``alpha``; the texts
+    are returned (for the caption), other types raise ValueError (not silently left out)."""
+    meshes = {}
+    if model is not None:
+        for i in range(model.nmesh):
+            start = int(model.mesh_pathadr[i])
+            path = bytes(model.paths[start:]).split(b"\0", 1)[0].decode()
+            meshes[Path(path).resolve().as_uri()] = i
     g = mujoco.mjtGeom
     texts = []
     for m in markers:
@@ -250,6 +268,18 @@ def add_markers(scene: mujoco.MjvScene, markers: list, alpha: float = 1.0) -> li
             pts = [np.array([q.x, q.y, q.z]) for q in m.points]
             for a, b in zip(pts, pts[1:], strict=False):
                 _add_line(scene, a, b, float(s.x), rgba)
+        elif m.type == _MESH_RESOURCE and m.mesh_resource in meshes:
+            # MuJoCo keeps the mesh moved to its centre (mesh_pos, mesh_quat): the marker's
+            # pose is the file's frame
+            mesh = meshes[m.mesh_resource]
+            world_quat = np.zeros(4)
+            mujoco.mju_mulQuat(world_quat, np.array([o.w, o.x, o.y, o.z]),
+                               model.mesh_quat[mesh])
+            shift = np.zeros(3)
+            mujoco.mju_rotVecQuat(shift, model.mesh_pos[mesh], np.array([o.w, o.x, o.y, o.z]))
+            mujoco.mju_quat2Mat(mat, world_quat)
+            _add_geom(scene, g.mjGEOM_MESH, np.ones(3), pos + shift, mat, rgba)
+            scene.geoms[scene.ngeom - 1].dataid = 2 * mesh  # MuJoCo's id of a mesh's faces
         elif m.type == _TEXT:
             texts.append(m.text)
         else:
@@ -259,15 +289,17 @@ def add_markers(scene: mujoco.MjvScene, markers: list, alpha: float = 1.0) -> li
 
 def render_marker_strip(frames: list[tuple[float, list, list]], path: Path, width: int = 320,
                         height: int = 400, camera: SideCamera | None = None,
-                        follow: str = "waist_geom", robot_alpha: float = 0.5) -> None:
+                        follow: str | None = None, robot_alpha: float = 0.5) -> None:
     """A photo strip drawn from marker arrays alone (a bag's ``viz/robot`` and
     ``viz/suspension``): ``frames`` is [(t s, robot markers, overlay markers)]; the robot is
     drawn ``robot_alpha`` opaque so that the overlay on the floor shows through its feet; the
-    camera follows the robot marker of namespace ``follow`` along x; each caption has the time
-    and the judge's text."""
+    camera follows the robot marker of namespace ``follow`` along x (None: the middle of the
+    robot's markers); each caption has the time and the judge's text."""
     if not frames:
         raise ValueError("no frames given")
-    model = mujoco.MjModel.from_xml_string(_MARKER_WORLD)
+    uris = sorted({m.mesh_resource for _, robot, _ in frames for m in robot
+                   if m.type == _MESH_RESOURCE})
+    model = _marker_world(uris)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     cam_cfg = camera or SideCamera(distance=2.6, elevation=-28.0, lookat_z=0.5)  # floor in sight
@@ -275,11 +307,11 @@ def render_marker_strip(frames: list[tuple[float, list, list]], path: Path, widt
 
     def frame(k: int, renderer: mujoco.Renderer) -> tuple[np.ndarray, list[str]]:
         t, robot, overlay = frames[k]
-        lead = [m for m in robot if m.ns == follow]
-        x = float(lead[0].pose.position.x) if lead else 0.0
+        lead = [m for m in robot if follow is None or m.ns == follow]
+        x = float(np.mean([m.pose.position.x for m in lead])) if lead else 0.0
         cam.lookat[:] = [x, cam_cfg.lookat_y, cam_cfg.lookat_z]
         renderer.update_scene(data, camera=cam)
-        texts = add_markers(renderer.scene, robot, robot_alpha)
+        texts = add_markers(renderer.scene, robot, robot_alpha, model)
         texts += add_markers(renderer.scene, overlay)
         return renderer.render(), [f"t = {round(t, 3):g} s", "  ".join(texts)]
 

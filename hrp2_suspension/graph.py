@@ -36,6 +36,7 @@ import yaml
 from . import lifecycle
 from .core.errors import GraphError
 from .lifecycle import StopRequested, stop_signals
+from .params import robot_values
 from .ros_env import default_ros_env, find_share_file
 from .spec import RunSpec, run_spec_to_json
 
@@ -98,19 +99,33 @@ def domain_id(env: dict[str, str] | None = None) -> int:
     return int(value) if value.strip().isdigit() else DEFAULT_DOMAIN_ID
 
 
+def robot_params_file(robot: str, path: Path) -> Path:
+    """Write what ``robot``'s file sets of the nodes' parameters (``params.robot_values``) as
+    a ROS 2 parameter file: what a node is given after its ``<node>.yaml``."""
+    values = {node: {"ros__parameters": {k: list(v) if isinstance(v, tuple) else v
+                                         for k, v in own.items()}}
+              for node, own in robot_values(robot).items()}
+    path.write_text(yaml.safe_dump(values, sort_keys=False))
+    return path
+
+
 def node_args(name: str, spec: RunSpec, mode: str, configs: Path,
               extra: dict[str, str] | None = None,
-              params_file: Path | None = None) -> list[str]:
-    """The ROS arguments of one node (``params_file``: a ROS 2 parameter file over its
-    ``<node>.yaml``, as ``ros2 launch ... params_file:=`` gives it)."""
+              params_file: Path | None = None, robot_file: Path | None = None) -> list[str]:
+    """The ROS arguments of one node (``robot_file``: :func:`robot_params_file`'s, over its
+    ``<node>.yaml``; ``params_file``: a ROS 2 parameter file over both, as
+    ``ros2 launch ... params_file:=`` gives it)."""
     args = ["--ros-args", "--params-file", str(configs / f"{name}.yaml")]
+    if robot_file is not None:
+        args += ["--params-file", str(robot_file)]
     if params_file is not None:
         args += ["--params-file", str(params_file)]
     # the same files for the other nodes' values it depends on (params.table.CONFIG_DIR, ...)
     args += ["-p", f"config_dir:={configs}"]
     if params_file is not None:
         args += ["-p", f"params_file:={params_file}"]
-    args += ["-p", f"run_spec:='{run_spec_to_json(spec)}'", "-p", f"mode:={mode}"]
+    args += ["-p", f"run_spec:='{run_spec_to_json(spec)}'", "-p", f"robot:={spec.robot}",
+             "-p", f"mode:={mode}"]
     for key, value in (extra or {}).items():
         args += ["-p", f"{key}:={value}"]
     return args
@@ -198,6 +213,7 @@ class Graph:
             raise GraphError(f"unknown process layout '{self.layout}'; choose one of: "
                              f"{', '.join(LAYOUTS)}")
         args = {}
+        robot_file = robot_params_file(self.spec.robot, self.log_dir / "robot_params.yaml")
         for name in NODES:
             extra = dict(self.node_params.get(name, {}))
             if self.mode == "realtime":
@@ -207,7 +223,7 @@ class Graph:
                 extra.update(self.bridge_params)
                 extra["process_layout"] = " ".join("+".join(g) for g in self.groups())
             args[name] = node_args(name, self.spec, self.mode, configs, extra,
-                                   self.params_file)
+                                   self.params_file, robot_file)
         for names in self.groups():
             label = "+".join(names)
             with lifecycle.deferred():  # no child unrecorded, whenever a signal comes

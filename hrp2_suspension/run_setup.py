@@ -99,7 +99,8 @@ class RunSetup:
         return cls(
             spec=spec, settings=settings, robot=robot, gait=gait, plan=plan,
             initial=initial_configuration(robot, plan, settings.pattern), z_c=z_c,
-            scenario=build_scenario(spec.scenario, spec.options, plan, spec.duration),
+            scenario=build_scenario(spec.scenario, spec.options, plan, spec.duration,
+                                    robot.joint_names),
             fault=fault_spec(spec.options, plan, spec.duration),
         )
 

@@ -1,15 +1,17 @@
 """Bring up the five nodes of the HRP-2 motion-suspension graph.
 
     ros2 launch hrp2_suspension hrp2_suspension.launch.py mode:=lockstep scenario:=obstacle \
-        speed_kmh:=1.35 duration:=10.0 seed:=0 params_file:=/path/to/params.yaml
+        speed_kmh:=1.35 duration:=10.0 seed:=0 robot:=jvrc1 params_file:=/path/to/params.yaml
 
 The arguments are ``hrp2-suspension bringup``'s options one to one (``--mode``, ``--scenario``,
-``--speed-kmh``, ``--duration``, ``--seed``, ``--params-file``; an empty ``speed_kmh`` is the
+``--speed-kmh``, ``--duration``, ``--seed``, ``--robot``, ``--params-file``; an empty
+``speed_kmh`` is the
 scenario's own speed); bringup's ``--config``, ``--processes``, ``--keep-logs`` and ``--json`` have
 no launch counterpart (launch starts one process per node and keeps its own logs; the bridge's
 ``result_path`` parameter writes the result record). Each node loads
-``share/hrp2_suspension/config/<node>.yaml``, then ``params_file`` if given, and gets ``mode``
-and ``run_spec`` (the run as JSON, see ``hrp2_suspension.params.table.RUN_SPEC``), and
+``share/hrp2_suspension/config/<node>.yaml``, then what the robot file sets of its parameters
+(``hrp2_suspension.params.robot_values``), then ``params_file`` if given, and gets ``mode``,
+``robot`` and ``run_spec`` (the run as JSON, see ``hrp2_suspension.params.table.RUN_SPEC``), and
 ``config_dir`` and ``params_file``, where it reads the other nodes' values it depends on
 (``CONFIG_DIR`` and ``PARAMS_FILE`` of ``hrp2_suspension.params.table``).
 ``mujoco_bridge`` is the clock (publishes /clock); the launch ends when the bridge ends (the run
@@ -39,6 +41,7 @@ ARGUMENTS = (
     ('speed_kmh', '', "walking speed, km/h; empty: the scenario's own (bringup --speed-kmh)"),
     ('duration', '120.0', 'simulated time, s (bringup --duration)'),
     ('seed', '0', 'seed of the sensor noise (bringup --seed)'),
+    ('robot', 'hrp2c', 'the robot: a shipped one (hrp2c, jvrc1) or a robot file (bringup --robot)'),
     ('params_file', '', 'a ROS 2 parameter file over each node\'s YAML (bringup --params-file)'),
 )
 
@@ -46,17 +49,21 @@ ARGUMENTS = (
 def _nodes(context):
     """The five nodes and the end of the launch, from the arguments' values."""
     # the scenario's own speed, by bringup's rule (the package is installed beside this file)
+    from hrp2_suspension.params import robot_values
     from hrp2_suspension.sim.scenarios import DEFAULT_SPEED_KMH
 
     args = context.launch_configurations
     scenario = args['scenario']
-    spec = {'scenario': scenario, 'duration': float(args['duration']), 'seed': int(args['seed'])}
+    robot = args['robot']
+    spec = {'scenario': scenario, 'duration': float(args['duration']), 'seed': int(args['seed']),
+            'robot': robot}
     speed = args['speed_kmh'] or DEFAULT_SPEED_KMH.get(scenario)
     if speed:  # else the run's default walking speed
         spec['speed_kmh'] = float(speed)
     run_spec = json.dumps(spec)
     config = os.path.join(get_package_share_directory(PACKAGE), 'config')
     extra = [args['params_file']] if args['params_file'] else []
+    from_robot = robot_values(robot)
     nodes = {}
     for name in NODES:
         nodes[name] = Node(
@@ -66,9 +73,12 @@ def _nodes(context):
             output='screen',
             parameters=[
                 os.path.join(config, name + '.yaml'),
+                {k: list(v) if isinstance(v, tuple) else v
+                 for k, v in from_robot.get(name, {}).items()},
                 *extra,
                 {
                     'mode': args['mode'],
+                    'robot': robot,
                     'run_spec': run_spec,
                     # where each node reads the other nodes' values it depends on
                     'config_dir': config,

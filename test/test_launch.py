@@ -113,16 +113,21 @@ def test_arguments_are_bringups_options_one_to_one(description) -> None:
 
 
 def test_run_spec_and_params_file_from_the_arguments(description) -> None:
+    from hrp2_suspension.params import robot_values
     from hrp2_suspension.spec import run_spec_from_json
 
     for node in _of(description, "Node", scenario="impact", duration="6.5", seed="3",
-                    params_file="/tmp/p.yaml", mode="realtime"):
-        yaml_path, params_file, overrides = node.kwargs["parameters"]
+                    params_file="/tmp/p.yaml", mode="realtime", robot="jvrc1"):
+        yaml_path, from_robot, params_file, overrides = node.kwargs["parameters"]
         assert params_file == "/tmp/p.yaml"
+        # the robot file's values between the node's YAML and the user's parameter file
+        expected = robot_values("jvrc1").get(node.kwargs["name"], {})
+        assert from_robot == {k: list(v) if isinstance(v, tuple) else v
+                              for k, v in expected.items()}
         spec = run_spec_from_json(overrides["run_spec"])
-        assert (spec.scenario, spec.speed_kmh, spec.duration, spec.seed) == ("impact", 2.8,
-                                                                               6.5, 3)
-        assert overrides["mode"] == "realtime"
+        assert (spec.scenario, spec.speed_kmh, spec.duration, spec.seed, spec.robot) == (
+            "impact", 2.8, 6.5, 3, "jvrc1")
+        assert overrides["mode"] == "realtime" and overrides["robot"] == "jvrc1"
     (walk,) = {run_spec_from_json(n.kwargs["parameters"][-1]["run_spec"]).speed_kmh
                for n in _of(description, "Node", speed_kmh="2.0")}
     assert walk == 2.0
@@ -138,7 +143,10 @@ def test_five_nodes_with_their_yaml_and_sim_time(description) -> None:
         assert node.kwargs["name"] == name
         # a console script of the package (what `ros2 run hrp2_suspension <name>` finds)
         assert re.search(rf"'{name} = hrp2_suspension\.nodes\.{name}:main'", setup), name
-        yaml_path, overrides = node.kwargs["parameters"]  # no params_file given
+        yaml_path, from_robot, overrides = node.kwargs["parameters"]  # no params_file given
+        assert overrides["robot"] == "hrp2c"  # the default robot, whose file sets the servo's
+        assert set(from_robot) == ({"joint_names", "kp", "kd", "torque_limit"}
+                                   if name == "joint_servo" else set())
         assert Path(yaml_path) == REPO / "config" / f"{name}.yaml"
         assert Path(yaml_path).is_file()
         assert "use_sim_time" not in overrides  # no node reads its ROS clock
@@ -148,7 +156,8 @@ def test_five_nodes_with_their_yaml_and_sim_time(description) -> None:
 
 def test_launch_arguments(description) -> None:
     args = {a.args[0]: a.kwargs for a in _of(description, "DeclareLaunchArgument")}
-    assert set(args) == {"mode", "scenario", "speed_kmh", "duration", "seed", "params_file"}
+    assert set(args) == {"mode", "scenario", "speed_kmh", "duration", "seed", "robot",
+                         "params_file"}
     assert args["mode"]["default_value"] == "lockstep"
     assert set(args["mode"]["choices"]) == {"lockstep", "realtime"}
 

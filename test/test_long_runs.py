@@ -198,7 +198,9 @@ def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
     (2 s) and the end of the run, no list, dict, set or array of any node grows (:func:`grew`),
     those with a cap of their own stay within it, and the process holds no more Python
     objects.
-    ``HRP2_LONG_TICKS`` 5 ms ticks (4000, apart a quarter; ``make long-test``: 10^5)."""
+    ``HRP2_LONG_TICKS`` 5 ms ticks (4000, apart at least 4000 and a quarter of them;
+    ``make long-test``: 10^5): apart, messages in flight move the object count by some 150
+    between checkpoints, so a quarter of 2000 ticks read a noise of 0.3 a tick as a leak."""
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -207,7 +209,7 @@ def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
     from hrp2_suspension.nodes.common import spin_nodes
     from hrp2_suspension.nodes.compose import _node_classes, link
 
-    ticks = LONG_TICKS if layout == "linked" else max(2000, LONG_TICKS // 4)
+    ticks = LONG_TICKS if layout == "linked" else max(4000, LONG_TICKS // 4)
     if mode == "realtime":  # on the wall clock
         ticks = max(2000, LONG_TICKS // 2)
     spec = RunSpec(scenario="walk", speed_kmh=1.35, duration=ticks * 0.005 + 1.0, seed=2)

@@ -43,7 +43,7 @@ from std_srvs.srv import Trigger
 from hrp2_suspension.core.gait import Phase
 from hrp2_suspension.core.judge import JudgeState, Source, SourceState
 from hrp2_suspension.core.pattern import PatternConfig, PatternGenerator
-from hrp2_suspension.core.robot import JOINT_NAMES, SIDES, RobotModel
+from hrp2_suspension.core.robot import SIDES, RobotModel
 from hrp2_suspension.core.suspension import Eq13
 from hrp2_suspension.core.types import FootWrench, References
 from hrp2_suspension.nodes.motion_suspension import MotionSuspensionNode
@@ -57,8 +57,10 @@ from hrp2_suspension.wire import convert, topics
 from hrp2_suspension.wire.cdr import as_cdr, references_from_cdr, servo_error_cdr
 from hrp2_suspension.wire.convert import MessageError
 from hrp2_suspension.wire.convert import part_types as _part_types
+from hrp2_suspension.wire.joints import joint_order
 from hrp2_suspension.wire.qos import publisher, qos_for, subscription
 
+JOINT_NAMES = joint_order().names  # the default robot's (hrp2c's file)
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / "config"
 NODES = ("mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer", "joint_servo")

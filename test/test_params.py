@@ -15,12 +15,14 @@ from hrp2_suspension import params as P
 from hrp2_suspension.core.estimation import KalmanConfig
 from hrp2_suspension.core.gait import GaitParameters
 from hrp2_suspension.core.pattern import PatternConfig
-from hrp2_suspension.core.robot import JOINT_NAMES
 from hrp2_suspension.core.servo import ServoConfig
 from hrp2_suspension.core.stabilizer import StabilizerConfig
 from hrp2_suspension.loop import RunSpec, Settings
 from hrp2_suspension.params import ParameterError
 from hrp2_suspension.sim.hardware import SensorNoise
+from hrp2_suspension.wire.joints import joint_order
+
+JOINT_NAMES = joint_order().names  # the default robot's (hrp2c's file)
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 

@@ -138,8 +138,8 @@ def test_too_short_stand_time_rejected() -> None:
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"dt": 0.0}, {"preview_time": 0.001}, {"second_stage_time": -0.1}, {"body_height": 0.8},
-     {"body_height": 0.4}],
+    [{"dt": 0.0}, {"preview_time": 0.001}, {"second_stage_time": -0.1}, {"body_height": 1.6},
+     {"body_height": 0.2}],
 )
 def test_pattern_config_rejects(kwargs) -> None:
     with pytest.raises(ValueError):

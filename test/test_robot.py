@@ -8,7 +8,6 @@ import pinocchio as pin
 import pytest
 
 from hrp2_suspension.core.robot import (
-    JOINT_NAMES,
     N_JOINTS,
     SIDES,
     KinematicsError,
@@ -17,6 +16,9 @@ from hrp2_suspension.core.robot import (
     quaternion_xyzw,
     rpy_to_matrix,
 )
+from hrp2_suspension.wire.joints import joint_order
+
+JOINT_NAMES = joint_order().names  # the default robot's (hrp2c's file)
 
 HALF_SITTING_LEG = np.deg2rad([0.0, 0.0, -26.0, 50.0, -24.0, 0.0])  # HRP-2's (jrl-walkgen), rad
 

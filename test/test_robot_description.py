@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from hrp2_suspension.core.robot import JOINT_NAMES, RobotModel
+from hrp2_suspension.core.robot import RobotModel
 from hrp2_suspension.robots.description import (
     DescriptionError,
     description_from_dict,
@@ -18,6 +18,9 @@ from hrp2_suspension.robots.description import (
     robot_file,
 )
 from hrp2_suspension.robots.model import leg_figures, load_kinematics
+from hrp2_suspension.wire.joints import joint_order
+
+JOINT_NAMES = joint_order().names  # the default robot's (hrp2c's file)
 
 
 @pytest.fixture(scope="module")

@@ -86,8 +86,8 @@ def report(path: Path) -> tuple[dict, Log, RunSpec]:
                 kept[name][stamp_ns(getattr(msg, "header", msg).stamp)] = msg
     if spec is None or not truths:
         raise BagError(f"{path}: no run specification or no ground truth in the bag")
-    settings = settings_from_config()
-    robot = RobotModel()
+    settings = settings_from_config(robot=spec.robot)
+    robot = RobotModel(spec.robot)
     setup = RunSetup.from_spec(spec, settings, robot)
     scenario = setup.scenario
     first = ground_truth_from_msg(truths[0][1])

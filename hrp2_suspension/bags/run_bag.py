@@ -35,6 +35,7 @@ from ..wire.convert import (
     wrench_msg,
     zmp_msg,
 )
+from ..wire.joints import joint_order
 from ..wire.markers import MARKER_PERIOD_S, RobotMarkersEncoder, suspension_markers_msg
 from .folder import BagTarget
 from .mcap_io import MessageEncoder
@@ -53,6 +54,7 @@ class RunBag:
         for topic, msgtype in topics.TOPIC_TYPES.items():
             self.writer.add_topic(topic, msgtype)
         self.write(topics.RUN_SPEC, 0.0, String(data=run_spec_to_json(spec)))
+        self.joints = joint_order(spec.robot)
         self.poser = ShapePoser(model)
         self.robot_markers = RobotMarkersEncoder(self.poser.shapes)
         self.geometry, self.z_c = geometry, z_c
@@ -79,7 +81,8 @@ class RunBag:
         """The bridge's 1 kHz output at sim time t (``dropped``: streams that sent nothing)."""
         self.write(topics.CLOCK, t, Clock(clock=stamp(t)))
         self.write(topics.JOINT_STATES, t,
-                   joint_state_msg(t, sensors.joint_pos, sensors.joint_vel, effort))
+                   joint_state_msg(t, sensors.joint_pos, sensors.joint_vel, effort,
+                                   joints=self.joints))
         if "imu" not in dropped:
             self.write(topics.IMU, t, imu_msg(t, sensors.gyro, sensors.accel))
         for side in SIDES:
@@ -87,26 +90,27 @@ class RunBag:
 
     def servo_law(self, kp: np.ndarray, kd: np.ndarray, limit: np.ndarray) -> None:
         """The servo's gains and limits, as its node sends them once at the start."""
-        self.write(topics.SERVO_LAW, 0.0, servo_law_msg(0.0, kp, kd, limit))
+        self.write(topics.SERVO_LAW, 0.0, servo_law_msg(0.0, kp, kd, limit, joints=self.joints))
 
     def servo(self, t: float, torque: np.ndarray, error: np.ndarray, saturated: np.ndarray,
               with_error: bool) -> None:
-        self.write(topics.EFFORT_COMMAND, t, effort_msg(t, torque))
+        self.write(topics.EFFORT_COMMAND, t, effort_msg(t, torque, joints=self.joints))
         if with_error:
-            self.write(topics.SERVO_ERROR, t, servo_error_msg(t, error, torque, saturated))
+            self.write(topics.SERVO_ERROR, t, servo_error_msg(t, error, torque, saturated,
+                                                                   joints=self.joints))
 
     def tick(self, t: float, pattern: References, out: References, state: JudgeState,
              system_state: str, eq13: object, q_cmd: np.ndarray, truth: object,
              act_zmp: np.ndarray | None) -> None:
         """The 5 ms outputs: references, status, joint command, ground truth."""
-        for part, msg in references_to_msgs(pattern).items():
+        for part, msg in references_to_msgs(pattern, joints=self.joints).items():
             self.write(f"{topics.PATTERN}/{part}", t, msg)
-        for part, msg in references_to_msgs(out).items():
+        for part, msg in references_to_msgs(out, joints=self.joints).items():
             self.write(f"{topics.SUSPENSION}/{part}", t, msg)
         self.write(topics.STATUS, t, status_msg(out.t, state, system_state, eq13))
-        self.write(topics.JOINT_COMMAND, t, joint_command_msg(out.t, q_cmd))
+        self.write(topics.JOINT_COMMAND, t, joint_command_msg(out.t, q_cmd, joints=self.joints))
         # the servo takes it at this step, and says so to a motor driver (servo/setpoint)
-        self.write(topics.SERVO_SETPOINT, t, setpoint_msg(t, q_cmd))
+        self.write(topics.SERVO_SETPOINT, t, setpoint_msg(t, q_cmd, joints=self.joints))
         if act_zmp is not None:
             self.write(topics.ZMP, t, zmp_msg(out.t, act_zmp))
         self.write(topics.GROUND_TRUTH, t, ground_truth_msg(truth))

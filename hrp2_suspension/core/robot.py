@@ -26,15 +26,7 @@ from .errors import ModelError
 if TYPE_CHECKING:
     from ..robots.description import RobotDescription
 
-LEG_JOINTS: tuple[str, ...] = ("HIP_Y", "HIP_R", "HIP_P", "KNEE", "ANKLE_P", "ANKLE_R")
-"""Leg joint order of HRP-2: hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll."""
-
-JOINT_NAMES: tuple[str, ...] = tuple(f"RLEG_{j}" for j in LEG_JOINTS) + tuple(
-    f"LLEG_{j}" for j in LEG_JOINTS
-)
-"""All actuated joints, right leg first (the order of every joint vector in the package)."""
-
-N_JOINTS = len(JOINT_NAMES)
+N_JOINTS = 12  # two legs of six revolute joints: the one assumption on a robot
 SIDES: tuple[str, str] = ("right", "left")
 
 

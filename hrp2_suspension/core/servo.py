@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import ModelError
 from .robot import N_JOINTS
+
+if TYPE_CHECKING:
+    from ..robots.description import RobotDescription
 
 
 class ServoError(ModelError):
@@ -40,14 +44,17 @@ class ServoConfig:
             )
 
     @classmethod
-    def nominal(cls, scale: float = 1.0) -> ServoConfig:
-        """JVRC-1-like nominal gains (hip 5000/30, knee 6000/50, ankle 3000/20) times ``scale``."""
-        kp_leg = np.array([5000.0, 5000.0, 5000.0, 6000.0, 3000.0, 3000.0]) * scale
-        kd_leg = np.array([30.0, 30.0, 30.0, 50.0, 20.0, 20.0]) * scale
-        lim_leg = (200.0, 300.0, 300.0, 400.0, 300.0, 200.0)
-        return cls(
-            tuple(np.tile(kp_leg, 2)), tuple(np.tile(kd_leg, 2)), lim_leg + lim_leg
-        )
+    def of_robot(cls, robot: RobotDescription) -> ServoConfig:
+        """The gains and limits of a robot file's ``servo`` block, the same for both legs."""
+        return cls(robot.kp + robot.kp, robot.kd + robot.kd, robot.torque_limit * 2)
+
+    @classmethod
+    def nominal(cls) -> ServoConfig:
+        """The default robot's (hrp2c's file: hip 5000/30, knee 6000/50, ankle 3000/20)."""
+        from ..robots.description import load_description
+        from .robot import DEFAULT_ROBOT
+
+        return cls.of_robot(load_description(DEFAULT_ROBOT))
 
 
 class JointServo:

@@ -44,7 +44,7 @@ class SensorReading:
     """One sample of every sensor at time ``t``: what the robot's hardware reports."""
 
     t: float
-    joint_pos: np.ndarray  # encoder angles, rad (JOINT_NAMES order)
+    joint_pos: np.ndarray  # encoder angles, rad (the robot's joint order)
     joint_vel: np.ndarray  # rad/s
     gyro: np.ndarray  # waist angular velocity, rad/s, body frame
     accel: np.ndarray  # waist specific force, m/s^2, body frame

@@ -32,7 +32,7 @@ from ..core.robot import SIDES
 from ..core.types import FootWrench, References, SensorReading
 from ..params import NODE_PARAMS, param_spec, with_node_values
 from ..run_setup import RunSetup
-from ..spec import Settings, run_spec_from_json
+from ..spec import Settings
 from ..wire import topics
 from ..wire.bundle import bundle_steps, bundle_table, row_samples, sane_table, step_messages
 from ..wire.cdr import (
@@ -46,9 +46,17 @@ from ..wire.cdr import (
     wrench_from_cdr,
 )
 from ..wire.convert import MessageError, part_types, to_ns
+from ..wire.joints import JointOrder, joint_order
 from ..wire.qos import publisher, subscription
 from ..wire.reference_tick import reference_tick_cdr, reference_tick_parts, tick_topic
-from .common import CountingNode, declare_node_parameters, heard, node_settings, own_values
+from .common import (
+    CountingNode,
+    declare_node_parameters,
+    heard,
+    node_run_spec,
+    node_settings,
+    own_values,
+)
 
 # motion_suspension's watchdog.reference_timeout default, from the parameter table
 _REFERENCE_TIMEOUT = param_spec("motion_suspension", "watchdog.reference_timeout").default
@@ -88,10 +96,10 @@ _STREAMS = {topics.JOINT_STATES: "joints", topics.IMU: "imu",
             **{topic: side for side, topic in topics.WRENCH.items()}}
 
 
-def _decode(topic: str, data: bytes) -> tuple[int, str, object]:
+def _decode(topic: str, data: bytes, joints: JointOrder) -> tuple[int, str, object]:
     """(stamp ns, stream, sample) of a sensor message's CDR bytes; MessageError if unusable."""
     if topic == topics.JOINT_STATES:
-        ns, pos, vel = joints_from_cdr(data)
+        ns, pos, vel = joints_from_cdr(data, joints=joints)
         return ns, "joints", (pos, vel)
     if topic == topics.IMU:
         ns, gyro, accel = imu_from_cdr(data)
@@ -182,7 +190,7 @@ class ReferenceAssembler:
 
     def _hand_on(self, key: int, parts: dict[str, object]) -> None:
         try:
-            ref = references_from_cdr(parts)
+            ref = references_from_cdr(parts, joints=self._node.joints)
         except MessageError as exc:
             self._on_reject("reference unreadable",
                             MessageError(f"the reference of {key / 1e9:.3f} s: {exc}"))
@@ -200,6 +208,7 @@ class ReferencePublisher:
         self.parts = {part: publisher(node, t, f"{stage}/{part}")
                       for part, t in part_types().items()}
         self.tick = publisher(node, UInt8MultiArray, tick_topic(stage))
+        self.joints: JointOrder = node.joints
 
     def publish(self, ref: References, by_call: bool, also: Collection[str] = ()
                 ) -> dict[str, bytes]:
@@ -211,7 +220,7 @@ class ReferencePublisher:
         build = set(topics.REFERENCE_PARTS) if bundle else {*send, *also}
         if not build:
             return {}
-        msgs = references_cdr(ref, parts=build)
+        msgs = references_cdr(ref, parts=build, joints=self.joints)
         for part in send:
             self.parts[part].publish(msgs[part])
         if bundle:
@@ -291,7 +300,7 @@ class SensorCache:
         in this process (or a message, as tests give it). One that cannot be read is counted
         as rejected by every cache."""
         try:
-            ns, stream, sample = _decode(topic, as_cdr(data))
+            ns, stream, sample = _decode(topic, as_cdr(data), self._node.joints)
         except MessageError as exc:
             for c in self._caches:
                 c._on_reject(topic, exc)
@@ -326,7 +335,7 @@ class SensorCache:
             latest = self.latest_ns
             for step in bundle_steps(table):
                 ns = step.stamp_ns
-                for topic, sample, encode in step_messages(step):
+                for topic, sample, encode in step_messages(step, joints=self._node.joints):
                     if ns > latest[_STREAMS[topic]]:
                         self.take_sample(topic, ns, sample, encode)
         if len(table) and table[-1, 4] == 0.0:  # no joint sample came last to try the ticks
@@ -531,7 +540,8 @@ class ControllerNode(CountingNode):
         self._values = own  # this node's parameters as they stand (live sets change them)
         self.changed_parameters: dict[str, Any] = {}  # set on the running node, by name
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.spec = run_spec_from_json(values["run_spec"])
+        self.spec = node_run_spec(name, values)
+        self.joints = joint_order(self.spec.robot)  # the names of its JointState messages
         # a kill_<this node> fault: the node SIGKILLs itself at the fault's sim time, before
         # that instant's work (the graph runner's kill landed whenever it saw /clock reach the
         # time: in lockstep 1.6 s of sim late once, the row then judged at 6.9 s)

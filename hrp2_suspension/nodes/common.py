@@ -5,8 +5,10 @@ turns errors into exit codes."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import faulthandler
 import gc
+import json
 import os
 import signal
 import struct
@@ -39,10 +41,11 @@ from ..params import (
     MODES,
     NODE_PARAMS,
     ParamSpec,
+    robot_values,
     settings_from_config,
     validate,
 )
-from ..spec import Settings
+from ..spec import RunSpec, Settings, run_spec_from_json
 from ..wire.qos import ListenedPublisher
 
 _TYPES = {
@@ -53,6 +56,18 @@ _TYPES = {
     "float_list": ParameterType.PARAMETER_DOUBLE_ARRAY,
     "str_list": ParameterType.PARAMETER_STRING_ARRAY,
 }
+
+
+def node_run_spec(name: str, values: dict[str, Any]) -> RunSpec:
+    """The node's run: its ``run_spec``, of the robot its ``robot`` parameter names (a
+    run_spec that names a robot must name the same: ParameterError naming both)."""
+    spec = run_spec_from_json(values["run_spec"])
+    robot = values["robot"]
+    named = json.loads(values["run_spec"] or "{}").get("robot")
+    if named is not None and named != robot:
+        raise ParameterError(f"{name}.run_spec: its robot {named!r} is not the robot "
+                             f"parameter's {robot!r}")
+    return dataclasses.replace(spec, robot=robot)
 
 
 def node_settings(name: str, values: dict[str, Any], own: dict[str, Any]) -> Settings:
@@ -69,7 +84,8 @@ def node_settings(name: str, values: dict[str, Any], own: dict[str, Any]) -> Set
     if params_file and not Path(params_file).is_file():
         raise ParameterError(f"{name}.params_file: '{params_file}' is not a file")
     return settings_from_config(Path(folder) if folder else None, {name: own},
-                                Path(params_file) if params_file else None)
+                                Path(params_file) if params_file else None,
+                                robot=values["robot"])
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -95,14 +111,23 @@ def _default(spec: ParamSpec) -> Any:
 def declare_node_parameters(node: Node, name: str) -> dict[str, Any]:
     """Declare every parameter of ``name`` (:data:`~hrp2_suspension.params.DECLARED_PARAMS`:
     its own and the run's wiring, with descriptors and ranges); return the values, its own
-    validated. A bad value raises ParameterError naming it."""
+    validated. The ``robot`` parameter is declared first: what its robot file sets of this
+    node's parameters (the servo's joints and gains, ...) are their defaults. A bad value
+    raises ParameterError naming it."""
+    specs = sorted(DECLARED_PARAMS[name], key=lambda s: s.name != "robot")
     values: dict[str, Any] = {}
-    for spec in DECLARED_PARAMS[name]:
+    from_robot: dict[str, Any] = {}
+    for spec in specs:
+        default = from_robot[spec.name] if spec.name in from_robot else _default(spec)
         try:
-            param = node.declare_parameter(spec.name, _default(spec), descriptor(spec))
+            param = node.declare_parameter(spec.name, default, descriptor(spec))
         except ParameterException as exc:  # wrong type, outside the range, ...
             raise ParameterError(f"{name}.{spec.name}: {exc}") from exc
         values[spec.name] = param.value
+        if spec.name == "robot":
+            from_robot = robot_values(param.value).get(name, {})
+            from_robot = {k: list(v) if isinstance(v, tuple) else v
+                          for k, v in from_robot.items()}
     if values["mode"] not in MODES:  # else anything but lockstep = realtime
         raise ParameterError(f"{name}.mode: '{values['mode']}' is not one of {', '.join(MODES)}")
     checked = validate(name, own_values(name, values))

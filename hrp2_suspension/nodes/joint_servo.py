@@ -85,7 +85,7 @@ class JointServoNode(ControllerNode):
         settings, spec = self.settings, self.spec
         self.config: ServoConfig = settings.servo
         # the initial command is the pattern's first pose, as the bridge sets the robot
-        self.robot = RobotModel()  # the servo stop's leg kinematics
+        self.robot = RobotModel(self.spec.robot)  # the servo stop's leg kinematics
         setup = RunSetup.from_spec(spec, settings, self.robot)
         self.servo = JointServo(self.config, setup.initial_joints)
         self.events = setup.events("servo_weak")
@@ -156,13 +156,13 @@ class JointServoNode(ControllerNode):
         this law (latched: the latest only)."""
         servo = self.servo
         self.law_pub.publish(servo_law_msg(self.last_step_ns / 1e9, servo.kp, servo.kd,
-                                           servo.limit))
+                                           servo.limit, joints=self.joints))
 
     def _send_setpoint(self, t_ns: int, q: np.ndarray | None) -> None:
         """``servo/setpoint``: ``q`` takes effect at the step at ``t_ns`` (None: a hold). For
         the bridge when it is in another process; otherwise only for whoever listens."""
         if self.deliver is None or heard(self.setpoint_pub):
-            self.setpoint_pub.publish(setpoint_cdr(t_ns / 1e9, q))
+            self.setpoint_pub.publish(setpoint_cdr(t_ns / 1e9, q, joints=self.joints))
 
     def attach(self, deliver: Callable[[int, np.ndarray], None]) -> None:
         """In the bridge's process: joint samples come by :meth:`push` instead of
@@ -174,7 +174,7 @@ class JointServoNode(ControllerNode):
 
     def on_command(self, msg: JointState) -> None:
         try:
-            _, q, _ = joints_from_msg(msg, "stabilizer/joint_command")
+            _, q, _ = joints_from_msg(msg, "stabilizer/joint_command", joints=self.joints)
         except MessageError as exc:
             self.rejected += 1
             self.get_logger().warning(f"rejected joint command: {exc}",
@@ -199,7 +199,7 @@ class JointServoNode(ControllerNode):
         raw = as_cdr(data)
         try:
             # NaN/Inf in a joint is the servo's to handle (it dead-reckons that joint)
-            t_ns, q, dq = joints_from_cdr(raw)
+            t_ns, q, dq = joints_from_cdr(raw, joints=self.joints)
         except MessageError as exc:
             # no usable measurement (wrong names or lengths): the step holds the last torque
             # rather than guess (the judge sees the rejected joint states itself)
@@ -376,12 +376,13 @@ class JointServoNode(ControllerNode):
             if self.error_to is None or heard(self.error_pub):
                 # the message may be built later (defer): this step's values, copied
                 args = (t, error.copy(), np.array(torque), saturated.copy())
-                self.defer(lambda: self.error_pub.publish(servo_error_cdr(*args)))
+                self.defer(lambda: self.error_pub.publish(
+                    servo_error_cdr(*args, joints=self.joints)))
         # 1 kHz, its bytes packed directly; the motors get the torque by a call or from their
         # driver's copy of the law (setpoints): the topic is for whoever else listens (a bag, a
         # tool) and skipped when no one does
         if heard(self.effort_pub):
-            self.effort_pub.publish(effort_cdr(t, torque))
+            self.effort_pub.publish(effort_cdr(t, torque, joints=self.joints))
         # last: a bridge in this process may step on at once (and push the next sample)
         if self.deliver is not None:
             self.deliver(t_ns, torque)

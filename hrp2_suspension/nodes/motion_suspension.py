@@ -62,7 +62,7 @@ class MotionSuspensionNode(ControllerNode):
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("motion_suspension", **kwargs)
         settings = self.settings
-        robot = RobotModel()
+        robot = RobotModel(self.spec.robot)
         self.geometry = robot.geometry
         self.z_c = z_c = RunSetup.from_spec(self.spec, settings, robot).z_c
         self.unit = MotionSuspensionUnit(robot, settings.judge, settings.judge_kalman,
@@ -106,7 +106,7 @@ class MotionSuspensionNode(ControllerNode):
 
     def on_servo(self, msg: JointState) -> None:
         try:
-            _, err, sat = servo_error_from_msg(msg)
+            _, err, sat = servo_error_from_msg(msg, joints=self.joints)
         except MessageError as exc:
             self._reject(topics.SERVO_ERROR, exc)
             # unreadable word from the servo: failing (a servo error) until it speaks again

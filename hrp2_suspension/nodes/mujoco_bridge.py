@@ -53,7 +53,7 @@ from ..run_setup import RunSetup
 from ..sim.plant import GroundTruth, Plant
 from ..sim.realtime import Pacer, ServoSilence, SlackQueue, StealMeter, StepDurations
 from ..sim.scene import ShapePoser
-from ..spec import complete_tick, run_spec_from_json, run_spec_to_json
+from ..spec import complete_tick, run_spec_to_json
 from ..startup import (
     GRAPH_NODES,
     Endpoint,
@@ -83,6 +83,7 @@ from ..wire.convert import (
     status_values,
     to_ns,
 )
+from ..wire.joints import joint_order
 from ..wire.markers import MARKER_PERIOD_S, RobotMarkersEncoder
 from ..wire.qos import REALTIME_STREAMS, publisher, subscription
 from ..wire.reference_tick import KEPT_PARTS, reference_tick_parts, tick_topic
@@ -93,6 +94,7 @@ from .common import (
     declare_node_parameters,
     exit_process,
     heard,
+    node_run_spec,
     node_settings,
     own_values,
     run_node,
@@ -140,14 +142,15 @@ class MujocoBridgeNode(CountingNode):
         self.realtime_priority = int(values["realtime_priority"])
         self.cpu_latency_us = int(values["cpu_latency_us"])
         self.scheduling = "SCHED_OTHER"  # set by run_nodes once spinning
-        spec = run_spec_from_json(values["run_spec"])
+        spec = node_run_spec("mujoco_bridge", values)
         self.spec = spec
+        self.joints = joint_order(spec.robot)  # the names of its JointState messages
         own = own_values("mujoco_bridge", values)
         self.extra = int(values["extra_subscribers"])
         settings = node_settings("mujoco_bridge", values, own)
         noise = noise_from_config(overrides={"mujoco_bridge": own})
         self.settings = settings
-        robot = RobotModel()
+        robot = RobotModel(spec.robot)
         setup = RunSetup.from_spec(spec, settings, robot)
         self.plant = Plant(setup, robot, noise=noise, log_window=float(values["log_window"]))
         settle_servo = JointServo(settings.servo, setup.initial_joints)
@@ -373,7 +376,7 @@ class MujocoBridgeNode(CountingNode):
         step = StepSamples(to_ns(t), imu, dict(s.wrenches), (s.joint_pos, s.joint_vel))
         link = self.sensor_link
         pubs = self.stream_pubs
-        for topic, sample, encode in step_messages(step, self.effort):
+        for topic, sample, encode in step_messages(step, self.effort, joints=self.joints):
             pub = pubs[topic]
             if heard(pub):
                 pub.publish(encode())
@@ -490,7 +493,7 @@ class MujocoBridgeNode(CountingNode):
 
     def on_setpoint(self, msg: JointState) -> None:
         try:
-            t_ns, q = setpoint_from_msg(msg)
+            t_ns, q = setpoint_from_msg(msg, joints=self.joints)
         except MessageError as exc:
             self.rejected += 1
             self.get_logger().warning(f"rejected servo setpoint: {exc}", throttle_duration_sec=1.0)
@@ -517,7 +520,7 @@ class MujocoBridgeNode(CountingNode):
     def on_servo_law(self, msg: JointState) -> None:
         """``servo/law``: the servo's gains and limits, for the driver's copy of its law."""
         try:
-            kp, kd, limit = servo_law_from_msg(msg)
+            kp, kd, limit = servo_law_from_msg(msg, joints=self.joints)
         except MessageError as exc:
             self.rejected += 1
             self.get_logger().error(f"rejected servo law: {exc}")

@@ -30,7 +30,8 @@ class PatternGeneratorNode(ControllerNode):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("pattern_generator", **kwargs)
-        robot = RobotModel()  # one model for the setup and the generator, as the loop has
+        # one model for the setup and the generator, as the loop has
+        robot = RobotModel(self.spec.robot)
         setup = RunSetup.from_spec(self.spec, self.settings, robot)
         self.pattern = PatternGenerator(robot, setup.gait, setup.settings.pattern)
         self.dt_ns = to_ns(self.settings.pattern.dt)

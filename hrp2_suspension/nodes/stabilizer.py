@@ -28,7 +28,8 @@ class StabilizerNode(ControllerNode):
         """``kwargs`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("stabilizer", **kwargs)
         s = self.settings
-        self.unit = StabilizerUnit(RobotModel(), s.stabilizer, s.kalman, s.judge.stale_ticks)
+        self.unit = StabilizerUnit(RobotModel(self.spec.robot), s.stabilizer, s.kalman,
+                                   s.judge.stale_ticks)
         self.listen(topics.SUSPENSION)
         self.command_pub = publisher(self, JointState, topics.JOINT_COMMAND,
                                      realtime=not self.lockstep)
@@ -56,7 +57,7 @@ class StabilizerNode(ControllerNode):
 
     def _publish(self, t: float, q_cmd: np.ndarray, zmp: np.ndarray | None) -> None:
         if self.command_to is None or heard(self.command_pub):
-            self.command_pub.publish(joint_command_cdr(t, q_cmd))
+            self.command_pub.publish(joint_command_cdr(t, q_cmd, joints=self.joints))
         # for listeners only (the judge reads it for its markers, and only while they are
         # heard; the judge beside it takes it by a call, zmp_to)
         if zmp is not None and heard(self.zmp_pub):

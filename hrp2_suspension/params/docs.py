@@ -36,7 +36,7 @@ SUMMARIES: dict[str, str] = {
     "motion_suspension": "Motion Suspension System: Judge of Suspension (eqs 1-9) and "
                          "Suspension Motion Generator (eqs 10-13).",
     "stabilizer": "Stabilizer: ZMP feedback (StabilizerConfig) and its attitude Kalman filter.",
-    "joint_servo": "Joint Servo: 1 kHz PD torque law (ServoConfig.nominal()).",
+    "joint_servo": "Joint Servo: 1 kHz PD torque law (joints, gains, limits: the robot file).",
 }
 """What each node is, one sentence: the first line of its YAML and of its section."""
 

@@ -294,12 +294,14 @@ def robot_values(robot: RobotDescription | str | Path | None = None
             raise ParameterError(f"{desc.source}: parameters.{node}: not a node "
                                  f"({', '.join(NODES)})")
         out.setdefault(node, {}).update(flatten(values))
+    checked: dict[str, dict[str, Any]] = {}
     for node, values in out.items():
         try:
-            validate(node, values)
+            valid = validate(node, values)
         except ParameterError as exc:
             raise ParameterError(f"{desc.source}: parameters: {exc}") from None
-    return out
+        checked[node] = {name: valid[name] for name in values}
+    return checked
 
 
 def load_config(
@@ -348,7 +350,10 @@ def load_config(
     from_robot = robot_values(robot)
     # the robot's values over the package's own files (made for hrp2c), under a folder of
     # the user's (whose values are for the robot they run)
-    below, above = (from_robot, {}) if config_dir is not None else ({}, from_robot)
+    package = config_file("mujoco_bridge")
+    own = config_dir is None or (package is not None
+                                 and Path(config_dir).resolve() == package.parent.resolve())
+    below, above = ({}, from_robot) if own else (from_robot, {})
     params = {
         node: validate(node, {**below.get(node, {}), **files.get(node, {}),
                               **above.get(node, {}), **flatten(given.get(node, {})),

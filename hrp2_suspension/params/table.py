@@ -26,7 +26,7 @@ from ..core.estimation import JUDGE_KALMAN, TILT_MEASUREMENTS, KalmanConfig
 from ..core.gait import MAX_SPEED_KMH, GaitParameters
 from ..core.judge import JudgeConfig
 from ..core.pattern import PatternConfig
-from ..core.robot import JOINT_NAMES, N_JOINTS
+from ..core.robot import N_JOINTS
 from ..core.servo import ServoConfig
 from ..core.servo_stop import STOP_MODES, ServoStopConfig
 from ..core.stabilizer import StabilizerConfig
@@ -34,6 +34,14 @@ from ..core.suspension import GATES, STRATEGIES, SuspensionConfig
 from ..sim.hardware import SensorNoise
 from ..spec import LOG_WINDOW_S
 from .declaration import ParamSpec
+
+
+def _default_joint_names() -> tuple[str, ...]:
+    from ..core.robot import DEFAULT_ROBOT
+    from ..robots.description import load_description
+
+    return load_description(DEFAULT_ROBOT).joint_names
+
 
 NODES: tuple[str, ...] = (
     "mujoco_bridge",
@@ -48,7 +56,8 @@ NODES: tuple[str, ...] = (
 _PATTERN = PatternConfig()
 _STAB = StabilizerConfig()
 _KALMAN = KalmanConfig()
-_SERVO = ServoConfig.nominal()
+_SERVO = ServoConfig.nominal()  # the default robot's file (a run's robot file sets its own)
+_SERVO_JOINTS = _default_joint_names()
 _NOISE = SensorNoise()
 
 
@@ -260,7 +269,7 @@ _STABILIZER_PARAMS: tuple[ParamSpec, ...] = (
 )
 
 _SERVO_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec("joint_names", "str_list", JOINT_NAMES,
+    ParamSpec("joint_names", "str_list", _SERVO_JOINTS,
               "joint order of every joint vector (right leg then left leg)", read_only=True,
               length=N_JOINTS),
     ParamSpec("kp", "float_list", _floats(_SERVO.kp), "PD stiffness per joint, Nm/rad",
@@ -375,6 +384,10 @@ RUN_SPEC = ParamSpec(
     "fault, fault_duration, fault_delay, push_at, push_impulse, push_direction}",
     read_only=True,
 )
+ROBOT = ParamSpec(
+    "robot", "str", "hrp2c",
+    "the robot: a shipped robot's name (hrp2c, jvrc1) or a robot file's path "
+    "(docs/new-robot.md); a run_spec that names one must name the same", read_only=True)
 MODE = ParamSpec("mode", "str", "lockstep",
                  "lockstep (the bridge steps when the servo's command for the step has arrived) "
                  "or realtime (the bridge steps on the wall clock)", read_only=True)
@@ -414,7 +427,7 @@ PROCESS_LAYOUT = ParamSpec(
     "the readers the first step waits for follow from it; empty: one process per node",
     read_only=True)
 
-_WIRING = (RUN_SPEC, MODE, REALTIME_PRIORITY, CPU_LATENCY)
+_WIRING = (RUN_SPEC, ROBOT, MODE, REALTIME_PRIORITY, CPU_LATENCY)
 _RUN_FILES = (CONFIG_DIR, PARAMS_FILE)  # where a node finds the other nodes' values
 WIRING_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
     node: (*_WIRING, *((RESULT_PATH, EXTRA_SUBSCRIBERS, PROCESS_LAYOUT)

@@ -270,7 +270,9 @@ def _build(desc: RobotDescription, urdf: Path, work: Path) -> str:
 
     for body in world.iter("body"):
         foot = any(in_subtree(body, foot_body[s]) for s in SIDE_NAMES)
-        for geom in body.findall("geom"):
+        for k, geom in enumerate(body.findall("geom")):
+            if not geom.get("name"):  # named after its link (the viewers' marker namespaces)
+                geom.set("name", body.get("name") + ("" if k == 0 else f"_{k}"))
             geom.set("contype", "0" if foot else "2")  # the floor: conaffinity 3
             geom.set("conaffinity", "0")
     hx, hy = desc.sole_size[0] / 2, desc.sole_size[1] / 2

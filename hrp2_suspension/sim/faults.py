@@ -44,7 +44,7 @@ SENSOR_FAULTS = ("imu_freeze", "imu_dropout", "imu_nan", "imu_inf", "joint_nan",
                  "wrench_nan", "wrench_inf", "ft_dead")
 REFERENCE_FAULTS = ("ref_drop", "ref_delay")
 KILL_FAULTS = tuple(k for k in FAULTS if k.startswith("kill_"))
-FAULTY_JOINT = 3  # RLEG_KNEE in JOINT_NAMES
+FAULTY_JOINT = 3  # the right knee: the 4th joint of the right leg (hip to ankle)
 
 
 class FaultError(ScenarioError):

@@ -196,6 +196,7 @@ class RunRecorder:
         walk_time = max(0.0, sim_time - self.gait.stand_time)
         record = {
             "scenario": self.spec.scenario,
+            "robot": self.spec.robot,
             "fault": self.spec.options.fault,
             "speed_kmh": self.spec.speed_kmh,
             "seed": self.spec.seed,

@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 
 from ..core.errors import ScenarioError
 from ..core.gait import GaitPlan
-from ..core.robot import JOINT_NAMES
 from .hardware import TerrainBox
 
 SCENARIOS: dict[str, str] = {
@@ -48,7 +47,7 @@ class ScenarioOptions:
     slip_x: float | None = None  # m, start of the low-friction patch
     friction: float = 0.05  # friction coefficient of the patch
     fault_at: float | None = None  # s
-    fault_joint: str = "RLEG_KNEE"
+    fault_joint: str = ""  # a leg joint's name; empty: the right knee (the leg's 4th joint)
     fault_fraction: float = 0.25  # remaining share of the joint torque limit
     fault: str | None = None  # an injected fault (sim/faults.py), with any scenario
     fault_duration: float | None = None  # s (None: the fault kind's default)
@@ -165,9 +164,11 @@ def fault_spec(options: ScenarioOptions, plan: GaitPlan, duration: float):
 
 
 def build_scenario(
-    name: str, options: ScenarioOptions, plan: GaitPlan, duration: float
+    name: str, options: ScenarioOptions, plan: GaitPlan, duration: float,
+    joint_names: tuple[str, ...] = (),
 ) -> ScenarioSetup:
-    """Terrain and events of scenario ``name`` for this footstep plan."""
+    """Terrain and events of scenario ``name`` for this footstep plan; ``joint_names``: the
+    robot's (right leg then left leg, hip to ankle), what ``fault_joint`` names one of."""
     if name not in SCENARIOS:
         raise ScenarioError(f"unknown scenario '{name}'; choose one of: {', '.join(SCENARIOS)}")
     o = options
@@ -271,13 +272,14 @@ def build_scenario(
     elif name == "servo_fault":
         t = o.fault_at if o.fault_at is not None else walk_start + 2.3
         _check_time("fault-at", t, duration, 0.0)
-        if o.fault_joint not in JOINT_NAMES:
+        joint = o.fault_joint or (joint_names[3] if joint_names else "")
+        if joint not in joint_names:
             raise ScenarioError(
-                f"--fault-joint '{o.fault_joint}' is not a leg joint ({', '.join(JOINT_NAMES)})"
+                f"--fault-joint '{joint}' is not a leg joint ({', '.join(joint_names)})"
             )
         if not (math.isfinite(o.fault_fraction) and 0.0 <= o.fault_fraction < 1.0):
             raise ScenarioError(f"--fault-fraction must be in [0, 1), got {o.fault_fraction}")
         setup.events = [
-            Event(t, "servo_weak", JOINT_NAMES.index(o.fault_joint), o.fault_fraction)
+            Event(t, "servo_weak", joint_names.index(joint), o.fault_fraction)
         ]
     return setup

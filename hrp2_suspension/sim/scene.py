@@ -3,14 +3,16 @@
 Every visible geom of the compiled MuJoCo model (the robot's bodies and the scenario's terrain
 boxes; not the infinite floor plane, which a viewer draws as its grid) becomes one or more
 :class:`Shape`: boxes, spheres and cylinders, the primitives that ``visualization_msgs/Marker``
-and MuJoCo's own scene share; a capsule is a cylinder and two spheres. :func:`shape_poses` reads
-where each one is now from the simulator's state (world frame). ROS-free: the messages are built
-in :mod:`hrp2_suspension.wire.markers`.
+and MuJoCo's own scene share; a capsule is a cylinder and two spheres; a mesh is its mesh file
+(``Marker.MESH_RESOURCE``, a ``file://`` URI that RViz and Foxglove load), posed in the file's
+own frame. :class:`ShapePoser` reads where each one is now from the simulator's state (world
+frame). ROS-free: the messages are built in :mod:`hrp2_suspension.wire.markers`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal, cast
 
 import mujoco
@@ -18,7 +20,7 @@ import numpy as np
 
 from ..core.errors import ModelError
 
-ShapeKind = Literal["box", "sphere", "cylinder"]
+ShapeKind = Literal["box", "sphere", "cylinder", "mesh"]
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,8 @@ class Shape:
     ``scale``: full extents along the shape's own axes, m (as ``Marker.scale``: a box's edge
     lengths, a sphere's or cylinder's diameter and a cylinder's height along z). ``offset``: m
     along the geom's z axis from the geom's centre (a capsule's end caps, +-half length).
+    A mesh: ``mesh_uri`` its file, ``frame_pos`` and ``frame_quat`` (w, x, y, z) the file's
+    frame in the geom's (MuJoCo moves a mesh to its centre of mass when it compiles it).
     """
 
     name: str  # the geom's name (the marker namespace)
@@ -37,6 +41,9 @@ class Shape:
     scale: tuple[float, float, float]
     rgba: tuple[float, float, float, float]
     offset: float = 0.0
+    mesh_uri: str = ""
+    frame_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    frame_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
 
 def _geom_name(model: mujoco.MjModel, geom: int) -> str:
@@ -47,8 +54,8 @@ def _geom_name(model: mujoco.MjModel, geom: int) -> str:
 def scene_shapes(model: mujoco.MjModel) -> tuple[Shape, ...]:
     """The shapes of every visible geom (alpha > 0) but planes, in geom order.
 
-    :class:`ModelError` for a geom with no primitive to draw it (mesh, height field, SDF):
-    a viewer would silently miss a body.
+    :class:`ModelError` for a geom with no primitive to draw it (height field, SDF) or a
+    mesh without its file: a viewer would silently miss a body.
     """
     g = mujoco.mjtGeom
     shapes: list[Shape] = []
@@ -71,12 +78,36 @@ def scene_shapes(model: mujoco.MjModel) -> tuple[Shape, ...]:
             r, half = size[0], size[1]
             parts = [("cylinder", (2 * r, 2 * r, 2 * half), 0.0),
                      ("sphere", (2 * r,) * 3, half), ("sphere", (2 * r,) * 3, -half)]
+        elif kind == g.mjGEOM_MESH:
+            shapes.append(_mesh_shape(model, geom, name, rgba))
+            continue
         else:
             raise ModelError(f"geom {name!r}: MuJoCo geom type {g(kind).name} has no marker "
-                             "shape (box, sphere, ellipsoid, cylinder, capsule)")
+                             "shape (box, sphere, ellipsoid, cylinder, capsule, mesh)")
         shapes += [Shape(name, i, cast(ShapeKind, kind_), geom, scale, rgba, offset)
                    for i, (kind_, scale, offset) in enumerate(parts)]
     return tuple(shapes)
+
+
+def _mesh_shape(model: mujoco.MjModel, geom: int, name: str,
+                rgba: tuple[float, ...]) -> Shape:
+    mesh = int(model.geom_dataid[geom])
+    start = int(model.mesh_pathadr[mesh])
+    path = bytes(model.paths[start:]).split(b"\0", 1)[0].decode() if start >= 0 else ""
+    if not path or not Path(path).is_file():
+        raise ModelError(f"geom {name!r}: its mesh has no file to draw it from ({path!r})")
+    # the geom frame is the mesh's after MuJoCo moved it by (mesh_pos, mesh_quat): the file's
+    # own frame is the inverse of that move
+    inverse = np.zeros(4)
+    mujoco.mju_negQuat(inverse, model.mesh_quat[mesh])
+    pos = np.zeros(3)
+    mujoco.mju_rotVecQuat(pos, -np.asarray(model.mesh_pos[mesh]), inverse)
+    scale = tuple(float(v) for v in model.mesh_scale[mesh])
+    return Shape(name, 0, "mesh", geom, cast(tuple[float, float, float], scale),
+                 cast(tuple[float, float, float, float], rgba),
+                 mesh_uri=Path(path).resolve().as_uri(),
+                 frame_pos=cast(tuple[float, float, float], tuple(pos.tolist())),
+                 frame_quat=cast(tuple[float, float, float, float], tuple(inverse.tolist())))
 
 
 class ShapePoser:
@@ -94,6 +125,11 @@ class ShapePoser:
         self._data = mujoco.MjData(model)
         self._geoms = np.array([s.geom for s in self.shapes], dtype=int)
         self._offsets = np.array([s.offset for s in self.shapes])
+        # the meshes' file frames in their geoms' (None: no mesh, nothing more to do)
+        meshes = [i for i, s in enumerate(self.shapes) if s.kind == "mesh"]
+        self._meshes = (np.array(meshes, dtype=int),
+                        np.array([self.shapes[i].frame_pos for i in meshes]),
+                        np.array([self.shapes[i].frame_quat for i in meshes])) if meshes else None
 
     def poses(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         d = self._data
@@ -105,4 +141,13 @@ class ShapePoser:
         quat = np.empty((len(geoms), 4))
         for i, mat in enumerate(xmat):
             mujoco.mju_mat2Quat(quat[i], mat)
+        if self._meshes is not None:
+            index, frame_pos, frame_quat = self._meshes
+            shift = np.zeros(3)
+            for k, i in enumerate(index.tolist()):
+                mujoco.mju_rotVecQuat(shift, frame_pos[k], quat[i])
+                pos[i] += shift
+                turned = np.zeros(4)
+                mujoco.mju_mulQuat(turned, quat[i], frame_quat[k])
+                quat[i] = turned
         return pos, quat

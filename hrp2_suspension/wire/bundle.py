@@ -41,6 +41,7 @@ from .cdr import (
     message_from_cdr,
     wrench_cdr,
 )
+from .joints import JointOrder
 
 STREAMS = ("imu", "right", "left", "joints")  # the presence flags, in column order
 COLUMNS: tuple[str, ...] = (
@@ -67,7 +68,8 @@ class StepSamples:
 StreamSample = tuple[np.ndarray, np.ndarray] | FootWrench
 
 
-def step_messages(step: StepSamples, effort: np.ndarray | None = None
+def step_messages(step: StepSamples, effort: np.ndarray | None = None, *,
+                  joints: JointOrder | None = None
                   ) -> list[tuple[str, StreamSample, Callable[[], bytes]]]:
     """The step's samples as their topics carry them, in the order the bridge sends them: the
     IMU, the wrenches, the joint states last (a step's joint sample says that its sensors are
@@ -75,15 +77,16 @@ def step_messages(step: StepSamples, effort: np.ndarray | None = None
     A stream that sent nothing is left out."""
     t = step.stamp_ns / 1e9
     out: list[tuple[str, StreamSample, Callable[[], bytes]]] = []
-    imu, joints = step.imu, step.joints
+    imu, joint_sample = step.imu, step.joints
     if imu is not None:
         out.append((topics.IMU, imu, lambda: imu_cdr(t, *imu)))
     for side, w in step.wrenches.items():
         if w is not None:
             out.append((topics.WRENCH[side], w, lambda side=side, w=w: wrench_cdr(t, side, w)))
-    if joints is not None:
-        out.append((topics.JOINT_STATES, joints,
-                    lambda: joint_state_cdr(t, joints[0], joints[1], effort)))
+    if joint_sample is not None:
+        out.append((topics.JOINT_STATES, joint_sample,
+                    lambda: joint_state_cdr(t, joint_sample[0], joint_sample[1], effort,
+                                            joints=joints)))
     return out
 
 

@@ -26,7 +26,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, JointState
 
 from ..core.errors import MessageError
-from ..core.robot import JOINT_NAMES, SIDES
+from ..core.robot import SIDES
 from ..core.types import FootWrench, References
 from .convert import (
     IMPLAUSIBLE,
@@ -45,10 +45,10 @@ from .convert import (
     to_ns,
     wrench_from_msg,
 )
+from .joints import JointOrder, joint_order
 from .topics import REFERENCE_PARTS
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
-_N = len(JOINT_NAMES)
 _U32 = struct.Struct("<I").pack
 _PADS = (b"", b"\0", b"\0\0", b"\0\0\0")
 _POSE = struct.Struct("<7d")  # a Pose: position, orientation (x y z w)
@@ -74,49 +74,37 @@ def _string(buf: bytearray, text: str) -> None:
     buf += _U32(len(raw) + 1) + raw + b"\0"
 
 
-def _names_block() -> tuple[bytes, tuple[tuple[int, bytes], ...]]:
-    """The JointState names sequence (count, then each string) starting 4-aligned, and its
-    parts without the padding (other writers leave any bytes there) at their offsets."""
-    buf = bytearray(_ENCAPSULATION)
-    buf += _U32(_N)
-    parts = [(0, bytes(buf[4:]))]
-    for name in JOINT_NAMES:
-        _pad(buf, 4)
-        start = len(buf)
-        _string(buf, name)
-        parts.append((start - 4, bytes(buf[start:])))
-    return bytes(buf[4:]), tuple(parts)
+def _order(joints: JointOrder | None) -> JointOrder:
+    """The run's joint order (None: the default robot's)."""
+    return joints if joints is not None else joint_order()
 
 
-_NAMES, _NAME_PARTS = _names_block()
-_DOUBLES = struct.Struct(f"<{_N}d")
-
-
-def _doubles(buf: bytearray, values: object | None) -> None:
+def _doubles(buf: bytearray, values: object | None, order: JointOrder) -> None:
     _pad(buf, 4)
     if values is None:
         buf += _U32(0)
         return
-    buf += _U32(_N)
+    buf += _U32(order.count)
     _pad(buf, 8)
-    buf += _DOUBLES.pack(*values.tolist() if hasattr(values, "tolist") else values)
+    buf += order.doubles.pack(*values.tolist() if hasattr(values, "tolist") else values)
 
 
-def _joint_state(t: float, frame: bytes, position: object | None, velocity: object | None = None,
-                 effort: object | None = None) -> bytes:
+def _joint_state(t: float, frame: bytes, order: JointOrder, position: object | None,
+                 velocity: object | None = None, effort: object | None = None) -> bytes:
     buf = _header(t, frame)
     _pad(buf, 4)
-    buf += _NAMES
-    _doubles(buf, position)
-    _doubles(buf, velocity)
-    _doubles(buf, effort)
+    buf += order.names_block
+    _doubles(buf, position, order)
+    _doubles(buf, velocity, order)
+    _doubles(buf, effort, order)
     return bytes(buf)
 
 
 def joint_state_cdr(t: float, position: np.ndarray | None, velocity: np.ndarray | None = None,
-                    effort: np.ndarray | None = None) -> bytes:
-    """The bytes of :func:`.convert.joint_state_msg` (12 joints)."""
-    return _joint_state(t, b"base", position, velocity, effort)
+                    effort: np.ndarray | None = None, *,
+                    joints: JointOrder | None = None) -> bytes:
+    """The bytes of :func:`.convert.joint_state_msg` (the robot's 12 joints)."""
+    return _joint_state(t, b"base", _order(joints), position, velocity, effort)
 
 
 _IMU_TAIL = struct.Struct("<4d9d3d9d3d9d")
@@ -153,9 +141,9 @@ def clock_cdr(t: float) -> bytes:
     return _ENCAPSULATION + _CLOCK.pack(*divmod(ns, 1_000_000_000))
 
 
-def effort_cdr(t: float, torque: np.ndarray) -> bytes:
+def effort_cdr(t: float, torque: np.ndarray, *, joints: JointOrder | None = None) -> bytes:
     """The bytes of :func:`.convert.effort_msg`."""
-    return joint_state_cdr(t, np.zeros(len(torque)), None, torque)
+    return joint_state_cdr(t, np.zeros(len(torque)), None, torque, joints=joints)
 
 
 _UNIT_QUATERNION = (0.0, 0.0, 0.0, 1.0)  # a Pose's default orientation
@@ -172,13 +160,15 @@ def _pose_array(t: float, frame: bytes, poses: list[tuple[float, ...]]) -> bytes
 
 
 def references_cdr(ref: References, frame: str = "world",
-                   parts: Collection[str] | None = None) -> dict[str, bytes]:
+                   parts: Collection[str] | None = None, *,
+                   joints: JointOrder | None = None) -> dict[str, bytes]:
     """The bytes of :func:`.convert.references_to_msgs` (the same parts, the same numbers):
     what a generator publishes every tick, five messages, packed directly."""
     f = frame.encode()
     t = ref.t
+    order = _order(joints)
     build = {
-        "joint_reference": lambda: _joint_state(t, f, ref.joints),
+        "joint_reference": lambda: _joint_state(t, f, order, ref.joints),
         "zmp_reference": lambda: _point_stamped(t, f, float(ref.zmp[0]), float(ref.zmp[1])),
         "body": lambda: _pose_array(t, f, [pose_of(ref.body_pos, ref.body_rpy)] + [
             (float(v[0]), float(v[1]), float(v[2]), *_UNIT_QUATERNION)
@@ -205,20 +195,22 @@ def zmp_cdr(t: float, zmp: np.ndarray) -> bytes:
     return _point_stamped(t, b"world", float(zmp[0]), float(zmp[1]))
 
 
-def joint_command_cdr(t: float, q_cmd: np.ndarray) -> bytes:
+def joint_command_cdr(t: float, q_cmd: np.ndarray, *, joints: JointOrder | None = None
+                      ) -> bytes:
     """The bytes of :func:`.convert.joint_command_msg`."""
-    return joint_state_cdr(t, q_cmd)
+    return joint_state_cdr(t, q_cmd, joints=joints)
 
 
-def setpoint_cdr(t: float, q_cmd: np.ndarray | None) -> bytes:
+def setpoint_cdr(t: float, q_cmd: np.ndarray | None, *, joints: JointOrder | None = None
+                 ) -> bytes:
     """The bytes of :func:`.convert.setpoint_msg` (None: a hold, no positions)."""
-    return joint_state_cdr(t, q_cmd)
+    return joint_state_cdr(t, q_cmd, joints=joints)
 
 
 def servo_error_cdr(t: float, error: np.ndarray, torque: np.ndarray,
-                    saturated: np.ndarray) -> bytes:
+                    saturated: np.ndarray, *, joints: JointOrder | None = None) -> bytes:
     """The bytes of :func:`.convert.servo_error_msg`."""
-    return joint_state_cdr(t, error, np.where(saturated, 1.0, 0.0), torque)
+    return joint_state_cdr(t, error, np.where(saturated, 1.0, 0.0), torque, joints=joints)
 
 
 _KEY_PIECES: dict[tuple[str, int], bytes] = {}  # (status key, padding before it) -> its bytes
@@ -364,28 +356,33 @@ def _stamp_ns(msg: object) -> int:
     return stamp_ns(msg.header.stamp)
 
 
-def joints_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
+def joints_from_cdr(data: bytes, *, joints: JointOrder | None = None
+                    ) -> tuple[int, np.ndarray, np.ndarray]:
     """(stamp ns, position, velocity) of serialized ``joint_states``, as
     ``convert.joints_from_msg(allow_nan=True)`` gives them (MessageError as it raises)."""
+    order = _order(joints)
+    n = order.count
     try:
         if data[:2] == _ENCAPSULATION[:2]:
             ns, off = _after_header(data)
             off = _aligned(off, 4)
-            if all(data[off + rel:off + rel + len(part)] == part for rel, part in _NAME_PARTS):
-                off += len(_NAMES)
+            if all(data[off + rel:off + rel + len(part)] == part
+                   for rel, part in order.name_parts):
+                off += len(order.names_block)
                 off = _aligned(off, 4)
                 n_pos, = struct.unpack_from("<I", data, off)
                 off = _aligned(off + 4, 8)
-                pos = _DOUBLES.unpack_from(data, off)
-                off = _aligned(off + 8 * _N, 4)
+                pos = order.doubles.unpack_from(data, off)
+                off = _aligned(off + 8 * n, 4)
                 n_vel, = struct.unpack_from("<I", data, off)
-                vel = _DOUBLES.unpack_from(data, _aligned(off + 4, 8)) if n_vel == _N else None
-                if n_pos == _N and vel is not None and sane_values(pos) and sane_values(vel):
+                vel = (order.doubles.unpack_from(data, _aligned(off + 4, 8)) if n_vel == n
+                       else None)
+                if n_pos == n and vel is not None and sane_values(pos) and sane_values(vel):
                     return ns, np.array(pos), np.array(vel)
     except struct.error:
         pass  # truncated: the slow path says what is wrong
     msg = message_from_cdr(data, JointState)
-    _, pos, vel = joints_from_msg(msg, allow_nan=True)
+    _, pos, vel = joints_from_msg(msg, allow_nan=True, joints=order)
     return _stamp_ns(msg), pos, vel
 
 
@@ -402,12 +399,14 @@ def _poses(data: bytes, off: int) -> list[tuple[float, ...]]:
     return [_POSE.unpack_from(data, off + 56 * i) for i in range(count)]
 
 
-def references_from_cdr(parts: dict[str, bytes]) -> References:
+def references_from_cdr(parts: dict[str, bytes], *, joints: JointOrder | None = None
+                        ) -> References:
     """A reference from the serialized messages of its five parts, as
     ``convert.references_from_msgs`` makes it from the messages (the same values, the same
     MessageError): unpacked in place when they are laid out as our nodes write them, else
     through rclpy's deserializer. Five of them every tick, and as messages they were the
     largest cost of a process that takes another's references."""
+    order = _order(joints)
     try:
         joints, zmp, body, feet, phase = (parts[p] for p in REFERENCE_PARTS)
     except KeyError:
@@ -417,13 +416,14 @@ def references_from_cdr(parts: dict[str, bytes]) -> References:
                                       for p in (joints, zmp, body, feet, phase)):
             ns, off = _after_header(joints)
             off = _aligned(off, 4)
-            if all(joints[off + rel:off + rel + len(part)] == part for rel, part in _NAME_PARTS):
-                off = _aligned(off + len(_NAMES), 4)
+            if all(joints[off + rel:off + rel + len(part)] == part
+                   for rel, part in order.name_parts):
+                off = _aligned(off + len(order.names_block), 4)
                 n_pos, = struct.unpack_from("<I", joints, off)
-                q = _DOUBLES.unpack_from(joints, _aligned(off + 4, 8))
+                q = order.doubles.unpack_from(joints, _aligned(off + 4, 8))
                 _, z_off = _after_header(zmp)
                 length, = struct.unpack_from("<I", phase, 12)
-                if n_pos == _N and sane_values(q) and length >= 1:
+                if n_pos == order.count and sane_values(q) and length >= 1:
                     return references_from_values(
                         ns, np.array(q), _POINT_XY.unpack_from(zmp, _aligned(z_off, 8)),
                         _poses(body, _after_header(body)[1]),
@@ -434,7 +434,7 @@ def references_from_cdr(parts: dict[str, bytes]) -> References:
     classes = part_types()
     msgs = {part: message_from_cdr(data, classes[part]) for part, data in parts.items()
             if part in classes}
-    return references_from_msgs(msgs)
+    return references_from_msgs(msgs, joints=order)
 
 
 def imu_from_cdr(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:

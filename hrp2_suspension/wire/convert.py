@@ -16,8 +16,9 @@ from std_msgs.msg import Header
 from ..core.errors import MessageError
 from ..core.gait import Phase
 from ..core.judge import JudgeState
-from ..core.robot import JOINT_NAMES, SIDES, matrix_to_rpy, quaternion_xyzw, rpy_to_matrix
+from ..core.robot import SIDES, matrix_to_rpy, quaternion_xyzw, rpy_to_matrix
 from ..core.types import FootWrench, References
+from .joints import JointOrder, joint_order
 
 NS_PER_S = 1_000_000_000
 
@@ -78,13 +79,21 @@ def _finite(values: np.ndarray, what: str) -> np.ndarray:
     return _plausible(arr, what)
 
 
-def _joint_vector(msg: JointState, field: str, what: str, allow_nan: bool = False) -> np.ndarray:
+def _order(joints: JointOrder | None) -> JointOrder:
+    """The run's joint order (None: the default robot's)."""
+    return joints if joints is not None else joint_order()
+
+
+def _joint_vector(msg: JointState, field: str, what: str, allow_nan: bool = False, *,
+                  joints: JointOrder | None = None) -> np.ndarray:
+    order = _order(joints)
     names = list(msg.name)
     values = list(getattr(msg, field))
-    if tuple(names) != JOINT_NAMES:
-        raise MessageError(f"{what}: joint names {names[:3]}... are not the 12 leg joints in order")
-    if len(values) != len(JOINT_NAMES):
-        raise MessageError(f"{what}: {field} has {len(values)} values, expected 12")
+    if tuple(names) != order.names:
+        raise MessageError(f"{what}: joint names {names[:3]}... are not the robot's "
+                           f"{order.count} leg joints in order ({list(order.names[:3])}...)")
+    if len(values) != order.count:
+        raise MessageError(f"{what}: {field} has {len(values)} values, expected {order.count}")
     arr = np.asarray(values, dtype=float)
     if not allow_nan and not np.all(np.isfinite(arr)):
         raise MessageError(f"{what}: non-finite {field}")
@@ -136,12 +145,14 @@ def _pose_rpy(values: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
 
 # ---------------------------------------------------------------------------------- references
 def references_to_msgs(ref: References, frame: str = "world",
-                       parts: Collection[str] | None = None) -> dict[str, object]:
+                       parts: Collection[str] | None = None, *,
+                       joints: JointOrder | None = None) -> dict[str, object]:
     """The five messages of one reference sample (see wire/topics.py), keyed by topic suffix;
     only those of ``parts`` when given."""
     h = header(ref.t, frame)
+    names = list(_order(joints).names)
     build = {
-        "joint_reference": lambda: JointState(header=h, name=list(JOINT_NAMES),
+        "joint_reference": lambda: JointState(header=h, name=names,
                                               position=[float(v) for v in ref.joints]),
         "zmp_reference": lambda: PointStamped(
             header=h, point=Point(x=float(ref.zmp[0]), y=float(ref.zmp[1]), z=0.0)),
@@ -163,7 +174,8 @@ def part_types() -> dict[str, type]:
 _SUPPORT = {Phase.RIGHT: "right", Phase.LEFT: "left"}
 
 
-def references_from_msgs(parts: dict[str, object]) -> References:
+def references_from_msgs(parts: dict[str, object], *,
+                         joints: JointOrder | None = None) -> References:
     """Assemble a reference from its five messages (all with one stamp)."""
     try:
         joints_msg = parts["joint_reference"]
@@ -175,7 +187,7 @@ def references_from_msgs(parts: dict[str, object]) -> References:
         raise MessageError(f"reference part {exc} missing") from exc
     return references_from_values(
         stamp_ns(joints_msg.header.stamp),
-        _joint_vector(joints_msg, "position", "joint_reference"),
+        _joint_vector(joints_msg, "position", "joint_reference", joints=joints),
         (zmp_msg.point.x, zmp_msg.point.y),
         [pose_values(p) for p in body_msg.poses], [pose_values(p) for p in feet_msg.poses],
         phase_msg.frame_id)
@@ -213,8 +225,9 @@ def references_from_values(t_ns: int, joints: np.ndarray, zmp_xy: tuple[float, f
 
 # ---------------------------------------------------------------------------------- sensors
 def joint_state_msg(t: float, position: np.ndarray, velocity: np.ndarray | None = None,
-                    effort: np.ndarray | None = None) -> JointState:
-    msg = JointState(header=header(t, "base"), name=list(JOINT_NAMES))
+                    effort: np.ndarray | None = None, *,
+                    joints: JointOrder | None = None) -> JointState:
+    msg = JointState(header=header(t, "base"), name=list(_order(joints).names))
     msg.position = [float(v) for v in position]
     if velocity is not None:
         msg.velocity = [float(v) for v in velocity]
@@ -223,47 +236,56 @@ def joint_state_msg(t: float, position: np.ndarray, velocity: np.ndarray | None 
     return msg
 
 
-def effort_msg(t: float, torque: np.ndarray) -> JointState:
+def effort_msg(t: float, torque: np.ndarray, *, joints: JointOrder | None = None
+               ) -> JointState:
     """``servo/effort_command``: the torque of the step at t (positions 0: not a target)."""
-    return joint_state_msg(t, np.zeros(len(torque)), None, torque)
+    return joint_state_msg(t, np.zeros(len(torque)), None, torque, joints=joints)
 
 
-def setpoint_msg(t: float, q_cmd: np.ndarray | None) -> JointState:
+def setpoint_msg(t: float, q_cmd: np.ndarray | None, *,
+                 joints: JointOrder | None = None) -> JointState:
     """``servo/setpoint``: from the step at t the motor driver's PD law moves to ``q_cmd`` (rad)
     over one command period, as the servo's own law does; None (no positions): the servo holds
     its last command (lockstep: its answer for the tick at t)."""
     if q_cmd is None:
-        return JointState(header=header(t, "base"), name=list(JOINT_NAMES))
-    return joint_state_msg(t, q_cmd)
+        return JointState(header=header(t, "base"), name=list(_order(joints).names))
+    return joint_state_msg(t, q_cmd, joints=joints)
 
 
-def setpoint_from_msg(msg: JointState) -> tuple[int, np.ndarray | None]:
+def setpoint_from_msg(msg: JointState, *, joints: JointOrder | None = None
+                      ) -> tuple[int, np.ndarray | None]:
     """(stamp ns, joint command rad or None for a hold) of a ``servo/setpoint``."""
-    if tuple(msg.name) != JOINT_NAMES:
-        raise MessageError("servo/setpoint: joint names are not the 12 leg joints in order")
-    q = _joint_vector(msg, "position", "servo/setpoint") if len(msg.position) else None
+    order = _order(joints)
+    if tuple(msg.name) != order.names:
+        raise MessageError(f"servo/setpoint: joint names are not the robot's {order.count} "
+                           "leg joints in order")
+    q = (_joint_vector(msg, "position", "servo/setpoint", joints=order) if len(msg.position)
+         else None)
     return stamp_ns(msg.header.stamp), q
 
 
-def servo_law_msg(t: float, kp: np.ndarray, kd: np.ndarray, limit: np.ndarray) -> JointState:
+def servo_law_msg(t: float, kp: np.ndarray, kd: np.ndarray, limit: np.ndarray, *,
+                  joints: JointOrder | None = None) -> JointState:
     """``servo/law``: the servo's PD gains (position = kp, N m/rad; velocity = kd, N m s/rad)
     and torque limits (effort, N m) per joint, in force from sim time t."""
-    return joint_state_msg(t, kp, kd, limit)
+    return joint_state_msg(t, kp, kd, limit, joints=joints)
 
 
-def servo_law_from_msg(msg: JointState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def servo_law_from_msg(msg: JointState, *, joints: JointOrder | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(kp, kd, torque limit) of a ``servo/law``; MessageError unless all are finite and
     non-negative."""
-    values = tuple(_joint_vector(msg, field, "servo/law")
+    values = tuple(_joint_vector(msg, field, "servo/law", joints=joints)
                    for field in ("position", "velocity", "effort"))
     if any(np.any(v < 0.0) for v in values):
         raise MessageError("servo/law: negative gain or torque limit")
     return values
 
 
-def joint_command_msg(t: float, q_cmd: np.ndarray) -> JointState:
+def joint_command_msg(t: float, q_cmd: np.ndarray, *, joints: JointOrder | None = None
+                      ) -> JointState:
     """``stabilizer/joint_command``: the joint angles for reference time t, rad."""
-    return joint_state_msg(t, q_cmd)
+    return joint_state_msg(t, q_cmd, joints=joints)
 
 
 def suspend_event_msg(t: float, text: str) -> Header:
@@ -303,16 +325,20 @@ def zmp_msg(t: float, zmp: np.ndarray) -> PointStamped:
 
 
 def joints_from_msg(msg: JointState, what: str = "joint_states",
-                    allow_nan: bool = False) -> tuple[float, np.ndarray, np.ndarray]:
+                    allow_nan: bool = False, *, joints: JointOrder | None = None
+                    ) -> tuple[float, np.ndarray, np.ndarray]:
     """(t, position, velocity) of a JointState; velocity may be empty (zeros)."""
-    pos = _joint_vector(msg, "position", what, allow_nan)
-    vel = (_joint_vector(msg, "velocity", what, allow_nan) if len(msg.velocity)
-           else np.zeros(len(JOINT_NAMES)))
+    order = _order(joints)
+    pos = _joint_vector(msg, "position", what, allow_nan, joints=order)
+    vel = (_joint_vector(msg, "velocity", what, allow_nan, joints=order) if len(msg.velocity)
+           else np.zeros(order.count))
     return seconds(stamp_ns(msg.header.stamp)), pos, vel
 
 
-def effort_from_msg(msg: JointState, what: str = "effort") -> tuple[float, np.ndarray]:
-    return seconds(stamp_ns(msg.header.stamp)), _joint_vector(msg, "effort", what)
+def effort_from_msg(msg: JointState, what: str = "effort", *,
+                    joints: JointOrder | None = None) -> tuple[float, np.ndarray]:
+    return (seconds(stamp_ns(msg.header.stamp)),
+            _joint_vector(msg, "effort", what, joints=joints))
 
 
 def imu_msg(t: float, gyro: np.ndarray, accel: np.ndarray) -> Imu:
@@ -352,13 +378,14 @@ def wrench_from_msg(msg: WrenchStamped) -> tuple[float, FootWrench]:
 
 
 def servo_error_msg(t: float, error: np.ndarray, torque: np.ndarray,
-                    saturated: np.ndarray) -> JointState:
-    return joint_state_msg(t, error, np.where(saturated, 1.0, 0.0), torque)
+                    saturated: np.ndarray, *, joints: JointOrder | None = None) -> JointState:
+    return joint_state_msg(t, error, np.where(saturated, 1.0, 0.0), torque, joints=joints)
 
 
-def servo_error_from_msg(msg: JointState) -> tuple[float, float, bool]:
+def servo_error_from_msg(msg: JointState, *, joints: JointOrder | None = None
+                         ) -> tuple[float, float, bool]:
     """(t, max |error|, any saturated)."""
-    t, err, sat = joints_from_msg(msg, "servo/error")
+    t, err, sat = joints_from_msg(msg, "servo/error", joints=joints)
     return t, float(np.max(np.abs(err))), bool(np.any(sat > 0.5))
 
 

@@ -32,7 +32,8 @@ from .convert import NS_PER_S, header, to_ns
 from .schema import MessageEncoder
 
 MARKER_PERIOD_S = 0.02  # s of sim time between marker arrays (50 Hz)
-_KIND = {"box": Marker.CUBE, "sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER}
+_KIND = {"box": Marker.CUBE, "sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER,
+         "mesh": Marker.MESH_RESOURCE}
 _FOREVER = Duration(sec=0, nanosec=0)  # lifetime 0: until replaced by the next array
 
 
@@ -59,8 +60,11 @@ def robot_markers_msg(t: float, shapes: tuple[Shape, ...], pos: np.ndarray,
                            f"{quat_wxyz.shape}")
     markers = []
     for s, p, q in zip(shapes, pos.tolist(), quat_wxyz.tolist(), strict=True):
-        markers.append(_marker(t, s.name, s.part, _KIND[s.kind], s.scale, s.rgba,
-                               (p[0], p[1], p[2]), (q[1], q[2], q[3], q[0])))
+        marker = _marker(t, s.name, s.part, _KIND[s.kind], s.scale, s.rgba,
+                         (p[0], p[1], p[2]), (q[1], q[2], q[3], q[0]))
+        if s.kind == "mesh":
+            marker.mesh_resource = s.mesh_uri  # drawn in the marker's colour
+        markers.append(marker)
     return MarkerArray(markers=markers)
 
 

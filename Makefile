@@ -49,6 +49,8 @@ docs: install
 
 bench: install
 	$(BIN)/python bench/bench_loop.py
+	$(BIN)/python bench/bench_loop.py --robot jvrc1
+	$(BIN)/python bench/bench_robots.py
 
 # long sweeps (about 5 minutes on 2 cores): docs/results.md's table
 sweep: install

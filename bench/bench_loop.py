@@ -1,8 +1,8 @@
 """Benchmark of the one-process loop: real-time factor and microseconds per call of each block.
 
-Run: ``make bench`` (or ``.venv/bin/python bench/bench_loop.py --duration 10``). Prints a markdown
-table (docs/performance.md). Each block is timed by wrapping its method with a perf_counter
-accumulator, so the numbers include Python call overhead as the loop pays it.
+Run: ``make bench`` (both robots) or ``.venv/bin/python bench/bench_loop.py --robot jvrc1``.
+Prints a markdown table (docs/performance.md). Each block is timed by wrapping its method with a
+perf_counter accumulator, so the numbers include Python call overhead as the loop pays it.
 Not a test: nothing is asserted.
 """
 
@@ -30,9 +30,9 @@ def timed(obj: object, name: str, acc: dict, key: str) -> None:
     setattr(obj, name, wrapper)
 
 
-def bare_physics_us(steps: int = 5000) -> float:
+def bare_physics_us(robot: str, steps: int = 5000) -> float:
     """mj_step alone on the same model, standing in half-sitting with zero torque."""
-    loop = ClosedLoop(RunSpec(duration=1.0, noise=False))
+    loop = ClosedLoop(RunSpec(duration=1.0, noise=False, robot=robot))
     m, d = loop.hw.model, loop.hw.data
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -44,14 +44,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--speed-kmh", type=float, default=1.35)
     parser.add_argument("--duration", type=float, default=10.0)
+    parser.add_argument("--robot", default="hrp2c", help="a shipped robot's name or a file")
     args = parser.parse_args()
 
     # untimed run first: the real-time factor without wrapper overhead
-    loop = ClosedLoop(RunSpec(speed_kmh=args.speed_kmh, duration=args.duration))
+    loop = ClosedLoop(RunSpec(speed_kmh=args.speed_kmh, duration=args.duration,
+                              robot=args.robot))
     result = loop.run()
     rtf = result["real_time_factor"]
 
-    loop = ClosedLoop(RunSpec(speed_kmh=args.speed_kmh, duration=args.duration))
+    loop = ClosedLoop(RunSpec(speed_kmh=args.speed_kmh, duration=args.duration,
+                              robot=args.robot))
+    ik = "leg IK, one leg (" + ("closed form" if loop.robot.analytic_ik else "Newton") + ")"
     acc: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])
     timed(loop.hw, "step", acc, "physics (mj_step + checks)")
     timed(loop.hw, "read_sensors", acc, "sensors + noise")
@@ -63,11 +67,13 @@ def main() -> None:
     timed(loop.suspension, "step", acc, "motion suspension: judge (200 Hz)")
     timed(loop.slip_observer, "update", acc, "slip observer (200 Hz)")
     timed(loop.monitor, "check", acc, "sensor monitor (200 Hz)")
+    timed(loop.robot, "_leg_ik", acc, ik)  # inside the blocks above: also counted there
     timed_result = loop.run()
     sim_ms = timed_result["sim_time_s"] * 1000.0
-    bare = bare_physics_us()
+    bare = bare_physics_us(args.robot)
 
-    print(f"speed {args.speed_kmh} km/h, {args.duration} s simulated, fell {result['fell']}")
+    print(f"robot {args.robot}, speed {args.speed_kmh} km/h, {args.duration} s simulated, "
+          f"fell {result['fell']}")
     print(f"real-time factor (untimed run): {rtf:.2f}x")
     print(f"bare mj_step on this model: {bare:.1f} us per 1 ms step "
           f"({1000.0 / bare:.0f}x real time)")
@@ -81,14 +87,15 @@ def main() -> None:
         per_call = total / n * 1e6
         rate = n / sim_ms
         print(f"| {key} | {per_call:.1f} | {rate:.1f} | {per_call * rate:.1f} |")
-    suspension_cost()
+    suspension_cost(args.robot)
 
 
-def suspension_cost(duration: float = 9.0) -> None:
+def suspension_cost(robot: str, duration: float = 9.0) -> None:
     """The paper's argument (§2, §4.2): modifying the pattern costs far less than a second
     pattern generator. Times judge + suspension generator before and after t_s against the
     pattern generator's tick, in an operator-stop run."""
-    loop = ClosedLoop(RunSpec(scenario="operator", speed_kmh=1.35, duration=duration))
+    loop = ClosedLoop(RunSpec(scenario="operator", speed_kmh=1.35, duration=duration,
+                              robot=robot))
     system = loop.suspension
     step = system.step
     cost = {"judge only (before t_s)": [0.0, 0], "judge + suspension generator (after t_s)":

@@ -292,7 +292,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
     return main_rows(kinds, tuple(args.speeds), args.wiring, args.duration,
                      Path(args.json) if args.json else None,
                      Path(args.plot) if args.plot else None, args.mode, args.processes,
-                     priority)
+                     priority, robot_of(args.robot))
 
 
 def cmd_bringup(args: argparse.Namespace) -> int:
@@ -583,6 +583,7 @@ def build_parser() -> argparse.ArgumentParser:
     fm.add_argument("--wiring", choices=("graph", "in-process"), default="graph",
                     help="where the sensor and reference faults run (kill_* always on the graph)")
     fm.add_argument("--duration", type=float, default=8.0, help="simulated time per run, s")
+    add_robot_option(fm)
     fm.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                     help="graph mode of the rows (realtime: the watchdogs on sim-time "
                          "timeouts, the bridge on the wall clock)")

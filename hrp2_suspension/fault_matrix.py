@@ -105,18 +105,19 @@ def outcome(kind: str, speed: float, wiring: str, result: dict | None, wall: flo
 def run_one(kind: str, speed: float, wiring: str, duration: float = DURATION_S,
             seed: int = 0, fault_at: float | None = None, mode: str = "lockstep",
             settings: Settings | None = None, layout: str = "single",
-            node_params: dict[str, dict[str, str]] | None = None) -> dict:
+            node_params: dict[str, dict[str, str]] | None = None,
+            robot: str = "hrp2c") -> dict:
     """Run the walk with fault ``kind`` at ``speed`` km/h (at ``fault_at`` s, default the
     scenario's): ``graph`` (the five nodes, in ``mode``) or ``in-process`` (not for kill_*).
     ``settings`` (default: config/*.yaml's) only for the in-process wiring; ``layout`` and
-    ``node_params`` for the graph (``run_graph``'s)."""
+    ``node_params`` for the graph (``run_graph``'s); ``robot``: a robot's name or file."""
     from .sim.scenarios import ScenarioOptions
 
     if settings is not None and (wiring == "graph" or kind in KILL_FAULTS):
         raise ValueError(f"{kind}: settings other than the YAML's only for the in-process wiring")
 
     spec = RunSpec(scenario="walk", speed_kmh=speed, duration=duration, seed=seed,
-                   options=ScenarioOptions(fault=kind, fault_at=fault_at))
+                   options=ScenarioOptions(fault=kind, fault_at=fault_at), robot=robot)
     wall0 = time.monotonic()
     try:
         if wiring == "graph" or kind in KILL_FAULTS:
@@ -141,12 +142,13 @@ def run_matrix(kinds: tuple[str, ...] = tuple(FAULTS), speeds: tuple[float, ...]
                wiring: str = "graph", duration: float = DURATION_S,
                on_row: Callable[[dict], None] | None = None,
                mode: str = "lockstep", layout: str = "single",
-               node_params: dict[str, dict[str, str]] | None = None) -> list[dict]:
+               node_params: dict[str, dict[str, str]] | None = None,
+               robot: str = "hrp2c") -> list[dict]:
     rows = []
     for speed in speeds:
         for kind in kinds:
             row = run_one(kind, speed, wiring, duration, mode=mode, layout=layout,
-                          node_params=node_params)
+                          node_params=node_params, robot=robot)
             row["processes"] = layout
             rows.append(row)
             if on_row is not None:
@@ -191,14 +193,15 @@ def write(rows: list[dict], path: Path) -> None:
 def main_rows(kinds: tuple[str, ...], speeds: tuple[float, ...], wiring: str,
               duration: float, json_path: Path | None, plot_path: Path | None = None,
               mode: str = "lockstep", layout: str = "single",
-              node_params: dict[str, dict[str, str]] | None = None) -> int:
+              node_params: dict[str, dict[str, str]] | None = None,
+              robot: str = "hrp2c") -> int:
     """Run, print each row as it comes and the table at the end; 0 when every row holds."""
     def show(row: dict) -> None:
         print(f"[faults] {row['fault']} at {row['speed_kmh']} km/h ({row['mode']}): "
               f"{'ok' if row['ok'] else 'FAILED: ' + '; '.join(row['problems'])} "
               f"({row['wall_s']} s)", file=sys.stderr, flush=True)
 
-    rows = run_matrix(kinds, speeds, wiring, duration, show, mode, layout, node_params)
+    rows = run_matrix(kinds, speeds, wiring, duration, show, mode, layout, node_params, robot)
     if json_path is not None:
         write(rows, json_path)
     if plot_path is not None:

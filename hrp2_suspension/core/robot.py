@@ -18,6 +18,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
@@ -38,6 +39,7 @@ def other_side(side: str) -> str:
 GRAVITY = 9.81
 
 _EYE_BYTES = np.eye(3).tobytes()
+_EYE6 = np.eye(6)
 # the last rotation turned into a quaternion and its coefficients: the pattern generator asks
 # for the same (identity) body rotation several times per tick
 _quat_cache: list[bytes | np.ndarray | None] = [None, None]
@@ -46,6 +48,13 @@ _quat_cache: list[bytes | np.ndarray | None] = [None, None]
 def _floats(v: np.ndarray) -> list[float]:
     """A small vector as plain floats."""
     return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+
+
+def _as_slice(index: list[int]) -> slice | list[int]:
+    """``index`` as the equal slice when it is consecutive (a cheaper numpy selection)."""
+    if index == list(range(index[0], index[0] + len(index))):
+        return slice(index[0], index[0] + len(index))
+    return index
 
 
 def _is_identity(rot: np.ndarray) -> bool:
@@ -179,10 +188,12 @@ def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
 
 
 DEFAULT_ROBOT = "hrp2c"  # the robot file (config/robots) a run drives unless told
-IK_TOLERANCE = 1e-20  # squared norm of the sole's pose error (m, rad) the numerical IK stops at
-IK_REACHED = 1e-12  # squared error (1e-6 m, rad) beyond which a strict IK target is unreachable
+IK_TOLERANCE = 1e-18  # squared norm of the sole's pose error (m, rad) the numerical IK stops at
+IK_REACHED = 1e-6  # squared error (1 mm, 1 mrad: the closed form's margin) of an unreachable target
 IK_MAX_ITERATIONS = 50
 IK_DAMPING = 1e-10  # Levenberg-Marquardt's lambda^2: steps across a straight knee stay finite
+IK_RECENT = 6  # solutions kept per leg to start the next solve from the nearest
+IK_MAX_STEP = 0.25  # rad^2: a longer Newton step is taken damped (near a singular leg)
 HRP2_AXES = ("z", "x", "y", "y", "y", "x")  # hip yaw, roll, pitch, knee, ankle pitch, roll
 
 
@@ -224,6 +235,13 @@ class RobotModel:
         self._hip_left = self.geometry.hip("left")
         self._ik_data = self.model.createData()
         self._ik_q = {side: self._ik_seed(side) for side in SIDES}
+        # (target position in the base frame, solution) of the last solves, per leg
+        self._ik_recent: dict[str, list[tuple[tuple[float, float, float], np.ndarray]]] = {
+            s: [] for s in SIDES}
+        legs = self.kinematics.leg_joint_ids
+        self._ik_cols = {side: _as_slice([self.model.idx_vs[j] for j in legs[side]])
+                         for side in SIDES}
+        self._ik_rows = {side: [self.model.idx_qs[j] for j in legs[side]] for side in SIDES}
 
     @property
     def name(self) -> str:
@@ -395,51 +413,67 @@ class RobotModel:
     def _leg_ik_newton(self, side: str, body_pos: np.ndarray, body_rot: np.ndarray,
                        sole_pos: np.ndarray, sole_rot: np.ndarray, strict: bool) -> list[float]:
         """Any six revolute joints: Newton's steps on the sole's pose error (its log in the
-        sole frame) with the leg's 6x6 Jacobian, damped so that a straight knee stays finite,
-        from the last solution of this leg (a tick's target is near the last one). Strict: a
-        target not reached to 1e-6 raises; else the closest pose found is returned."""
-        body_pos = np.asarray(body_pos, dtype=float)
+        sole frame) with the leg's 6x6 Jacobian, from the last solution of this leg (a tick's
+        target is near the last one: two or three steps). A step that raised the error is
+        halved; near a straight knee the step is damped (Levenberg-Marquardt). Strict: a target
+        not reached to 1 mm raises; else the closest pose found is returned."""
         body_rot = np.asarray(body_rot, dtype=float)
-        if not (np.all(np.isfinite(sole_pos)) and np.all(np.isfinite(body_pos))
-                and np.all(np.isfinite(sole_rot)) and np.all(np.isfinite(body_rot))):
-            raise KinematicsError("non-finite leg target")
         # the target in the base frame: the base stands at the origin in the IK's model
-        target = pin.SE3(body_rot.T @ np.asarray(sole_rot, dtype=float),
-                         body_rot.T @ (np.asarray(sole_pos, dtype=float) - body_pos))
+        rot = np.asarray(sole_rot, dtype=float)
+        pos = np.asarray(sole_pos, dtype=float) - body_pos
+        if not _is_identity(body_rot):
+            rot, pos = body_rot.T @ rot, body_rot.T @ pos
+        if not math.isfinite(float(rot.sum()) + float(pos.sum())):
+            raise KinematicsError("non-finite leg target")
+        target = pin.SE3(rot, pos)
         model, data, frame = self.model, self._ik_data, self.sole_frame[side]
-        ids = self.kinematics.leg_joint_ids[side]
-        cols = [model.idx_vs[j] for j in ids]
-        rows = [model.idx_qs[j] for j in ids]
-
-        def pose_error(q: np.ndarray) -> tuple[np.ndarray, float]:
-            pin.forwardKinematics(model, data, q)
-            err = pin.log6(pin.updateFramePlacement(model, data, frame).actInv(target)).vector
-            return err, float(err @ err)
-
-        # from the last solution; if that does not reach the target, once more from the seed
-        for q in (self._ik_q[side], self._ik_seed(side)):
-            err, error = pose_error(q)
+        cols, rows = self._ik_cols[side], self._ik_rows[side]
+        local = pin.ReferenceFrame.LOCAL
+        # from the solution of the nearest of the last targets (the pattern generator, the
+        # stabilizer and the judge each ask for their own instant: the very last one may be
+        # 18 cm away); if that does not reach the target, once more from the seed
+        recent = self._ik_recent[side]
+        px, py, pz = pos.tolist()
+        near = min(recent, key=lambda r: (r[0][0] - px) ** 2 + (r[0][1] - py) ** 2
+                   + (r[0][2] - pz) ** 2) if recent else None
+        for attempt in range(2):
+            q = ((near[1] if near is not None else self._ik_q[side]).copy() if attempt == 0
+                 else self._ik_seed(side))
+            best_q, best = q.copy(), math.inf
+            step = np.zeros(6)
+            halvings = 0
             for _ in range(IK_MAX_ITERATIONS):
+                pin.computeJointJacobians(model, data, q)  # the kinematics and the Jacobian
+                err = pin.log6(pin.updateFramePlacement(model, data, frame).actInv(target)).vector
+                error = float(err @ err)
+                if error >= best:  # the last step overshot: half of it, from the best pose
+                    halvings += 1
+                    if halvings > 12:
+                        break  # no step lowers the error: the closest pose (out of reach)
+                    step *= 0.5
+                    q = best_q.copy()
+                    q[rows] += step
+                    continue
+                best_q, best, halvings = q.copy(), error, 0
                 if error < IK_TOLERANCE:
                     break
-                pin.computeJointJacobians(model, data, q)
-                jac = pin.getFrameJacobian(model, data, frame, pin.ReferenceFrame.LOCAL)
-                jac = jac[:, cols]
-                step = np.linalg.solve(jac.T @ jac + IK_DAMPING * np.eye(6), jac.T @ err)
-                for _ in range(12):  # halved until the error falls: Newton's step may overshoot
-                    trial = q.copy()
-                    trial[rows] += step
-                    trial_err, trial_error = pose_error(trial)
-                    if trial_error < error:
-                        break
-                    step *= 0.5
-                else:
-                    break  # no step lowers the error: the closest pose (out of reach)
-                q, err, error = trial, trial_err, trial_error
+                jac = pin.getFrameJacobian(model, data, frame, local)[:, cols]  # (a slice)
+                # Eigen's LU through eigenpy: a quarter of numpy.linalg.solve's 7 us for 6x6
+                step = eigenpy.PartialPivLU(jac).solve(err)
+                length = float(step @ step)
+                if not length <= IK_MAX_STEP:  # near a singularity (or singular): damped
+                    step = eigenpy.LLT(jac.T @ jac + IK_DAMPING * _EYE6).solve(jac.T @ err)
+                q[rows] += step
+            q, error = best_q, best
             if error <= IK_REACHED:
                 break
         self._ik_q[side] = q
-        if not math.isfinite(error) or not np.all(np.isfinite(q[rows])):
+        if math.isfinite(error) and error <= IK_REACHED:
+            recent.append(((px, py, pz), q))
+            if len(recent) > IK_RECENT:
+                recent.pop(0)
+        angles = q[rows].tolist()
+        if not math.isfinite(error) or not math.isfinite(sum(angles)):
             self._ik_q[side] = self._ik_seed(side)
             raise KinematicsError(f"{side} leg IK diverged")
         if error > IK_REACHED and strict:
@@ -447,7 +481,7 @@ class RobotModel:
             self._ik_q[side] = self._ik_seed(side)
             raise KinematicsError(f"{side} leg target out of reach: {gap:.4f} (m, rad) from "
                                   "the closest pose")
-        return q[rows].tolist()
+        return angles
 
     def _leg_ik_hrp2(
         self,

@@ -38,7 +38,7 @@ from .core.errors import GraphError
 from .lifecycle import StopRequested, stop_signals
 from .params import robot_values
 from .ros_env import default_ros_env, find_share_file
-from .spec import RunSpec, run_spec_to_json
+from .spec import RunSpec, run_spec_from_json, run_spec_to_json
 
 if TYPE_CHECKING:
     from .bags.folder import BagTarget
@@ -897,6 +897,12 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
                     ] if topics.SUSPEND_EVENTS in {k.lstrip("/") for k in reader.topics()} else []
         last_ref_ns = max(stamp_ns(reader.decode(msgtype, data).stamp)
                           for _, msgtype, _, data in reader.messages(["pattern/phase"]))
+        # the robot the bag was made with (its joint names, pendulum height, stop): a bag
+        # without its run specification is of the default robot
+        robot = RunSpec().robot
+        if topics.RUN_SPEC in {k.lstrip("/") for k in reader.topics()}:
+            for _, msgtype, _, data in reader.messages([topics.RUN_SPEC]):
+                robot = run_spec_from_json(reader.decode(msgtype, data).data).robot
     dom = 100 + os.getpid() % 100 if "ROS_DOMAIN_ID" not in os.environ else domain_id()
     env = default_ros_env(domain_id=dom)
     rclpy, context, node, executor = ros_session(env, "hrp2_rejudge")
@@ -940,7 +946,7 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
                 give_up = time.monotonic() + PACE_GIVE_UP_S
 
     cmd = process_command(("motion_suspension",), {"motion_suspension": node_args(
-        "motion_suspension", RunSpec(), "lockstep", config_dir(configs),
+        "motion_suspension", RunSpec(robot=robot), "lockstep", config_dir(configs),
         {"watchdog.lockstep_patience": str(REPLAY_PATIENCE_S)})})
     child = None
     player = None

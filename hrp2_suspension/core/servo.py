@@ -49,12 +49,17 @@ class ServoConfig:
         return cls(robot.kp + robot.kp, robot.kd + robot.kd, robot.torque_limit * 2)
 
     @classmethod
-    def nominal(cls) -> ServoConfig:
-        """The default robot's (hrp2c's file: hip 5000/30, knee 6000/50, ankle 3000/20)."""
+    def nominal(cls, scale: float = 1.0) -> ServoConfig:
+        """The default robot's (hrp2c's file: hip 5000/30, knee 6000/50, ankle 3000/20), its
+        gains times ``scale`` (the torque limits as they are)."""
         from ..robots.description import load_description
         from .robot import DEFAULT_ROBOT
 
-        return cls.of_robot(load_description(DEFAULT_ROBOT))
+        config = cls.of_robot(load_description(DEFAULT_ROBOT))
+        if scale == 1.0:
+            return config
+        return replace(config, kp=tuple(k * scale for k in config.kp),
+                       kd=tuple(k * scale for k in config.kd))
 
 
 class JointServo:

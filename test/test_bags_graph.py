@@ -215,7 +215,8 @@ def test_reference_bag_decisions_are_reproduced(bag: Path) -> None:
 
 def test_reference_bags_exist() -> None:
     names = {b.stem for b in REFERENCE}
-    assert {"obstacle_1.35kmh", "impact_2.8kmh", "operator_1.35kmh"} <= names
+    assert {"obstacle_1.35kmh", "impact_2.8kmh", "operator_1.35kmh",
+            "operator_jvrc1_1.35kmh"} <= names
     for b in REFERENCE:
         assert b.stat().st_size < 8_000_000  # a few MB
 

@@ -140,3 +140,48 @@ def test_a_run_spec_of_another_robot_than_the_parameter_is_refused() -> None:
                 Parameter("run_spec", value='{"robot": "hrp2c"}')])
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def test_jvrc1_is_drawn_with_its_meshes(tmp_path, offscreen_gl) -> None:
+    """The viewers' robot is JVRC-1's meshes: one MESH_RESOURCE marker per collision mesh, at
+    the pose that puts the mesh file's vertices where MuJoCo has them, and a bag picture drawn
+    from those markers."""
+    import mujoco
+    import trimesh
+    from visualization_msgs.msg import Marker
+
+    from hrp2_suspension.sim.scene import ShapePoser
+    from hrp2_suspension.wire.markers import robot_markers_msg
+
+    hw = MujocoRobot(description=load_description("jvrc1"))
+    poser = ShapePoser(hw.model)
+    meshes = [s for s in poser.shapes if s.kind == "mesh"]
+    assert len(meshes) == hw.model.nmesh == 35
+    qpos = hw.model.qpos0.copy()
+    qpos[2], qpos[7:] = 1.0, 0.2
+    pos, quat = poser.poses(qpos)
+    msg = robot_markers_msg(0.5, poser.shapes, pos, quat)
+    kinds = {m.type for m in msg.markers}
+    assert Marker.MESH_RESOURCE in kinds
+    data = mujoco.MjData(hw.model)
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(hw.model, data)
+    i = poser.shapes.index(meshes[0])
+    marker = msg.markers[i]
+    assert marker.mesh_resource.startswith("file://")
+    vertices = trimesh.load(marker.mesh_resource[len("file://"):], force="mesh").vertices
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat[i])
+    placed = vertices @ rot.reshape(3, 3).T + pos[i]
+    geom = meshes[0].geom
+    mesh = hw.model.geom_dataid[geom]
+    start, count = hw.model.mesh_vertadr[mesh], hw.model.mesh_vertnum[mesh]
+    theirs = (hw.model.mesh_vert[start:start + count] @ data.geom_xmat[geom].reshape(3, 3).T
+              + data.geom_xpos[geom])
+    np.testing.assert_allclose(placed.min(axis=0), theirs.min(axis=0), atol=1e-6)
+    np.testing.assert_allclose(placed.max(axis=0), theirs.max(axis=0), atol=1e-6)
+    from hrp2_suspension.frames import render_marker_strip
+
+    picture = tmp_path / "jvrc1.png"
+    render_marker_strip([(0.5, msg.markers, [])], picture)
+    assert picture.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -367,7 +367,8 @@ def cmd_envelope(args: argparse.Namespace) -> int:
                                  f"({', '.join(envelope.DISTURBANCES)})")
             disturbances.append((kind, float(magnitude) if magnitude else default,
                                  float(direction) if direction else 0.0))
-        cells = envelope.grid(speeds, disturbances, args.instants, strategies)
+        cells = envelope.grid(speeds, disturbances, args.instants, strategies,
+                              robot_of(args.robot))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     from .core.suspension import GATES, STRATEGIES
@@ -660,6 +661,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="operator, obstacle[:HEIGHT m], push[:IMPULSE N s[@DIRECTION deg]], "
                           "comma-separated")
     env.add_argument("--instants", type=int, default=8, help="instants over a gait cycle")
+    add_robot_option(env)
     env.add_argument("--modes", default="linear_deceleration/aflag,capture_point/immediate",
                      help="STRATEGY/GATE pairs, comma-separated")
     env.add_argument("--workers", type=int, default=None,

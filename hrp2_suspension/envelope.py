@@ -51,16 +51,19 @@ class Cell:
     strategy: str
     gate: str
     push_direction: float = 0.0  # deg
+    robot: str = "hrp2c"  # a shipped robot's name or a robot file's path
 
     @property
     def key(self) -> str:
+        # the default robot's cells keep the keys of the sweeps made before robots had files
         return (f"{self.speed_kmh:g}|{self.disturbance}|{self.magnitude:g}|"
                 f"{self.push_direction:g}|{self.instant}/{self.instants}|{self.strategy}|"
-                f"{self.gate}")
+                f"{self.gate}" + ("" if self.robot == "hrp2c" else f"|{self.robot}"))
 
 
 def grid(speeds: Iterable[float], disturbances: Iterable[tuple[str, float, float]],
-         instants: int, strategies: Iterable[tuple[str, str]]) -> list[Cell]:
+         instants: int, strategies: Iterable[tuple[str, str]], robot: str = "hrp2c"
+         ) -> list[Cell]:
     """Every combination; ``disturbances``: (kind, magnitude, push direction deg)."""
     if instants < 1:
         raise ValueError(f"instants must be >= 1, got {instants}")
@@ -71,7 +74,7 @@ def grid(speeds: Iterable[float], disturbances: Iterable[tuple[str, float, float
                 raise ValueError(f"unknown disturbance {kind!r} ({', '.join(DISTURBANCES)})")
             for strategy, gate in strategies:
                 cells += [Cell(float(speed), kind, float(magnitude), k, instants, strategy, gate,
-                               float(direction)) for k in range(instants)]
+                               float(direction), robot) for k in range(instants)]
     return cells
 
 
@@ -84,7 +87,7 @@ def _spec_and_settings(cell: Cell) -> tuple[Any, Any]:
     period, _ = default_gait(cell.speed_kmh)
     phase = cell.instant / cell.instants
     t = round(FIRST_INSTANT_S + 2.0 * period * phase, 3)
-    settings = settings_from_config()
+    settings = settings_from_config(robot=cell.robot)
     settings.suspension = replace(settings.suspension, strategy=cell.strategy, gate=cell.gate)
     if cell.disturbance == "push":  # judged by the capture point too (beyond the paper)
         settings.judge = replace(settings.judge, capture_point_source=True)
@@ -96,7 +99,7 @@ def _spec_and_settings(cell: Cell) -> tuple[Any, Any]:
     else:
         options = ScenarioOptions(obstacle_height=cell.magnitude)  # placed below
     spec = RunSpec(scenario=cell.disturbance, speed_kmh=cell.speed_kmh, duration=t + SETTLE_S,
-                   options=options)
+                   options=options, robot=cell.robot)
     if cell.disturbance == "obstacle":
         from .run_setup import RunSetup
 

@@ -206,7 +206,7 @@ def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
     from rclpy.signals import SignalHandlerOptions
 
     from hrp2_suspension.graph import config_dir, node_args
-    from hrp2_suspension.nodes.common import spin_nodes
+    from hrp2_suspension.nodes.common import spin_nodes, tear_down
     from hrp2_suspension.nodes.compose import _node_classes, link
 
     ticks = LONG_TICKS if layout == "linked" else max(4000, LONG_TICKS // 4)
@@ -276,13 +276,5 @@ def test_no_node_keeps_more_the_longer_it_runs(layout: str, mode: str) -> None:
         assert grown == {}, f"grew between ticks {ticks // 2} and {ticks}: {grown}"
         assert len(bridge.plant.log.t) == 400  # the 2 s window, full
     finally:
-        if executor is not None:
-            for node in nodes:
-                executor.remove_node(node)
-            executor.shutdown()
-        for node in nodes:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
-            node.destroy_node()
+        tear_down(executor, nodes)
         rclpy.shutdown(context=context)

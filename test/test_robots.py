@@ -185,3 +185,21 @@ def test_jvrc1_is_drawn_with_its_meshes(tmp_path, offscreen_gl) -> None:
     picture = tmp_path / "jvrc1.png"
     render_marker_strip([(0.5, msg.markers, [])], picture)
     assert picture.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_envelope_and_the_fault_matrix_run_the_robot_asked_for() -> None:
+    from hrp2_suspension import envelope
+    from hrp2_suspension.cli import build_parser
+
+    (cell,) = envelope.grid([1.35], [("operator", 0.0, 0.0)], 1,
+                            [("linear_deceleration", "aflag")], robot="jvrc1")
+    spec, settings = envelope._spec_and_settings(cell)
+    assert spec.robot == "jvrc1" and cell.key.endswith("|jvrc1")
+    assert settings.pattern.body_height == 0.80
+    (default,) = envelope.grid([1.35], [("operator", 0.0, 0.0)], 1,
+                               [("linear_deceleration", "aflag")])
+    assert default.key == "1.35|operator|0|0|0/1|linear_deceleration|aflag"  # as before
+    parser = build_parser()
+    for words in (["faults", "--robot", "jvrc1"], ["envelope", "--robot", "jvrc1"],
+                  ["bringup", "--robot", "jvrc1"], ["run", "walk", "--robot", "jvrc1"]):
+        assert parser.parse_args(words).robot == "jvrc1", words

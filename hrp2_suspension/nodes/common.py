@@ -108,6 +108,22 @@ def _default(spec: ParamSpec) -> Any:
     return spec.default
 
 
+def tear_down(executor: Executor | None, nodes: list[Node]) -> None:
+    """Stop spinning ``nodes`` and destroy them (their ``close`` first, where they have one).
+    The executor lets go of the nodes' entities before they are destroyed: a node destroyed
+    under it waited once for an event handler the executor still held (a pattern generator
+    hung at its exit until SIGKILL, in the full test suite)."""
+    if executor is not None:
+        for node in nodes:
+            executor.remove_node(node)
+        executor.shutdown()
+    for node in nodes:
+        close = getattr(node, "close", None)
+        if close is not None:
+            close()
+        node.destroy_node()
+
+
 def declare_node_parameters(node: Node, name: str) -> dict[str, Any]:
     """Declare every parameter of ``name`` (:data:`~hrp2_suspension.params.DECLARED_PARAMS`:
     its own and the run's wiring, with descriptors and ranges); return the values, its own
@@ -388,18 +404,7 @@ def run_nodes(factories: list[Callable[[], Node]], executor_name: str = "events"
         code = 1
     finally:
         stop.hold()  # the clean-up runs to its end, whatever arrives now
-        if executor is not None:
-            # the executor lets go of the nodes' entities before they are destroyed: a node
-            # destroyed under it waited once for an event handler the executor still held
-            # (a pattern generator hung at its exit until SIGKILL, in the full test suite)
-            for node in nodes:
-                executor.remove_node(node)
-            executor.shutdown()
-        for node in nodes:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
-            node.destroy_node()
+        tear_down(executor, nodes)
         if rclpy.ok():
             rclpy.shutdown()
         if latency_fd is not None:

@@ -53,6 +53,20 @@ def test_lockstep_obstacle_matches_the_one_process_run(obstacle_pair) -> None:
     assert float(np.max(np.abs(com1 - com2))) < 1e-5
 
 
+def test_jvrc1_on_the_lockstep_graph_is_its_one_process_run() -> None:
+    """A robot from its URDF, the five nodes in one process in lockstep: the same walk as the
+    one-process loop (the CoM within 10 um at every tick), never judged."""
+    spec = RunSpec(scenario="walk", speed_kmh=1.35, duration=5.0, seed=3, robot="jvrc1")
+    loop = ClosedLoop(spec)
+    one = loop.run()
+    graph = run_graph(spec, "lockstep")
+    assert graph["robot"] == one["robot"] == "jvrc1"
+    assert not graph["fell"] and not graph["suspended"] and graph["steps"] == one["steps"] >= 2
+    com1, com2 = np.asarray(loop.log.com), np.asarray(graph.log.com)
+    assert com1.shape == com2.shape
+    assert float(np.max(np.abs(com1 - com2))) < 1e-5
+
+
 @pytest.mark.parametrize(("layout", "processes"), [
     ("composed", {"mujoco_bridge+joint_servo", "pattern_generator+motion_suspension+stabilizer"}),
     ("separate", {"mujoco_bridge", "pattern_generator", "motion_suspension", "stabilizer",

@@ -417,6 +417,22 @@ def cmd_robot_check(args: argparse.Namespace) -> int:
     return 0 if stood else 1
 
 
+def cmd_robot_params(args: argparse.Namespace) -> int:
+    """The robot file's values of the nodes' parameters as a ROS 2 parameter file: what a
+    node started by hand takes after its ``config/<node>.yaml`` (``--params-file``)."""
+    from .graph import robot_params_file
+
+    robot = robot_of(args.robot)
+    if args.output:
+        robot_params_file(robot, Path(args.output))
+        return 0
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        print(robot_params_file(robot, Path(folder) / "robot.yaml").read_text(), end="")
+    return 0
+
+
 def cmd_docs(args: argparse.Namespace) -> int:
     """docs/parameters.md and the comments of config/*.yaml from the parameter table (the
     YAML values stay as they are); ``--check``: exit 1 naming the stale files, writing none."""
@@ -692,6 +708,11 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("--stand", type=float, default=2.0, metavar="S",
                      help="seconds to stand it in MuJoCo (0: none)")
     chk.set_defaults(func=cmd_robot_check)
+    prm = rob_sub.add_parser("params", help="the robot file's values of the nodes' parameters "
+                             "as a ROS 2 parameter file (for nodes started by hand)")
+    prm.add_argument("robot", help="a shipped robot's name (hrp2c, jvrc1) or a robot file")
+    prm.add_argument("--output", metavar="FILE", help="write it here (default: print it)")
+    prm.set_defaults(func=cmd_robot_params)
 
     dcs = sub.add_parser("docs", help="write docs/parameters.md and the comments of "
                          "config/*.yaml from the parameter table (make docs)")

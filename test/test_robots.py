@@ -203,3 +203,32 @@ def test_the_envelope_and_the_fault_matrix_run_the_robot_asked_for() -> None:
     for words in (["faults", "--robot", "jvrc1"], ["envelope", "--robot", "jvrc1"],
                   ["bringup", "--robot", "jvrc1"], ["run", "walk", "--robot", "jvrc1"]):
         assert parser.parse_args(words).robot == "jvrc1", words
+
+
+def test_robot_params_writes_the_file_a_node_started_by_hand_takes(tmp_path, capsys) -> None:
+    """``robot params`` prints the robot's values as a ROS 2 parameter file; a joint servo
+    given the package's YAML, then that file, and ``robot:=jvrc1`` runs JVRC-1's servo."""
+    from hrp2_suspension.cli import main
+    from hrp2_suspension.graph import config_dir
+    from hrp2_suspension.nodes.joint_servo import JointServoNode
+    from hrp2_suspension.params import load_yaml
+
+    path = tmp_path / "jvrc1.yaml"
+    assert main(["robot", "params", "jvrc1", "--output", str(path)]) == 0
+    assert main(["robot", "params", "jvrc1"]) == 0
+    assert capsys.readouterr().out == path.read_text()
+    loaded = load_yaml(path)
+    assert tuple(loaded["joint_servo"]["joint_names"]) == load_description("jvrc1").joint_names
+    assert loaded["pattern_generator"]["body_height"] == 0.80
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN + 2, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = JointServoNode(context=ctx, cli_args=[
+            "--ros-args", "--params-file", str(config_dir() / "joint_servo.yaml"),
+            "--params-file", str(path), "-p", "robot:=jvrc1"])
+        assert tuple(node.get_parameter("joint_names").value) == loaded["joint_servo"][
+            "joint_names"]
+        assert node.robot.name == "jvrc1"
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

@@ -413,10 +413,12 @@ class RobotModel:
     def _leg_ik_newton(self, side: str, body_pos: np.ndarray, body_rot: np.ndarray,
                        sole_pos: np.ndarray, sole_rot: np.ndarray, strict: bool) -> list[float]:
         """Any six revolute joints: Newton's steps on the sole's pose error (its log in the
-        sole frame) with the leg's 6x6 Jacobian, from the last solution of this leg (a tick's
-        target is near the last one: two or three steps). A step that raised the error is
-        halved; near a straight knee the step is damped (Levenberg-Marquardt). Strict: a target
-        not reached to 1 mm raises; else the closest pose found is returned."""
+        sole frame) with the leg's 6x6 Jacobian, from the solution of the nearest of this
+        leg's last targets (one to four steps to 1e-9). A step that raised the error is halved;
+        near a straight knee the step is damped (Levenberg-Marquardt). Strict: a target not
+        reached to 1 mm raises; else the closest pose found is returned. The answer depends on
+        where a solve starts only below 1e-9 (m, rad): models with their own histories (one
+        per node) agree to that."""
         body_rot = np.asarray(body_rot, dtype=float)
         # the target in the base frame: the base stands at the origin in the IK's model
         rot = np.asarray(sole_rot, dtype=float)

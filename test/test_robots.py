@@ -230,5 +230,9 @@ def test_robot_params_writes_the_file_a_node_started_by_hand_takes(tmp_path, cap
             "joint_names"]
         assert node.robot.name == "jvrc1"
         node.destroy_node()
+        with pytest.raises(ParameterError, match="joint_servo.joint_names: must be the robot's"):
+            JointServoNode(context=ctx, cli_args=[
+                "--ros-args", "--params-file", str(config_dir() / "joint_servo.yaml"),
+                "-p", "robot:=jvrc1"])
     finally:
         rclpy.shutdown(context=ctx)

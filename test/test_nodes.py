@@ -782,8 +782,9 @@ def test_fuzz_references_from_msgs() -> None:
                                                 foot.position.z]
 
     check()
-    # 36-78 of the 200 draws decoded in 13 runs (seeds 1-13), none of the unconstrained ones
-    assert len(decoded) >= 20, decoded
+    # 23-79 of the 200 draws decoded with seeds 1-12, none of the unconstrained ones (17 once,
+    # in a fresh clone without the example database): a floor that the draws' chance meets
+    assert len(decoded) >= 10, decoded
 
 
 @FUZZ

@@ -236,3 +236,15 @@ def test_robot_params_writes_the_file_a_node_started_by_hand_takes(tmp_path, cap
                 "-p", "robot:=jvrc1"])
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def test_a_node_of_an_unknown_robot_names_the_parameter() -> None:
+    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN + 3, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        with pytest.raises(ParameterError, match=r"stabilizer.robot: .*no robot of that name"):
+            StabilizerNode(context=ctx, parameter_overrides=[Parameter("robot", value="atlas")])
+    finally:
+        rclpy.shutdown(context=ctx)

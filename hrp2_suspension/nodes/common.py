@@ -34,7 +34,7 @@ from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from ..core.errors import ParameterError, ScenarioError
+from ..core.errors import ModelError, ParameterError, ScenarioError
 from ..lifecycle import STOP_SIGNALS, StopSignals
 from ..params import (
     DECLARED_PARAMS,
@@ -141,7 +141,10 @@ def declare_node_parameters(node: Node, name: str) -> dict[str, Any]:
             raise ParameterError(f"{name}.{spec.name}: {exc}") from exc
         values[spec.name] = param.value
         if spec.name == "robot":
-            from_robot = robot_values(param.value).get(name, {})
+            try:
+                from_robot = robot_values(param.value).get(name, {})
+            except ModelError as exc:  # no such robot, or a robot file that cannot be used
+                raise ParameterError(f"{name}.robot: {exc}") from exc
             from_robot = {k: list(v) if isinstance(v, tuple) else v
                           for k, v in from_robot.items()}
     if values["mode"] not in MODES:  # else anything but lockstep = realtime

@@ -401,14 +401,9 @@ def test_motion_suspension_stop_service_and_latched_status(ros, first_reference)
 
 
 def _node_classes() -> dict[str, type]:
-    from hrp2_suspension.nodes.joint_servo import JointServoNode
-    from hrp2_suspension.nodes.mujoco_bridge import MujocoBridgeNode
-    from hrp2_suspension.nodes.pattern_generator import PatternGeneratorNode
-    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+    from hrp2_suspension.nodes.compose import _node_classes as classes
 
-    return {"mujoco_bridge": MujocoBridgeNode, "pattern_generator": PatternGeneratorNode,
-            "motion_suspension": MotionSuspensionNode, "stabilizer": StabilizerNode,
-            "joint_servo": JointServoNode}
+    return classes()
 
 
 @pytest.mark.parametrize("name", NODES)

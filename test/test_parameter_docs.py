@@ -168,15 +168,9 @@ def test_the_reference_has_a_table_per_node_in_data_flow_order() -> None:
 @pytest.fixture(scope="module")
 def built_nodes() -> Iterator[dict[str, Any]]:
     """The five nodes in one fresh context, never spun (as test_nodes.py's fuzz_nodes)."""
-    from hrp2_suspension.nodes.joint_servo import JointServoNode
-    from hrp2_suspension.nodes.motion_suspension import MotionSuspensionNode
-    from hrp2_suspension.nodes.mujoco_bridge import MujocoBridgeNode
-    from hrp2_suspension.nodes.pattern_generator import PatternGeneratorNode
-    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+    from hrp2_suspension.nodes.compose import _node_classes
 
-    classes = {"mujoco_bridge": MujocoBridgeNode, "pattern_generator": PatternGeneratorNode,
-               "motion_suspension": MotionSuspensionNode, "stabilizer": StabilizerNode,
-               "joint_servo": JointServoNode}
+    classes = _node_classes()
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=DOMAIN, signal_handler_options=SignalHandlerOptions.NO)
     nodes: dict[str, Any] = {}

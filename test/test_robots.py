@@ -89,15 +89,9 @@ def test_jvrc1_walks_in_one_process() -> None:
 def jvrc1_nodes() -> Any:
     """The five nodes of a JVRC-1 run, built in one fresh context with ``robot:=jvrc1`` and
     nothing else (never spun)."""
-    from hrp2_suspension.nodes.joint_servo import JointServoNode
-    from hrp2_suspension.nodes.motion_suspension import MotionSuspensionNode
-    from hrp2_suspension.nodes.mujoco_bridge import MujocoBridgeNode
-    from hrp2_suspension.nodes.pattern_generator import PatternGeneratorNode
-    from hrp2_suspension.nodes.stabilizer import StabilizerNode
+    from hrp2_suspension.nodes.compose import _node_classes
 
-    classes = {"mujoco_bridge": MujocoBridgeNode, "pattern_generator": PatternGeneratorNode,
-               "motion_suspension": MotionSuspensionNode, "stabilizer": StabilizerNode,
-               "joint_servo": JointServoNode}
+    classes = _node_classes()
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=DOMAIN, signal_handler_options=SignalHandlerOptions.NO)
     nodes: dict[str, Any] = {}

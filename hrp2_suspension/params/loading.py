@@ -286,9 +286,10 @@ def robot_values(robot: RobotDescription | str | Path | None = None
 
     desc = robot if isinstance(robot, RobotDescription) else load_description(
         robot or DEFAULT_ROBOT)
+    servo = ServoConfig.of_robot(desc)
     out: dict[str, dict[str, Any]] = {"joint_servo": {
-        "joint_names": list(desc.joint_names), "kp": list(desc.kp + desc.kp),
-        "kd": list(desc.kd + desc.kd), "torque_limit": list(desc.torque_limit * 2)}}
+        "joint_names": list(desc.joint_names), "kp": list(servo.kp), "kd": list(servo.kd),
+        "torque_limit": list(servo.torque_limit)}}
     for node, values in desc.parameters.items():
         if node not in NODES:
             raise ParameterError(f"{desc.source}: parameters.{node}: not a node "

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.servo import ServoConfig
 from .description import SIDE_NAMES, DescriptionError, RobotDescription
 from .mjcf import simulation_model
 from .model import Kinematics, LegFigures, leg_figures, load_kinematics
@@ -54,9 +55,8 @@ def stand(desc: RobotDescription, figures: LegFigures, seconds: float = 2.0) -> 
     qadr = [model.jnt_qposadr[model.joint(n).id] for n in names]
     dadr = [model.jnt_dofadr[model.joint(n).id] for n in names]
     act = [model.actuator(n).id for n in names]
-    kp = np.array(desc.kp + desc.kp)
-    kd = np.array(desc.kd + desc.kd)
-    limit = np.array(desc.torque_limit + desc.torque_limit)
+    servo = ServoConfig.of_robot(desc)  # the file's gains, both legs
+    kp, kd, limit = (np.array(v) for v in (servo.kp, servo.kd, servo.torque_limit))
     root = model.joint("root").id
     a = model.jnt_qposadr[root]
     data.qpos[:] = model.qpos0

@@ -420,16 +420,13 @@ def cmd_robot_check(args: argparse.Namespace) -> int:
 def cmd_robot_params(args: argparse.Namespace) -> int:
     """The robot file's values of the nodes' parameters as a ROS 2 parameter file: what a
     node started by hand takes after its ``config/<node>.yaml`` (``--params-file``)."""
-    from .graph import robot_params_file
+    from .graph import robot_params_file, robot_params_text
 
     robot = robot_of(args.robot)
     if args.output:
         robot_params_file(robot, Path(args.output))
-        return 0
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as folder:
-        print(robot_params_file(robot, Path(folder) / "robot.yaml").read_text(), end="")
+    else:
+        print(robot_params_text(robot), end="")
     return 0
 
 

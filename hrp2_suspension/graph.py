@@ -99,13 +99,16 @@ def domain_id(env: dict[str, str] | None = None) -> int:
     return int(value) if value.strip().isdigit() else DEFAULT_DOMAIN_ID
 
 
+def robot_params_text(robot: str) -> str:
+    """What ``robot``'s file sets of the nodes' parameters (``params.robot_values``) as a ROS 2
+    parameter file: what a node is given after its ``<node>.yaml``."""
+    return yaml.safe_dump({node: {"ros__parameters": own}
+                           for node, own in robot_values(robot).items()}, sort_keys=False)
+
+
 def robot_params_file(robot: str, path: Path) -> Path:
-    """Write what ``robot``'s file sets of the nodes' parameters (``params.robot_values``) as
-    a ROS 2 parameter file: what a node is given after its ``<node>.yaml``."""
-    values = {node: {"ros__parameters": {k: list(v) if isinstance(v, tuple) else v
-                                         for k, v in own.items()}}
-              for node, own in robot_values(robot).items()}
-    path.write_text(yaml.safe_dump(values, sort_keys=False))
+    """:func:`robot_params_text` written to ``path``."""
+    path.write_text(robot_params_text(robot))
     return path
 
 

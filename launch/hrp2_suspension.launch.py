@@ -73,8 +73,7 @@ def _nodes(context):
             output='screen',
             parameters=[
                 os.path.join(config, name + '.yaml'),
-                {k: list(v) if isinstance(v, tuple) else v
-                 for k, v in from_robot.get(name, {}).items()},
+                from_robot.get(name, {}),
                 *extra,
                 {
                     'mode': args['mode'],

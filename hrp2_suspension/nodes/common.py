@@ -145,8 +145,6 @@ def declare_node_parameters(node: Node, name: str) -> dict[str, Any]:
                 from_robot = robot_values(param.value).get(name, {})
             except ModelError as exc:  # no such robot, or a robot file that cannot be used
                 raise ParameterError(f"{name}.robot: {exc}") from exc
-            from_robot = {k: list(v) if isinstance(v, tuple) else v
-                          for k, v in from_robot.items()}
     if values["mode"] not in MODES:  # else anything but lockstep = realtime
         raise ParameterError(f"{name}.mode: '{values['mode']}' is not one of {', '.join(MODES)}")
     checked = validate(name, own_values(name, values))

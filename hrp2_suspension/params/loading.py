@@ -281,7 +281,8 @@ def robot_values(robot: RobotDescription | str | Path | None = None
     """What a robot file sets of the nodes' parameters: the joint servo's ``joint_names``,
     ``kp``, ``kd`` and ``torque_limit`` (its ``servo`` block, for both legs) and its
     ``parameters`` block (e.g. the pattern generator's ``body_height``); checked as any
-    parameter, each error naming the robot file."""
+    parameter, each error naming the robot file. Lists are lists, as a node declares them and
+    a parameter file writes them."""
     from ..robots.description import RobotDescription, load_description
 
     desc = robot if isinstance(robot, RobotDescription) else load_description(
@@ -301,7 +302,8 @@ def robot_values(robot: RobotDescription | str | Path | None = None
             valid = validate(node, values)
         except ParameterError as exc:
             raise ParameterError(f"{desc.source}: parameters: {exc}") from None
-        checked[node] = {name: valid[name] for name in values}
+        checked[node] = {name: list(valid[name]) if isinstance(valid[name], tuple)
+                         else valid[name] for name in values}
     return checked
 
 

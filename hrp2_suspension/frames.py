@@ -204,15 +204,15 @@ _CUBE, _SPHERE, _CYLINDER, _LINE_STRIP, _TEXT, _MESH_RESOURCE = 1, 2, 3, 4, 9, 1
 _ADD = 0
 
 
-def _marker_world(uris: list[str]) -> mujoco.MjModel:
-    """The empty world, with the mesh files of ``uris`` (``file://``) loaded as its meshes
-    ``mesh0``, ``mesh1``... in that order (what a MESH_RESOURCE marker is drawn with)."""
+def _marker_world(uris: list[str]) -> tuple[mujoco.MjModel, dict[str, int]]:
+    """The empty world with the mesh files of ``uris`` (``file://``) loaded as its meshes, in
+    that order (what a MESH_RESOURCE marker is drawn with), and each URI's mesh id."""
     spec = mujoco.MjSpec.from_string(_MARKER_WORLD)
     for i, uri in enumerate(uris):
         if not uri.startswith("file://"):
             raise ValueError(f"mesh marker {uri!r}: only file:// meshes are drawn here")
         spec.add_mesh(name=f"mesh{i}", file=uri[len("file://"):])
-    return spec.compile()
+    return spec.compile(), {uri: i for i, uri in enumerate(uris)}
 
 
 def _add_geom(scene: mujoco.MjvScene, kind: int, size: np.ndarray, pos: np.ndarray,
@@ -235,17 +235,14 @@ def _add_line(scene: mujoco.MjvScene, a: np.ndarray, b: np.ndarray, width: float
 
 
 def add_markers(scene: mujoco.MjvScene, markers: list, alpha: float = 1.0,
-                model: mujoco.MjModel | None = None) -> list[str]:
+                model: mujoco.MjModel | None = None,
+                meshes: dict[str, int] | None = None) -> list[str]:
     """Draw ``visualization_msgs/Marker``-like objects (rclpy or rosbags messages) into a
     MuJoCo scene: cubes, spheres (ellipsoids when unequal), cylinders, line strips and the
-    meshes ``model`` holds (:func:`_marker_world`), their opacity times ``alpha``; the texts
-    are returned (for the caption), other types raise ValueError (not silently left out)."""
-    meshes = {}
-    if model is not None:
-        for i in range(model.nmesh):
-            start = int(model.mesh_pathadr[i])
-            path = bytes(model.paths[start:]).split(b"\0", 1)[0].decode()
-            meshes[Path(path).resolve().as_uri()] = i
+    meshes ``model`` holds (``meshes``: each URI's mesh id, :func:`_marker_world`), their
+    opacity times ``alpha``; the texts are returned (for the caption), other types raise
+    ValueError (not silently left out)."""
+    meshes = meshes or {}
     g = mujoco.mjtGeom
     texts = []
     for m in markers:
@@ -299,7 +296,7 @@ def render_marker_strip(frames: list[tuple[float, list, list]], path: Path, widt
         raise ValueError("no frames given")
     uris = sorted({m.mesh_resource for _, robot, _ in frames for m in robot
                    if m.type == _MESH_RESOURCE})
-    model = _marker_world(uris)
+    model, meshes = _marker_world(uris)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     cam_cfg = camera or SideCamera(distance=2.6, elevation=-28.0, lookat_z=0.5)  # floor in sight
@@ -311,7 +308,7 @@ def render_marker_strip(frames: list[tuple[float, list, list]], path: Path, widt
         x = float(np.mean([m.pose.position.x for m in lead])) if lead else 0.0
         cam.lookat[:] = [x, cam_cfg.lookat_y, cam_cfg.lookat_z]
         renderer.update_scene(data, camera=cam)
-        texts = add_markers(renderer.scene, robot, robot_alpha, model)
+        texts = add_markers(renderer.scene, robot, robot_alpha, model, meshes)
         texts += add_markers(renderer.scene, overlay)
         return renderer.render(), [f"t = {round(t, 3):g} s", "  ".join(texts)]
 

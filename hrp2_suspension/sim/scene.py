@@ -89,11 +89,16 @@ def scene_shapes(model: mujoco.MjModel) -> tuple[Shape, ...]:
     return tuple(shapes)
 
 
+def mesh_file(model: mujoco.MjModel, mesh: int) -> str:
+    """The file mesh ``mesh`` of ``model`` was loaded from ("" for a mesh given inline)."""
+    start = int(model.mesh_pathadr[mesh])
+    return bytes(model.paths[start:]).split(b"\0", 1)[0].decode() if start >= 0 else ""
+
+
 def _mesh_shape(model: mujoco.MjModel, geom: int, name: str,
                 rgba: tuple[float, ...]) -> Shape:
     mesh = int(model.geom_dataid[geom])
-    start = int(model.mesh_pathadr[mesh])
-    path = bytes(model.paths[start:]).split(b"\0", 1)[0].decode() if start >= 0 else ""
+    path = mesh_file(model, mesh)
     if not path or not Path(path).is_file():
         raise ModelError(f"geom {name!r}: its mesh has no file to draw it from ({path!r})")
     # the geom frame is the mesh's after MuJoCo moved it by (mesh_pos, mesh_quat): the file's

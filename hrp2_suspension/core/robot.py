@@ -13,6 +13,7 @@ Frames used throughout:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -50,10 +51,12 @@ def _floats(v: np.ndarray) -> list[float]:
     return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
 
 
-def _as_slice(index: list[int]) -> slice | list[int]:
-    """``index`` as the equal slice when it is consecutive (a cheaper numpy selection)."""
-    if index == list(range(index[0], index[0] + len(index))):
-        return slice(index[0], index[0] + len(index))
+def as_slice(index: Sequence[int] | np.ndarray) -> slice | np.ndarray:
+    """``index`` as the equal slice when it is consecutive, else as an index array: a slice
+    selects at a fraction of a fancy index's cost."""
+    index = np.asarray(index, dtype=int)
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + int(index.size))
     return index
 
 
@@ -239,7 +242,7 @@ class RobotModel:
         self._ik_recent: dict[str, list[tuple[tuple[float, float, float], np.ndarray]]] = {
             s: [] for s in SIDES}
         legs = self.kinematics.leg_joint_ids
-        self._ik_cols = {side: _as_slice([self.model.idx_vs[j] for j in legs[side]])
+        self._ik_cols = {side: as_slice([self.model.idx_vs[j] for j in legs[side]])
                          for side in SIDES}
         self._ik_rows = {side: [self.model.idx_qs[j] for j in legs[side]] for side in SIDES}
 

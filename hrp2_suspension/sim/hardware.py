@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from ..core.errors import PhysicsError
-from ..core.robot import SIDES
+from ..core.robot import DEFAULT_ROBOT, SIDES, as_slice
 from ..core.types import FootWrench, SensorReading
 from ..robots.description import RobotDescription
 from ..robots.mjcf import simulation_model
@@ -46,14 +46,6 @@ class TerrainBox:
     rgba: tuple[float, float, float, float] = (0.8, 0.5, 0.2, 1.0)
 
 
-def _as_slice(index: np.ndarray) -> slice | np.ndarray:
-    """``index`` as the equivalent slice when it is consecutive, else unchanged."""
-    index = np.asarray(index, dtype=int)
-    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
-        return slice(int(index[0]), int(index[0]) + int(index.size))
-    return index
-
-
 class MujocoRobot:
     """The robot and its world in MuJoCo; one :meth:`step` = one physics timestep (1 ms)."""
 
@@ -70,7 +62,7 @@ class MujocoRobot:
         if description is None:
             from ..robots.description import load_description
 
-            description = load_description("hrp2c")
+            description = load_description(DEFAULT_ROBOT)
         self.description = description
         spec = mujoco.MjSpec.from_file(str(simulation_model(description)))
         floor = spec.geom("floor")
@@ -119,9 +111,9 @@ class MujocoRobot:
         self.torque_limit = np.array([m.actuator_ctrlrange[a, 1] for a in self._act])
         # slices where the addresses are consecutive (they are in the shipped model): a slice
         # copy costs a fraction of a fancy-index gather at 1 kHz
-        self._qsel = _as_slice(self._qadr)
-        self._dsel = _as_slice(self._dadr)
-        self._asel = _as_slice(self._act)
+        self._qsel = as_slice(self._qadr)
+        self._dsel = as_slice(self._dadr)
+        self._asel = as_slice(self._act)
 
         def sensor_slice(name: str) -> slice:
             s = m.sensor(name)
@@ -134,7 +126,7 @@ class MujocoRobot:
         }
         # sensordata indices of raw[24:42] (gyro, accel, r force, r torque, l force, l torque)
         self._sidx = np.concatenate([np.arange(sl.start, sl.stop) for sl in self._s.values()])
-        self._ssel = _as_slice(self._sidx)
+        self._ssel = as_slice(self._sidx)
         self._raw_size = 24 + self._sidx.shape[0]
         # (raw slice, sensordata slice, negated) runs of consecutive addresses
         parts: list[tuple[slice, slice, bool]] = []

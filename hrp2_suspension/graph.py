@@ -896,14 +896,15 @@ def _rejudge_in(work: Path, stop: lifecycle.StopSignals, bag: Path, rate: float,
     with open_bag(bag) as reader:
         require_topics(reader, JUDGE_INPUTS)
         # the operator's requests, replayed as service calls at their sim time
+        present = {k.lstrip("/") for k in reader.topics()}
         requests = [t_ns for topic, _, t_ns, _ in reader.messages([topics.SUSPEND_EVENTS])
-                    ] if topics.SUSPEND_EVENTS in {k.lstrip("/") for k in reader.topics()} else []
+                    ] if topics.SUSPEND_EVENTS in present else []
         last_ref_ns = max(stamp_ns(reader.decode(msgtype, data).stamp)
                           for _, msgtype, _, data in reader.messages(["pattern/phase"]))
         # the robot the bag was made with (its joint names, pendulum height, stop): a bag
         # without its run specification is of the default robot
         robot = RunSpec().robot
-        if topics.RUN_SPEC in {k.lstrip("/") for k in reader.topics()}:
+        if topics.RUN_SPEC in present:
             for _, msgtype, _, data in reader.messages([topics.RUN_SPEC]):
                 robot = run_spec_from_json(reader.decode(msgtype, data).data).robot
     dom = 100 + os.getpid() % 100 if "ROS_DOMAIN_ID" not in os.environ else domain_id()

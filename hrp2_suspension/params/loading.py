@@ -26,10 +26,10 @@ from ..core.suspension import SuspensionConfig
 from ..sim.hardware import SensorNoise
 from ..spec import Settings
 from .declaration import ParamSpec
+from .table import GAIT_FIELDS, NODE_PARAMS, NODES
 
 if TYPE_CHECKING:
     from ..robots.description import RobotDescription
-from .table import GAIT_FIELDS, NODE_PARAMS, NODES
 
 _PERIOD_TOLERANCE = 1e-9
 _BY_NAME: dict[str, dict[str, ParamSpec]] = {

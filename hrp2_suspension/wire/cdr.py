@@ -45,7 +45,8 @@ from .convert import (
     to_ns,
     wrench_from_msg,
 )
-from .joints import JointOrder, joint_order
+from .joints import JointOrder
+from .joints import order_or_default as _order
 from .topics import REFERENCE_PARTS
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
@@ -72,11 +73,6 @@ def _string(buf: bytearray, text: str) -> None:
     raw = text.encode()
     _pad(buf, 4)
     buf += _U32(len(raw) + 1) + raw + b"\0"
-
-
-def _order(joints: JointOrder | None) -> JointOrder:
-    """The run's joint order (None: the default robot's)."""
-    return joints if joints is not None else joint_order()
 
 
 def _doubles(buf: bytearray, values: object | None, order: JointOrder) -> None:

@@ -18,7 +18,8 @@ from ..core.gait import Phase
 from ..core.judge import JudgeState
 from ..core.robot import SIDES, matrix_to_rpy, quaternion_xyzw, rpy_to_matrix
 from ..core.types import FootWrench, References
-from .joints import JointOrder, joint_order
+from .joints import JointOrder
+from .joints import order_or_default as _order
 
 NS_PER_S = 1_000_000_000
 
@@ -77,11 +78,6 @@ def _finite(values: np.ndarray, what: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise MessageError(f"{what}: non-finite value")
     return _plausible(arr, what)
-
-
-def _order(joints: JointOrder | None) -> JointOrder:
-    """The run's joint order (None: the default robot's)."""
-    return joints if joints is not None else joint_order()
 
 
 def _joint_vector(msg: JointState, field: str, what: str, allow_nan: bool = False, *,

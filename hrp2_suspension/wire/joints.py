@@ -69,6 +69,12 @@ def _order_of_robot(robot: str) -> JointOrder:
     return JointOrder.of(load_description(robot).joint_names)
 
 
+def order_or_default(joints: JointOrder | None) -> JointOrder:
+    """``joints``, or the default robot's order when None (what every encoder and decoder of
+    :mod:`.convert` and :mod:`.cdr` takes)."""
+    return joints if joints is not None else joint_order()
+
+
 def joint_order(robot: str | Path | None = None) -> JointOrder:
     """The joint order of a robot (a shipped robot's name or a robot file's path; default:
     the default robot, hrp2c)."""

@@ -27,6 +27,7 @@ from .errors import ModelError
 
 if TYPE_CHECKING:
     from ..robots.description import RobotDescription
+    from ..robots.model import LegFigures
 
 N_JOINTS = 12  # two legs of six revolute joints: the one assumption on a robot
 SIDES: tuple[str, str] = ("right", "left")
@@ -231,8 +232,11 @@ class RobotModel:
         self._q_in_order = bool(np.array_equal(self._q_index, np.arange(7, 7 + N_JOINTS)))
         self.sole_frame = dict(kin.sole_frames)
         self.ft_frame = dict(kin.ft_frames)
-        self.analytic_ik = self._legs_are_hrp2()
-        self.geometry = self._read_geometry()
+        from ..robots.model import leg_figures
+
+        figures = leg_figures(kin)  # the zero posture's lengths and axes, read once
+        self.analytic_ik = self._legs_are_hrp2(figures)
+        self.geometry = self._read_geometry(figures)
         self.ft_in_sole = {side: self._ft_in_sole(side) for side in SIDES}
         self._hip_right = self.geometry.hip("right")
         self._hip_left = self.geometry.hip("left")
@@ -267,7 +271,7 @@ class RobotModel:
         return {side: np.array(self.model.jointPlacements[ids[side][0]].translation,
                                dtype=float) for side in SIDES}
 
-    def _read_geometry(self) -> LegGeometry:
+    def _read_geometry(self, figures: LegFigures) -> LegGeometry:
         length, width = self.description.sole_size
         hips = self._hips()
         if self.analytic_ik:  # the lengths straight from the placements, as the closed form
@@ -279,9 +283,6 @@ class RobotModel:
             return LegGeometry(hip_offset=hips["right"], thigh=float(-knee[2]),
                                shank=float(-ankle[2]), ankle_height=float(-sole[2]),
                                sole_half_length=length / 2, sole_half_width=width / 2)
-        from ..robots.model import leg_figures
-
-        figures = leg_figures(self.kinematics)
         mirrored = bool(np.allclose(hips["left"], hips["right"] * [1.0, -1.0, 1.0],
                                     atol=1e-12))
         return LegGeometry(
@@ -310,15 +311,13 @@ class RobotModel:
         (:func:`sole_cop` at the sensor's point :attr:`ft_in_sole`), None when unloaded."""
         return sole_cop(force, torque, self.ft_in_sole[side])
 
-    def _legs_are_hrp2(self) -> bool:
+    def _legs_are_hrp2(self, figures: LegFigures) -> bool:
         """The closed form's assumptions, checked on the model at zero (legs straight)."""
-        from ..robots.model import leg_figures
-
         m, kin = self.model, self.kinematics
         hips = self._hips()
         if not np.array_equal(hips["left"], hips["right"] * [1.0, -1.0, 1.0]):
             return False
-        axes = leg_figures(kin).axes
+        axes = figures.axes
         for side in SIDES:
             if axes[side] != HRP2_AXES:
                 return False
